@@ -1,0 +1,172 @@
+"""Distance fields: the O(1) nearest-neighbour query behind every likelihood and ICP step.
+
+Each object gets two cubic grids of exact distances to its *fine* surface cloud (the quantity the
+paper reads from its k-d tree ``KT_db,obj``, eq. 5), computed with a cKDTree at the nodes:
+
+* the **near grid**, ``G³`` nodes (default 64³) reaching ``margin`` (default 2 cm) beyond the
+  cloud's bounding box, with isotropic spacing ``h``: 3.8 mm for a 20 cm object, 2.2 mm for a
+  10 cm one. Each node also stores the indices of its ``K = 4`` closest fine-cloud points.
+* the **far grid**, ``Gf³`` nodes (default 32³) reaching ``far_margin`` (default 22 cm, i.e.
+  ``d_outlier`` + margin) beyond the box, spacing about 2 cm. It keeps distances up to
+  ``d_outlier = 20 cm`` meaningful for hypotheses that put points well off the object.
+
+Lookups, for one point in the object frame (vmap for many):
+
+* :func:`field_distance` — the fast path of the likelihoods. Inside the near grid: trilinear
+  interpolation (measured error within 0.7 h, 99th percentile about 0.35 h; the distance to a
+  point cloud has kinks at the points and at medial ridges that no interpolation resolves).
+  Between the grids: the far grid's interpolation lowered by half a far cell, a lower bound.
+  Beyond the far grid (more than 22 cm from the object): the lower bound below, which then is
+  itself above ``d_outlier``, so eq. 5 saturates correctly.
+* :func:`field_nearest` — the accurate path (ICP correspondences, evaluation): the closest of
+  the 4 × 8 candidate points stored at the 8 nodes around the query, i.e. a real cloud point and
+  an upper bound of the distance; measured within 0.3 h of cKDTree, exact in 99.9 % of queries.
+
+Lower bound outside a grid: let q be the projection of x on the grid box, δ = x − q, and m the
+margin between the grid box and the cloud's bounding box. For any cloud point p each coordinate
+satisfies |x_i − p_i| ≥ |δ_i| + m where δ_i ≠ 0, hence
+``|x − p|² ≥ |δ|² + 2 m |δ|₁ + d(q)²``, and any lower bound of d(q) may be used on the right.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+K_CLOSEST = 4
+
+
+class DistanceField(NamedTuple):
+    """One object's field, or a stack of them (leading object axis).
+
+    dist: (G, G, G) float32 distance at the near-grid nodes, metres.
+    closest: (G, G, G, K) int32 indices of the K closest fine-cloud points of each node.
+    origin: (3,) object-frame position of near-grid node (0, 0, 0).
+    cell: () near-grid spacing h, metres.
+    margin: () distance from the cloud's bounding box to the near-grid box, metres.
+    far_dist: (Gf, Gf, Gf) float32 distance at the far-grid nodes.
+    far_origin: (3,); far_cell: (); far_margin: () — as above, for the far grid.
+    """
+
+    dist: jax.Array
+    closest: jax.Array
+    origin: jax.Array
+    cell: jax.Array
+    margin: jax.Array
+    far_dist: jax.Array
+    far_origin: jax.Array
+    far_cell: jax.Array
+    far_margin: jax.Array
+
+
+def _grid(lo, hi, resolution, margin):
+    centre = (lo + hi) / 2
+    side = float(np.max(hi - lo)) + 2 * margin
+    h = side / (resolution - 1)
+    origin = centre - side / 2
+    m = float(np.min(np.minimum(lo - origin, origin + side - hi)))  # >= margin: cube around box
+    ax = [origin[i] + h * np.arange(resolution) for i in range(3)]
+    nodes = np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    return nodes, origin.astype(np.float32), np.float32(h), np.float32(max(m, 0.0))
+
+
+def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float = 0.02,
+                         far_resolution: int = 32, far_margin: float = 0.22) -> DistanceField:
+    """Exact node distances with a cKDTree (NumPy in, NumPy arrays out).
+
+    Args:
+      cloud: (N, 3) fine surface cloud in the object frame.
+      resolution, margin: near-grid nodes per axis and reach beyond the cloud's box (metres).
+      far_resolution, far_margin: the same for the far grid.
+    """
+    cloud = np.asarray(cloud, np.float64)
+    if len(cloud) == 0:
+        raise ValueError("cannot build a distance field of an empty cloud")
+    if resolution < 2 or far_resolution < 2:
+        raise ValueError("grid resolutions must be at least 2 nodes per axis")
+    tree = cKDTree(cloud)
+    lo, hi = cloud.min(0), cloud.max(0)
+    k = min(K_CLOSEST, len(cloud))
+    nodes, origin, h, m = _grid(lo, hi, resolution, margin)
+    dist, idx = tree.query(nodes, k=k, workers=-1)
+    dist, idx = dist.reshape(len(nodes), k), idx.reshape(len(nodes), k)
+    if k < K_CLOSEST:
+        idx = np.pad(idx, ((0, 0), (0, K_CLOSEST - k)), mode="edge")
+    shape = (resolution,) * 3
+    fnodes, forigin, fh, fm = _grid(lo, hi, far_resolution, far_margin)
+    fdist = tree.query(fnodes, workers=-1)[0]
+    return DistanceField(dist[:, 0].reshape(shape).astype(np.float32),
+                         idx.reshape(shape + (K_CLOSEST,)).astype(np.int32), origin, h, m,
+                         fdist.reshape((far_resolution,) * 3).astype(np.float32), forigin, fh, fm)
+
+
+def _trilinear(grid: jax.Array, u: jax.Array) -> jax.Array:
+    """Trilinear interpolation of a (G, G, G) grid at continuous node coordinates u in [0, G-1]."""
+    g = grid.shape[0]
+    i0 = jnp.clip(jnp.floor(u), 0, g - 2).astype(jnp.int32)
+    f = u - i0
+    val = 0.0
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                w = ((f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1])
+                     * (f[2] if dz else 1 - f[2]))
+                val = val + w * grid[i0[0] + dx, i0[1] + dy, i0[2] + dz]
+    return val
+
+
+def _project(p, origin, cell, g):
+    """Node coordinates of p clamped into the grid, and the offset δ = p − q in metres."""
+    u = (p - origin) / cell
+    uq = jnp.clip(u, 0.0, g - 1.0)
+    return uq, (u - uq) * cell
+
+
+def _outside_bound(delta, margin, lower_q):
+    d2 = jnp.sum(delta * delta)
+    return jnp.sqrt(d2 + 2.0 * margin * jnp.sum(jnp.abs(delta)) + lower_q * lower_q), d2 > 0
+
+
+def field_distance(field: DistanceField, p: jax.Array) -> jax.Array:
+    """Distance from one point p (3,) in the object frame to the object's fine cloud, ().
+
+    Trilinear inside the near grid; a lower bound outside it (see the module docstring).
+    """
+    uq, delta = _project(p, field.origin, field.cell, field.dist.shape[-1])
+    d_near = _trilinear(field.dist, uq)
+    fq, fdelta = _project(p, field.far_origin, field.far_cell, field.far_dist.shape[-1])
+    lower_far = jnp.maximum(_trilinear(field.far_dist, fq) - 0.5 * field.far_cell, 0.0)
+    d_beyond, beyond = _outside_bound(fdelta, field.far_margin, lower_far)
+    outside = jnp.sum(delta * delta) > 0
+    return jnp.where(outside, jnp.where(beyond, d_beyond, lower_far), d_near)
+
+
+def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array):
+    """Closest stored candidate point to p: ``(distance, index into cloud)``.
+
+    The candidates are the K closest cloud points of each of the 8 near-grid nodes around p
+    (p clamped into the grid). The distance is to a real cloud point, so it is an upper bound;
+    inside the grid it is within 0.3 h of the exact nearest-neighbour distance.
+
+    Args:
+      cloud: (N, 3) the fine cloud the field was built from.
+    """
+    g = field.dist.shape[-1]
+    uq, _ = _project(p, field.origin, field.cell, g)
+    i0 = jnp.clip(jnp.floor(uq), 0, g - 2).astype(jnp.int32)
+    corners = jnp.array([[dx, dy, dz] for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)])
+    c = i0 + corners                                                   # (8, 3)
+    cand = field.closest[c[:, 0], c[:, 1], c[:, 2]].reshape(-1)        # (8K,)
+    d = jnp.linalg.norm(cloud[cand] - p, axis=-1)
+    j = jnp.argmin(d)
+    return d[j], cand[j]
+
+
+def select(fields: DistanceField, obj: jax.Array) -> DistanceField:
+    """The field of object ``obj`` from a stacked (O, ...) field; ``obj`` may be traced."""
+    return jax.tree_util.tree_map(lambda a: a[obj], fields)

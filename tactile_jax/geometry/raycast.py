@@ -1,0 +1,86 @@
+"""Ray casting against triangle meshes in JAX (Möller–Trumbore, brute force over triangles).
+
+Used by the simulated laser scanner of the database build (§4.2) and, later, by the tactile
+sensels, which cast a ray along each sensel normal against the object's true geometry. Triangles
+are passed as a fixed-capacity padded buffer with a validity mask, so one compiled program serves
+meshes of any size up to the capacity.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+_EPS_DET = 1e-12
+_EPS_T = 1e-7
+
+
+class Triangles(NamedTuple):
+    """Padded triangle buffer.
+
+    v0, e1, e2: (F, 3) first vertex and the two edge vectors v1 - v0, v2 - v0.
+    normal: (F, 3) unit face normals (outward for a consistently wound watertight mesh).
+    mask: (F,) bool, False for padding.
+    """
+
+    v0: jax.Array
+    e1: jax.Array
+    e2: jax.Array
+    normal: jax.Array
+    mask: jax.Array
+
+
+def triangles_from_mesh(vertices: np.ndarray, faces: np.ndarray, capacity: int | None = None,
+                        bucket: int = 512) -> Triangles:
+    """Pack a mesh into a :class:`Triangles` buffer.
+
+    The capacity defaults to the face count rounded up to a multiple of ``bucket``, so that
+    meshes of similar size share one compiled kernel.
+    """
+    tri = np.asarray(vertices, np.float64)[np.asarray(faces)]
+    n = len(tri)
+    cap = capacity if capacity is not None else max(bucket, -(-n // bucket) * bucket)
+    if n > cap:
+        raise ValueError(f"mesh has {n} faces, more than the triangle capacity {cap}")
+    e1 = tri[:, 1] - tri[:, 0]
+    e2 = tri[:, 2] - tri[:, 0]
+    nrm = np.cross(e1, e2)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
+    pad = lambda a: np.concatenate([a, np.zeros((cap - n, 3))]).astype(np.float32)
+    mask = np.arange(cap) < n
+    return Triangles(*(jnp.asarray(pad(a)) for a in (tri[:, 0], e1, e2, nrm)), jnp.asarray(mask))
+
+
+def ray_cast(tris: Triangles, origin: jax.Array, direction: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """First hit of one ray.
+
+    Args:
+      origin, direction: (3,) ray start and (not necessarily unit) direction.
+    Returns:
+      t: () distance along ``direction`` in units of its length; ``inf`` if no hit.
+      face: () int32 index of the hit face; -1 if no hit.
+    """
+    pvec = jnp.cross(direction, tris.e2)                      # (F, 3)
+    det = jnp.sum(tris.e1 * pvec, axis=-1)                    # (F,)
+    ok = jnp.abs(det) > _EPS_DET
+    inv = 1.0 / jnp.where(ok, det, 1.0)                       # double-where: no inf/NaN
+    tvec = origin - tris.v0
+    u = jnp.sum(tvec * pvec, axis=-1) * inv
+    qvec = jnp.cross(tvec, tris.e1)
+    v = jnp.sum(direction * qvec, axis=-1) * inv
+    t = jnp.sum(tris.e2 * qvec, axis=-1) * inv
+    hit = ok & tris.mask & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > _EPS_T)
+    t = jnp.where(hit, t, jnp.inf)
+    face = jnp.argmin(t)
+    t_min = t[face]
+    return t_min, jnp.where(jnp.isfinite(t_min), face, -1).astype(jnp.int32)
+
+
+@jax.jit
+def ray_cast_many(tris: Triangles, origins: jax.Array, directions: jax.Array):
+    """:func:`ray_cast` for (R, 3) rays; processed in blocks to bound memory."""
+    f = lambda od: ray_cast(tris, od[0], od[1])
+    return jax.lax.map(f, (origins, directions), batch_size=256)

@@ -1,0 +1,86 @@
+"""Independent NumPy/SciPy references for the JAX geometry kernels (test oracles, baselines).
+
+Written separately from the JAX code on purpose: explicit loops, cKDTree ball queries with no
+neighbourhood cap, float64 throughout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def fpfh_reference(points: np.ndarray, normals: np.ndarray, radius: float) -> np.ndarray:
+    """FPFH (33 bins) of every point using all neighbours within ``radius``.
+
+    Follows the definition in :mod:`tactile_jax.geometry.fpfh`.
+    """
+    pts = np.asarray(points, np.float64)
+    nrm = np.asarray(normals, np.float64)
+    tree = cKDTree(pts)
+    nbrs = [[j for j in tree.query_ball_point(p, radius) if j != i] for i, p in enumerate(pts)]
+
+    def blocks100(h):
+        h = h.reshape(3, 11).copy()
+        for b in range(3):
+            s = h[b].sum()
+            h[b] = h[b] * 100.0 / s if s > 1e-12 else 0.0
+        return h.ravel()
+
+    def bin_of(x, lo, hi):
+        return min(max(int(math.floor((x - lo) / (hi - lo) * 11)), 0), 10)
+
+    spfh = np.zeros((len(pts), 33))
+    for i in range(len(pts)):
+        for j in nbrs[i]:
+            ps, ns, pt, nt = pts[i], nrm[i], pts[j], nrm[j]
+            d = pt - ps
+            dist = math.sqrt(d @ d)
+            if dist <= 1e-9:
+                continue
+            d = d / dist
+            if abs(ns @ d) < abs(nt @ d):    # the source is the point whose normal is closer to d
+                ps, ns, pt, nt, d = pt, nt, ps, ns, -d
+            v = np.cross(d, ns)
+            vn = math.sqrt(v @ v)
+            if vn <= 1e-9:
+                continue
+            v /= vn
+            w = np.cross(ns, v)
+            theta = math.atan2(w @ nt, ns @ nt)
+            spfh[i, bin_of(theta, -math.pi, math.pi)] += 1
+            spfh[i, 11 + bin_of(v @ nt, -1.0, 1.0)] += 1
+            spfh[i, 22 + bin_of(ns @ d, -1.0, 1.0)] += 1
+        spfh[i] = blocks100(spfh[i])
+
+    out = np.zeros_like(spfh)
+    for i in range(len(pts)):
+        acc = np.zeros(33)
+        k = 0
+        for j in nbrs[i]:
+            dist = np.linalg.norm(pts[j] - pts[i])
+            if dist > 1e-9:
+                acc += spfh[j] / dist
+                k += 1
+        acc = blocks100(acc / max(k, 1))
+        out[i] = blocks100(spfh[i] + acc)
+    return out
+
+
+def normals_reference(points: np.ndarray, radius: float) -> np.ndarray:
+    """PCA normals with all neighbours within ``radius`` (sign arbitrary)."""
+    pts = np.asarray(points, np.float64)
+    tree = cKDTree(pts)
+    out = np.zeros_like(pts)
+    for i, p in enumerate(pts):
+        q = pts[tree.query_ball_point(p, radius)]
+        c = np.cov((q - q.mean(0)).T, bias=True)
+        out[i] = np.linalg.eigh(c)[1][:, 0]
+    return out
+
+
+def nearest_distance_reference(cloud: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """Exact Euclidean distance from each query to the closest cloud point (cKDTree)."""
+    return cKDTree(np.asarray(cloud, np.float64)).query(np.asarray(queries, np.float64))[0]

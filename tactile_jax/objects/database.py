@@ -1,0 +1,352 @@
+"""The object database (§4.2, §4.3.2): built autonomously from meshes, cached on disk.
+
+For every object, in its own frame (metres, origin at the bounding-box centre):
+
+1. the simulated laser scanner (:mod:`.scanner`) scans the mesh until coverage stops growing;
+2. a voxel-grid filter at ``fine_res`` (default 2.5 mm) gives the **fine cloud**, the
+   ``PC_db,obj^cont`` against which contacts are scored (eq. 5);
+3. normals are estimated on the fine cloud by PCA with radius ``normal_radius`` (7 mm, the
+   paper's value, §6.1.4) and turned outward using the scanner's face normals;
+4. a voxel-grid filter at ``coarse_res`` (default 5 mm) of the fine cloud gives the **coarse
+   cloud** ``PC_db,obj^feat``; its normals are the renormalised voxel means of the fine normals;
+5. FPFH (33 bins, :mod:`tactile_jax.geometry.fpfh`, in JAX) is computed on the coarse cloud with
+   radius ``feature_radius`` (10 mm, §6.1.4);
+6. a distance field (:mod:`tactile_jax.geometry.distance_field`) of the fine cloud.
+
+All coarse features together form the **cumulative feature index** ``KT_db,cum^feat``: a
+(F, 33) matrix with the object and coarse-point index of each row, searched by brute-force top-k
+in the estimator. Clouds are stored padded to the largest object with validity masks, so that a
+traced object id selects an object inside jit.
+
+A database is cached as one ``.npz`` (plus a ``.json`` summary) named by a hash of the meshes and
+the parameters, so that a second load skips the build.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import time
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import trimesh
+from tqdm.auto import tqdm
+
+from ..geometry.distance_field import DistanceField, build_distance_field
+from ..geometry.fpfh import FPFH_DIM, fpfh
+from ..geometry.neighbors import radius_neighbors_kdtree
+from ..geometry.normals import estimate_normals, orient_normals
+from ..geometry.voxel import voxel_filter
+from . import catalog
+from .meshio import LoadOptions, LoadReport, load_folder
+from .scanner import ScannerConfig, scan_object
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DatabaseParams:
+    """Parameters of a database build (all lengths in metres). Part of the cache key.
+
+    fine_res, coarse_res: voxel sides of the fine and coarse clouds.
+    normal_radius, feature_radius: PCA-normal and FPFH search radii (paper: 7 mm and 10 mm).
+    normal_k, feature_k: neighbourhood capacities for normals and features.
+    field_resolution, field_margin: near distance-field grid (nodes per axis, reach).
+    far_resolution, far_margin: far grid.
+    scanner: the laser scanner's settings.
+    seed: the scanner's random seed (each object also folds in a hash of its name).
+    """
+
+    fine_res: float = 0.0025
+    coarse_res: float = 0.005
+    normal_radius: float = 0.007
+    feature_radius: float = 0.010
+    normal_k: int = 48
+    feature_k: int = 32
+    field_resolution: int = 64
+    field_margin: float = 0.02
+    far_resolution: int = 32
+    far_margin: float = 0.22
+    scanner: ScannerConfig = ScannerConfig()
+    seed: int = 0
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class ObjectDatabase:
+    """A built database as a JAX pytree. O objects, Nf/Nc padded fine/coarse points, F features.
+
+    Arrays (object frame, metres):
+      fine_points, fine_normals: (O, Nf, 3); fine_mask: (O, Nf) bool.
+      coarse_points, coarse_normals: (O, Nc, 3); coarse_mask: (O, Nc) bool.
+      features: (O, Nc, 33) FPFH of the coarse points (zeros where masked).
+      field: stacked :class:`DistanceField` of the fine clouds, leading axis O.
+      feat_matrix: (F, 33) the cumulative feature index; feat_obj, feat_point: (F,) int32 object
+        and coarse-point index of each row.
+      extents: (O, 3) bounding-box sides of the meshes.
+      mesh_vertices: (O, V, 3), mesh_faces: (O, T, 3) int32 padded with zeros;
+        mesh_n_vertices, mesh_n_faces: (O,) int32 counts — the true geometry, for sensing.
+    Static metadata: names, params, info (build statistics).
+    """
+
+    fine_points: jax.Array
+    fine_normals: jax.Array
+    fine_mask: jax.Array
+    coarse_points: jax.Array
+    coarse_normals: jax.Array
+    coarse_mask: jax.Array
+    features: jax.Array
+    field: DistanceField
+    feat_matrix: jax.Array
+    feat_obj: jax.Array
+    feat_point: jax.Array
+    extents: jax.Array
+    mesh_vertices: jax.Array
+    mesh_faces: jax.Array
+    mesh_n_vertices: jax.Array
+    mesh_n_faces: jax.Array
+    names: tuple[str, ...] = dataclasses.field(metadata=dict(static=True))
+    params: DatabaseParams = dataclasses.field(metadata=dict(static=True))
+    info: tuple = dataclasses.field(default=(), metadata=dict(static=True))
+
+    @property
+    def n_objects(self) -> int:
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Object id of ``name``."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"object {name!r} is not in this database; it has {list(self.names)}") from None
+
+    def mesh(self, i: int | str) -> trimesh.Trimesh:
+        """The true mesh of object ``i`` (id or name), rebuilt from the stored arrays."""
+        i = self.index(i) if isinstance(i, str) else int(i)
+        v = np.asarray(self.mesh_vertices[i][: int(self.mesh_n_vertices[i])])
+        f = np.asarray(self.mesh_faces[i][: int(self.mesh_n_faces[i])])
+        return trimesh.Trimesh(v, f, process=False)
+
+    def fine_cloud(self, i: int) -> np.ndarray:
+        return np.asarray(self.fine_points[i])[np.asarray(self.fine_mask[i])]
+
+    def coarse_cloud(self, i: int) -> np.ndarray:
+        return np.asarray(self.coarse_points[i])[np.asarray(self.coarse_mask[i])]
+
+    def summary(self) -> dict:
+        """What ``python -m tactile_jax.db info --json`` prints."""
+        fine = np.asarray(self.fine_mask).sum(1)
+        coarse = np.asarray(self.coarse_mask).sum(1)
+        info = dict(self.info)
+        return {
+            "n_objects": self.n_objects,
+            "names": list(self.names),
+            "n_feature_points": int(self.feat_matrix.shape[0]),
+            "fine_points": {n: int(c) for n, c in zip(self.names, fine)},
+            "coarse_points": {n: int(c) for n, c in zip(self.names, coarse)},
+            "field_resolution": int(self.field.dist.shape[-1]),
+            "field_cell_mm": {n: round(float(c) * 1e3, 3) for n, c in zip(self.names, np.asarray(self.field.cell))},
+            "fine_res_mm": self.params.fine_res * 1e3,
+            "coarse_res_mm": self.params.coarse_res * 1e3,
+            "build_seconds": info.get("build_seconds"),
+            "scans": info.get("scans"),
+            "cache_file": info.get("cache_file"),
+        }
+
+
+# ----------------------------------------------------------------------------- build
+def _object_seed(seed: int, name: str) -> np.random.Generator:
+    return np.random.default_rng([seed, zlib.crc32(name.encode())])
+
+
+def _bucket(n: int, b: int = 1024) -> int:
+    return max(b, -(-n // b) * b)
+
+
+def build_object(mesh: trimesh.Trimesh, params: DatabaseParams, rng: np.random.Generator) -> dict:
+    """Scan one mesh and compute its clouds, features and distance field (NumPy out)."""
+    scan = scan_object(mesh, params.scanner, rng)
+    fine, scan_n = voxel_filter(scan.points, params.fine_res, scan.normals)
+    idx, valid = radius_neighbors_kdtree(fine, params.normal_radius, params.normal_k)
+    n_pca, _ = estimate_normals(jnp.asarray(fine, jnp.float32), jnp.asarray(idx), jnp.asarray(valid))
+    fine_n = np.asarray(orient_normals(n_pca, jnp.asarray(scan_n, jnp.float32)), np.float64)
+    coarse, coarse_n = voxel_filter(fine, params.coarse_res, fine_n)
+    feats = compute_features(coarse, coarse_n, params.feature_radius, params.feature_k)
+    fld = build_distance_field(fine, params.field_resolution, params.field_margin,
+                               params.far_resolution, params.far_margin)
+    return dict(fine=fine, fine_n=fine_n, coarse=coarse, coarse_n=coarse_n, feats=feats,
+                field=fld, n_scans=len(scan.positions))
+
+
+def compute_features(points: np.ndarray, normals: np.ndarray, radius: float, k: int) -> np.ndarray:
+    """FPFH of a cloud (NumPy in/out): cKDTree neighbourhoods, JAX kernel, bucketed padding."""
+    n = len(points)
+    idx, valid = radius_neighbors_kdtree(points, radius, k)
+    cap = _bucket(n)
+    pad = cap - n
+    p = np.pad(points, ((0, pad), (0, 0)))
+    nr = np.pad(normals, ((0, pad), (0, 0)))
+    own = np.arange(cap, dtype=np.int32)[:, None]
+    ii = np.concatenate([idx, np.broadcast_to(own[n:], (pad, k))])
+    vv = np.pad(valid, ((0, pad), (0, 0)))
+    out = fpfh(jnp.asarray(p, jnp.float32), jnp.asarray(nr, jnp.float32), jnp.asarray(ii), jnp.asarray(vv))
+    return np.asarray(out)[:n]
+
+
+def _pad_stack(arrays: list[np.ndarray], dtype) -> tuple[np.ndarray, np.ndarray]:
+    cap = max(len(a) for a in arrays)
+    out = np.zeros((len(arrays), cap) + arrays[0].shape[1:], dtype)
+    mask = np.zeros((len(arrays), cap), bool)
+    for i, a in enumerate(arrays):
+        out[i, : len(a)] = a
+        mask[i, : len(a)] = True
+    return out, mask
+
+
+def _assemble(names, meshes, built, params, info) -> dict[str, np.ndarray]:
+    fp, fm = _pad_stack([b["fine"] for b in built], np.float32)
+    fn, _ = _pad_stack([b["fine_n"] for b in built], np.float32)
+    cp, cmask = _pad_stack([b["coarse"] for b in built], np.float32)
+    cn, _ = _pad_stack([b["coarse_n"] for b in built], np.float32)
+    ft, _ = _pad_stack([b["feats"] for b in built], np.float32)
+    mv, _ = _pad_stack([np.asarray(meshes[n].vertices) for n in names], np.float32)
+    mf, _ = _pad_stack([np.asarray(meshes[n].faces) for n in names], np.int32)
+    obj = np.concatenate([np.full(len(b["coarse"]), i, np.int32) for i, b in enumerate(built)])
+    pt = np.concatenate([np.arange(len(b["coarse"]), dtype=np.int32) for b in built])
+    arrays = dict(fine_points=fp, fine_normals=fn, fine_mask=fm, coarse_points=cp,
+                  coarse_normals=cn, coarse_mask=cmask, features=ft,
+                  feat_matrix=ft[obj, pt], feat_obj=obj, feat_point=pt,
+                  extents=np.array([meshes[n].extents for n in names], np.float32),
+                  mesh_vertices=mv, mesh_faces=mf,
+                  mesh_n_vertices=np.array([len(meshes[n].vertices) for n in names], np.int32),
+                  mesh_n_faces=np.array([len(meshes[n].faces) for n in names], np.int32))
+    for k in DistanceField._fields:
+        arrays["field_" + k] = np.stack([np.asarray(getattr(b["field"], k)) for b in built])
+    return arrays
+
+
+def _from_arrays(arrays, names, params, info) -> ObjectDatabase:
+    a = {k: jnp.asarray(v) for k, v in arrays.items()}
+    field = DistanceField(*(a.pop("field_" + k) for k in DistanceField._fields))
+    return ObjectDatabase(field=field, names=tuple(names), params=params,
+                          info=tuple(sorted(info.items())), **a)
+
+
+# ----------------------------------------------------------------------------- cache
+def default_cache_dir() -> Path:
+    """``$TACTILE_JAX_CACHE``, else ``$XDG_CACHE_HOME/tactile_jax``, else ``~/.cache/tactile_jax``."""
+    if os.environ.get("TACTILE_JAX_CACHE"):
+        return Path(os.environ["TACTILE_JAX_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "tactile_jax"
+
+
+def database_key(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams) -> str:
+    """Hash of the meshes (names, vertices, faces) and the parameters: the cache key."""
+    h = hashlib.sha256()
+    h.update(f"tactile_jax-db-v{FORMAT_VERSION}".encode())
+    h.update(json.dumps(params.to_json(), sort_keys=True).encode())
+    for name, m in meshes.items():
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(np.round(np.asarray(m.vertices, np.float64), 9)).tobytes())
+        h.update(np.ascontiguousarray(np.asarray(m.faces, np.int64)).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_paths(out: Path, label: str, key: str) -> tuple[Path, Path]:
+    stem = f"db-{label}-{key}"
+    return out / f"{stem}.npz", out / f"{stem}.json"
+
+
+def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = DatabaseParams(),
+                   label: str = "custom", out: str | os.PathLike | None = None, use_cache: bool = True,
+                   progress: bool = True) -> ObjectDatabase:
+    """Build (or load from the cache) the database of ``meshes`` (name -> mesh, object frame).
+
+    Args:
+      label: a readable part of the cache file name (the subset or folder name).
+      out: cache folder (default :func:`default_cache_dir`); ``None`` with ``use_cache=False``
+        writes nothing.
+    """
+    if not meshes:
+        raise ValueError("build_database needs at least one mesh")
+    out = Path(out) if out is not None else default_cache_dir()
+    key = database_key(meshes, params)
+    npz, js = _cache_paths(out, label, key)
+    if use_cache and npz.is_file():
+        return load_cached(npz)
+    names = list(meshes)
+    t0 = time.perf_counter()
+    built = []
+    for name in tqdm(names, desc=f"building database {label}", unit="obj", disable=not progress):
+        try:
+            built.append(build_object(meshes[name], params, _object_seed(params.seed, name)))
+        except Exception as e:
+            raise RuntimeError(f"building object {name!r} failed: {e}") from e
+    info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
+                scans={n: b["n_scans"] for n, b in zip(names, built)})
+    arrays = _assemble(names, meshes, built, params, info)
+    if use_cache:
+        out.mkdir(parents=True, exist_ok=True)
+        info["cache_file"] = str(npz)
+        meta = dict(format=FORMAT_VERSION, names=names, params=params.to_json(), info=info)
+        tmp = npz.with_suffix(".tmp.npz")
+        np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
+        os.replace(tmp, npz)                       # atomic: a killed build leaves no half file
+        db = _from_arrays(arrays, names, params, info)
+        js.write_text(json.dumps(db.summary(), indent=1))
+        return db
+    return _from_arrays(arrays, names, params, info)
+
+
+def _params_from_json(d: dict) -> DatabaseParams:
+    d = dict(d)
+    d["scanner"] = ScannerConfig(**d["scanner"])
+    return DatabaseParams(**d)
+
+
+def load_cached(path: str | os.PathLike) -> ObjectDatabase:
+    """Load a database ``.npz`` written by :func:`build_database`."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["__meta__"]))
+            arrays = {k: z[k] for k in z.files if k != "__meta__"}
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable tactile_jax database cache ({e})") from e
+    if meta.get("format") != FORMAT_VERSION:
+        raise ValueError(f"{path}: cache format {meta.get('format')} != {FORMAT_VERSION}; rebuild it")
+    info = dict(meta["info"])
+    info["cache_file"] = str(path)
+    return _from_arrays(arrays, meta["names"], _params_from_json(meta["params"]), info)
+
+
+def load_database(objects: str = "paper45", folder: str | os.PathLike | None = None,
+                  params: DatabaseParams = DatabaseParams(), out: str | os.PathLike | None = None,
+                  load_options: LoadOptions = LoadOptions(), skip_bad: bool = False,
+                  progress: bool = True, use_cache: bool = True) -> ObjectDatabase:
+    """The database of a catalog subset (``paper45``, ``paper5``, ``edges20``, ``features9``,
+    ``all``) or of a folder of user meshes; built once, then loaded from the cache."""
+    if folder is not None:
+        meshes, report = load_folder(folder, load_options, skip_bad=skip_bad)
+        if report.skipped:
+            tqdm.write(str(report)) if progress else None
+        label = Path(folder).resolve().name or "folder"
+    else:
+        meshes = catalog.make_subset(objects)
+        label = objects
+    return build_database(meshes, params, label=label, out=out, progress=progress, use_cache=use_cache)
+
+
+__all__ = ["DatabaseParams", "ObjectDatabase", "build_database", "load_database", "load_cached",
+           "default_cache_dir", "database_key", "compute_features", "FPFH_DIM", "LoadReport"]

@@ -1,0 +1,154 @@
+"""Loading and validating user meshes (OBJ, STL, PLY, OFF, GLB/GLTF) with trimesh.
+
+Real meshes are often not watertight and come in other units (millimetres, inches). Loading
+accepts open meshes, can scale by a factor or normalise the longest side to ``max_extent``, and
+can centre the mesh on its bounding box. Every problem is reported as a :class:`MeshLoadError`
+naming the file and the reason; :func:`load_folder` with ``skip_bad=True`` collects them in a
+report instead of stopping.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+log = logging.getLogger(__name__)
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+
+
+class MeshLoadError(ValueError):
+    """A mesh file that cannot be used; ``path`` and ``reason`` say which and why."""
+
+    def __init__(self, path: str | os.PathLike, reason: str):
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")
+
+
+@dataclass(frozen=True)
+class LoadOptions:
+    """How user meshes are brought into the object frame.
+
+    scale: multiply all coordinates (e.g. 0.001 for millimetres); applied first.
+    max_extent: if set, scale so that the longest side is this many metres (after ``scale``).
+    center: move the bounding-box centre to the origin.
+    max_file_bytes: larger files are refused ("over the size limit").
+    max_faces: meshes with more faces are refused ("over the size limit").
+    """
+
+    scale: float = 1.0
+    max_extent: float | None = None
+    center: bool = True
+    max_file_bytes: int = 200 * 2**20
+    max_faces: int = 500_000
+
+    def __post_init__(self):
+        if not (np.isfinite(self.scale) and self.scale > 0):
+            raise ValueError(f"LoadOptions.scale must be a positive number, got {self.scale!r}")
+        if self.max_extent is not None and not (np.isfinite(self.max_extent) and self.max_extent > 0):
+            raise ValueError(f"LoadOptions.max_extent must be positive, got {self.max_extent!r}")
+
+
+@dataclass
+class LoadReport:
+    """What :func:`load_folder` loaded and what it skipped (path, reason)."""
+
+    loaded: list[str] = field(default_factory=list)
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+
+    def __str__(self) -> str:
+        lines = [f"loaded {len(self.loaded)} mesh(es), skipped {len(self.skipped)}"]
+        lines += [f"  skipped {p}: {r}" for p, r in self.skipped]
+        return "\n".join(lines)
+
+
+def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> trimesh.Trimesh:
+    """Load, validate and normalise one mesh file. Raises :class:`MeshLoadError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeshLoadError(path, "unreadable: no such file")
+    size = path.stat().st_size
+    if size > options.max_file_bytes:
+        raise MeshLoadError(path, f"over the size limit: {size} bytes > {options.max_file_bytes}")
+    if size == 0:
+        raise MeshLoadError(path, "empty: the file has 0 bytes")
+    try:
+        loaded = trimesh.load(str(path), force="mesh", process=False)
+    except Exception as e:  # trimesh raises many types for broken files
+        raise MeshLoadError(path, f"unreadable: {type(e).__name__}: {e}") from e
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise MeshLoadError(path, "empty: no triangle geometry in the file")
+    v = np.asarray(loaded.vertices, np.float64)
+    f = np.asarray(loaded.faces, np.int64)
+    if len(v) == 0 or len(f) == 0:
+        raise MeshLoadError(path, "empty: the mesh has no faces")
+    if not np.isfinite(v).all():
+        raise MeshLoadError(path, f"{int((~np.isfinite(v)).any(1).sum())} vertices are NaN or inf")
+    if len(f) > options.max_faces:
+        raise MeshLoadError(path, f"over the size limit: {len(f)} faces > {options.max_faces}")
+    if f.min() < 0 or f.max() >= len(v):
+        raise MeshLoadError(path, "unreadable: face indices out of range")
+    extent = np.ptp(v[np.unique(f)], axis=0)
+    if extent.max() <= 0:
+        raise MeshLoadError(path, "zero extent: all vertices coincide")
+    mesh = trimesh.Trimesh(v, f, process=True)
+    area = trimesh.triangles.area(mesh.triangles)
+    good = area > 1e-12 * extent.max() ** 2
+    if not good.any():
+        raise MeshLoadError(path, "only degenerate faces (zero area)")
+    mesh.update_faces(good)
+    mesh.remove_unreferenced_vertices()
+    mesh.apply_scale(options.scale)
+    if options.max_extent is not None:
+        mesh.apply_scale(options.max_extent / mesh.extents.max())
+    if options.center:
+        mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    if mesh.extents.max() > 2.0:
+        log.warning("%s: longest side is %.1f m; is it in millimetres? Use scale=0.001 or max_extent.",
+                    path, mesh.extents.max())
+    if not mesh.is_watertight:
+        log.info("%s: mesh is not watertight; accepted (normals are taken towards the scanner)", path)
+    mesh.metadata["name"] = path.stem
+    mesh.metadata["source"] = str(path)
+    return mesh
+
+
+def load_folder(folder: str | os.PathLike, options: LoadOptions = LoadOptions(),
+                skip_bad: bool = False) -> tuple[dict[str, trimesh.Trimesh], LoadReport]:
+    """Load every mesh file (by suffix, sorted by name) in ``folder``.
+
+    Returns the meshes by name (the file stem, made unique) and a :class:`LoadReport`. Without
+    ``skip_bad`` the first bad file raises :class:`MeshLoadError`.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise MeshLoadError(folder, "not a folder")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
+    if not files:
+        raise MeshLoadError(folder, f"no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
+    meshes: dict[str, trimesh.Trimesh] = {}
+    report = LoadReport()
+    for p in files:
+        try:
+            m = load_mesh(p, options)
+        except MeshLoadError as e:
+            if not skip_bad:
+                raise
+            report.skipped.append((e.path, e.reason))
+            continue
+        name, k = p.stem, 1
+        while name in meshes:
+            k += 1
+            name = f"{p.stem}_{k}"
+        m.metadata["name"] = name
+        meshes[name] = m
+        report.loaded.append(str(p))
+    if not meshes:
+        raise MeshLoadError(folder, "no usable mesh in the folder:\n" + str(report))
+    return meshes, report
