@@ -1,0 +1,8 @@
+"""Geometry kernels: voxel filter, neighbourhoods, normals, FPFH, distance fields, ray casting."""
+
+from .distance_field import DistanceField, build_distance_field, field_distance, field_nearest
+from .fpfh import FPFH_DIM, fpfh, spfh
+from .neighbors import radius_neighbors, radius_neighbors_kdtree
+from .normals import estimate_normals, orient_normals
+from .raycast import Triangles, ray_cast, ray_cast_many, triangles_from_mesh
+from .voxel import voxel_filter

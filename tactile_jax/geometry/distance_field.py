@@ -5,7 +5,8 @@ paper reads from its k-d tree ``KT_db,obj``, eq. 5), computed with a cKDTree at 
 
 * the **near grid**, ``G³`` nodes (default 64³) reaching ``margin`` (default 2 cm) beyond the
   cloud's bounding box, with isotropic spacing ``h``: 3.8 mm for a 20 cm object, 2.2 mm for a
-  10 cm one. Each node also stores the indices of its ``K = 4`` closest fine-cloud points.
+  10 cm one. Each node also stores the indices of its ``K = 6`` closest fine-cloud points
+  (uint16 when the cloud has fewer than 65,535 points, to halve the memory).
 * the **far grid**, ``Gf³`` nodes (default 32³) reaching ``far_margin`` (default 22 cm, i.e.
   ``d_outlier`` + margin) beyond the box, spacing about 2 cm. It keeps distances up to
   ``d_outlier = 20 cm`` meaningful for hypotheses that put points well off the object.
@@ -13,19 +14,22 @@ paper reads from its k-d tree ``KT_db,obj``, eq. 5), computed with a cKDTree at 
 Lookups, for one point in the object frame (vmap for many):
 
 * :func:`field_distance` — the fast path of the likelihoods. Inside the near grid: trilinear
-  interpolation (measured error within 0.7 h, 99th percentile about 0.35 h; the distance to a
+  interpolation (measured over the 45 built-in objects: error within 0.75 h, 99th percentile
+  below 0.5 h; the distance to a
   point cloud has kinks at the points and at medial ridges that no interpolation resolves).
   Between the grids: the far grid's interpolation lowered by half a far cell, a lower bound.
   Beyond the far grid (more than 22 cm from the object): the lower bound below, which then is
   itself above ``d_outlier``, so eq. 5 saturates correctly.
 * :func:`field_nearest` — the accurate path (ICP correspondences, evaluation): the closest of
-  the 4 × 8 candidate points stored at the 8 nodes around the query, i.e. a real cloud point and
-  an upper bound of the distance; measured within 0.3 h of cKDTree, exact in 99.9 % of queries.
+  the 6 × 8 candidate points stored at the 8 nodes around the query, i.e. a real cloud point and
+  an upper bound of the distance; measured within 0.25 h of cKDTree over the 45 built-in
+  objects, and exact in nearly all queries.
 
-Lower bound outside a grid: let q be the projection of x on the grid box, δ = x − q, and m the
-margin between the grid box and the cloud's bounding box. For any cloud point p each coordinate
-satisfies |x_i − p_i| ≥ |δ_i| + m where δ_i ≠ 0, hence
-``|x − p|² ≥ |δ|² + 2 m |δ|₁ + d(q)²``, and any lower bound of d(q) may be used on the right.
+Lower bound outside a grid: let q be the projection of x on the grid box, δ = x − q, and m_i the
+margin between the grid box and the cloud's bounding box on the side of axis i that x is beyond.
+For any cloud point p, x_i − p_i = δ_i + (q_i − p_i) with both terms of one sign and
+|q_i − p_i| ≥ m_i where δ_i ≠ 0, hence ``|x − p|² ≥ |δ|² + 2 Σ_i m_i |δ_i| + d(q)²``, and any
+lower bound of d(q) may be used on the right.
 """
 
 from __future__ import annotations
@@ -38,19 +42,20 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 
-K_CLOSEST = 4
+K_CLOSEST = 6
 
 
 class DistanceField(NamedTuple):
     """One object's field, or a stack of them (leading object axis).
 
     dist: (G, G, G) float32 distance at the near-grid nodes, metres.
-    closest: (G, G, G, K) int32 indices of the K closest fine-cloud points of each node.
+    closest: (G, G, G, K) uint16 or int32 indices of the K closest fine-cloud points of each node.
     origin: (3,) object-frame position of near-grid node (0, 0, 0).
     cell: () near-grid spacing h, metres.
-    margin: () distance from the cloud's bounding box to the near-grid box, metres.
+    margin: (2, 3) distance from the cloud's bounding box to the near-grid box on the low and
+      the high side of each axis, metres (at least the requested margin: the grid is a cube).
     far_dist: (Gf, Gf, Gf) float32 distance at the far-grid nodes.
-    far_origin: (3,); far_cell: (); far_margin: () — as above, for the far grid.
+    far_origin: (3,); far_cell: (); far_margin: (2, 3) — as above, for the far grid.
     """
 
     dist: jax.Array
@@ -69,10 +74,10 @@ def _grid(lo, hi, resolution, margin):
     side = float(np.max(hi - lo)) + 2 * margin
     h = side / (resolution - 1)
     origin = centre - side / 2
-    m = float(np.min(np.minimum(lo - origin, origin + side - hi)))  # >= margin: cube around box
+    m = np.stack([lo - origin, origin + side - hi]).clip(0.0)        # (2, 3) per-side margins
     ax = [origin[i] + h * np.arange(resolution) for i in range(3)]
     nodes = np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
-    return nodes, origin.astype(np.float32), np.float32(h), np.float32(max(m, 0.0))
+    return nodes, origin.astype(np.float32), np.float32(h), m.astype(np.float32)
 
 
 def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float = 0.02,
@@ -100,8 +105,9 @@ def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float 
     shape = (resolution,) * 3
     fnodes, forigin, fh, fm = _grid(lo, hi, far_resolution, far_margin)
     fdist = tree.query(fnodes, workers=-1)[0]
+    idx_dtype = np.uint16 if len(cloud) < np.iinfo(np.uint16).max else np.int32
     return DistanceField(dist[:, 0].reshape(shape).astype(np.float32),
-                         idx.reshape(shape + (K_CLOSEST,)).astype(np.int32), origin, h, m,
+                         idx.reshape(shape + (K_CLOSEST,)).astype(idx_dtype), origin, h, m,
                          fdist.reshape((far_resolution,) * 3).astype(np.float32), forigin, fh, fm)
 
 
@@ -129,7 +135,8 @@ def _project(p, origin, cell, g):
 
 def _outside_bound(delta, margin, lower_q):
     d2 = jnp.sum(delta * delta)
-    return jnp.sqrt(d2 + 2.0 * margin * jnp.sum(jnp.abs(delta)) + lower_q * lower_q), d2 > 0
+    m = jnp.where(delta < 0, margin[0], margin[1])                  # the side that was crossed
+    return jnp.sqrt(d2 + 2.0 * jnp.sum(m * jnp.abs(delta)) + lower_q * lower_q), d2 > 0
 
 
 def field_distance(field: DistanceField, p: jax.Array) -> jax.Array:
@@ -151,7 +158,7 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array):
 
     The candidates are the K closest cloud points of each of the 8 near-grid nodes around p
     (p clamped into the grid). The distance is to a real cloud point, so it is an upper bound;
-    inside the grid it is within 0.3 h of the exact nearest-neighbour distance.
+    inside the grid it is within 0.25 h of the exact nearest-neighbour distance (measured).
 
     Args:
       cloud: (N, 3) the fine cloud the field was built from.
@@ -161,7 +168,7 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array):
     i0 = jnp.clip(jnp.floor(uq), 0, g - 2).astype(jnp.int32)
     corners = jnp.array([[dx, dy, dz] for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)])
     c = i0 + corners                                                   # (8, 3)
-    cand = field.closest[c[:, 0], c[:, 1], c[:, 2]].reshape(-1)        # (8K,)
+    cand = field.closest[c[:, 0], c[:, 1], c[:, 2]].reshape(-1).astype(jnp.int32)   # (8K,)
     d = jnp.linalg.norm(cloud[cand] - p, axis=-1)
     j = jnp.argmin(d)
     return d[j], cand[j]

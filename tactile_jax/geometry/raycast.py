@@ -16,6 +16,7 @@ import numpy as np
 
 _EPS_DET = 1e-12
 _EPS_T = 1e-7
+_NO_HIT = 3.0e38
 
 
 class Triangles(NamedTuple):
@@ -63,20 +64,26 @@ def ray_cast(tris: Triangles, origin: jax.Array, direction: jax.Array) -> tuple[
       t: () distance along ``direction`` in units of its length; ``inf`` if no hit.
       face: () int32 index of the hit face; -1 if no hit.
     """
+    # Möller–Trumbore barycentrics; the distance comes from the plane equation with the unit
+    # face normal, which is better conditioned in float32 for small, far triangles.
     pvec = jnp.cross(direction, tris.e2)                      # (F, 3)
     det = jnp.sum(tris.e1 * pvec, axis=-1)                    # (F,)
-    ok = jnp.abs(det) > _EPS_DET
+    denom = jnp.sum(tris.normal * direction, axis=-1)
+    ok = (jnp.abs(det) > _EPS_DET) & (jnp.abs(denom) > 1e-9)
     inv = 1.0 / jnp.where(ok, det, 1.0)                       # double-where: no inf/NaN
     tvec = origin - tris.v0
     u = jnp.sum(tvec * pvec, axis=-1) * inv
     qvec = jnp.cross(tvec, tris.e1)
     v = jnp.sum(direction * qvec, axis=-1) * inv
-    t = jnp.sum(tris.e2 * qvec, axis=-1) * inv
+    t = -jnp.sum(tris.normal * tvec, axis=-1) / jnp.where(ok, denom, 1.0)
     hit = ok & tris.mask & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > _EPS_T)
-    t = jnp.where(hit, t, jnp.inf)
+    # a finite sentinel for the search: comparisons against inf are not reliable in every
+    # compiled (batched) form on the CPU backend.
+    t = jnp.where(hit, t, _NO_HIT)
     face = jnp.argmin(t)
-    t_min = t[face]
-    return t_min, jnp.where(jnp.isfinite(t_min), face, -1).astype(jnp.int32)
+    t_min = jnp.min(t)
+    found = jnp.any(hit)
+    return jnp.where(found, t_min, jnp.inf), jnp.where(found, face, -1).astype(jnp.int32)
 
 
 @jax.jit

@@ -1,0 +1,7 @@
+"""Object catalog, user-mesh loading, the simulated laser scanner and the object database."""
+
+from .catalog import S_OBJ_MAX, SUBSETS, display_name, make_object, make_subset, object_names
+from .database import (DatabaseParams, ObjectDatabase, build_database, default_cache_dir,
+                       load_cached, load_database)
+from .meshio import LoadOptions, LoadReport, MeshLoadError, load_folder, load_mesh
+from .scanner import ScannerConfig, scan_object, widest_unexplored_cone

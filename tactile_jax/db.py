@@ -1,0 +1,96 @@
+"""Command line for the object database.
+
+    python -m tactile_jax.db build --objects paper45          # or --folder PATH
+    python -m tactile_jax.db info  --objects paper45 --json
+    python -m tactile_jax.db show  --objects paper45 --png gallery.png
+
+Every subcommand takes ``--out DIR`` (the cache folder; default ``$TACTILE_JAX_CACHE`` or
+``~/.cache/tactile_jax``). ``info`` and ``show`` build the database first if it is not cached.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .objects import catalog
+from .objects.database import DatabaseParams, ObjectDatabase, default_cache_dir, load_database
+from .objects.meshio import LoadOptions, MeshLoadError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m tactile_jax.db", description=__doc__.split("\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    src = common.add_mutually_exclusive_group()
+    src.add_argument("--objects", default="paper45",
+                     help=f"catalog subset: {', '.join(catalog.SUBSETS)} or all (default paper45)")
+    src.add_argument("--folder", type=Path, help="a folder of OBJ/STL/PLY/OFF/GLB meshes instead")
+    common.add_argument("--out", type=Path, default=None,
+                        help=f"cache folder (default {default_cache_dir()})")
+    common.add_argument("--scale", type=float, default=1.0, help="user meshes: coordinate scale (mm: 0.001)")
+    common.add_argument("--max-extent", type=float, default=None,
+                        help="user meshes: scale so the longest side is this many metres")
+    common.add_argument("--no-center", action="store_true", help="user meshes: keep their origin")
+    common.add_argument("--skip-bad", action="store_true",
+                        help="user meshes: skip files that cannot be used and report them")
+    common.add_argument("--rebuild", action="store_true", help="ignore an existing cache entry")
+    common.add_argument("--seed", type=int, default=0, help="laser-scanner seed")
+    common.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    sub.add_parser("build", parents=[common], help="build (or load) and cache the database")
+    i = sub.add_parser("info", parents=[common], help="summarise the database")
+    i.add_argument("--json", action="store_true", help="print JSON")
+    s = sub.add_parser("show", parents=[common], help="write a PNG gallery of the objects (Fig. 7)")
+    s.add_argument("--png", type=Path, default=Path("db_gallery.png"), help="output file")
+    s.add_argument("--clouds", action="store_true", help="draw the coarse clouds instead of meshes")
+    return p
+
+
+def _load(a) -> ObjectDatabase:
+    opts = LoadOptions(scale=a.scale, max_extent=a.max_extent, center=not a.no_center)
+    return load_database(a.objects, folder=a.folder, params=DatabaseParams(seed=a.seed), out=a.out,
+                         load_options=opts, skip_bad=a.skip_bad, progress=not a.quiet,
+                         use_cache=not a.rebuild)
+
+
+def _table(db: ObjectDatabase) -> str:
+    s = db.summary()
+    rows = [f"{'object':<18} {'fine':>7} {'coarse':>7} {'cell mm':>8} {'scans':>6}"]
+    for n in db.names:
+        rows.append(f"{n:<18} {s['fine_points'][n]:>7} {s['coarse_points'][n]:>7} "
+                    f"{s['field_cell_mm'][n]:>8.2f} {(s['scans'] or {}).get(n, '-'):>6}")
+    rows.append(f"{db.n_objects} objects, {s['n_feature_points']} feature points (FPFH-33), "
+                f"fine {s['fine_res_mm']} mm / coarse {s['coarse_res_mm']} mm voxels, "
+                f"{s['field_resolution']}^3 fields, built in {s['build_seconds']} s")
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = _parser().parse_args(argv)
+    try:
+        if a.command == "build":
+            t0 = time.perf_counter()
+            db = _load(a)
+            if not a.quiet:
+                print(_table(db))
+            print(f"database ready in {time.perf_counter() - t0:.1f} s: {dict(db.info).get('cache_file')}")
+        elif a.command == "info":
+            db = _load(a)
+            print(json.dumps(db.summary(), indent=1) if a.json else _table(db))
+        elif a.command == "show":
+            from .viz import gallery
+            db = _load(a)
+            path = gallery(db, a.png, clouds=a.clouds)
+            print(f"wrote {path}")
+    except (MeshLoadError, KeyError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

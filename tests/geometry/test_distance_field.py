@@ -1,0 +1,93 @@
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from tactile_jax.geometry import DistanceField, build_distance_field, field_distance, field_nearest
+from tactile_jax.geometry.distance_field import select
+
+D_OUTLIER = 0.20
+
+
+def _queries(rng, field, cloud, n=20000):
+    lo = np.asarray(field.origin)
+    hi = lo + float(field.cell) * (field.dist.shape[-1] - 1)
+    uniform = rng.uniform(lo, hi, (n, 3))
+    near = cloud[rng.integers(0, len(cloud), n)] + rng.normal(size=(n, 3)) * 0.002
+    return np.clip(np.concatenate([uniform, near]), lo, hi)
+
+
+def test_inside_grid_against_kdtree_all_objects(db45, rng):
+    """Acceptance: lookups inside the grid agree with cKDTree within half a cell, for all 45."""
+    worst = {}
+    for i, name in enumerate(db45.names):
+        fld = select(db45.field, i)
+        cloud = db45.fine_cloud(i)
+        q = _queries(rng, fld, cloud, 4000)
+        truth = cKDTree(cloud).query(q)[0]
+        h = float(fld.cell)
+        pts = jnp.asarray(db45.fine_points[i])
+        d_near, j = jax.vmap(lambda p: field_nearest(fld, pts, p))(jnp.asarray(q, jnp.float32))
+        err = np.asarray(d_near) - truth
+        assert err.min() > -1e-5 * max(1, h)                       # a real point: never below
+        assert err.max() < 0.5 * h, (name, err.max() / h)
+        np.testing.assert_allclose(np.linalg.norm(cloud[np.asarray(j)] - q, axis=1), d_near, atol=1e-6)
+        d_fast = np.asarray(jax.vmap(lambda p: field_distance(fld, p))(jnp.asarray(q, jnp.float32)))
+        fast = np.abs(d_fast - truth) / h
+        worst[name] = (err.max() / h, fast.max(), np.percentile(fast, 99))
+    # the fast trilinear path: documented bounds in tactile_jax.geometry.distance_field
+    assert max(w[1] for w in worst.values()) < 0.8
+    assert max(w[2] for w in worst.values()) < 0.5
+    print("\nworst accurate-path error (cells):", max(worst.items(), key=lambda kv: kv[1][0]))
+    print("worst fast-path error (cells):", max(worst.items(), key=lambda kv: kv[1][1]))
+    print("worst fast-path p99 (cells):", max(worst.items(), key=lambda kv: kv[1][2]))
+
+
+def test_outside_grid_is_a_tight_lower_bound(db45, rng):
+    """Acceptance: outside the grid, never above the truth and never a cell below it."""
+    for i in range(0, 45, 4):
+        fld = select(db45.field, i)
+        cloud = db45.fine_cloud(i)
+        dirs = rng.normal(size=(6000, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        q = cloud.mean(0) + dirs * rng.uniform(0.05, 0.6, (6000, 1))
+        u = (q - np.asarray(fld.origin)) / float(fld.cell)
+        q = q[((u < 0) | (u > fld.dist.shape[-1] - 1)).any(1)]
+        truth = cKDTree(cloud).query(q)[0]
+        est = np.asarray(jax.vmap(lambda p: field_distance(fld, p))(jnp.asarray(q, jnp.float32)))
+        assert np.all(est <= truth + 1e-5)
+        relevant = truth < D_OUTLIER                                # where eq. 5 is not saturated
+        assert relevant.sum() > 100
+        assert np.all(truth[relevant] - est[relevant] <= float(fld.far_cell))
+        assert np.all(est[truth >= D_OUTLIER + 0.03] >= D_OUTLIER)  # saturates correctly
+
+
+def test_synthetic_plane_exact_and_gradient_finite():
+    g = np.linspace(-0.05, 0.05, 41)
+    cloud = np.stack(np.meshgrid(g, g, [0.0], indexing="ij"), -1).reshape(-1, 3)
+    fld = DistanceField(*map(jnp.asarray, build_distance_field(cloud, 33, 0.02, 16, 0.22)))
+    for z in (0.005, 0.012, -0.017):
+        d = field_distance(fld, jnp.array([0.0013, -0.0021, z]))
+        assert float(d) == pytest.approx(abs(z), abs=0.3 * float(fld.cell))
+    grad = jax.grad(lambda p: field_distance(fld, p))(jnp.array([0.0, 0.0, 0.01]))
+    assert bool(jnp.isfinite(grad).all()) and float(grad[2]) > 0.5
+    far = field_distance(fld, jnp.array([0.0, 0.0, 1.0]))          # straight out of a face
+    assert float(far) == pytest.approx(1.0, abs=0.01) and float(far) <= 1.0 + 1e-6
+
+
+def test_traced_object_id_compiles_once_and_vmap_matches_singles(db45, rng):
+    pts = jnp.asarray(rng.uniform(-0.15, 0.15, (64, 3)), jnp.float32)
+    ids = jnp.asarray(rng.integers(0, 45, 64), jnp.int32)
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def lookup(fields, obj, p):
+        return field_distance(select(fields, obj), p)
+
+    chex.clear_trace_counter()
+    batched = jax.vmap(lookup, (None, 0, 0))(db45.field, ids, pts)
+    singles = np.array([float(lookup(db45.field, ids[k], pts[k])) for k in range(64)])
+    np.testing.assert_allclose(np.asarray(batched), singles, rtol=1e-6, atol=1e-7)
+    assert np.isfinite(singles).all()
