@@ -7,7 +7,7 @@ For every object, in its own frame (metres, origin at the bounding-box centre):
    ``PC_db,obj^cont`` against which contacts are scored (eq. 5);
 3. normals are estimated on the fine cloud by PCA with radius ``normal_radius`` (7 mm, the
    paper's value, §6.1.4) and turned outward using the scanner's face normals;
-4. a voxel-grid filter at ``coarse_res`` (default 5 mm) of the fine cloud gives the **coarse
+4. a voxel-grid filter at ``coarse_res`` (default 4.5 mm) of the fine cloud gives the **coarse
    cloud** ``PC_db,obj^feat``; its normals are the renormalised voxel means of the fine normals;
 5. FPFH (33 bins, :mod:`tactile_jax.geometry.fpfh`, in JAX) is computed on the coarse cloud with
    radius ``feature_radius`` (10 mm, §6.1.4);
@@ -65,7 +65,7 @@ class DatabaseParams:
     """
 
     fine_res: float = 0.0025
-    coarse_res: float = 0.005
+    coarse_res: float = 0.0045
     normal_radius: float = 0.007
     feature_radius: float = 0.010
     normal_k: int = 48

@@ -5,10 +5,16 @@ A pinhole range scanner looks at the object from a point on its bounding sphere 
 offset and roll every scan) that just covers the mesh's bounding sphere. It is placed by the
 widest-unexplored-cone strategy of §4.1.3: the cone with its vertex at the centroid of the
 cumulative cloud that contains no cloud point and has the largest opening; the scanner sits where
-the cone axis meets the bounding sphere and looks back along it. Every ``random_every``-th scan
-uses a uniformly random direction instead, to escape local minima. Scanning stops once the number
-of occupied fine voxels grew by less than ``min_gain`` over the last ``patience`` scans (or at
-``max_scans``).
+the cone axis meets the bounding sphere and looks back along it.
+
+Escaping local minima (the paper uses random directions after a fixed number of iterations):
+every ``random_every``-th scan, and every scan after one that added (almost) nothing, goes in a
+random direction — of 32 uniform candidates, the one farthest from all earlier scan directions.
+A cone axis is also never chosen within ``tabu_deg`` of an earlier scan direction: a concave
+corner, into which no scanner sees, would otherwise stay the widest cone for ever.
+
+Scanning stops once the number of occupied fine voxels grew by less than ``min_gain`` over the
+last ``patience`` scans (or at ``max_scans``).
 
 Rays are cast with trimesh (Embree when ``embreex`` is installed, else the rtree intersector).
 Each hit carries the face normal, turned towards the scanner, so that meshes that are not
@@ -36,6 +42,7 @@ class ScannerConfig:
       ``patience`` scans.
     min_scans, max_scans: bounds on the number of scans.
     random_every: every n-th scan goes in a random direction (escapes local minima).
+    tabu_deg: a cone axis is not chosen within this angle of an earlier scan direction.
     n_directions: candidate cone axes (a Fibonacci sphere) for the widest-cone search.
     """
 
@@ -47,6 +54,7 @@ class ScannerConfig:
     min_scans: int = 8
     max_scans: int = 60
     random_every: int = 4
+    tabu_deg: float = 20.0
     n_directions: int = 2000
 
 
@@ -59,12 +67,16 @@ def fibonacci_sphere(n: int) -> np.ndarray:
 
 
 def widest_unexplored_cone(points: np.ndarray, directions: np.ndarray, max_points: int = 4000,
-                           rng: np.random.Generator | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+                           rng: np.random.Generator | None = None, exclude: np.ndarray | None = None,
+                           exclude_angle: float = 0.0) -> tuple[np.ndarray, float, np.ndarray]:
     """The widest cone, vertex at the cloud's centroid, that holds no cloud point (§4.1.3, Fig. 6).
 
     Args:
       points: (N, 3) cumulative cloud; directions: (M, 3) candidate unit axes.
       max_points: the cloud is subsampled to at most this many points for speed.
+      exclude, exclude_angle: (K, 3) unit axes already used and the angle (radians) around them
+        in which no axis is chosen — a tabu list, so that a cone that cannot be seen into (a
+        concave corner) is not chosen again and again.
     Returns:
       axis (3,), half-angle in radians, and the centroid (3,).
     """
@@ -75,6 +87,10 @@ def widest_unexplored_cone(points: np.ndarray, directions: np.ndarray, max_point
     v = points - c
     v = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
     cos_max = (directions @ v.T).max(1)              # closest cloud direction to each axis
+    if exclude is not None and len(exclude) and exclude_angle > 0:
+        tabu = (directions @ np.asarray(exclude).T).max(1) > np.cos(exclude_angle)
+        if not tabu.all():
+            cos_max = np.where(tabu, np.inf, cos_max)
     best = int(np.argmin(cos_max))
     return directions[best], float(np.arccos(np.clip(cos_max[best], -1, 1))), c
 
@@ -110,6 +126,15 @@ def scan_once(mesh: trimesh.Trimesh, position: np.ndarray, target: np.ndarray, n
     return loc, nrm
 
 
+def _random_direction(rng: np.random.Generator, used: np.ndarray, n_candidates: int = 32) -> np.ndarray:
+    """A random unit vector: of ``n_candidates`` uniform ones, the farthest from the used ones."""
+    c = rng.normal(size=(n_candidates, 3))
+    c /= np.linalg.norm(c, axis=1, keepdims=True)
+    if len(used) == 0:
+        return c[0]
+    return c[int(np.argmin((c @ used.T).max(1)))]
+
+
 @dataclass
 class ScanResult:
     points: np.ndarray        # (N, 3) all hits of all scans
@@ -122,16 +147,18 @@ def scan_object(mesh: trimesh.Trimesh, config: ScannerConfig, rng: np.random.Gen
     """Scan a mesh until coverage stops growing (see module docstring)."""
     dirs = fibonacci_sphere(config.n_directions)
     orbit = 2.0 * max(config.s_obj_max, float(mesh.extents.max()))
-    pts, nrms, positions, coverage = [], [], [], []
+    pts, nrms, positions, coverage, used = [], [], [], [], []
     voxels: set = set()
     cum = np.zeros((0, 3))
+    stuck = False
     for k in range(config.max_scans):
-        if k == 0 or len(cum) < 3 or k % config.random_every == config.random_every - 1:
-            axis = rng.normal(size=3)
-            axis /= np.linalg.norm(axis)
+        if k == 0 or len(cum) < 3 or stuck or k % config.random_every == config.random_every - 1:
+            axis = _random_direction(rng, np.array(used))
             vertex = cum.mean(0) if len(cum) else mesh.bounding_sphere.primitive.center
         else:
-            axis, _, vertex = widest_unexplored_cone(cum, dirs, rng=rng)
+            axis, _, vertex = widest_unexplored_cone(cum, dirs, rng=rng, exclude=np.array(used),
+                                                     exclude_angle=np.radians(config.tabu_deg))
+        used.append(axis)
         position = vertex + orbit * axis
         p, n = scan_once(mesh, position, vertex, config.n_side, rng)
         positions.append(position)
@@ -141,6 +168,8 @@ def scan_object(mesh: trimesh.Trimesh, config: ScannerConfig, rng: np.random.Gen
             cum = np.concatenate([cum, p])
             voxels |= occupied_voxels(p, config.coverage_res)
         coverage.append(len(voxels))
+        # a scan that added (almost) nothing: the cone is stuck, the next scan goes random
+        stuck = len(coverage) > 1 and coverage[-1] - coverage[-2] <= config.min_gain * coverage[-1]
         if k + 1 >= max(config.min_scans, config.patience + 1):
             old = coverage[-1 - config.patience]
             if coverage[-1] - old <= config.min_gain * max(coverage[-1], 1):

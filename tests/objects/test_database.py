@@ -1,0 +1,93 @@
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import trimesh
+
+import tactile_jax as tj
+from tactile_jax.objects import database as dbmod
+
+
+def test_paper45_summary_and_feature_index(db45):
+    s = db45.summary()
+    assert s["n_objects"] == 45 and s["names"] == list(tj.object_names("paper45"))
+    assert s["n_feature_points"] == sum(s["coarse_points"].values())
+    assert s["n_feature_points"] > 90_000                       # the paper: over 90,000
+    assert s["field_resolution"] == 64 and s["build_seconds"] > 0
+    for n in db45.names:
+        assert s["fine_points"][n] > s["coarse_points"][n] > 100
+    # the cumulative index rows are the per-object features
+    k = np.random.default_rng(0).integers(0, s["n_feature_points"], 500)
+    obj, pt = np.asarray(db45.feat_obj)[k], np.asarray(db45.feat_point)[k]
+    np.testing.assert_array_equal(np.asarray(db45.feat_matrix)[k], np.asarray(db45.features)[obj, pt])
+    assert np.asarray(db45.coarse_mask)[obj, pt].all()
+    # normals are unit and outward-ish (on the scanned side), features finite
+    n = np.asarray(db45.fine_normals)[np.asarray(db45.fine_mask)]
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1, atol=1e-4)
+    assert np.isfinite(np.asarray(db45.feat_matrix)).all()
+    # voxel filtering: no two coarse points share a coarse voxel
+    c = db45.coarse_cloud(0)
+    keys = np.floor(c / db45.params.coarse_res).astype(int)
+    assert len(np.unique(keys, axis=0)) == len(c)
+
+
+def test_normals_point_outward(db45):
+    for name in ("sphere", "cuboid", "teapot"):
+        i = db45.index(name)
+        mesh = db45.mesh(i)
+        p = db45.fine_cloud(i)
+        n = np.asarray(db45.fine_normals[i])[np.asarray(db45.fine_mask[i])]
+        outside = mesh.contains(p + 0.003 * n)
+        assert outside.mean() < 0.03, name                    # stepping along n leaves the solid
+
+
+def test_cache_hit_skips_the_build(cache_dir, db45, monkeypatch):
+    monkeypatch.setattr(dbmod, "build_object", lambda *a, **k: pytest.fail("rebuilt"))
+    again = tj.load_database("paper45", out=cache_dir, progress=False)
+    assert again.names == db45.names
+    np.testing.assert_array_equal(np.asarray(again.feat_matrix), np.asarray(db45.feat_matrix))
+    np.testing.assert_array_equal(np.asarray(again.field.dist), np.asarray(db45.field.dist))
+    cached = dict(again.info)["cache_file"]
+    summary = json.loads(open(cached.replace(".npz", ".json")).read())
+    assert summary["n_feature_points"] == db45.summary()["n_feature_points"]
+
+
+def test_cache_key_depends_on_meshes_and_parameters():
+    meshes = tj.make_subset("paper5")
+    k = dbmod.database_key(meshes, tj.DatabaseParams())
+    assert k == dbmod.database_key(tj.make_subset("paper5"), tj.DatabaseParams())
+    assert k != dbmod.database_key(meshes, tj.DatabaseParams(coarse_res=0.006))
+    moved = dict(meshes)
+    moved["nut"] = meshes["nut"].copy()
+    moved["nut"].apply_translation([0.001, 0, 0])
+    assert k != dbmod.database_key(moved, tj.DatabaseParams())
+
+
+def test_user_folder_database(tmp_path):
+    d = tmp_path / "my meshes"
+    d.mkdir()
+    trimesh.creation.box((60.0, 30.0, 20.0)).export(d / "block.stl")                  # millimetres
+    tri = trimesh.creation.annulus(10.0, 30.0, 20.0)                                # mm too
+    tri.update_faces(np.arange(len(tri.faces)) % 9 != 0)                             # open mesh
+    tri.export(d / "ring.obj")
+    (d / "broken.off").write_text("OFF\n3 1 0\n0 0 0\n0 0 0\n0 0 0\n3 0 1 2\n")
+    with pytest.raises(tj.MeshLoadError, match="broken.off"):
+        tj.load_database(folder=d, out=tmp_path / "c", progress=False)
+    db = tj.load_database(folder=d, out=tmp_path / "c", progress=False, skip_bad=True,
+                          load_options=tj.LoadOptions(scale=0.001))
+    assert db.names == ("block", "ring")
+    np.testing.assert_allclose(np.asarray(db.extents[0]), [0.06, 0.03, 0.02], atol=1e-6)
+    assert db.summary()["coarse_points"]["ring"] > 50
+    assert "my meshes" in dict(db.info)["cache_file"]
+
+
+def test_database_is_a_pytree_usable_under_jit(db45):
+    @jax.jit
+    def n_valid(db, obj):
+        return jnp.sum(db.coarse_mask[obj])
+
+    assert int(n_valid(db45, 3)) == db45.summary()["coarse_points"][db45.names[3]]
+    leaves = jax.tree_util.tree_leaves(db45)
+    assert all(isinstance(x, jax.Array) for x in leaves)
