@@ -59,6 +59,7 @@ def _load(a) -> ObjectDatabase:
 
 def _table(db: ObjectDatabase) -> str:
     s = db.summary()
+    skipped = [f"skipped {p}: {r}" for p, r in s["skipped"]]
     rows = [f"{'object':<18} {'fine':>7} {'coarse':>7} {'cell mm':>8} {'scans':>6}"]
     for n in db.names:
         rows.append(f"{n:<18} {s['fine_points'][n]:>7} {s['coarse_points'][n]:>7} "
@@ -66,7 +67,7 @@ def _table(db: ObjectDatabase) -> str:
     rows.append(f"{db.n_objects} objects, {s['n_feature_points']} feature points (FPFH-33), "
                 f"fine {s['fine_res_mm']} mm / coarse {s['coarse_res_mm']} mm voxels, "
                 f"{s['field_resolution']}^3 fields, built in {s['build_seconds']} s")
-    return "\n".join(rows)
+    return "\n".join(rows + skipped)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,8 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.command == "build":
             t0 = time.perf_counter()
             db = _load(a)
-            if not a.quiet:
-                print(_table(db))
+            print(_table(db) if not a.quiet else "\n".join(f"skipped {p}: {r}" for p, r in db.summary()["skipped"]))
             print(f"database ready in {time.perf_counter() - t0:.1f} s: {dict(db.info).get('cache_file')}")
         elif a.command == "info":
             db = _load(a)

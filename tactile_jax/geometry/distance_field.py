@@ -111,9 +111,18 @@ def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float 
                          fdist.reshape((far_resolution,) * 3).astype(np.float32), forigin, fh, fm)
 
 
-def _trilinear(grid: jax.Array, u: jax.Array) -> jax.Array:
-    """Trilinear interpolation of a (G, G, G) grid at continuous node coordinates u in [0, G-1]."""
-    g = grid.shape[0]
+def _at(grid: jax.Array, obj, i, j, k):
+    """grid[i, j, k] of one field, or grid[obj, i, j, k] of a stack: a scalar gather either way."""
+    return grid[i, j, k] if obj is None else grid[obj, i, j, k]
+
+
+def _leaf(a: jax.Array, obj):
+    return a if obj is None else a[obj]
+
+
+def _trilinear(grid: jax.Array, u: jax.Array, obj=None) -> jax.Array:
+    """Trilinear interpolation at continuous node coordinates u in [0, G-1] (8 scalar gathers)."""
+    g = grid.shape[-1]
     i0 = jnp.clip(jnp.floor(u), 0, g - 2).astype(jnp.int32)
     f = u - i0
     val = 0.0
@@ -122,7 +131,7 @@ def _trilinear(grid: jax.Array, u: jax.Array) -> jax.Array:
             for dz in (0, 1):
                 w = ((f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1])
                      * (f[2] if dz else 1 - f[2]))
-                val = val + w * grid[i0[0] + dx, i0[1] + dy, i0[2] + dz]
+                val = val + w * _at(grid, obj, i0[0] + dx, i0[1] + dy, i0[2] + dz)
     return val
 
 
@@ -139,21 +148,28 @@ def _outside_bound(delta, margin, lower_q):
     return jnp.sqrt(d2 + 2.0 * jnp.sum(m * jnp.abs(delta)) + lower_q * lower_q), d2 > 0
 
 
-def field_distance(field: DistanceField, p: jax.Array) -> jax.Array:
+def field_distance(field: DistanceField, p: jax.Array, obj: jax.Array | int | None = None) -> jax.Array:
     """Distance from one point p (3,) in the object frame to the object's fine cloud, ().
 
     Trilinear inside the near grid; a lower bound outside it (see the module docstring).
+
+    Args:
+      field: one object's field, or a stack (O, ...) together with ``obj``.
+      obj: object id into a stacked field (may be traced). Index through this argument rather
+        than slicing the stack: under ``vmap`` a slice would copy a whole grid per point.
     """
-    uq, delta = _project(p, field.origin, field.cell, field.dist.shape[-1])
-    d_near = _trilinear(field.dist, uq)
-    fq, fdelta = _project(p, field.far_origin, field.far_cell, field.far_dist.shape[-1])
-    lower_far = jnp.maximum(_trilinear(field.far_dist, fq) - 0.5 * field.far_cell, 0.0)
-    d_beyond, beyond = _outside_bound(fdelta, field.far_margin, lower_far)
+    uq, delta = _project(p, _leaf(field.origin, obj), _leaf(field.cell, obj), field.dist.shape[-1])
+    d_near = _trilinear(field.dist, uq, obj)
+    far_cell = _leaf(field.far_cell, obj)
+    fq, fdelta = _project(p, _leaf(field.far_origin, obj), far_cell, field.far_dist.shape[-1])
+    lower_far = jnp.maximum(_trilinear(field.far_dist, fq, obj) - 0.5 * far_cell, 0.0)
+    d_beyond, beyond = _outside_bound(fdelta, _leaf(field.far_margin, obj), lower_far)
     outside = jnp.sum(delta * delta) > 0
     return jnp.where(outside, jnp.where(beyond, d_beyond, lower_far), d_near)
 
 
-def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array):
+def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
+                  obj: jax.Array | int | None = None):
     """Closest stored candidate point to p: ``(distance, index into cloud)``.
 
     The candidates are the K closest cloud points of each of the 8 near-grid nodes around p
@@ -161,19 +177,24 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array):
     inside the grid it is within 0.25 h of the exact nearest-neighbour distance (measured).
 
     Args:
-      cloud: (N, 3) the fine cloud the field was built from.
+      cloud: (N, 3) the fine cloud the field was built from, or (O, N, 3) with ``obj``.
+      obj: object id into stacked ``field`` and ``cloud`` (may be traced).
     """
     g = field.dist.shape[-1]
-    uq, _ = _project(p, field.origin, field.cell, g)
+    uq, _ = _project(p, _leaf(field.origin, obj), _leaf(field.cell, obj), g)
     i0 = jnp.clip(jnp.floor(uq), 0, g - 2).astype(jnp.int32)
     corners = jnp.array([[dx, dy, dz] for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)])
     c = i0 + corners                                                   # (8, 3)
-    cand = field.closest[c[:, 0], c[:, 1], c[:, 2]].reshape(-1).astype(jnp.int32)   # (8K,)
-    d = jnp.linalg.norm(cloud[cand] - p, axis=-1)
+    cand = _at(field.closest, obj, c[:, 0], c[:, 1], c[:, 2]).reshape(-1).astype(jnp.int32)
+    pts = cloud[cand] if obj is None else cloud[obj, cand]
+    d = jnp.linalg.norm(pts - p, axis=-1)
     j = jnp.argmin(d)
     return d[j], cand[j]
 
 
-def select(fields: DistanceField, obj: jax.Array) -> DistanceField:
-    """The field of object ``obj`` from a stacked (O, ...) field; ``obj`` may be traced."""
+def select(fields: DistanceField, obj: jax.Array | int) -> DistanceField:
+    """The field of object ``obj`` from a stacked (O, ...) field.
+
+    For one object at a time; inside ``vmap`` pass ``obj=`` to the lookups instead.
+    """
     return jax.tree_util.tree_map(lambda a: a[obj], fields)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import os
 import time
 import zlib
@@ -49,6 +50,7 @@ from .meshio import LoadOptions, LoadReport, load_folder
 from .scanner import ScannerConfig, scan_object
 
 FORMAT_VERSION = 1
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,35 @@ class DatabaseParams:
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "db") -> "DatabaseParams":
+        """Validated construction from a plain mapping (e.g. a hydra ``db`` group).
+
+        Unknown keys, wrong types and non-positive lengths fail with a message naming the field.
+        """
+        d = dict(d)
+        scanner = d.pop("scanner", {}) or {}
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        sfields = {f.name: f for f in dataclasses.fields(ScannerConfig)}
+        for key in d:
+            if key not in fields:
+                raise ValueError(f"{where}.{key}: unknown database parameter; known: {sorted(fields)}")
+        for key in scanner:
+            if key not in sfields:
+                raise ValueError(f"{where}.scanner.{key}: unknown scanner parameter; known: {sorted(sfields)}")
+
+        def check(prefix, f, v):
+            want = int if f.type in ("int", int) else float
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or (want is int and not isinstance(v, int)):
+                raise ValueError(f"{prefix}.{f.name}: expected {want.__name__}, got {v!r}")
+            if f.name != "seed" and v <= 0:
+                raise ValueError(f"{prefix}.{f.name}: must be positive, got {v!r}")
+            return want(v)
+
+        d = {k: check(where, fields[k], v) for k, v in d.items()}
+        sc = ScannerConfig(**{k: check(where + ".scanner", sfields[k], v) for k, v in scanner.items()})
+        return cls(scanner=sc, **d)
 
 
 @jax.tree_util.register_dataclass
@@ -161,6 +192,7 @@ class ObjectDatabase:
             "build_seconds": info.get("build_seconds"),
             "scans": info.get("scans"),
             "cache_file": info.get("cache_file"),
+            "skipped": [list(x) for x in info.get("skipped", ())],
         }
 
 
@@ -337,15 +369,20 @@ def load_database(objects: str = "paper45", folder: str | os.PathLike | None = N
                   progress: bool = True, use_cache: bool = True) -> ObjectDatabase:
     """The database of a catalog subset (``paper45``, ``paper5``, ``edges20``, ``features9``,
     ``all``) or of a folder of user meshes; built once, then loaded from the cache."""
+    skipped: list[tuple[str, str]] = []
     if folder is not None:
         meshes, report = load_folder(folder, load_options, skip_bad=skip_bad)
-        if report.skipped:
-            tqdm.write(str(report)) if progress else None
+        skipped = report.skipped
+        for path, reason in skipped:
+            log.warning("skipped %s: %s", path, reason)
         label = Path(folder).resolve().name or "folder"
     else:
         meshes = catalog.make_subset(objects)
         label = objects
-    return build_database(meshes, params, label=label, out=out, progress=progress, use_cache=use_cache)
+    db = build_database(meshes, params, label=label, out=out, progress=progress, use_cache=use_cache)
+    if skipped:   # the skip report of this load travels with the database
+        db = dataclasses.replace(db, info=tuple(sorted({**dict(db.info), "skipped": tuple(skipped)}.items())))
+    return db
 
 
 __all__ = ["DatabaseParams", "ObjectDatabase", "build_database", "load_database", "load_cached",

@@ -84,10 +84,18 @@ def test_traced_object_id_compiles_once_and_vmap_matches_singles(db45, rng):
     @jax.jit
     @chex.assert_max_traces(n=1)
     def lookup(fields, obj, p):
-        return field_distance(select(fields, obj), p)
+        return field_distance(fields, p, obj=obj)
 
     chex.clear_trace_counter()
     batched = jax.vmap(lookup, (None, 0, 0))(db45.field, ids, pts)
     singles = np.array([float(lookup(db45.field, ids[k], pts[k])) for k in range(64)])
     np.testing.assert_allclose(np.asarray(batched), singles, rtol=1e-6, atol=1e-7)
     assert np.isfinite(singles).all()
+    # indexing a stack equals looking up the selected single field
+    for k in range(0, 64, 9):
+        one = field_distance(select(db45.field, int(ids[k])), pts[k])
+        assert float(one) == pytest.approx(singles[k], rel=1e-6, abs=1e-7)
+    d_stack, j_stack = jax.vmap(lambda o, p: field_nearest(db45.field, db45.fine_points, p, obj=o))(ids, pts)
+    for k in range(0, 64, 9):
+        d1, j1 = field_nearest(select(db45.field, int(ids[k])), db45.fine_points[int(ids[k])], pts[k])
+        assert int(j1) == int(j_stack[k]) and float(d1) == pytest.approx(float(d_stack[k]), rel=1e-6)

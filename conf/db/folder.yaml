@@ -1,0 +1,13 @@
+# A folder of user meshes (OBJ/STL/PLY/OFF/GLB). Set db.folder=/path/to/meshes on the command line.
+objects: null
+folder: ???
+scale: 1.0            # coordinate scale, e.g. 0.001 for millimetres
+max_extent: null      # or normalise the longest side to this many metres
+center: true
+skip_bad: false
+params:
+  fine_res: 0.0025
+  coarse_res: 0.0045
+  normal_radius: 0.007
+  feature_radius: 0.010
+  field_resolution: 64

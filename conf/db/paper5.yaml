@@ -1,0 +1,9 @@
+# The built-in 'paper5' subset of the catalog (tactile_jax.objects.catalog.SUBSETS).
+objects: paper5
+folder: null
+params:
+  fine_res: 0.0025        # fine cloud voxel (m): the cloud contacts are scored against (eq. 5)
+  coarse_res: 0.0045      # coarse cloud voxel (m): the feature points
+  normal_radius: 0.007    # PCA normal radius (m), paper §6.1.4
+  feature_radius: 0.010   # FPFH radius (m), paper §6.1.4
+  field_resolution: 64    # distance-field nodes per axis
