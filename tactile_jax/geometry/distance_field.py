@@ -7,8 +7,8 @@ paper reads from its k-d tree ``KT_db,obj``, eq. 5), computed with a cKDTree at 
   cloud's bounding box, with isotropic spacing ``h``: 3.8 mm for a 20 cm object, 2.2 mm for a
   10 cm one. Each node also stores the indices of its ``K = 6`` closest fine-cloud points
   (uint16 when the cloud has fewer than 65,535 points, to halve the memory).
-* the **far grid**, ``Gf³`` nodes (default 32³) reaching ``far_margin`` (default 22 cm, i.e.
-  ``d_outlier`` + margin) beyond the box, spacing about 2 cm. It keeps distances up to
+* the **far grid**, ``Gf³`` nodes (default 48³) reaching ``far_margin`` (default 22 cm, i.e.
+  ``d_outlier`` + margin) beyond the box, spacing about 1.4 cm. It keeps distances up to
   ``d_outlier = 20 cm`` meaningful for hypotheses that put points well off the object.
 
 Lookups, for one point in the object frame (vmap for many):
@@ -17,7 +17,9 @@ Lookups, for one point in the object frame (vmap for many):
   interpolation (measured over the 45 built-in objects: error within 0.75 h, 99th percentile
   below 0.5 h; the distance to a
   point cloud has kinks at the points and at medial ridges that no interpolation resolves).
-  Between the grids: the far grid's interpolation lowered by half a far cell, a lower bound.
+  Between the grids: the larger of two lower bounds, the far grid's Lipschitz bound
+  max_c (d(c) − |x − c|) over the 8 surrounding far nodes c, and the near grid's outside bound
+  below; measured within 0.65 far cells (8 mm) of the truth up to ``d_outlier``.
   Beyond the far grid (more than 22 cm from the object): the lower bound below, which then is
   itself above ``d_outlier``, so eq. 5 saturates correctly.
 * :func:`field_nearest` — the accurate path (ICP correspondences, evaluation): the closest of
@@ -81,7 +83,7 @@ def _grid(lo, hi, resolution, margin):
 
 
 def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float = 0.02,
-                         far_resolution: int = 32, far_margin: float = 0.22) -> DistanceField:
+                         far_resolution: int = 48, far_margin: float = 0.22) -> DistanceField:
     """Exact node distances with a cKDTree (NumPy in, NumPy arrays out).
 
     Args:
@@ -111,6 +113,12 @@ def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float 
                          fdist.reshape((far_resolution,) * 3).astype(np.float32), forigin, fh, fm)
 
 
+def _safe_sqrt(x: jax.Array) -> jax.Array:
+    """sqrt with a finite gradient at 0 (double where)."""
+    pos = x > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
+
+
 def _at(grid: jax.Array, obj, i, j, k):
     """grid[i, j, k] of one field, or grid[obj, i, j, k] of a stack: a scalar gather either way."""
     return grid[i, j, k] if obj is None else grid[obj, i, j, k]
@@ -120,19 +128,27 @@ def _leaf(a: jax.Array, obj):
     return a if obj is None else a[obj]
 
 
-def _trilinear(grid: jax.Array, u: jax.Array, obj=None) -> jax.Array:
-    """Trilinear interpolation at continuous node coordinates u in [0, G-1] (8 scalar gathers)."""
+def _trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
+    """Trilinear interpolation at continuous node coordinates u in [0, G-1] (8 scalar gathers).
+
+    With ``cell`` also returns the Lipschitz lower bound max_c (d(c) − |x − c|) over the 8
+    corners c, which holds for any distance function with exact node values.
+    """
     g = grid.shape[-1]
     i0 = jnp.clip(jnp.floor(u), 0, g - 2).astype(jnp.int32)
     f = u - i0
-    val = 0.0
+    val, lower = 0.0, -jnp.inf
     for dx in (0, 1):
         for dy in (0, 1):
             for dz in (0, 1):
                 w = ((f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1])
                      * (f[2] if dz else 1 - f[2]))
-                val = val + w * _at(grid, obj, i0[0] + dx, i0[1] + dy, i0[2] + dz)
-    return val
+                node = _at(grid, obj, i0[0] + dx, i0[1] + dy, i0[2] + dz)
+                val = val + w * node
+                if cell is not None:
+                    off = (f - jnp.array([dx, dy, dz], f.dtype)) * cell
+                    lower = jnp.maximum(lower, node - _safe_sqrt(jnp.sum(off * off)))
+    return val if cell is None else (val, jnp.maximum(lower, 0.0))
 
 
 def _project(p, origin, cell, g):
@@ -145,7 +161,7 @@ def _project(p, origin, cell, g):
 def _outside_bound(delta, margin, lower_q):
     d2 = jnp.sum(delta * delta)
     m = jnp.where(delta < 0, margin[0], margin[1])                  # the side that was crossed
-    return jnp.sqrt(d2 + 2.0 * jnp.sum(m * jnp.abs(delta)) + lower_q * lower_q), d2 > 0
+    return _safe_sqrt(d2 + 2.0 * jnp.sum(m * jnp.abs(delta)) + lower_q * lower_q), d2 > 0
 
 
 def field_distance(field: DistanceField, p: jax.Array, obj: jax.Array | int | None = None) -> jax.Array:
@@ -158,14 +174,18 @@ def field_distance(field: DistanceField, p: jax.Array, obj: jax.Array | int | No
       obj: object id into a stacked field (may be traced). Index through this argument rather
         than slicing the stack: under ``vmap`` a slice would copy a whole grid per point.
     """
-    uq, delta = _project(p, _leaf(field.origin, obj), _leaf(field.cell, obj), field.dist.shape[-1])
-    d_near = _trilinear(field.dist, uq, obj)
+    cell = _leaf(field.cell, obj)
+    uq, delta = _project(p, _leaf(field.origin, obj), cell, field.dist.shape[-1])
+    d_near, lower_q = _trilinear(field.dist, uq, obj, cell)
     far_cell = _leaf(field.far_cell, obj)
     fq, fdelta = _project(p, _leaf(field.far_origin, obj), far_cell, field.far_dist.shape[-1])
-    lower_far = jnp.maximum(_trilinear(field.far_dist, fq, obj) - 0.5 * far_cell, 0.0)
+    _, lower_far = _trilinear(field.far_dist, fq, obj, far_cell)
     d_beyond, beyond = _outside_bound(fdelta, _leaf(field.far_margin, obj), lower_far)
-    outside = jnp.sum(delta * delta) > 0
-    return jnp.where(outside, jnp.where(beyond, d_beyond, lower_far), d_near)
+    # Between the grids take the larger of two lower bounds: the far grid's, and the near
+    # grid's outside bound (tighter just outside the near grid).
+    d_near_bound, outside = _outside_bound(delta, _leaf(field.margin, obj), lower_q)
+    between = jnp.maximum(lower_far, d_near_bound)
+    return jnp.where(outside, jnp.where(beyond, d_beyond, between), d_near)
 
 
 def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
@@ -187,7 +207,7 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
     c = i0 + corners                                                   # (8, 3)
     cand = _at(field.closest, obj, c[:, 0], c[:, 1], c[:, 2]).reshape(-1).astype(jnp.int32)
     pts = cloud[cand] if obj is None else cloud[obj, cand]
-    d = jnp.linalg.norm(pts - p, axis=-1)
+    d = _safe_sqrt(jnp.sum((pts - p) ** 2, axis=-1))
     j = jnp.argmin(d)
     return d[j], cand[j]
 

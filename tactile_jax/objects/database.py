@@ -74,7 +74,7 @@ class DatabaseParams:
     feature_k: int = 32
     field_resolution: int = 64
     field_margin: float = 0.02
-    far_resolution: int = 32
+    far_resolution: int = 48
     far_margin: float = 0.22
     scanner: ScannerConfig = ScannerConfig()
     seed: int = 0

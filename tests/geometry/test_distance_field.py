@@ -60,19 +60,25 @@ def test_outside_grid_is_a_tight_lower_bound(db45, rng):
         assert np.all(est <= truth + 1e-5)
         relevant = truth < D_OUTLIER                                # where eq. 5 is not saturated
         assert relevant.sum() > 100
-        assert np.all(truth[relevant] - est[relevant] <= float(fld.far_cell))
+        below = truth[relevant] - est[relevant]
+        assert below.max() <= 0.75 * float(fld.far_cell) and below.max() < 0.01   # < 1 far cell
         assert np.all(est[truth >= D_OUTLIER + 0.03] >= D_OUTLIER)  # saturates correctly
 
 
 def test_synthetic_plane_exact_and_gradient_finite():
     g = np.linspace(-0.05, 0.05, 41)
     cloud = np.stack(np.meshgrid(g, g, [0.0], indexing="ij"), -1).reshape(-1, 3)
-    fld = DistanceField(*map(jnp.asarray, build_distance_field(cloud, 33, 0.02, 16, 0.22)))
+    fld = DistanceField(*map(jnp.asarray, build_distance_field(cloud, 33, 0.02, 24, 0.22)))
     for z in (0.005, 0.012, -0.017):
         d = field_distance(fld, jnp.array([0.0013, -0.0021, z]))
         assert float(d) == pytest.approx(abs(z), abs=0.3 * float(fld.cell))
     grad = jax.grad(lambda p: field_distance(fld, p))(jnp.array([0.0, 0.0, 0.01]))
     assert bool(jnp.isfinite(grad).all()) and float(grad[2]) > 0.5
+    pts = jnp.asarray(cloud, jnp.float32)
+    for p in (pts[100], jnp.array([0.0, 0.0, 0.3]), jnp.array([2.0, -3.0, 1.0])):  # on, beyond
+        g1 = jax.grad(lambda x: field_distance(fld, x))(p)
+        g2 = jax.grad(lambda x: field_nearest(fld, pts, x)[0])(p)
+        assert bool(jnp.isfinite(g1).all() & jnp.isfinite(g2).all())
     far = field_distance(fld, jnp.array([0.0, 0.0, 1.0]))          # straight out of a face
     assert float(far) == pytest.approx(1.0, abs=0.01) and float(far) <= 1.0 + 1e-6
 
