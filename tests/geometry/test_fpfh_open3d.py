@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 
-o3d = pytest.importorskip("open3d")
+o3d = pytest.importorskip("open3d", exc_type=ImportError)
 
 
 def test_fpfh_agrees_with_open3d():
@@ -29,4 +29,4 @@ def test_fpfh_agrees_with_open3d():
     ok = (np.linalg.norm(theirs, axis=1) > 0) & (np.linalg.norm(ours, axis=1) > 0)
     cos = np.sum(ours[ok] * theirs[ok], 1) / np.linalg.norm(ours[ok], axis=1) / np.linalg.norm(theirs[ok], axis=1)
     print(f"\nJAX vs Open3D FPFH cosine: median {np.median(cos):.4f}, 5th pct {np.percentile(cos, 5):.4f}")
-    assert np.median(cos) >= 0.95
+    assert np.median(cos) >= 0.99            # measured: 0.9997 (open3d 0.20)
