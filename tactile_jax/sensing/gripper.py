@@ -1,0 +1,125 @@
+"""The SeeGrip-like three-finger gripper: MJCF model, MJX batched kinematics, tactile pads.
+
+The model (``gripper.xml``) is expressed in the wrist (EEF) frame: the arm is abstracted away and
+the wrist pose ``T_world_eef`` is an input of every sensing function (eq. 3's ``T_EEF(Θ_arm)``).
+MJX provides the finger kinematics ``T_eef_pad(Θ_finger)``; contacts and tactile images are
+computed in JAX against the objects' true geometry (MJX collides meshes only as convex hulls and
+its tactile sensors return zeros).
+
+Joint order (qpos): middle proximal, middle distal, left proximal, left distal, right proximal,
+right distal. Pad order follows the joints. Pad frame: x along the link, y across, z the pad
+normal pointing into the grasp, origin at the pad base's centre; the foam (4 mm) lies on z ≥ 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+MJCF_PATH = Path(__file__).with_name("gripper.xml")
+FINGERS = ("middle", "left", "right")
+LINKS = tuple(f"{f}_{l}" for f in FINGERS for l in ("proximal", "distal"))
+
+
+def _import_mjx():
+    # mujoco.mjx prints a notice about its optional Warp backend on import; keep the CLI quiet.
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        from mujoco import mjx
+    return mjx
+
+
+@dataclass(frozen=True)
+class PadSpec:
+    """Tactile pad geometry. Sensels on a regular grid over the pad base.
+
+    rows: sensels along the link (x); cols: across (y).
+    size_x, size_y: pad base (m); the paper's pad is 6 × 3 cm. foam: foam thickness (m), 4 mm.
+    """
+
+    rows: int = 12
+    cols: int = 6
+    size_x: float = 0.06
+    size_y: float = 0.03
+    foam: float = 0.004
+
+    @property
+    def n_sensels(self) -> int:
+        return self.rows * self.cols
+
+    def sensel_xy(self) -> np.ndarray:
+        """(rows·cols, 2) sensel centres in the pad frame, row-major (x slow, y fast)."""
+        x = (np.arange(self.rows) + 0.5) / self.rows * self.size_x - self.size_x / 2
+        y = (np.arange(self.cols) + 0.5) / self.cols * self.size_y - self.size_y / 2
+        return np.stack(np.meshgrid(x, y, indexing="ij"), -1).reshape(-1, 2)
+
+
+PAD_72 = PadSpec(12, 6)        # the hardware pad of the paper (4-5 mm pitch)
+PAD_324 = PadSpec(27, 12)      # the high-resolution pad for edge following
+
+
+class Gripper:
+    """The gripper model with its pads. Static: build once, close over it in jitted code."""
+
+    def __init__(self, pad: PadSpec = PAD_72, mjcf: str | os.PathLike = MJCF_PATH):
+        self.pad = pad
+        self.mj_model = mujoco.MjModel.from_xml_path(str(mjcf))
+        m = self.mj_model
+        if m.nq != 6:
+            raise ValueError(f"{mjcf}: expected 6 finger joints, found nq={m.nq}")
+        name = lambda t, i: mujoco.mj_id2name(m, t, i)
+        self.pad_site_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{l}_pad") for l in LINKS])
+        self.link_geom_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{l}_link") for l in LINKS])
+        if (self.pad_site_ids < 0).any() or (self.link_geom_ids < 0).any():
+            raise ValueError(f"{mjcf}: missing pad sites or link geoms for {LINKS}")
+        self.joint_range = np.asarray(m.jnt_range, np.float64)              # (6, 2) radians
+        self.q_open = np.where(np.arange(6) % 2 == 0, self.joint_range[:, 0], 0.0)
+        self.link_half_size = np.asarray(m.geom_size[self.link_geom_ids], np.float64)   # (6, 3)
+        self.palm_geom_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "palm")
+        self.names = [name(mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(m.njnt)]
+
+    @cached_property
+    def mjx_model(self):
+        return _import_mjx().put_model(self.mj_model)
+
+    def kinematics(self, q: jax.Array):
+        """Forward kinematics of one configuration q (6,) in the EEF frame.
+
+        Returns ``(pad_R, pad_t, link_R, link_t)``: rotations (6, 3, 3) and positions (6, 3) of the
+        pad frames and of the link boxes (centre and axes; half sizes in ``link_half_size``).
+        """
+        mjx = _import_mjx()
+        d = mjx.make_data(self.mjx_model).replace(qpos=jnp.asarray(q, jnp.float32))
+        d = mjx.kinematics(self.mjx_model, d)
+        s, g = self.pad_site_ids, self.link_geom_ids
+        return (d.site_xmat[s].reshape(-1, 3, 3), d.site_xpos[s],
+                d.geom_xmat[g].reshape(-1, 3, 3), d.geom_xpos[g])
+
+    def sensels_pad(self) -> np.ndarray:
+        """(n_sensels, 3) sensel base points in the pad frame (z = 0)."""
+        xy = self.pad.sensel_xy()
+        return np.c_[xy, np.zeros(len(xy))]
+
+    def probes_link(self, n: int = 3) -> np.ndarray:
+        """(P, 3) points on each link box's outer faces (back, tip, sides) in the box frame.
+
+        Non-sensing contact (a link's back or tip touching the object) also stops a finger,
+        as the finger's force-torque sensor would.
+        """
+        hx, hy, hz = 1.0, 1.0, 1.0
+        u = np.linspace(-1, 1, n)
+        a, b = np.meshgrid(u, u, indexing="ij")
+        a, b = a.ravel(), b.ravel()
+        faces = [np.c_[np.full_like(a, hx), a * hy, b * hz],          # back (+x)
+                 np.c_[a * hx, b * hy, np.full_like(a, hz)],          # tip (+z)
+                 np.c_[a * hx, np.full_like(a, hy), b * hz],          # sides
+                 np.c_[a * hx, np.full_like(a, -hy), b * hz]]
+        return np.concatenate(faces)

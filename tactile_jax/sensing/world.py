@@ -1,0 +1,95 @@
+"""The simulated world's true object geometry (what the sensors touch, never what estimators see).
+
+Estimators only know the database clouds. The simulator touches the *true* meshes through
+
+* a signed distance field per object (negative inside), 64³ over the mesh bounds plus a margin,
+  for fast contact detection while the fingers close; its magnitude comes from a dense surface
+  sample (cKDTree) and its sign from the outward normal of the closest sample, which also works
+  for meshes that are not watertight; and
+* the padded triangle buffers, for exact ray casting of the final tactile images.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from ..geometry.raycast import Triangles, triangles_from_mesh
+
+
+class TrueGeometry(NamedTuple):
+    """Stacked true geometry of O objects (object frames, metres).
+
+    sdf: (O, G, G, G) signed distance at the nodes (negative inside).
+    origin: (O, 3) position of node (0, 0, 0); cell: (O,) node spacing.
+    tris: :class:`Triangles` with a leading object axis (O, F, 3) / (O, F).
+    """
+
+    sdf: jax.Array
+    origin: jax.Array
+    cell: jax.Array
+    tris: Triangles
+
+
+def signed_distance_grid(mesh: trimesh.Trimesh, resolution: int = 64, margin: float = 0.03,
+                         n_samples: int = 300_000, seed: int = 0):
+    """(G, G, G) signed distances, origin (3,), cell () of one mesh (NumPy)."""
+    pts, face = trimesh.sample.sample_surface(mesh, n_samples, seed=seed)
+    nrm = mesh.face_normals[face]
+    lo, hi = mesh.bounds
+    side = float(np.max(hi - lo)) + 2 * margin
+    h = side / (resolution - 1)
+    origin = (lo + hi) / 2 - side / 2
+    ax = [origin[i] + h * np.arange(resolution) for i in range(3)]
+    nodes = np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    dist, idx = cKDTree(pts).query(nodes, workers=-1)
+    sign = np.where(np.sum((nodes - pts[idx]) * nrm[idx], 1) < 0, -1.0, 1.0)
+    return (sign * dist).reshape((resolution,) * 3).astype(np.float32), origin.astype(np.float32), np.float32(h)
+
+
+def build_true_geometry(meshes: list[trimesh.Trimesh], resolution: int = 64, margin: float = 0.03,
+                        tri_capacity: int | None = None) -> TrueGeometry:
+    """Stack the SDFs and triangle buffers of ``meshes`` (in database order)."""
+    grids = [signed_distance_grid(m, resolution, margin) for m in meshes]
+    cap = tri_capacity or max(512, -(-max(len(m.faces) for m in meshes) // 512) * 512)
+    tris = [triangles_from_mesh(m.vertices, m.faces, capacity=cap) for m in meshes]
+    stack = lambda xs: jnp.stack([jnp.asarray(x) for x in xs])
+    return TrueGeometry(stack([g[0] for g in grids]), stack([g[1] for g in grids]),
+                        stack([g[2] for g in grids]),
+                        Triangles(*(stack([getattr(t, f) for t in tris]) for f in Triangles._fields)))
+
+
+def true_geometry_from_database(db, resolution: int = 64, margin: float = 0.03) -> TrueGeometry:
+    """The true geometry of every object of an :class:`~tactile_jax.ObjectDatabase`."""
+    return build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin)
+
+
+def sdf(geom: TrueGeometry, obj: jax.Array, p_obj: jax.Array) -> jax.Array:
+    """Signed distance (negative inside) of one point in object ``obj``'s frame, ().
+
+    Trilinear inside the grid; outside it, the distance to the grid box plus the clamped value
+    (positive: no contact can happen there).
+    """
+    g = geom.sdf.shape[-1]
+    u = (p_obj - geom.origin[obj]) / geom.cell[obj]
+    uq = jnp.clip(u, 0.0, g - 1.0)
+    i0 = jnp.clip(jnp.floor(uq), 0, g - 2).astype(jnp.int32)
+    f = uq - i0
+    val = 0.0
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                w = ((f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1]) * (f[2] if dz else 1 - f[2]))
+                val = val + w * geom.sdf[obj, i0[0] + dx, i0[1] + dy, i0[2] + dz]
+    out = jnp.sum(jnp.abs(u - uq)) * geom.cell[obj]
+    return jnp.where(out > 0, out + jnp.abs(val), val)
+
+
+def object_triangles(geom: TrueGeometry, obj: jax.Array) -> Triangles:
+    """The triangle buffer of object ``obj`` (one slice; use outside per-point vmaps)."""
+    return Triangles(*(a[obj] for a in geom.tris))
