@@ -17,7 +17,6 @@ import contextlib
 import io
 import os
 from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
 
 import jax
@@ -86,9 +85,8 @@ class Gripper:
         self.palm_geom_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "palm")
         self.names = [name(mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(m.njnt)]
 
-    @cached_property
-    def mjx_model(self):
-        return _import_mjx().put_model(self.mj_model)
+        # put on the device now, outside any trace (a lazy put inside jit would leak tracers)
+        self.mjx_model = _import_mjx().put_model(self.mj_model)
 
     def kinematics(self, q: jax.Array):
         """Forward kinematics of one configuration q (6,) in the EEF frame.

@@ -4,8 +4,9 @@ Estimators only know the database clouds. The simulator touches the *true* meshe
 
 * a signed distance field per object (negative inside), 64³ over the mesh bounds plus a margin,
   for fast contact detection while the fingers close; its magnitude comes from a dense surface
-  sample (cKDTree) and its sign from the outward normal of the closest sample, which also works
-  for meshes that are not watertight; and
+  sample (300k points, cKDTree) within four cells of the surface and from a 4k-point subsample
+  farther out; its sign from an inside test for watertight meshes, else from the outward normal
+  of the closest sample; and
 * the padded triangle buffers, for exact ray casting of the final tactile images.
 """
 
@@ -47,8 +48,18 @@ def signed_distance_grid(mesh: trimesh.Trimesh, resolution: int = 64, margin: fl
     origin = (lo + hi) / 2 - side / 2
     ax = [origin[i] + h * np.arange(resolution) for i in range(3)]
     nodes = np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
-    dist, idx = cKDTree(pts).query(nodes, workers=-1)
-    sign = np.where(np.sum((nodes - pts[idx]) * nrm[idx], 1) < 0, -1.0, 1.0)
+    # exact-ish near the surface (dense sample), coarse far from it (a k-d tree query of a far
+    # point in a dense tree is slow, and far values only need to be positive and roughly right)
+    band = 4 * h
+    dist, idx = cKDTree(pts).query(nodes, distance_upper_bound=band, workers=-1)
+    far = ~np.isfinite(dist)
+    sub = np.random.default_rng(seed).choice(len(pts), min(len(pts), 4000), replace=False)
+    d_far, i_far = cKDTree(pts[sub]).query(nodes[far], workers=-1)
+    dist[far], idx[far] = d_far, sub[i_far]
+    if mesh.is_watertight:   # inside/outside by ray parity (Embree when available)
+        sign = np.where(mesh.contains(nodes), -1.0, 1.0)
+    else:                    # open meshes: the side of the closest sample's outward normal
+        sign = np.where(np.sum((nodes - pts[idx]) * nrm[idx], 1) < 0, -1.0, 1.0)
     return (sign * dist).reshape((resolution,) * 3).astype(np.float32), origin.astype(np.float32), np.float32(h)
 
 

@@ -1,0 +1,330 @@
+"""Tactile sensing: Close Fingers, tactile images, the sensor model (eq. 1-2), contacts (eq. 3).
+
+All functions handle one grasp; ``jax.vmap`` them over grasps.
+
+Signal model (§3, Fig. 5). A sensel's foam compression c ∈ [0, T] (T = 4 mm) is the depth of the
+true surface along the sensel normal: a ray from the sensel's base point along the pad normal
+hits the surface at distance t, and c = clip(T − t, 0, T). The calibrated signal rises linearly
+up to the peak e_max at c_peak = 0.8 T and drops after it (the light in an over-compressed foam
+dims):
+
+    e(c) = gain · c / c_peak                          for c ≤ c_peak
+    e(c) = gain · (1 − drop · (c − c_peak)/(T − c_peak))   beyond,
+
+plus Gaussian signal noise. Calibration (§3) maps each sensel to e_max = gain, so the inversion
+below is unbiased in the rising range.
+
+Sensor model (eq. 1-2). Sensels with e_j > 0.1 · e_max report contact; the height of contact
+above the peak-compression plane is z*_j = z_max (e_max − e_j)/e_max with z_max = c_peak, and
+the reported height is z_j ~ N(z*_j, σ_sensel²). In the pad frame (z from the pad base) the
+contact point is P^L = (x_j, y_j, (T − c_peak) + z_j), and eq. 3 maps it to the world with the
+measured wrist pose and joint angles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..geometry.raycast import Triangles, ray_cast
+from .gripper import Gripper
+from .world import TrueGeometry, sdf
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    """A sensing environment (hashable, static under jit).
+
+    active_pads: indices of the pads that report contact (all six on the ground; only the middle
+      finger's distal pad underwater, §6.1.1). Free space always uses all fingers.
+    gain: signal at the peak compression (the calibrated e_max), arbitrary units.
+    signal_noise: σ of the additive signal noise, in units of e_max.
+    sigma_sensel: σ_sensel of eq. 2, metres.
+    detect_frac: detection threshold as a fraction of e_max (the paper: 10 %).
+    peak_frac: compression fraction of the signal peak (Fig. 5: 80 %); drop: relative fall-off.
+    stop_compression: compression (m) at which a closing finger stops (contact detected).
+    eef_sigma_pos, eef_sigma_rot: σ of the commanded-minus-true wrist pose (m, rad per axis).
+    """
+
+    name: str
+    active_pads: tuple[int, ...]
+    gain: float
+    signal_noise: float
+    sigma_sensel: float
+    eef_sigma_pos: float
+    eef_sigma_rot: float
+    detect_frac: float = 0.1
+    peak_frac: float = 0.8
+    drop: float = 0.6
+    stop_compression: float = 0.001
+
+    def noiseless(self) -> "SensorProfile":
+        """The same profile with every noise source off (for tests and ground truth)."""
+        return replace(self, signal_noise=0.0, sigma_sensel=0.0, eef_sigma_pos=0.0, eef_sigma_rot=0.0)
+
+
+#: In air with the light gripper on a Mitsubishi PA10 (§6.1.2): all six pads, air-filled foam,
+#: a repeatable arm (0.5 mm, 0.1°).
+GROUND = SensorProfile("ground", active_pads=(0, 1, 2, 3, 4, 5), gain=1.0, signal_noise=0.01,
+                       sigma_sensel=0.0002, eef_sigma_pos=0.0005, eef_sigma_rot=np.radians(0.1))
+#: Underwater on the hydraulic Orion7P (§6.1.1): only the middle finger's distal pad, silicone-oil
+#: foam (weaker, noisier light: half the gain, three times the noise; a 0.5 mm change is still
+#: above the detection threshold), a less precise arm (5 mm, 1°).
+UNDERWATER = SensorProfile("underwater", active_pads=(1,), gain=0.5, signal_noise=0.03,
+                           sigma_sensel=0.0005, eef_sigma_pos=0.005, eef_sigma_rot=np.radians(1.0))
+PROFILES = {"ground": GROUND, "underwater": UNDERWATER}
+
+
+class Grasp(NamedTuple):
+    """Result of Close Fingers for one grasp (world frame unless stated).
+
+    q: (6,) joint angles at contact or at the limits.
+    closing: (3,) closing parameter s ∈ [0, 1] reached by each finger.
+    stopped: (3,) bool, True where a finger stopped on contact (False: joint limit).
+    compression: (6, n) foam compression of every sensel, metres (exact ray casting).
+    pad_R, pad_t: (6, 3, 3), (6, 3) pad frames T_world_pad = T_world_eef · T_eef_pad(q).
+    swept_R, swept_t: (S, 6, 3, 3), (S, 6, 3) link boxes along the closing motion.
+    swept_mask: (S, 6) bool, True for samples the link actually passed through.
+    """
+
+    q: jax.Array
+    closing: jax.Array
+    stopped: jax.Array
+    compression: jax.Array
+    pad_R: jax.Array
+    pad_t: jax.Array
+    swept_R: jax.Array
+    swept_t: jax.Array
+    swept_mask: jax.Array
+
+
+def _transform(T: jax.Array, p: jax.Array) -> jax.Array:
+    return p @ T[:3, :3].T + T[:3, 3]
+
+
+def _inverse(T: jax.Array) -> jax.Array:
+    R, t = T[:3, :3], T[:3, 3]
+    return jnp.eye(4, dtype=T.dtype).at[:3, :3].set(R.T).at[:3, 3].set(-R.T @ t)
+
+
+def _q_of(gripper: Gripper, s: jax.Array) -> jax.Array:
+    """Joint angles (6,) of the coupled closing motion at per-finger parameters s (3,)."""
+    lo = jnp.asarray(gripper.q_open, jnp.float32)
+    hi = jnp.asarray(gripper.joint_range[:, 1], jnp.float32)
+    return lo + jnp.repeat(s, 2) * (hi - lo)
+
+
+def _finger_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) -> jax.Array:
+    """(3,) deepest penetration (m, >= 0) of each finger's foam surface and link probes."""
+    pad_R, pad_t, link_R, link_t = gripper.kinematics(q)
+    foam_top = jnp.asarray(gripper.sensels_pad(), jnp.float32).at[:, 2].set(gripper.pad.foam)
+    pts = jnp.einsum("lij,nj->lni", pad_R, foam_top) + pad_t[:, None]           # (6, n, 3) eef
+    half = jnp.asarray(gripper.link_half_size, jnp.float32)
+    probes = jnp.asarray(gripper.probes_link(), jnp.float32)
+    lp = jnp.einsum("lij,lnj->lni", link_R, probes[None] * half[:, None]) + link_t[:, None]
+    allp = jnp.concatenate([pts, lp], 1)                                          # (6, n+P, 3)
+    p_obj = _transform(T_obj_eef, allp.reshape(-1, 3))
+    d = jax.vmap(lambda p: sdf(geom, obj, p))(p_obj).reshape(6, -1)
+    pen = jnp.max(jnp.maximum(-d, 0.0), axis=1)                                   # (6,)
+    return jnp.maximum(pen[0::2], pen[1::2])
+
+
+def _palm_probes(gripper: Gripper) -> np.ndarray:
+    """(P, 3) points on the palm's front disc and rim, EEF frame."""
+    r, h = gripper.mj_model.geom_size[gripper.palm_geom_id][:2]
+    z0 = float(gripper.mj_model.geom_pos[gripper.palm_geom_id][2])
+    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    rim = np.c_[r * np.cos(a), r * np.sin(a), np.full_like(a, z0 + h)]
+    inner = np.c_[0.5 * r * np.cos(a), 0.5 * r * np.sin(a), np.full_like(a, z0 + h)]
+    return np.concatenate([rim, inner, [[0.0, 0.0, z0 + h]]])
+
+
+def hand_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) -> jax.Array:
+    """() deepest penetration of the open hand (pads' foam, links, palm) into the object."""
+    palm = _transform(T_obj_eef, jnp.asarray(_palm_probes(gripper), jnp.float32))
+    d_palm = jax.vmap(lambda p: sdf(geom, obj, p))(palm)
+    return jnp.maximum(jnp.max(_finger_penetration(gripper, geom, obj, T_obj_eef, q)),
+                       jnp.max(jnp.maximum(-d_palm, 0.0)))
+
+
+def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
+             T_world_eef: jax.Array, travel: float, n_steps: int = 48, n_bisect: int = 8,
+             stop_compression: float = 0.0005) -> tuple[jax.Array, jax.Array]:
+    """Move the open hand straight along its approach axis (EEF z) until first contact.
+
+    The arm's motion is abstracted: the wrist translates by up to ``travel`` metres. Contact is
+    any part of the open hand penetrating the object by ``stop_compression`` (the force-torque
+    sensors of §4.1.3).
+
+    Returns:
+      T_world_eef at contact (or after the full travel), (4, 4); and whether contact happened.
+    """
+    T_obj_eef0 = _inverse(T_world_obj) @ T_world_eef
+    axis = T_obj_eef0[:3, 2]
+    q_open = jnp.asarray(gripper.q_open, jnp.float32)
+
+    def pen(d):
+        T = T_obj_eef0.at[:3, 3].add(d * axis)
+        return hand_penetration(gripper, geom, obj, T, q_open)
+
+    grid = jnp.linspace(0.0, travel, n_steps)
+    hit = jax.vmap(pen)(grid) >= stop_compression
+    touched = hit.any()
+    k = jnp.argmax(hit)
+    hi = jnp.where(touched, grid[k], travel)
+    lo = jnp.where(touched, grid[jnp.maximum(k - 1, 0)], travel)
+
+    def bisect(_, lohi):
+        lo, hi = lohi
+        mid = 0.5 * (lo + hi)
+        deep = pen(mid) >= stop_compression
+        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
+
+    lo, _ = jax.lax.fori_loop(0, n_bisect, bisect, (lo, hi))
+    d = jnp.where(touched & (k > 0), lo, jnp.where(touched, 0.0, travel))
+    return T_world_eef.at[:3, 3].add(d * T_world_eef[:3, 2]), touched & (k > 0)
+
+
+def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
+                  T_world_eef: jax.Array, stop_compression: float = 0.001, n_steps: int = 64,
+                  n_bisect: int = 7, n_backoff: int = 8) -> Grasp:
+    """Close Fingers (§4.1.3): each finger closes until contact or its joint limit.
+
+    The three fingers close independently along a coupled proximal/distal motion. Contact is the
+    foam penetration (or a link's non-sensing face) reaching ``stop_compression``, found on
+    ``n_steps`` samples of the motion and refined by ``n_bisect`` bisection steps, using the
+    object's signed distance field. The final tactile images are exact (ray casting against the
+    object's triangles); where they show more than twice the stop compression (a wall too thin
+    for the SDF), the finger is backed off by ``n_backoff`` bisection steps on the exact images.
+    Open Fingers is the reset to ``gripper.q_open``.
+
+    Args:
+      obj: () int object id into ``geom``; T_world_obj, T_world_eef: (4, 4) true poses.
+    """
+    T_obj_eef = _inverse(T_world_obj) @ T_world_eef
+    pen_at = lambda s: _finger_penetration(gripper, geom, obj, T_obj_eef, _q_of(gripper, s))
+    grid = jnp.linspace(0.0, 1.0, n_steps)
+    pen = jax.vmap(lambda s: pen_at(jnp.full(3, s)))(grid)                       # (S, 3)
+    hit = pen >= stop_compression
+    any_hit = hit.any(0)
+    k = jnp.argmax(hit, axis=0)                                                   # first contact
+    hi = jnp.where(any_hit, grid[k], 1.0)
+    lo = jnp.where(any_hit, grid[jnp.maximum(k - 1, 0)], 1.0)
+    lo = jnp.where(any_hit & (k == 0), 0.0, lo)
+
+    def bisect(_, lohi):
+        lo, hi = lohi
+        mid = 0.5 * (lo + hi)
+        deep = pen_at(mid) >= stop_compression
+        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
+
+    lo, hi = jax.lax.fori_loop(0, n_bisect, bisect, (lo, hi))
+    s = jnp.where(any_hit, lo, 1.0)            # the last configuration short of the threshold
+
+    def exact(s_):
+        """Per-finger maximum exact compression (3,) and the pad frames at closing s_."""
+        pad_R, pad_t, _, _ = gripper.kinematics(_q_of(gripper, s_))
+        R_w = jnp.einsum("ij,ljk->lik", T_world_eef[:3, :3], pad_R)
+        t_w = _transform(T_world_eef, pad_t)
+        c = pad_compression(gripper, geom, obj, T_world_obj, R_w, t_w)
+        return jnp.maximum(c[0::2].max(1), c[1::2].max(1)), c, R_w, t_w
+
+    # The SDF cannot resolve walls thinner than about two cells: where the exact images show an
+    # overshoot, back the finger off by bisection on the exact compression.
+    c_max, _, _, _ = exact(s)
+    over = c_max > 2.0 * stop_compression
+
+    def back_off(_, lohi):
+        lo, hi = lohi
+        mid = 0.5 * (lo + hi)
+        deep = exact(mid)[0] >= stop_compression
+        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
+
+    lo2, _ = jax.lax.fori_loop(0, n_backoff, back_off, (jnp.zeros(3), s))
+    s = jnp.where(over, lo2, s)
+    q = _q_of(gripper, s)
+    _, compression, R_w, t_w = exact(s)
+
+    swept = jax.vmap(lambda s_: gripper.kinematics(_q_of(gripper, jnp.full(3, s_))))(grid)
+    sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
+    sw_t = swept[3] @ T_world_eef[:3, :3].T + T_world_eef[:3, 3]
+    mask = jnp.repeat(grid[:, None] <= s[None, :] + 1e-6, 2, axis=1)             # (S, 6)
+    return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask)
+
+
+def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_R_w, pad_t_w,
+                    k_triangles: int = 192):
+    """(6, n) exact foam compression of every sensel (ray casting along the pad normals).
+
+    Each pad casts its rays only against the ``k_triangles`` triangles that may reach its foam
+    box (6 × 3 × 0.4 cm), ranked by a lower bound of their distance to the box (bounding sphere
+    against box). The cull is exact while fewer than ``k_triangles`` triangles touch the box's
+    neighbourhood; the test suite checks the images against trimesh ray casting.
+    """
+    foam = gripper.pad.foam
+    T_obj_world = _inverse(T_world_obj)
+    tris = Triangles(*(a[obj] for a in geom.tris))
+    k = min(k_triangles, tris.v0.shape[0])
+    centroid = tris.v0 + (tris.e1 + tris.e2) / 3.0
+    radius = jnp.max(jnp.stack([jnp.linalg.norm(centroid - tris.v0, axis=-1),
+                                jnp.linalg.norm(centroid - tris.v0 - tris.e1, axis=-1),
+                                jnp.linalg.norm(centroid - tris.v0 - tris.e2, axis=-1)]), 0)
+    sensels = jnp.asarray(gripper.sensels_pad(), jnp.float32)
+
+    half = jnp.array([gripper.pad.size_x / 2, gripper.pad.size_y / 2, foam / 2], jnp.float32)
+
+    def one_pad(R_w, t_w):
+        # rank triangles by a lower bound of their distance to the pad's foam box (pad frame)
+        R_o = T_obj_world[:3, :3] @ R_w
+        centre = _transform(T_obj_world, t_w[None])[0] + R_o[:, 2] * (foam / 2)
+        c_pad = (centroid - centre) @ R_o                                       # (F, 3)
+        gap = jnp.linalg.norm(c_pad - jnp.clip(c_pad, -half, half), axis=-1) - radius
+        _, near = jax.lax.top_k(jnp.where(tris.mask, -gap, -jnp.inf), k)
+        sub = Triangles(*(a[near] for a in tris))
+        base = _transform(T_obj_world, sensels @ R_w.T + t_w)
+        normal = T_obj_world[:3, :3] @ R_w[:, 2]
+        t, _ = jax.vmap(lambda o: ray_cast(sub, o, normal))(base)
+        inside = jax.vmap(lambda p: sdf(geom, obj, p))(base) < -0.5 * foam
+        c = jnp.clip(foam - jnp.where(jnp.isfinite(t), t, 2 * foam), 0.0, foam)
+        return jnp.where(inside, foam, c)
+
+    return jax.vmap(one_pad)(pad_R_w, pad_t_w)
+
+
+def signal(compression: jax.Array, profile: SensorProfile, foam: float) -> jax.Array:
+    """Noise-free calibrated signal e(c) of Fig. 5 (see module docstring)."""
+    c_peak = profile.peak_frac * foam
+    rise = compression / c_peak
+    fall = 1.0 - profile.drop * (compression - c_peak) / (foam - c_peak)
+    return profile.gain * jnp.where(compression <= c_peak, rise, fall)
+
+
+def read_pads(key: jax.Array, compression: jax.Array, profile: SensorProfile, foam: float) -> jax.Array:
+    """Tactile images: signal plus Gaussian noise, (6, n). Inactive pads read zero."""
+    e = signal(compression, profile, foam)
+    e = e + profile.signal_noise * profile.gain * jax.random.normal(key, e.shape)
+    active = jnp.zeros(e.shape[0], bool).at[jnp.asarray(profile.active_pads)].set(True)
+    return jnp.where(active[:, None], jnp.maximum(e, 0.0), 0.0)
+
+
+def contact_points_pad(key: jax.Array, e: jax.Array, sensel_xy: jax.Array, profile: SensorProfile,
+                       foam: float) -> tuple[jax.Array, jax.Array]:
+    """Eq. 1-2: contact points in the pad frames, (6, n, 3), and their validity (6, n)."""
+    e_max = profile.gain
+    valid = e > profile.detect_frac * e_max
+    z_max = profile.peak_frac * foam
+    z_star = z_max * (e_max - jnp.minimum(e, e_max)) / e_max                        # eq. 1
+    z = z_star + profile.sigma_sensel * jax.random.normal(key, e.shape)              # eq. 2
+    height = (foam - z_max) + z
+    xy = jnp.broadcast_to(sensel_xy, e.shape + (2,))
+    return jnp.concatenate([xy, height[..., None]], -1), valid
+
+
+def contact_points_world(p_pad: jax.Array, pad_R_w: jax.Array, pad_t_w: jax.Array) -> jax.Array:
+    """Eq. 3: P^W = T_EEF(Θ_arm) · T_sensor(Θ_finger) · P^L, with the pad frames given in the
+    world (already composed with the measured wrist pose). (6, n, 3) -> (6, n, 3)."""
+    return jnp.einsum("lij,lnj->lni", pad_R_w, p_pad) + pad_t_w[:, None]

@@ -1,0 +1,46 @@
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from tactile_jax.sensing import PAD_72, PAD_324, Gripper
+
+
+def test_mjx_kinematics_matches_mujoco_and_vmap(rng):
+    g = Gripper()
+    lo, hi = g.joint_range[:, 0], g.joint_range[:, 1]
+    q = rng.uniform(lo, hi, (16, 6))
+    batched = jax.jit(jax.vmap(g.kinematics))(jnp.asarray(q, jnp.float32))
+    d = mujoco.MjData(g.mj_model)
+    for k in range(16):
+        d.qpos[:] = q[k]
+        mujoco.mj_kinematics(g.mj_model, d)
+        np.testing.assert_allclose(batched[1][k], d.site_xpos[g.pad_site_ids], atol=2e-6)
+        np.testing.assert_allclose(np.asarray(batched[0][k]).reshape(6, 9), d.site_xmat[g.pad_site_ids], atol=2e-6)
+        np.testing.assert_allclose(batched[3][k], d.geom_xpos[g.link_geom_ids], atol=2e-6)
+    single = g.kinematics(jnp.asarray(q[3], jnp.float32))
+    for a, b in zip(single, batched):
+        np.testing.assert_allclose(a, b[3], atol=1e-6)
+    R = np.asarray(batched[0])
+    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
+
+
+def test_open_hand_geometry():
+    g = Gripper()
+    pad_R, pad_t, _, _ = g.kinematics(jnp.zeros(6))
+    # straight fingers: every pad normal points at the approach axis, pads face the grasp centre
+    radial = np.asarray(pad_t)[:, :2] / np.linalg.norm(np.asarray(pad_t)[:, :2], axis=1, keepdims=True)
+    np.testing.assert_allclose(np.asarray(pad_R)[:, :2, 2], -radial, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(pad_R)[:, :, 0], np.tile([0, 0, 1.0], (6, 1)), atol=1e-6)
+    assert np.degrees(g.joint_range[0]).round().tolist() == [-20, 95]
+    assert np.degrees(g.joint_range[1]).round().tolist() == [0, 100]
+
+
+def test_pad_layouts():
+    assert PAD_72.n_sensels == 72 and PAD_324.n_sensels == 324
+    for pad in (PAD_72, PAD_324):
+        xy = pad.sensel_xy()
+        assert xy.shape == (pad.n_sensels, 2)
+        assert np.abs(xy[:, 0]).max() < 0.03 and np.abs(xy[:, 1]).max() < 0.015
+        assert len(np.unique(xy, axis=0)) == pad.n_sensels
+    assert Gripper(PAD_324).sensels_pad().shape == (324, 3)
