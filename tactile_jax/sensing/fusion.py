@@ -1,0 +1,166 @@
+"""Data fusion (§4.1.2): the cumulative contact cloud, the occupancy grid, the free-space cloud.
+
+Everything has a fixed shape so that a run scans over exploration steps without recompiling.
+
+* :class:`ContactCloud` — the cumulative contact cloud PC_cum^cont as a fixed-capacity voxel
+  grid filter. Each slot holds the mean of all contact points that fell into one voxel (with
+  their count), so after any sequence of updates it equals the voxel-grid filter of all points
+  seen so far. When more voxels are occupied than there are slots, the voxels with the largest
+  keys are dropped and ``overflow`` is set.
+* :class:`Occupancy` — a dense 3-D occupancy grid (unknown / free / occupied) of fixed size
+  around the object, instead of the paper's octree: a fixed-shape array is what jit and vmap
+  need, and at 1 cm cells a 64³ grid (64 cm) holds box B of eq. 4 for objects up to 20 cm.
+  Contacts mark their cells occupied; points sampled inside the swept link boxes mark cells free
+  (occupied wins).
+* :func:`free_space_cloud` — PC_free: free cells inside box B of eq. 4, one point (the mean of
+  the free cells) per ``res_free`` cube, in a fixed-capacity buffer with a mask.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+_KEY_BITS = 10                      # 1024 voxels per axis in the packed key
+_KEY_HALF = 1 << (_KEY_BITS - 1)
+
+
+class ContactCloud(NamedTuple):
+    """Fixed-capacity cumulative contact cloud (world frame).
+
+    points: (C, 3) voxel means; count: (C,) number of raw points per slot (0: empty).
+    overflow: () bool, True once a voxel had to be dropped.
+    """
+
+    points: jax.Array
+    count: jax.Array
+    overflow: jax.Array
+
+    @property
+    def mask(self) -> jax.Array:
+        return self.count > 0
+
+
+def empty_cloud(capacity: int) -> ContactCloud:
+    return ContactCloud(jnp.zeros((capacity, 3)), jnp.zeros(capacity), jnp.array(False))
+
+
+def _voxel_key(p: jax.Array, res: float) -> jax.Array:
+    """Packed int32 key of the voxel of each point (coordinates within ±512 voxels)."""
+    i = jnp.clip(jnp.floor(p / res).astype(jnp.int32) + _KEY_HALF, 0, 2 * _KEY_HALF - 1)
+    return (i[..., 0] << (2 * _KEY_BITS)) | (i[..., 1] << _KEY_BITS) | i[..., 2]
+
+
+def add_points(cloud: ContactCloud, points: jax.Array, valid: jax.Array, res: float) -> ContactCloud:
+    """Append (M, 3) points (where ``valid``) and voxel-filter at ``res`` metres.
+
+    Points must lie within ±512·res of the world origin (±1.5 m at 3 mm).
+    """
+    cap = cloud.points.shape[0]
+    p = jnp.concatenate([cloud.points, points])
+    w = jnp.concatenate([cloud.count, valid.astype(cloud.count.dtype)])
+    big = jnp.iinfo(jnp.int32).max
+    key = jnp.where(w > 0, _voxel_key(p, res), big)
+    order = jnp.argsort(key)
+    key, p, w = key[order], p[order], w[order]
+    new_seg = jnp.concatenate([jnp.ones(1, bool), key[1:] != key[:-1]])
+    seg = jnp.cumsum(new_seg) - 1                                  # segment id per entry
+    n = p.shape[0]
+    wsum = jax.ops.segment_sum(w, seg, num_segments=n)
+    psum = jax.ops.segment_sum(p * w[:, None], seg, num_segments=n)
+    seg_key = jax.ops.segment_max(key, seg, num_segments=n)
+    real = (wsum > 0) & (seg_key != big)
+    n_real = jnp.sum(real)
+    mean = psum / jnp.where(real, wsum, 1.0)[:, None]
+    keep = real[:cap]
+    return ContactCloud(jnp.where(keep[:, None], mean[:cap], 0.0), jnp.where(keep, wsum[:cap], 0.0),
+                        cloud.overflow | (n_real > cap))
+
+
+class Occupancy(NamedTuple):
+    """Dense occupancy grid. state: (G, G, G) int8 (UNKNOWN/FREE/OCCUPIED); origin: (3,) world
+    position of cell (0, 0, 0)'s corner; res: () cell side."""
+
+    state: jax.Array
+    origin: jax.Array
+    res: jax.Array
+
+
+def empty_occupancy(centre: jax.Array, size: int = 64, res: float = 0.01) -> Occupancy:
+    """A grid of ``size``³ cells of side ``res`` centred at ``centre`` (world frame)."""
+    centre = jnp.asarray(centre, jnp.float32)
+    return Occupancy(jnp.zeros((size,) * 3, jnp.int8), centre - 0.5 * size * res, jnp.float32(res))
+
+
+def _cells(occ: Occupancy, p: jax.Array):
+    g = occ.state.shape[0]
+    i = jnp.floor((p - occ.origin) / occ.res).astype(jnp.int32)
+    inside = jnp.all((i >= 0) & (i < g), axis=-1)
+    return jnp.clip(i, 0, g - 1), inside
+
+
+def mark(occ: Occupancy, points: jax.Array, valid: jax.Array, value: int) -> Occupancy:
+    """Mark the cells of (M, 3) points (where valid and inside the grid) FREE or OCCUPIED.
+
+    States are ordered UNKNOWN < FREE < OCCUPIED and a mark never lowers a cell, so FREE never
+    overwrites OCCUPIED, and the scatter (a max) is deterministic with repeated cells.
+    """
+    i, inside = _cells(occ, points.reshape(-1, 3))
+    ok = valid.reshape(-1) & inside
+    flat = (i[:, 0] * occ.state.shape[1] + i[:, 1]) * occ.state.shape[2] + i[:, 2]
+    state = occ.state.reshape(-1).at[flat].max(jnp.where(ok, jnp.int8(value), jnp.int8(UNKNOWN)))
+    return occ._replace(state=state.reshape(occ.state.shape))
+
+
+def box_samples(half_size: np.ndarray, spacing: float) -> np.ndarray:
+    """(P, 3) points filling a box of the given half sizes (local frame) at about ``spacing``."""
+    n = np.maximum(2, np.ceil(2 * np.asarray(half_size) / spacing).astype(int) + 1)
+    axes = [np.linspace(-h, h, k) for h, k in zip(half_size, n)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+
+
+def mark_swept_links(occ: Occupancy, link_R: jax.Array, link_t: jax.Array, mask: jax.Array,
+                     samples: jax.Array) -> Occupancy:
+    """Mark the cells swept by the link boxes free.
+
+    Args:
+      link_R, link_t: (S, L, 3, 3), (S, L, 3) link box poses along the motion (world).
+      mask: (S, L) which samples the links really passed through.
+      samples: (P, 3) points filling one link box in its own frame (:func:`box_samples`).
+    """
+    pts = jnp.einsum("slij,pj->slpi", link_R, samples) + link_t[:, :, None]
+    valid = jnp.broadcast_to(mask[:, :, None], pts.shape[:-1])
+    return mark(occ, pts, valid, FREE)
+
+
+def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2,
+                     res_free: float = 0.04, capacity_side: int | None = None):
+    """PC_free of eq. 4: one point per ``res_free`` cube of free cells inside box B.
+
+    B is centred at the centroid of the contact cloud with sides B^cont + 2·s_obj_max.
+    Returns ``(points (K, 3), mask (K,))`` with K = capacity_side³ cubes (default: enough for
+    the whole occupancy grid).
+    """
+    g = occ.state.shape[0]
+    side = capacity_side or int(np.ceil(g * float(occ.res) / res_free)) + 1
+    m = cloud.mask
+    any_pts = jnp.any(m)
+    big = 1e6
+    lo_c = jnp.min(jnp.where(m[:, None], cloud.points, big), 0)
+    hi_c = jnp.max(jnp.where(m[:, None], cloud.points, -big), 0)
+    centroid = jnp.sum(cloud.points * cloud.count[:, None], 0) / jnp.maximum(jnp.sum(cloud.count), 1)
+    half = 0.5 * jnp.where(any_pts, hi_c - lo_c, 0.0) + s_obj_max                       # eq. 4
+    b_lo = centroid - half
+    idx = jnp.stack(jnp.meshgrid(*(jnp.arange(g),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    centre = occ.origin + (idx + 0.5) * occ.res
+    free = (occ.state.reshape(-1) == FREE) & jnp.all(jnp.abs(centre - centroid) <= half, -1) & any_pts
+    cube = jnp.floor((centre - b_lo) / res_free).astype(jnp.int32)
+    ok = free & jnp.all((cube >= 0) & (cube < side), -1)
+    cid = jnp.where(ok, (cube[:, 0] * side + cube[:, 1]) * side + cube[:, 2], side ** 3)
+    n = jax.ops.segment_sum(ok.astype(jnp.float32), cid, num_segments=side ** 3 + 1)[:-1]
+    s = jax.ops.segment_sum(centre * ok[:, None], cid, num_segments=side ** 3 + 1)[:-1]
+    return s / jnp.maximum(n, 1.0)[:, None], n > 0

@@ -1,0 +1,65 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tactile_jax.geometry.voxel import voxel_filter
+from tactile_jax.sensing.fusion import (FREE, OCCUPIED, UNKNOWN, add_points, box_samples,
+                                        empty_cloud, empty_occupancy, free_space_cloud, mark,
+                                        mark_swept_links)
+
+
+def test_streamed_cloud_equals_voxel_filter_of_all_points(rng):
+    res = 0.003
+    batches = [rng.uniform(-0.05, 0.05, (200, 3)) for _ in range(5)]
+    valids = [rng.uniform(size=200) < 0.7 for _ in range(5)]
+    step = jax.jit(lambda c, p, v: add_points(c, p, v, res))
+    cloud = empty_cloud(4096)
+    for p, v in zip(batches, valids):
+        cloud = step(cloud, jnp.asarray(p, jnp.float32), jnp.asarray(v))
+    allp = np.concatenate([p[v] for p, v in zip(batches, valids)])
+    want = voxel_filter(allp, res)
+    got = np.asarray(cloud.points)[np.asarray(cloud.mask)]
+    assert not bool(cloud.overflow) and len(got) == len(want)
+    key = lambda a: np.lexsort(np.floor(a / res).T[::-1])
+    np.testing.assert_allclose(got[key(got)], want[key(want)], atol=2e-6)
+    assert float(cloud.count.sum()) == len(allp)
+
+
+def test_cloud_overflow_is_reported_and_shapes_fixed(rng):
+    cloud = empty_cloud(64)
+    cloud = add_points(cloud, jnp.asarray(rng.uniform(-0.1, 0.1, (500, 3)), jnp.float32),
+                       jnp.ones(500, bool), 0.003)
+    assert bool(cloud.overflow) and int(cloud.mask.sum()) == 64 and cloud.points.shape == (64, 3)
+    empty = add_points(empty_cloud(16), jnp.zeros((4, 3)), jnp.zeros(4, bool), 0.003)
+    assert not bool(empty.mask.any()) and not bool(empty.overflow)
+
+
+def test_occupancy_marks_and_free_space_cloud():
+    occ = empty_occupancy(jnp.zeros(3), size=32, res=0.02)            # 64 cm cube
+    # a swept box (one sample, one link) of 10 cm around (0.1, 0, 0): free
+    samples = jnp.asarray(box_samples(np.array([0.05, 0.05, 0.05]), 0.01), jnp.float32)
+    R = jnp.eye(3)[None, None]
+    t = jnp.array([[[0.1, 0.0, 0.0]]])
+    occ = mark_swept_links(occ, R, t, jnp.ones((1, 1), bool), samples)
+    contact = jnp.array([[0.1, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    occ = mark(occ, contact, jnp.ones(2, bool), OCCUPIED)
+    occ = mark(occ, contact, jnp.ones(2, bool), FREE)                 # free never overwrites
+    st = np.asarray(occ.state)
+    assert (st == OCCUPIED).sum() == 2 and (st == FREE).sum() > 100
+    assert st[0, 0, 0] == UNKNOWN
+    cloud = add_points(empty_cloud(8), contact, jnp.ones(2, bool), 0.003)
+    pts, m = free_space_cloud(occ, cloud, s_obj_max=0.2, res_free=0.04)
+    pts, m = np.asarray(pts)[np.asarray(m)], None
+    assert len(pts) > 0
+    assert np.all(np.abs(pts - [0.1, 0, 0]) <= 0.06 + 1e-6)        # inside the swept box
+    # one point per 4 cm cube of box B (eq. 4: centred at the contact centroid, sides B^cont + 2 s)
+    b_lo = np.array([0.05, 0, 0]) - (0.5 * np.array([0.1, 0, 0]) + 0.2)
+    cube = np.floor((pts - b_lo) / 0.04)
+    assert len(np.unique(cube, axis=0)) == len(pts)
+    # oracle: the 4 cm cubes that hold a free cell centre
+    idx = np.argwhere(st == FREE)
+    centres = np.asarray(occ.origin) + (idx + 0.5) * 0.02
+    want = np.unique(np.floor((centres - b_lo) / 0.04), axis=0)
+    assert len(pts) == len(want)
+    np.testing.assert_array_equal(np.unique(cube, axis=0), want)
