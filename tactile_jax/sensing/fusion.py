@@ -10,10 +10,10 @@ Everything has a fixed shape so that a run scans over exploration steps without 
 * :class:`Occupancy` — a dense 3-D occupancy grid (unknown / free / occupied) of fixed size
   around the object, instead of the paper's octree: a fixed-shape array is what jit and vmap
   need, and at 1 cm cells a 64³ grid (64 cm) holds box B of eq. 4 for objects up to 20 cm.
-  Contacts mark their cells occupied; points sampled inside the swept link boxes mark cells free
+  Contacts mark their cells occupied; cells whose centres the link boxes swept through are free
   (occupied wins).
-* :func:`free_space_cloud` — PC_free: free cells inside box B of eq. 4, one point (the mean of
-  the free cells) per ``res_free`` cube, in a fixed-capacity buffer with a mask.
+* :func:`free_space_cloud` — PC_free: free cells inside box B of eq. 4, one point (a free cell
+  centre) per ``res_free`` cube, in a fixed-capacity buffer with a mask.
 """
 
 from __future__ import annotations
@@ -124,29 +124,39 @@ def box_samples(half_size: np.ndarray, spacing: float) -> np.ndarray:
 
 
 def mark_swept_links(occ: Occupancy, link_R: jax.Array, link_t: jax.Array, mask: jax.Array,
-                     samples: jax.Array) -> Occupancy:
+                     samples: jax.Array, half_size: jax.Array, shrink: float = 0.002) -> Occupancy:
     """Mark the cells swept by the link boxes free.
+
+    A cell becomes free only when its *centre* lies inside a swept link box shrunk by ``shrink``
+    (links stop within about a millimetre of the surface), so every free cell centre is object-
+    free space. Cells are found through points that fill each box (spacing below the cell side).
 
     Args:
       link_R, link_t: (S, L, 3, 3), (S, L, 3) link box poses along the motion (world).
       mask: (S, L) which samples the links really passed through.
       samples: (P, 3) points filling one link box in its own frame (:func:`box_samples`).
+      half_size: (3,) half sizes of the link box.
     """
-    pts = jnp.einsum("slij,pj->slpi", link_R, samples) + link_t[:, :, None]
-    valid = jnp.broadcast_to(mask[:, :, None], pts.shape[:-1])
-    return mark(occ, pts, valid, FREE)
+    pts = jnp.einsum("slij,pj->slpi", link_R, samples) + link_t[:, :, None]      # (S, L, P, 3)
+    i, inside = _cells(occ, pts)
+    centre = occ.origin + (i + 0.5) * occ.res
+    local = jnp.einsum("slji,slpj->slpi", link_R, centre - link_t[:, :, None])
+    in_box = jnp.all(jnp.abs(local) <= jnp.asarray(half_size) - shrink, -1)
+    valid = mask[:, :, None] & in_box & inside
+    return mark(occ, centre, valid, FREE)
 
 
 def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2,
-                     res_free: float = 0.04, capacity_side: int | None = None):
+                     res_free: float = 0.04, capacity_side: int = 17):
     """PC_free of eq. 4: one point per ``res_free`` cube of free cells inside box B.
 
     B is centred at the centroid of the contact cloud with sides B^cont + 2·s_obj_max.
-    Returns ``(points (K, 3), mask (K,))`` with K = capacity_side³ cubes (default: enough for
-    the whole occupancy grid).
+    Returns ``(points (K, 3), mask (K,))`` with K = capacity_side³ cubes. The default 17 covers
+    B for contact clouds up to 24 cm across at 4 cm (B = B^cont + 40 cm); cubes beyond it are
+    dropped.
     """
     g = occ.state.shape[0]
-    side = capacity_side or int(np.ceil(g * float(occ.res) / res_free)) + 1
+    side = capacity_side
     m = cloud.mask
     any_pts = jnp.any(m)
     big = 1e6
@@ -161,6 +171,7 @@ def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2
     cube = jnp.floor((centre - b_lo) / res_free).astype(jnp.int32)
     ok = free & jnp.all((cube >= 0) & (cube < side), -1)
     cid = jnp.where(ok, (cube[:, 0] * side + cube[:, 1]) * side + cube[:, 2], side ** 3)
-    n = jax.ops.segment_sum(ok.astype(jnp.float32), cid, num_segments=side ** 3 + 1)[:-1]
-    s = jax.ops.segment_sum(centre * ok[:, None], cid, num_segments=side ** 3 + 1)[:-1]
-    return s / jnp.maximum(n, 1.0)[:, None], n > 0
+    # the representative of a cube is one of its free cell centres (free space by construction)
+    rep = jax.ops.segment_max(jnp.where(ok, jnp.arange(idx.shape[0]), -1), cid, num_segments=side ** 3 + 1)[:-1]
+    valid = rep >= 0
+    return jnp.where(valid[:, None], centre[jnp.maximum(rep, 0)], 0.0), valid

@@ -41,18 +41,23 @@ def test_occupancy_marks_and_free_space_cloud():
     samples = jnp.asarray(box_samples(np.array([0.05, 0.05, 0.05]), 0.01), jnp.float32)
     R = jnp.eye(3)[None, None]
     t = jnp.array([[[0.1, 0.0, 0.0]]])
-    occ = mark_swept_links(occ, R, t, jnp.ones((1, 1), bool), samples)
+    occ = mark_swept_links(occ, R, t, jnp.ones((1, 1), bool), samples, jnp.array([0.05, 0.05, 0.05]))
     contact = jnp.array([[0.1, 0.0, 0.0], [0.0, 0.0, 0.0]])
     occ = mark(occ, contact, jnp.ones(2, bool), OCCUPIED)
     occ = mark(occ, contact, jnp.ones(2, bool), FREE)                 # free never overwrites
     st = np.asarray(occ.state)
-    assert (st == OCCUPIED).sum() == 2 and (st == FREE).sum() > 100
+    # oracle: the cells whose centres lie inside the box shrunk by 2 mm, less the occupied ones
+    g = np.arange(32)
+    centres = np.asarray(occ.origin) + (np.stack(np.meshgrid(g, g, g, indexing="ij"), -1) + 0.5) * 0.02
+    inside = np.all(np.abs(centres - [0.1, 0, 0]) <= 0.048, -1)
+    assert (st == OCCUPIED).sum() == 2
+    np.testing.assert_array_equal(st == FREE, inside & (st != OCCUPIED))
     assert st[0, 0, 0] == UNKNOWN
     cloud = add_points(empty_cloud(8), contact, jnp.ones(2, bool), 0.003)
     pts, m = free_space_cloud(occ, cloud, s_obj_max=0.2, res_free=0.04)
     pts, m = np.asarray(pts)[np.asarray(m)], None
     assert len(pts) > 0
-    assert np.all(np.abs(pts - [0.1, 0, 0]) <= 0.06 + 1e-6)        # inside the swept box
+    assert np.all(np.abs(pts - [0.1, 0, 0]) <= 0.05 - 0.002 + 1e-6)  # centres inside the box
     # one point per 4 cm cube of box B (eq. 4: centred at the contact centroid, sides B^cont + 2 s)
     b_lo = np.array([0.05, 0, 0]) - (0.5 * np.array([0.1, 0, 0]) + 0.2)
     cube = np.floor((pts - b_lo) / 0.04)

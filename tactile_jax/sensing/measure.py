@@ -1,0 +1,115 @@
+"""One data-collection grasp, end to end: EEF error, approach, Close Fingers, sensor model, fusion.
+
+The wrist pose the robot *believes* (commanded, measured by the arm) differs from the true one by
+the arm's EEF error: T_true = T_cmd · δ with δ ~ N(0, σ_pos², σ_rot²) per grasp. The physics
+(approach, closing, tactile images) uses the true pose; the measurements (eq. 3 and the swept
+volume) use the believed pose, so the estimator sees the error as the paper describes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples, empty_cloud,
+                     empty_occupancy, mark, mark_swept_links)
+from .gripper import Gripper
+from .tactile import (Grasp, SensorProfile, approach, close_fingers, contact_points_pad,
+                      contact_points_world, read_pads)
+from .world import TrueGeometry
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Fixed sizes and resolutions of the fused representation (static).
+
+    cloud_capacity: slots of the cumulative contact cloud; cloud_res: its voxel side (m).
+    occ_size, occ_res: occupancy grid cells per axis and cell side (m).
+    swept_spacing: spacing of the points that fill a link box when marking free space (m).
+    travel: maximum approach distance of the wrist (m).
+    """
+
+    cloud_capacity: int = 4096
+    cloud_res: float = 0.003
+    occ_size: int = 64
+    occ_res: float = 0.01
+    swept_spacing: float = 0.006
+    travel: float = 0.45
+
+
+class Fused(NamedTuple):
+    """Everything known after some grasps: the contact cloud and the occupancy grid."""
+
+    cloud: ContactCloud
+    occ: Occupancy
+
+
+class Measurement(NamedTuple):
+    """One grasp as the robot measured it (world frame, believed wrist pose).
+
+    points: (6·n, 3) contact points (eq. 3); valid: (6·n,) sensels that reported contact.
+    T_eef: (4, 4) believed wrist pose at contact; touched: () whether the approach met the object.
+    grasp: the physical :class:`Grasp` (true frames), for diagnostics and pictures.
+    signal: (6, n) tactile images.
+    """
+
+    points: jax.Array
+    valid: jax.Array
+    T_eef: jax.Array
+    touched: jax.Array
+    grasp: Grasp
+    signal: jax.Array
+
+
+def init_fused(centre: jax.Array, config: FusionConfig = FusionConfig()) -> Fused:
+    """Empty fusion state with the occupancy grid centred at ``centre`` (world)."""
+    return Fused(empty_cloud(config.cloud_capacity), empty_occupancy(centre, config.occ_size, config.occ_res))
+
+
+def _se3_exp(w: jax.Array, v: jax.Array) -> jax.Array:
+    """(4, 4) pose from a rotation vector w and a translation v (small-error model)."""
+    th = jnp.sqrt(jnp.sum(w * w) + 1e-30)
+    k = w / th
+    K = jnp.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    R = jnp.eye(3) + jnp.sin(th) * K + (1 - jnp.cos(th)) * K @ K
+    return jnp.eye(4).at[:3, :3].set(R).at[:3, 3].set(v)
+
+
+def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: SensorProfile,
+            obj: jax.Array, T_world_obj: jax.Array, T_cmd_eef: jax.Array,
+            config: FusionConfig = FusionConfig()) -> Measurement:
+    """One grasp from a commanded wrist start pose: approach, close, read, contacts (eq. 1-3)."""
+    k_eef_r, k_eef_t, k_read, k_model = jax.random.split(key, 4)
+    delta = _se3_exp(profile.eef_sigma_rot * jax.random.normal(k_eef_r, (3,)),
+                     profile.eef_sigma_pos * jax.random.normal(k_eef_t, (3,)))
+    T_true = T_cmd_eef @ delta
+    T_true, touched = approach(gripper, geom, obj, T_world_obj, T_true, config.travel)
+    g = close_fingers(gripper, geom, obj, T_world_obj, T_true, profile.stop_compression)
+    T_meas = T_true @ jnp.linalg.inv(delta)
+    # pad frames as the robot computes them: believed wrist pose and measured joint angles
+    to_meas = T_meas @ jnp.linalg.inv(T_true)
+    R_meas = jnp.einsum("ij,ljk->lik", to_meas[:3, :3], g.pad_R)
+    t_meas = g.pad_t @ to_meas[:3, :3].T + to_meas[:3, 3]
+    e = read_pads(k_read, g.compression, profile, gripper.pad.foam)
+    p_pad, valid = contact_points_pad(k_model, e, jnp.asarray(gripper.pad.sensel_xy(), jnp.float32),
+                                      profile, gripper.pad.foam)
+    pts = contact_points_world(p_pad, R_meas, t_meas)
+    swept_R = jnp.einsum("ij,sljk->slik", to_meas[:3, :3], g.swept_R)
+    swept_t = g.swept_t @ to_meas[:3, :3].T + to_meas[:3, 3]
+    g = g._replace(swept_R=swept_R, swept_t=swept_t)       # swept volume as measured
+    return Measurement(pts.reshape(-1, 3), valid.reshape(-1), T_meas, touched, g, e)
+
+
+def fuse(fused: Fused, m: Measurement, gripper: Gripper, config: FusionConfig = FusionConfig()) -> Fused:
+    """Add one measurement: contacts into the cloud and the grid, swept links as free space."""
+    cloud = add_points(fused.cloud, m.points, m.valid, config.cloud_res)
+    half = gripper.link_half_size[0]
+    samples = jnp.asarray(box_samples(half, config.swept_spacing), jnp.float32)
+    occ = mark_swept_links(fused.occ, m.grasp.swept_R, m.grasp.swept_t, m.grasp.swept_mask, samples,
+                           jnp.asarray(half, jnp.float32))
+    occ = mark(occ, m.points, m.valid, OCCUPIED)
+    return Fused(cloud, occ)
