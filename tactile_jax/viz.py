@@ -54,3 +54,61 @@ def gallery(db, path: str | Path = "db_gallery.png", clouds: bool = False, cols:
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+PAD_TITLES = ("middle proximal", "middle distal", "left proximal", "left distal",
+              "right proximal", "right distal")
+
+
+def tactile_images(signal, rows: int, cols: int, path: str | Path = "tactile.png",
+                   title: str | None = None, vmax: float | None = None) -> Path:
+    """The six pads' tactile images side by side, like the paper's Fig. 12.
+
+    Args:
+      signal: (6, rows·cols) sensel signals (row-major: rows along the link).
+    """
+    sig = np.asarray(signal).reshape(6, rows, cols)
+    vmax = vmax or max(float(sig.max()), 1e-9)
+    fig, axes = plt.subplots(1, 6, figsize=(9, 3.4))
+    for k, ax in enumerate(axes):
+        im = ax.imshow(sig[k], cmap="inferno", vmin=0, vmax=vmax, origin="lower")
+        ax.set_title(PAD_TITLES[k], fontsize=8)
+        ax.set_xticks([]), ax.set_yticks([])
+    fig.colorbar(im, ax=axes, shrink=0.8, label="signal (e / e_max)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def fusion_3d(contacts, free_points, mesh=None, path: str | Path = "fusion.png",
+              title: str | None = None) -> Path:
+    """3-D plot of the cumulative contact cloud, the free-space cloud and the true object."""
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(111, projection="3d")
+    if mesh is not None:
+        ax.add_collection3d(Poly3DCollection(mesh.triangles, facecolors=(0.6, 0.6, 0.7, 0.15),
+                                             edgecolors="none"))
+    c = np.asarray(contacts)
+    f = np.asarray(free_points)
+    if len(f):
+        ax.scatter(f[:, 0], f[:, 1], f[:, 2], s=6, c="tab:green", alpha=0.35, label=f"free space ({len(f)})")
+    if len(c):
+        ax.scatter(c[:, 0], c[:, 1], c[:, 2], s=3, c="tab:red", label=f"contacts ({len(c)})")
+    allp = np.concatenate([x for x in (c, f) if len(x)] or [np.zeros((1, 3))])
+    mid, rad = allp.mean(0), max(np.abs(allp - allp.mean(0)).max(), 0.05)
+    ax.set_xlim(mid[0] - rad, mid[0] + rad), ax.set_ylim(mid[1] - rad, mid[1] + rad)
+    ax.set_zlim(mid[2] - rad, mid[2] + rad)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.set_zlabel("z (m)")
+    ax.legend(loc="upper left", fontsize=8)
+    if title:
+        ax.set_title(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
