@@ -24,3 +24,10 @@ def db45(cache_dir) -> "tj.ObjectDatabase":
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def true45(db45):
+    """The simulator's true geometry (SDFs and triangles) of the 45 objects."""
+    from tactile_jax.sensing import true_geometry_from_database
+    return true_geometry_from_database(db45)

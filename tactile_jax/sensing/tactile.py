@@ -158,7 +158,7 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
 
     The arm's motion is abstracted: the wrist translates by up to ``travel`` metres. Contact is
     any part of the open hand penetrating the object by ``stop_compression`` (the force-torque
-    sensors of §4.1.3).
+    sensors of §4.1.3), found on the SDF and checked on the exact pad images.
 
     Returns:
       T_world_eef at contact (or after the full travel), (4, 4); and whether contact happened.
@@ -186,6 +186,27 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
 
     lo, _ = jax.lax.fori_loop(0, n_bisect, bisect, (lo, hi))
     d = jnp.where(touched & (k > 0), lo, jnp.where(touched, 0.0, travel))
+
+    # Walls thinner than about two SDF cells are invisible to the search above: where the exact
+    # tactile images at the stop show an overshoot, back off along the approach by bisection on
+    # the exact images (ray casting), so that no pad starts the closing over-compressed.
+    pad_R0, pad_t0, _, _ = gripper.kinematics(q_open)
+
+    def exact_max(d_):
+        T = T_world_eef.at[:3, 3].add(d_ * T_world_eef[:3, 2])
+        R_w = jnp.einsum("ij,ljk->lik", T[:3, :3], pad_R0)
+        return jnp.max(pad_compression(gripper, geom, obj, T_world_obj, R_w, _transform(T, pad_t0)))
+
+    over = exact_max(d) > 2.0 * stop_compression
+
+    def back_off(_, lohi):
+        lo, hi = lohi
+        mid = 0.5 * (lo + hi)
+        deep = exact_max(mid) >= stop_compression
+        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
+
+    lo2, _ = jax.lax.fori_loop(0, n_bisect, back_off, (jnp.zeros(()), d))
+    d = jnp.where(over, lo2, d)
     return T_world_eef.at[:3, 3].add(d * T_world_eef[:3, 2]), touched & (k > 0)
 
 

@@ -1,0 +1,72 @@
+"""Acceptance over the whole built-in database (noise off)."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import trimesh
+
+from tactile_jax.exploration import random_wrist_pose
+from tactile_jax.sensing import GROUND, Gripper
+from tactile_jax.sensing.fusion import free_space_cloud
+from tactile_jax.sensing.measure import fuse, init_fused, measure
+
+
+def test_1024_grasps_one_compile_contacts_on_surface(db45, true45):
+    g = Gripper()
+    prof = GROUND.noiseless()
+
+    @jax.jit
+    @jax.vmap
+    @chex.assert_max_traces(n=1)
+    def grasp(key, obj):
+        k_pose, k_meas = jax.random.split(key)
+        return measure(k_meas, g, true45, prof, obj, jnp.eye(4), random_wrist_pose(k_pose, jnp.zeros(3)))
+
+    chex.clear_trace_counter()
+    n = 1024
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(11), i))(jnp.arange(n))
+    objs = jnp.arange(n) % db45.n_objects
+    m = grasp(keys, objs)
+    pts, valid = np.asarray(m.points), np.asarray(m.valid)
+    assert np.isfinite(pts).all() and np.isfinite(np.asarray(m.signal)).all()
+    rate = valid.any(1).mean()
+    print(f"\nrandom grasps with contact over 45 objects (ground, noise off): {rate:.3f}")
+    worst = 0.0
+    for o in range(db45.n_objects):
+        sel = np.asarray(objs) == o
+        P = pts[sel][valid[sel]]
+        if len(P):
+            d = np.abs(trimesh.proximity.signed_distance(db45.mesh(o), P))
+            worst = max(worst, float(d.max()))
+    print(f"largest contact-to-surface distance: {worst * 1e3:.4f} mm")
+    assert worst < 5e-4
+    m2 = grasp(keys[:1024], objs[:1024])                     # same shapes: no new trace
+    np.testing.assert_array_equal(np.asarray(m2.points), pts)
+
+
+def test_free_space_never_inside_an_object(db45, true45):
+    g = Gripper()
+    prof = GROUND.noiseless()
+
+    def run(key, obj):
+        fused = init_fused(jnp.zeros(3))
+
+        def step(fused, k):
+            k_pose, k_meas = jax.random.split(k)
+            m = measure(k_meas, g, true45, prof, obj, jnp.eye(4), random_wrist_pose(k_pose, jnp.zeros(3)))
+            return fuse(fused, m, g), None
+
+        fused, _ = jax.lax.scan(step, fused, jax.random.split(key, 6))
+        return free_space_cloud(fused.occ, fused.cloud)
+
+    free, mask = jax.jit(jax.vmap(run))(jax.random.split(jax.random.key(5), db45.n_objects),
+                                        jnp.arange(db45.n_objects))
+    total = 0
+    for o in range(db45.n_objects):
+        F = np.asarray(free[o])[np.asarray(mask[o])]
+        total += len(F)
+        if len(F):
+            sd = trimesh.proximity.signed_distance(db45.mesh(o), F)      # positive inside
+            assert sd.max() < 0, (db45.names[o], sd.max())
+    assert total > 45 * 20
