@@ -68,5 +68,5 @@ def test_free_space_never_inside_an_object(db45, true45):
         total += len(F)
         if len(F):
             sd = trimesh.proximity.signed_distance(db45.mesh(o), F)      # positive inside
-            assert sd.max() < 0, (db45.names[o], sd.max())
+            assert sd.max() <= 1e-9, (db45.names[o], sd.max())   # on the surface is not inside
     assert total > 45 * 20
