@@ -7,6 +7,11 @@ Database (§4.2):
     db.summary()
 Geometry kernels (jit, vmap-friendly, one point or one cloud at a time):
     field_distance, field_nearest, fpfh, estimate_normals, radius_neighbors, ray_cast
+Simulated sensing (§3, §4.1), one grasp at a time (vmap over grasps):
+    gripper = tactile_jax.Gripper(); world = tactile_jax.true_geometry_from_database(db)
+    m = tactile_jax.measure(key, gripper, world, tactile_jax.GROUND, obj, T_world_obj, T_cmd_eef)
+    fused = tactile_jax.fuse(tactile_jax.init_fused(centre), m, gripper)
+Exploration: random_wrist_pose, cone_wrist_pose (widest unexplored cone).
 """
 
 from .geometry import (FPFH_DIM, DistanceField, Triangles, build_distance_field, estimate_normals,
@@ -17,6 +22,13 @@ from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, LoadRepor
                       ObjectDatabase, ScannerConfig, build_database, default_cache_dir,
                       display_name, load_cached, load_database, load_folder, load_mesh,
                       make_object, make_subset, object_names)
+
+from .exploration import cone_directions, cone_wrist_pose, random_wrist_pose, widest_cone
+from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Gripper, PadSpec,
+                      SensorProfile, TrueGeometry, approach, build_true_geometry, close_fingers,
+                      true_geometry_from_database)
+from .sensing.fusion import ContactCloud, Occupancy, free_space_cloud
+from .sensing.measure import FusionConfig, Fused, Measurement, fuse, init_fused, measure
 
 __version__ = "0.1.0"
 
