@@ -89,6 +89,8 @@ class Grasp(NamedTuple):
     pad_R, pad_t: (6, 3, 3), (6, 3) pad frames T_world_pad = T_world_eef · T_eef_pad(q).
     swept_R, swept_t: (S, 6, 3, 3), (S, 6, 3) link boxes along the closing motion.
     swept_mask: (S, 6) bool, True for samples the link actually passed through.
+    cull_overflow: (6,) bool, True where a pad's triangle cull was not exact (see
+      :func:`pad_compression`).
     """
 
     q: jax.Array
@@ -100,6 +102,7 @@ class Grasp(NamedTuple):
     swept_R: jax.Array
     swept_t: jax.Array
     swept_mask: jax.Array
+    cull_overflow: jax.Array
 
 
 def _transform(T: jax.Array, p: jax.Array) -> jax.Array:
@@ -268,23 +271,27 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     lo2, _ = jax.lax.fori_loop(0, n_backoff, back_off, (jnp.zeros(3), s))
     s = jnp.where(over, lo2, s)
     q = _q_of(gripper, s)
-    _, compression, R_w, t_w = exact(s)
+    _, _, R_w, t_w = exact(s)
+    compression, overflow = pad_compression(gripper, geom, obj, T_world_obj, R_w, t_w,
+                                            return_overflow=True)
 
     swept = jax.vmap(lambda s_: gripper.kinematics(_q_of(gripper, jnp.full(3, s_))))(grid)
     sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
     sw_t = swept[3] @ T_world_eef[:3, :3].T + T_world_eef[:3, 3]
     mask = jnp.repeat(grid[:, None] <= s[None, :] + 1e-6, 2, axis=1)             # (S, 6)
-    return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask)
+    return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask, overflow)
 
 
 def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_R_w, pad_t_w,
-                    k_triangles: int = 192):
+                    k_triangles: int = 384, return_overflow: bool = False):
     """(6, n) exact foam compression of every sensel (ray casting along the pad normals).
 
     Each pad casts its rays only against the ``k_triangles`` triangles that may reach its foam
-    box (6 × 3 × 0.4 cm), ranked by a lower bound of their distance to the box (bounding sphere
-    against box). The cull is exact while fewer than ``k_triangles`` triangles touch the box's
-    neighbourhood; the test suite checks the images against trimesh ray casting.
+    box (6 × 3 × 0.4 cm), ranked by a lower bound of their distance to the box (the larger of
+    bounding sphere against box and triangle plane against box). The cull is exact while no more
+    than ``k_triangles`` triangles pass that bound (fans of thin triangles, as at the stem of a
+    revolved glass, need a few hundred); with ``return_overflow`` a (6,) flag says where more did.
+    The test suite checks the images against trimesh ray casting.
     """
     foam = gripper.pad.foam
     T_obj_world = _inverse(T_world_obj)
@@ -303,7 +310,12 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
         R_o = T_obj_world[:3, :3] @ R_w
         centre = _transform(T_obj_world, t_w[None])[0] + R_o[:, 2] * (foam / 2)
         c_pad = (centroid - centre) @ R_o                                       # (F, 3)
-        gap = jnp.linalg.norm(c_pad - jnp.clip(c_pad, -half, half), axis=-1) - radius
+        sphere_gap = jnp.linalg.norm(c_pad - jnp.clip(c_pad, -half, half), axis=-1) - radius
+        # the plane of a long sliver triangle can stay far from the box even when its bounding
+        # sphere does not: the larger of the two lower bounds ranks the triangles
+        extent = jnp.abs(tris.normal @ R_o) @ half
+        plane_gap = jnp.abs(jnp.sum((centre - tris.v0) * tris.normal, -1)) - extent
+        gap = jnp.maximum(sphere_gap, plane_gap)
         _, near = jax.lax.top_k(jnp.where(tris.mask, -gap, -jnp.inf), k)
         sub = Triangles(*(a[near] for a in tris))
         base = _transform(T_obj_world, sensels @ R_w.T + t_w)
@@ -311,9 +323,10 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
         t, _ = jax.vmap(lambda o: ray_cast(sub, o, normal))(base)
         inside = jax.vmap(lambda p: sdf(geom, obj, p))(base) < -0.5 * foam
         c = jnp.clip(foam - jnp.where(jnp.isfinite(t), t, 2 * foam), 0.0, foam)
-        return jnp.where(inside, foam, c)
+        return jnp.where(inside, foam, c), jnp.sum(gap <= 0) > k
 
-    return jax.vmap(one_pad)(pad_R_w, pad_t_w)
+    c, overflow = jax.vmap(one_pad)(pad_R_w, pad_t_w)
+    return (c, overflow) if return_overflow else c
 
 
 def signal(compression: jax.Array, profile: SensorProfile, foam: float) -> jax.Array:

@@ -31,6 +31,7 @@ def test_1024_grasps_one_compile_contacts_on_surface(db45, true45):
     m = grasp(keys, objs)
     pts, valid = np.asarray(m.points), np.asarray(m.valid)
     assert np.isfinite(pts).all() and np.isfinite(np.asarray(m.signal)).all()
+    assert not bool(np.asarray(m.grasp.cull_overflow).any())      # every image exact
     rate = valid.any(1).mean()
     print(f"\nrandom grasps with contact over 45 objects (ground, noise off): {rate:.3f}")
     worst = 0.0

@@ -100,3 +100,4 @@ def test_grasps_compression_matches_trimesh_and_contacts_lie_on_surface(world):
             d = np.abs(trimesh.proximity.signed_distance(mesh, P))
             assert d.max() < 5e-4, (names[int(objs[k])], d.max())
     assert np.isfinite(np.asarray(g.compression)).all() and np.isfinite(pw).all()
+    assert not bool(np.asarray(g.cull_overflow).any())
