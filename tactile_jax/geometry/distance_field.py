@@ -128,7 +128,7 @@ def _leaf(a: jax.Array, obj):
     return a if obj is None else a[obj]
 
 
-def _trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
+def trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
     """Trilinear interpolation at continuous node coordinates u in [0, G-1] (8 scalar gathers).
 
     With ``cell`` also returns the Lipschitz lower bound max_c (d(c) − |x − c|) over the 8
@@ -176,10 +176,10 @@ def field_distance(field: DistanceField, p: jax.Array, obj: jax.Array | int | No
     """
     cell = _leaf(field.cell, obj)
     uq, delta = _project(p, _leaf(field.origin, obj), cell, field.dist.shape[-1])
-    d_near, lower_q = _trilinear(field.dist, uq, obj, cell)
+    d_near, lower_q = trilinear(field.dist, uq, obj, cell)
     far_cell = _leaf(field.far_cell, obj)
     fq, fdelta = _project(p, _leaf(field.far_origin, obj), far_cell, field.far_dist.shape[-1])
-    _, lower_far = _trilinear(field.far_dist, fq, obj, far_cell)
+    _, lower_far = trilinear(field.far_dist, fq, obj, far_cell)
     d_beyond, beyond = _outside_bound(fdelta, _leaf(field.far_margin, obj), lower_far)
     # Between the grids take the larger of two lower bounds: the far grid's, and the near
     # grid's outside bound (tighter just outside the near grid).

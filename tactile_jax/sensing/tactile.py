@@ -136,6 +136,22 @@ def _finger_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q)
     return jnp.maximum(pen[0::2], pen[1::2])
 
 
+def _bisect(deep_at, lo: jax.Array, hi: jax.Array, n: int):
+    """Shrink [lo, hi] ``n`` times around where ``deep_at`` turns True; ``lo`` stays short of it.
+
+    ``deep_at`` maps a parameter of the shape of ``lo`` to a boolean of the same shape, so the
+    three fingers (or one approach distance) are bisected at once.
+    """
+
+    def body(_, lohi):
+        lo, hi = lohi
+        mid = 0.5 * (lo + hi)
+        deep = deep_at(mid)
+        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
+
+    return jax.lax.fori_loop(0, n, body, (lo, hi))
+
+
 def _palm_probes(gripper: Gripper) -> np.ndarray:
     """(P, 3) points on the palm's front disc and rim, EEF frame."""
     r, h = gripper.mj_model.geom_size[gripper.palm_geom_id][:2]
@@ -181,13 +197,7 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
     hi = jnp.where(touched, grid[k], travel)
     lo = jnp.where(touched, grid[jnp.maximum(k - 1, 0)], travel)
 
-    def bisect(_, lohi):
-        lo, hi = lohi
-        mid = 0.5 * (lo + hi)
-        deep = pen(mid) >= stop_compression
-        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
-
-    lo, _ = jax.lax.fori_loop(0, n_bisect, bisect, (lo, hi))
+    lo, _ = _bisect(lambda d_: pen(d_) >= stop_compression, lo, hi, n_bisect)
     d = jnp.where(touched & (k > 0), lo, jnp.where(touched, 0.0, travel))
 
     # Walls thinner than about two SDF cells are invisible to the search above: where the exact
@@ -202,13 +212,7 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
 
     over = exact_max(d) > 2.0 * stop_compression
 
-    def back_off(_, lohi):
-        lo, hi = lohi
-        mid = 0.5 * (lo + hi)
-        deep = exact_max(mid) >= stop_compression
-        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
-
-    lo2, _ = jax.lax.fori_loop(0, n_bisect, back_off, (jnp.zeros(()), d))
+    lo2, _ = _bisect(lambda d_: exact_max(d_) >= stop_compression, jnp.zeros(()), d, n_bisect)
     d = jnp.where(over, lo2, d)
     return T_world_eef.at[:3, 3].add(d * T_world_eef[:3, 2]), touched & (k > 0)
 
@@ -240,13 +244,7 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     lo = jnp.where(any_hit, grid[jnp.maximum(k - 1, 0)], 1.0)
     lo = jnp.where(any_hit & (k == 0), 0.0, lo)
 
-    def bisect(_, lohi):
-        lo, hi = lohi
-        mid = 0.5 * (lo + hi)
-        deep = pen_at(mid) >= stop_compression
-        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
-
-    lo, hi = jax.lax.fori_loop(0, n_bisect, bisect, (lo, hi))
+    lo, hi = _bisect(lambda s_: pen_at(s_) >= stop_compression, lo, hi, n_bisect)
     s = jnp.where(any_hit, lo, 1.0)            # the last configuration short of the threshold
 
     def exact(s_):
@@ -262,13 +260,7 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     c_max, _, _, _ = exact(s)
     over = c_max > 2.0 * stop_compression
 
-    def back_off(_, lohi):
-        lo, hi = lohi
-        mid = 0.5 * (lo + hi)
-        deep = exact(mid)[0] >= stop_compression
-        return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
-
-    lo2, _ = jax.lax.fori_loop(0, n_backoff, back_off, (jnp.zeros(3), s))
+    lo2, _ = _bisect(lambda s_: exact(s_)[0] >= stop_compression, jnp.zeros(3), s, n_backoff)
     s = jnp.where(over, lo2, s)
     q = _q_of(gripper, s)
     _, _, R_w, t_w = exact(s)

@@ -20,6 +20,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from ..geometry.distance_field import trilinear
 from ..geometry.raycast import Triangles, triangles_from_mesh
 
 
@@ -89,14 +90,7 @@ def sdf(geom: TrueGeometry, obj: jax.Array, p_obj: jax.Array) -> jax.Array:
     g = geom.sdf.shape[-1]
     u = (p_obj - geom.origin[obj]) / geom.cell[obj]
     uq = jnp.clip(u, 0.0, g - 1.0)
-    i0 = jnp.clip(jnp.floor(uq), 0, g - 2).astype(jnp.int32)
-    f = uq - i0
-    val = 0.0
-    for dx in (0, 1):
-        for dy in (0, 1):
-            for dz in (0, 1):
-                w = ((f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1]) * (f[2] if dz else 1 - f[2]))
-                val = val + w * geom.sdf[obj, i0[0] + dx, i0[1] + dy, i0[2] + dz]
+    val = trilinear(geom.sdf, uq, obj)
     out = jnp.sum(jnp.abs(u - uq)) * geom.cell[obj]
     return jnp.where(out > 0, out + jnp.abs(val), val)
 
