@@ -114,6 +114,12 @@ def _inverse(T: jax.Array) -> jax.Array:
     return jnp.eye(4, dtype=T.dtype).at[:3, :3].set(R.T).at[:3, 3].set(-R.T @ t)
 
 
+def _pads_world(gripper: Gripper, T_world_eef: jax.Array, q: jax.Array):
+    """Pad frames in the world at joint angles q: rotations (6, 3, 3) and origins (6, 3)."""
+    pad_R, pad_t, _, _ = gripper.kinematics(q)
+    return jnp.einsum("ij,ljk->lik", T_world_eef[:3, :3], pad_R), _transform(T_world_eef, pad_t)
+
+
 def _q_of(gripper: Gripper, s: jax.Array) -> jax.Array:
     """Joint angles (6,) of the coupled closing motion at per-finger parameters s (3,)."""
     lo = jnp.asarray(gripper.q_open, jnp.float32)
@@ -203,12 +209,9 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
     # Walls thinner than about two SDF cells are invisible to the search above: where the exact
     # tactile images at the stop show an overshoot, back off along the approach by bisection on
     # the exact images (ray casting), so that no pad starts the closing over-compressed.
-    pad_R0, pad_t0, _, _ = gripper.kinematics(q_open)
-
     def exact_max(d_):
         T = T_world_eef.at[:3, 3].add(d_ * T_world_eef[:3, 2])
-        R_w = jnp.einsum("ij,ljk->lik", T[:3, :3], pad_R0)
-        return jnp.max(pad_compression(gripper, geom, obj, T_world_obj, R_w, _transform(T, pad_t0)))
+        return jnp.max(pad_compression(gripper, geom, obj, T_world_obj, *_pads_world(gripper, T, q_open)))
 
     over = exact_max(d) > 2.0 * stop_compression
 
@@ -248,24 +251,19 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     s = jnp.where(any_hit, lo, 1.0)            # the last configuration short of the threshold
 
     def exact(s_):
-        """Per-finger maximum exact compression (3,) and the pad frames at closing s_."""
-        pad_R, pad_t, _, _ = gripper.kinematics(_q_of(gripper, s_))
-        R_w = jnp.einsum("ij,ljk->lik", T_world_eef[:3, :3], pad_R)
-        t_w = _transform(T_world_eef, pad_t)
-        c = pad_compression(gripper, geom, obj, T_world_obj, R_w, t_w)
-        return jnp.maximum(c[0::2].max(1), c[1::2].max(1)), c, R_w, t_w
+        """Per-finger maximum exact compression (3,), the images, their cull flags and the pad
+        frames at closing s_."""
+        R_w, t_w = _pads_world(gripper, T_world_eef, _q_of(gripper, s_))
+        c, overflow = pad_compression(gripper, geom, obj, T_world_obj, R_w, t_w, return_overflow=True)
+        return jnp.maximum(c[0::2].max(1), c[1::2].max(1)), c, overflow, R_w, t_w
 
     # The SDF cannot resolve walls thinner than about two cells: where the exact images show an
     # overshoot, back the finger off by bisection on the exact compression.
-    c_max, _, _, _ = exact(s)
-    over = c_max > 2.0 * stop_compression
-
+    over = exact(s)[0] > 2.0 * stop_compression
     lo2, _ = _bisect(lambda s_: exact(s_)[0] >= stop_compression, jnp.zeros(3), s, n_backoff)
     s = jnp.where(over, lo2, s)
     q = _q_of(gripper, s)
-    _, _, R_w, t_w = exact(s)
-    compression, overflow = pad_compression(gripper, geom, obj, T_world_obj, R_w, t_w,
-                                            return_overflow=True)
+    _, compression, overflow, R_w, t_w = exact(s)
 
     swept = jax.vmap(lambda s_: gripper.kinematics(_q_of(gripper, jnp.full(3, s_))))(grid)
     sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
