@@ -80,14 +80,24 @@ def _se3_exp(w: jax.Array, v: jax.Array) -> jax.Array:
 
 
 def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: SensorProfile,
-            obj: jax.Array, T_world_obj: jax.Array, T_cmd_eef: jax.Array,
+            obj: jax.Array, T_world_obj: jax.Array, plan,
             config: FusionConfig = FusionConfig()) -> Measurement:
-    """One grasp from a commanded wrist start pose: approach, close, read, contacts (eq. 1-3)."""
+    """One grasp from a commanded start: approach, close, read, contacts (eq. 1-3).
+
+    Args:
+      plan: a :class:`~tactile_jax.exploration.GraspPlan` (start pose, approach axis in the
+        wrist frame, travel), or a (4, 4) commanded wrist pose that approaches palm first along
+        its z axis for ``config.travel``.
+    """
+    if hasattr(plan, "axis_eef"):
+        T_cmd_eef, axis_eef, travel = plan.T_eef, plan.axis_eef, plan.travel
+    else:
+        T_cmd_eef, axis_eef, travel = plan, None, config.travel
     k_eef_r, k_eef_t, k_read, k_model = jax.random.split(key, 4)
     delta = _se3_exp(profile.eef_sigma_rot * jax.random.normal(k_eef_r, (3,)),
                      profile.eef_sigma_pos * jax.random.normal(k_eef_t, (3,)))
     T_true = T_cmd_eef @ delta
-    T_true, touched = approach(gripper, geom, obj, T_world_obj, T_true, config.travel)
+    T_true, touched = approach(gripper, geom, obj, T_world_obj, T_true, travel, axis_eef=axis_eef)
     g = close_fingers(gripper, geom, obj, T_world_obj, T_true, profile.stop_compression)
     T_meas = T_true @ jnp.linalg.inv(delta)
     # pad frames as the robot computes them: believed wrist pose and measured joint angles

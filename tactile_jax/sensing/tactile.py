@@ -48,6 +48,8 @@ class SensorProfile:
     peak_frac: compression fraction of the signal peak (Fig. 5: 80 %); drop: relative fall-off.
     stop_compression: compression (m) at which a closing finger stops (contact detected).
     eef_sigma_pos, eef_sigma_rot: σ of the commanded-minus-true wrist pose (m, rad per axis).
+    lead_pad: the pad that pad-first exploration steers onto the surface (§4.1.3 points the middle
+      finger's proximal pad, 0; underwater the only sensing pad is the middle distal one, 1).
     """
 
     name: str
@@ -61,6 +63,7 @@ class SensorProfile:
     peak_frac: float = 0.8
     drop: float = 0.6
     stop_compression: float = 0.001
+    lead_pad: int = 0
 
     def noiseless(self) -> "SensorProfile":
         """The same profile with every noise source off (for tests and ground truth)."""
@@ -75,7 +78,8 @@ GROUND = SensorProfile("ground", active_pads=(0, 1, 2, 3, 4, 5), gain=1.0, signa
 #: foam (weaker, noisier light: half the gain, three times the noise; a 0.5 mm change is still
 #: above the detection threshold), a less precise arm (5 mm, 1°).
 UNDERWATER = SensorProfile("underwater", active_pads=(1,), gain=0.5, signal_noise=0.03,
-                           sigma_sensel=0.0005, eef_sigma_pos=0.005, eef_sigma_rot=np.radians(1.0))
+                           sigma_sensel=0.0005, eef_sigma_pos=0.005, eef_sigma_rot=np.radians(1.0),
+                           lead_pad=1)
 PROFILES = {"ground": GROUND, "underwater": UNDERWATER}
 
 
@@ -91,6 +95,8 @@ class Grasp(NamedTuple):
     swept_mask: (S, 6) bool, True for samples the link actually passed through.
     cull_overflow: (6,) bool, True where a pad's triangle cull was not exact (see
       :func:`pad_compression`).
+    link_cull_overflow: (3,) bool, True where a finger's exact link sweep saw more candidate
+      triangles than it tests (conservative; see :func:`close_fingers`).
     """
 
     q: jax.Array
@@ -103,6 +109,7 @@ class Grasp(NamedTuple):
     swept_t: jax.Array
     swept_mask: jax.Array
     cull_overflow: jax.Array
+    link_cull_overflow: jax.Array
 
 
 def _transform(T: jax.Array, p: jax.Array) -> jax.Array:
@@ -120,14 +127,14 @@ def _pads_world(gripper: Gripper, T_world_eef: jax.Array, q: jax.Array):
     return jnp.einsum("ij,ljk->lik", T_world_eef[:3, :3], pad_R), _transform(T_world_eef, pad_t)
 
 
-def _q_of(gripper: Gripper, s: jax.Array) -> jax.Array:
+def closing_q(gripper: Gripper, s: jax.Array) -> jax.Array:
     """Joint angles (6,) of the coupled closing motion at per-finger parameters s (3,)."""
     lo = jnp.asarray(gripper.q_open, jnp.float32)
     hi = jnp.asarray(gripper.joint_range[:, 1], jnp.float32)
     return lo + jnp.repeat(s, 2) * (hi - lo)
 
 
-def _finger_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) -> jax.Array:
+def finger_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) -> jax.Array:
     """(3,) deepest penetration (m, >= 0) of each finger's foam surface and link probes."""
     pad_R, pad_t, link_R, link_t = gripper.kinematics(q)
     foam_top = jnp.asarray(gripper.sensels_pad(), jnp.float32).at[:, 2].set(gripper.pad.foam)
@@ -172,31 +179,38 @@ def hand_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) ->
     """() deepest penetration of the open hand (pads' foam, links, palm) into the object."""
     palm = _transform(T_obj_eef, jnp.asarray(_palm_probes(gripper), jnp.float32))
     d_palm = jax.vmap(lambda p: sdf(geom, obj, p))(palm)
-    return jnp.maximum(jnp.max(_finger_penetration(gripper, geom, obj, T_obj_eef, q)),
+    return jnp.maximum(jnp.max(finger_penetration(gripper, geom, obj, T_obj_eef, q)),
                        jnp.max(jnp.maximum(-d_palm, 0.0)))
 
 
 def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
-             T_world_eef: jax.Array, travel: float, n_steps: int = 48, n_bisect: int = 8,
-             stop_compression: float = 0.0005) -> tuple[jax.Array, jax.Array]:
-    """Move the open hand straight along its approach axis (EEF z) until first contact.
+             T_world_eef: jax.Array, travel: jax.Array | float, n_steps: int = 48, n_bisect: int = 8,
+             stop_compression: float = 0.0005, axis_eef: jax.Array | None = None
+             ) -> tuple[jax.Array, jax.Array]:
+    """Move the open hand straight along ``axis_eef`` (default: EEF z) until first contact.
 
     The arm's motion is abstracted: the wrist translates by up to ``travel`` metres. Contact is
     any part of the open hand penetrating the object by ``stop_compression`` (the force-torque
     sensors of §4.1.3), found on the SDF and checked on the exact pad images.
 
+    Args:
+      axis_eef: (3,) unit direction of the motion in the wrist's own frame (so an error of the
+        wrist's orientation turns the motion with it, as on a real arm).
+
     Returns:
       T_world_eef at contact (or after the full travel), (4, 4); and whether contact happened.
     """
+    axis_eef = jnp.array([0.0, 0.0, 1.0]) if axis_eef is None else axis_eef
     T_obj_eef0 = _inverse(T_world_obj) @ T_world_eef
-    axis = T_obj_eef0[:3, 2]
+    axis = T_obj_eef0[:3, :3] @ axis_eef
+    axis_w = T_world_eef[:3, :3] @ axis_eef
     q_open = jnp.asarray(gripper.q_open, jnp.float32)
 
     def pen(d):
         T = T_obj_eef0.at[:3, 3].add(d * axis)
         return hand_penetration(gripper, geom, obj, T, q_open)
 
-    grid = jnp.linspace(0.0, travel, n_steps)
+    grid = jnp.linspace(0.0, 1.0, n_steps) * travel
     hit = jax.vmap(pen)(grid) >= stop_compression
     touched = hit.any()
     k = jnp.argmax(hit)
@@ -210,19 +224,86 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
     # tactile images at the stop show an overshoot, back off along the approach by bisection on
     # the exact images (ray casting), so that no pad starts the closing over-compressed.
     def exact_max(d_):
-        T = T_world_eef.at[:3, 3].add(d_ * T_world_eef[:3, 2])
+        T = T_world_eef.at[:3, 3].add(d_ * axis_w)
         return jnp.max(pad_compression(gripper, geom, obj, T_world_obj, *_pads_world(gripper, T, q_open)))
 
     over = exact_max(d) > 2.0 * stop_compression
 
     lo2, _ = _bisect(lambda d_: exact_max(d_) >= stop_compression, jnp.zeros(()), d, n_bisect)
     d = jnp.where(over, lo2, d)
-    return T_world_eef.at[:3, 3].add(d * T_world_eef[:3, 2]), touched & (k > 0)
+    return T_world_eef.at[:3, 3].add(d * axis_w), touched & (k > 0)
+
+
+def box_overlaps_triangles(tris: Triangles, centre: jax.Array, R: jax.Array, half: jax.Array) -> jax.Array:
+    """(F,) whether each triangle overlaps the box (separating-axis test, 13 axes).
+
+    Args:
+      tris: triangles in the frame of ``centre``/``R`` (F of them; masked slots never overlap).
+      centre: (3,) box centre; R: (3, 3) box axes as columns; half: (3,) half sizes.
+    """
+    v0 = (tris.v0 - centre) @ R
+    v1 = v0 + tris.e1 @ R
+    v2 = v0 + tris.e2 @ R
+    u = jnp.stack([v0, v1, v2], 1)                                        # (F, 3 vertices, 3)
+
+    def separated(axis):                                                  # axis (F, 3)
+        p = jnp.einsum("fkj,fj->fk", u, axis)
+        r = jnp.abs(axis) @ half
+        return (jnp.max(p, 1) < -r) | (jnp.min(p, 1) > r)
+
+    sep = jnp.any((jnp.min(u, 1) > half) | (jnp.max(u, 1) < -half), -1)  # the box's own axes
+    edges = (v1 - v0, v2 - v1, v0 - v2)
+    sep = sep | separated(jnp.cross(edges[0], edges[1]))                 # the triangle's normal
+    zero = jnp.zeros_like(v0[:, 0])
+    for f in edges:                                                       # box axis × edge
+        for a in (jnp.stack([zero, -f[:, 2], f[:, 1]], -1), jnp.stack([f[:, 2], zero, -f[:, 0]], -1),
+                  jnp.stack([-f[:, 1], f[:, 0], zero], -1)):
+            sep = sep | separated(a)
+    return tris.mask & ~sep
+
+
+def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid, s,
+                     k_triangles: int, shrink: float):
+    """Exact sweep check of the link boxes (shrunk by ``shrink``) against the object's triangles.
+
+    Returns (3,) the index of the first closing sample (of ``grid``, up to each finger's ``s``)
+    at which a link of the finger overlaps a triangle (len(grid) where none does), and a (3,)
+    flag where the triangle cull (the ``k_triangles`` nearest to the swept region) was not exact.
+    """
+    tris = Triangles(*(a[obj] for a in geom.tris))
+    k = min(k_triangles, tris.v0.shape[0])
+    half = jnp.asarray(gripper.link_half_size, jnp.float32) - shrink             # (6, 3)
+    sw = jax.vmap(lambda s_: gripper.kinematics(closing_q(gripper, jnp.full(3, s_))))(grid)
+    R_o = jnp.einsum("ij,sljk->slik", T_obj_eef[:3, :3], sw[2])                  # (S, 6, 3, 3)
+    t_o = sw[3] @ T_obj_eef[:3, :3].T + T_obj_eef[:3, 3]                         # (S, 6, 3)
+    used = grid[:, None] <= jnp.repeat(s, 2)[None, :] + 1e-6                      # (S, 6)
+    centroid = tris.v0 + (tris.e1 + tris.e2) / 3.0
+    radius = jnp.max(jnp.stack([jnp.linalg.norm(centroid - tris.v0, axis=-1),
+                                jnp.linalg.norm(centroid - tris.v0 - tris.e1, axis=-1),
+                                jnp.linalg.norm(centroid - tris.v0 - tris.e2, axis=-1)]), 0)
+
+    def one_link(R_l, t_l, used_l, half_l):
+        # cull: triangles whose bounding sphere reaches the AABB of the used samples' boxes
+        reach = jnp.linalg.norm(half_l)
+        lo = jnp.min(jnp.where(used_l[:, None], t_l, jnp.inf), 0) - reach
+        hi = jnp.max(jnp.where(used_l[:, None], t_l, -jnp.inf), 0) + reach
+        gap = jnp.linalg.norm(centroid - jnp.clip(centroid, lo, hi), axis=-1) - radius
+        gap = jnp.where(tris.mask, gap, jnp.inf)
+        _, near = jax.lax.top_k(-gap, k)
+        sub = Triangles(*(a[near] for a in tris))
+        sub = sub._replace(mask=sub.mask & (gap[near] <= 0))
+        hits = jax.lax.map(lambda rt: jnp.any(box_overlaps_triangles(sub, rt[1], rt[0], half_l)), (R_l, t_l))
+        hits = hits & used_l
+        return jnp.where(hits.any(), jnp.argmax(hits), grid.shape[0]), jnp.sum(gap <= 0) > k
+
+    first, overflow = jax.vmap(one_link, in_axes=(1, 1, 1, 0))(R_o, t_o, used, half)
+    return jnp.minimum(first[0::2], first[1::2]), overflow[0::2] | overflow[1::2]
 
 
 def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
                   T_world_eef: jax.Array, stop_compression: float = 0.001, n_steps: int = 64,
-                  n_bisect: int = 7, n_backoff: int = 8) -> Grasp:
+                  n_bisect: int = 7, n_backoff: int = 8, k_links: int = 256,
+                  link_shrink: float = 0.002) -> Grasp:
     """Close Fingers (§4.1.3): each finger closes until contact or its joint limit.
 
     The three fingers close independently along a coupled proximal/distal motion. Contact is the
@@ -231,13 +312,17 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     object's signed distance field. The final tactile images are exact (ray casting against the
     object's triangles); where they show more than twice the stop compression (a wall too thin
     for the SDF), the finger is backed off by ``n_backoff`` bisection steps on the exact images.
-    Open Fingers is the reset to ``gripper.q_open``.
+    Before that, the link boxes, shrunk by ``link_shrink`` (the margin free-space marking uses),
+    are swept exactly against the ``k_links`` nearest triangles (separating axes); a finger whose
+    link would overlap the object stops at the sample before. So no swept sample that free space
+    is marked from overlaps the object, thin walls included. Open Fingers is the reset to
+    ``gripper.q_open``.
 
     Args:
       obj: () int object id into ``geom``; T_world_obj, T_world_eef: (4, 4) true poses.
     """
     T_obj_eef = _inverse(T_world_obj) @ T_world_eef
-    pen_at = lambda s: _finger_penetration(gripper, geom, obj, T_obj_eef, _q_of(gripper, s))
+    pen_at = lambda s: finger_penetration(gripper, geom, obj, T_obj_eef, closing_q(gripper, s))
     grid = jnp.linspace(0.0, 1.0, n_steps)
     pen = jax.vmap(lambda s: pen_at(jnp.full(3, s)))(grid)                       # (S, 3)
     hit = pen >= stop_compression
@@ -253,23 +338,30 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     def exact(s_):
         """Per-finger maximum exact compression (3,), the images, their cull flags and the pad
         frames at closing s_."""
-        R_w, t_w = _pads_world(gripper, T_world_eef, _q_of(gripper, s_))
+        R_w, t_w = _pads_world(gripper, T_world_eef, closing_q(gripper, s_))
         c, overflow = pad_compression(gripper, geom, obj, T_world_obj, R_w, t_w, return_overflow=True)
         return jnp.maximum(c[0::2].max(1), c[1::2].max(1)), c, overflow, R_w, t_w
 
-    # The SDF cannot resolve walls thinner than about two cells: where the exact images show an
-    # overshoot, back the finger off by bisection on the exact compression.
+    # The SDF cannot resolve walls thinner than about two cells. First, the links' non-sensing
+    # faces: an exact sweep of the link boxes against the triangles stops a finger at the last
+    # sample before its first overlap.
+    first, link_overflow = _first_link_hits(gripper, geom, obj, T_obj_eef, grid, s, k_links, link_shrink)
+    hit_link = first < n_steps
+    s = jnp.where(hit_link, jnp.minimum(s, grid[jnp.maximum(first - 1, 0)] * (first > 0)), s)
+    any_hit = any_hit | hit_link
+    # Then the pads: where the exact images show an overshoot, back the finger off by bisection
+    # on the exact compression (the open hand starts clear: the approach checks it).
     over = exact(s)[0] > 2.0 * stop_compression
     lo2, _ = _bisect(lambda s_: exact(s_)[0] >= stop_compression, jnp.zeros(3), s, n_backoff)
     s = jnp.where(over, lo2, s)
-    q = _q_of(gripper, s)
+    q = closing_q(gripper, s)
     _, compression, overflow, R_w, t_w = exact(s)
 
-    swept = jax.vmap(lambda s_: gripper.kinematics(_q_of(gripper, jnp.full(3, s_))))(grid)
+    swept = jax.vmap(lambda s_: gripper.kinematics(closing_q(gripper, jnp.full(3, s_))))(grid)
     sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
     sw_t = swept[3] @ T_world_eef[:3, :3].T + T_world_eef[:3, 3]
     mask = jnp.repeat(grid[:, None] <= s[None, :] + 1e-6, 2, axis=1)             # (S, 6)
-    return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask, overflow)
+    return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask, overflow, link_overflow)
 
 
 def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_R_w, pad_t_w,

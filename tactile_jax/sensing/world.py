@@ -30,12 +30,16 @@ class TrueGeometry(NamedTuple):
     sdf: (O, G, G, G) signed distance at the nodes (negative inside).
     origin: (O, 3) position of node (0, 0, 0); cell: (O,) node spacing.
     tris: :class:`Triangles` with a leading object axis (O, F, 3) / (O, F).
+    surface_points, surface_normals: (O, S, 3) an area-uniform sample of the surface with outward
+      normals (where a simulated operator may steer a pad: the random grasps of §6.1.1-6.1.2).
     """
 
     sdf: jax.Array
     origin: jax.Array
     cell: jax.Array
     tris: Triangles
+    surface_points: jax.Array
+    surface_normals: jax.Array
 
 
 def signed_distance_grid(mesh: trimesh.Trimesh, resolution: int = 64, margin: float = 0.03,
@@ -64,16 +68,24 @@ def signed_distance_grid(mesh: trimesh.Trimesh, resolution: int = 64, margin: fl
     return (sign * dist).reshape((resolution,) * 3).astype(np.float32), origin.astype(np.float32), np.float32(h)
 
 
+def surface_sample(mesh: trimesh.Trimesh, n: int = 4096, seed: int = 0):
+    """(n, 3) area-uniform surface points and (n, 3) outward face normals of one mesh (NumPy)."""
+    pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    return pts.astype(np.float32), mesh.face_normals[face].astype(np.float32)
+
+
 def build_true_geometry(meshes: list[trimesh.Trimesh], resolution: int = 64, margin: float = 0.03,
-                        tri_capacity: int | None = None) -> TrueGeometry:
-    """Stack the SDFs and triangle buffers of ``meshes`` (in database order)."""
+                        tri_capacity: int | None = None, n_surface: int = 4096) -> TrueGeometry:
+    """Stack the SDFs, triangle buffers and surface samples of ``meshes`` (in database order)."""
     grids = [signed_distance_grid(m, resolution, margin) for m in meshes]
+    surf = [surface_sample(m, n_surface) for m in meshes]
     cap = tri_capacity or max(512, -(-max(len(m.faces) for m in meshes) // 512) * 512)
     tris = [triangles_from_mesh(m.vertices, m.faces, capacity=cap) for m in meshes]
     stack = lambda xs: jnp.stack([jnp.asarray(x) for x in xs])
     return TrueGeometry(stack([g[0] for g in grids]), stack([g[1] for g in grids]),
                         stack([g[2] for g in grids]),
-                        Triangles(*(stack([getattr(t, f) for t in tris]) for f in Triangles._fields)))
+                        Triangles(*(stack([getattr(t, f) for t in tris]) for f in Triangles._fields)),
+                        stack([p for p, _ in surf]), stack([n for _, n in surf]))
 
 
 def true_geometry_from_database(db, resolution: int = 64, margin: float = 0.03) -> TrueGeometry:

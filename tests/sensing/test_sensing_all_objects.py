@@ -4,11 +4,10 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 import trimesh
 
-from tactile_jax.exploration import random_wrist_pose
-from tactile_jax.sensing import GROUND, Gripper
+from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
+from tactile_jax.sensing import GROUND, UNDERWATER, Gripper
 from tactile_jax.sensing.fusion import free_space_cloud
 from tactile_jax.sensing.measure import fuse, init_fused, measure
 
@@ -49,9 +48,6 @@ def test_1024_grasps_one_compile_contacts_on_surface(db45, true45):
     np.testing.assert_array_equal(np.asarray(m2.points), pts)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: a finger link can still pass into walls thinner "
-                   "than about two SDF cells (wine glass), so a swept cell centre can lie up to "
-                   "~0.5 mm inside; needs an exact link-mesh test (open in the sensing issue)")
 def test_free_space_never_inside_an_object(db45, true45):
     g = Gripper()
     prof = GROUND.noiseless()
@@ -77,3 +73,24 @@ def test_free_space_never_inside_an_object(db45, true45):
             sd = trimesh.proximity.signed_distance(db45.mesh(o), F)      # positive inside
             assert sd.max() <= 1e-9, (db45.names[o], sd.max())   # on the surface is not inside
     assert total > 45 * 20
+
+
+def test_pad_first_grasps_make_contact_on_all_objects(db45, true45):
+    """Acceptance: ≥ 90 % of grasps make contact, here for the hardest case (underwater: only the
+    middle distal pad reports, 5 mm / 1° wrist error), two grasps per object."""
+    g = Gripper()
+    prof = UNDERWATER
+
+    def grasp(key, obj):
+        m, tries = steer_until_contact(
+            key, lambda k: random_pad_grasp(k, g, true45, obj, jnp.eye(4), prof.lead_pad),
+            lambda k, plan: measure(k, g, true45, prof, obj, jnp.eye(4), plan), 3)
+        return m.valid.any(), m.valid.reshape(6, -1).any(1), tries
+
+    n = 2 * db45.n_objects
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(3), i))(jnp.arange(n))
+    hit, per_pad, tries = map(np.asarray, jax.jit(jax.vmap(grasp))(keys, jnp.arange(n) % db45.n_objects))
+    print(f"\nunderwater pad-first contact rate: {hit.mean():.3f}, mean tries {tries.mean():.2f}")
+    assert hit.mean() >= 0.9
+    assert not per_pad[:, [0, 2, 3, 4, 5]].any()             # only the middle distal pad reports
+    assert (tries >= 1).all() and (tries <= 3).all()
