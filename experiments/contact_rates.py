@@ -1,8 +1,12 @@
-"""Contact rate of random and cone exploration per sensing profile over a database (prints a table).
+"""Contact rate of the exploration strategies per sensing profile over a database (prints a table).
 
-    python experiments/contact_rates.py [--objects paper45] [--grasps 16]
+    python experiments/contact_rates.py [--objects paper45] [--grasps 8] [--strategies random,cone,...]
 
-A grasp "makes contact" when at least one active sensel is above the detection threshold.
+Strategies: ``random`` and ``cone`` steer the profile's lead pad onto the surface (pad first, as
+the paper's operator and coarse exploration do); ``random_palm`` and ``cone_palm`` approach palm
+first along the wrist axis. A grasp "makes contact" when at least one sensel of an active pad is
+above the detection threshold. Pad-first grasps are retried up to ``--tries`` times until one does
+(the operator of §6.1.1 watches the tactile image).
 """
 
 from __future__ import annotations
@@ -15,36 +19,57 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
-from tactile_jax.exploration import cone_directions, cone_wrist_pose, random_wrist_pose
+from tactile_jax.exploration import (cone_directions, cone_pad_grasp, cone_wrist_pose,
+                                     random_pad_grasp, random_wrist_pose, steer_until_contact)
 from tactile_jax.sensing import PROFILES, Gripper, true_geometry_from_database
 from tactile_jax.sensing.measure import fuse, init_fused, measure
 
 
-def main() -> None:
+def plan_fn(strategy, g, geom, prof, dirs):
+    T0 = jnp.eye(4)
+    if strategy == "random":
+        return lambda k, fused, obj: random_pad_grasp(k, g, geom, obj, T0, prof.lead_pad)
+    if strategy == "cone":
+        return lambda k, fused, obj: cone_pad_grasp(k, g, geom, obj, T0, fused.cloud, dirs,
+                                                    jnp.zeros(3), prof.lead_pad)
+    if strategy == "random_palm":
+        return lambda k, fused, obj: random_wrist_pose(k, jnp.zeros(3))
+    if strategy == "cone_palm":
+        return lambda k, fused, obj: cone_wrist_pose(k, fused.cloud, dirs, jnp.zeros(3))
+    raise SystemExit(f"--strategies: unknown strategy {strategy!r}")
+
+
+def main(argv=None, geom=None) -> list[tuple]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--objects", default="paper45")
-    ap.add_argument("--grasps", type=int, default=16, help="grasps (exploration steps) per object")
-    a = ap.parse_args()
-    db = tj.load_database(a.objects)
-    t0 = time.perf_counter()
-    geom = true_geometry_from_database(db)
-    print(f"true geometry of {db.n_objects} objects in {time.perf_counter() - t0:.1f} s")
+    ap.add_argument("--grasps", type=int, default=8, help="grasps (exploration steps) per object")
+    ap.add_argument("--strategies", default="random,cone")
+    ap.add_argument("--profiles", default="ground,underwater")
+    ap.add_argument("--tries", type=int, default=3,
+                    help="pad-first grasps retried until an active pad reports contact (the operator)")
+    a = ap.parse_args(argv)
+    db = tj.load_database(a.objects, progress=False)
+    if geom is None:
+        t0 = time.perf_counter()
+        geom = true_geometry_from_database(db)
+        print(f"true geometry of {db.n_objects} objects in {time.perf_counter() - t0:.1f} s")
     g = Gripper()
     dirs = cone_directions()
     rows = []
-    for pname, prof in PROFILES.items():
-        for strategy in ("random", "cone"):
-            def run(key, obj):
-                fused = init_fused(jnp.zeros(3))
+    for pname in a.profiles.split(","):
+        prof = PROFILES[pname]
+        for strategy in a.strategies.split(","):
+            plan = plan_fn(strategy, g, geom, prof, dirs)
 
+            def run(key, obj):
                 def step(fused, k):
-                    k_pose, k_meas = jax.random.split(k)
-                    T = (random_wrist_pose(k_pose, jnp.zeros(3)) if strategy == "random"
-                         else cone_wrist_pose(k_pose, fused.cloud, dirs, jnp.zeros(3)))
-                    m = measure(k_meas, g, geom, prof, obj, jnp.eye(4), T)
+                    tries = 1 if strategy.endswith("_palm") else a.tries
+                    m, _ = steer_until_contact(
+                        k, lambda kp: plan(kp, fused, obj),
+                        lambda km, p: measure(km, g, geom, prof, obj, jnp.eye(4), p), tries)
                     return fuse(fused, m, g), m.valid.any()
 
-                return jax.lax.scan(step, fused, jax.random.split(key, a.grasps))[1]
+                return jax.lax.scan(step, init_fused(jnp.zeros(3)), jax.random.split(key, a.grasps))[1]
 
             f = jax.jit(jax.vmap(run))
             t0 = time.perf_counter()
@@ -53,10 +78,12 @@ def main() -> None:
             per_obj = hits.mean(1)
             worst = int(np.argmin(per_obj))
             rows.append((pname, strategy, hits.mean(), db.names[worst], per_obj[worst], dt))
-    print(f"| profile | exploration | contact rate | worst object | its rate | seconds |")
+            print(rows[-1], flush=True)
+    print("| profile | exploration | contact rate | worst object | its rate | seconds |")
     print("|---|---|---:|---|---:|---:|")
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]} | {r[4]:.2f} | {r[5]:.0f} |")
+    return rows
 
 
 if __name__ == "__main__":

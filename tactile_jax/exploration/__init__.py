@@ -1,4 +1,12 @@
-"""Exploration strategies: random grasps (§6.1.1) and the widest unexplored cone (§4.1.3)."""
+"""Exploration strategies: random grasps (§6.1.1-6.1.2) and the widest unexplored cone (§4.1.3).
+
+Palm-first wrist poses (:func:`random_wrist_pose`, :func:`cone_wrist_pose`) approach along the
+wrist's z axis; pad-first plans (:func:`random_pad_grasp`, :func:`cone_pad_grasp`) steer a
+chosen tactile pad onto the surface, as the paper's operator and coarse exploration do.
+"""
 
 from .cone import cone_directions, cone_wrist_pose, widest_cone
 from .random_grasp import look_at, random_wrist_pose
+from .surface_grasp import (GraspPlan, along_z, cone_pad_grasp, line_surface_targets, plan_pad_grasp,
+                            steer_until_contact,
+                            random_pad_grasp, random_surface_targets)

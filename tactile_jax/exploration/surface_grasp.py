@@ -1,0 +1,229 @@
+"""Pad-first grasp planning: steer one tactile pad onto a point of the object's surface.
+
+The paper's data-collection grasps (§6.1.1-6.1.2) were made "by manually steering the gripper to
+random positions on the object's surface and closing the grasp", and its coarse exploration
+(§4.1.3) points "the normal vector of the middle finger's proximal tactile sensor" along the cone
+axis. Both place a chosen *lead pad* against the surface rather than the palm. This module is the
+simulated operator that does so:
+
+1. a target point on the true surface (a random surface sample, or where a straight line meets the
+   object) and the direction the lead pad should face;
+2. ``n_candidates`` pre-grasps, vmapped: the lead finger's closing parameter s_c, the roll of the
+   pad about its normal, a small tilt and an offset along the pad are drawn at random; the wrist
+   pose puts the lead pad (at s_c) just short of the target, facing it;
+3. the first candidate whose hand stays clear of the object (on the SDF) while open and while the
+   lead finger closes to s_c is kept (the least-penetrating one when none is clear);
+4. the plan starts the wrist ``back`` metres away and approaches along the pad normal until first
+   contact; Close Fingers then closes every finger.
+
+The planner reads the simulator's true geometry, as the human operator used their eyes; the
+estimators never see it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..geometry.raycast import ray_cast
+from ..sensing.gripper import Gripper
+from ..sensing.tactile import closing_q, hand_penetration
+from ..sensing.world import TrueGeometry, object_triangles
+
+
+class GraspPlan(NamedTuple):
+    """Where a grasp starts and how the wrist moves (world frame, commanded).
+
+    T_eef: (4, 4) commanded wrist start pose. axis_eef: (3,) unit approach direction in the
+    wrist's frame. travel: () the longest approach (m). clear: () whether a collision-free
+    pre-grasp was found (diagnostics).
+    """
+
+    T_eef: jax.Array
+    axis_eef: jax.Array
+    travel: jax.Array
+    clear: jax.Array
+
+
+def along_z(T_eef: jax.Array, travel: float) -> GraspPlan:
+    """A palm-first plan: approach along the wrist's z axis from ``T_eef``."""
+    return GraspPlan(T_eef, jnp.array([0.0, 0.0, 1.0]), jnp.asarray(travel, jnp.float32),
+                     jnp.asarray(True))
+
+
+def _frame(z: jax.Array, x_hint: jax.Array) -> jax.Array:
+    """(3, 3) rotation with z axis ``z`` and x axis the part of ``x_hint`` orthogonal to it."""
+    x = x_hint - jnp.dot(x_hint, z) * z
+    alt = jnp.where(jnp.abs(z[0]) < 0.9, jnp.array([1.0, 0, 0]), jnp.array([0, 1.0, 0]))
+    ok = jnp.linalg.norm(x) > 1e-6
+    x = jnp.where(ok, x, jnp.cross(alt, z))
+    x = x / jnp.linalg.norm(x)
+    return jnp.stack([x, jnp.cross(z, x), z], 1)
+
+
+def _rotate(v: jax.Array, axis: jax.Array, angle: jax.Array) -> jax.Array:
+    """Rodrigues rotation of v about the unit ``axis``."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return v * c + jnp.cross(axis, v) * s + axis * jnp.dot(axis, v) * (1 - c)
+
+
+def random_surface_targets(key: jax.Array, geom: TrueGeometry, obj: jax.Array,
+                           T_world_obj: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:
+    """``n`` random points of the true surface and their outward normals, (n, 3) world frame."""
+    i = jax.random.randint(key, (n,), 0, geom.surface_points.shape[1])
+    R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
+    return geom.surface_points[obj, i] @ R.T + t, geom.surface_normals[obj, i] @ R.T
+
+
+def line_surface_targets(geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
+                         origin: jax.Array, direction: jax.Array, n: int) -> jax.Array:
+    """Where the ray ``origin + t · direction`` first meets the true surface, and the ``n − 1``
+    surface samples nearest to that point (alternatives a steered pad can reach), (n, 3) world.
+
+    A ray that misses (a torus seen through its hole) starts from the surface sample closest to
+    the ray instead, so a straight approach along it still ends on the object.
+    """
+    R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
+    o_obj, d_obj = R.T @ (origin - t), R.T @ direction
+    hit_t, _ = ray_cast(object_triangles(geom, obj), o_obj, d_obj)
+    pts = geom.surface_points[obj]
+    rel = pts - o_obj
+    along = jnp.maximum(rel @ d_obj, 0.0)
+    off = jnp.sum((rel - along[:, None] * d_obj) ** 2, -1)
+    closest = pts[jnp.argmin(off)]
+    hit = jnp.isfinite(hit_t)
+    p_obj = jnp.where(hit, o_obj + jnp.where(hit, hit_t, 0.0) * d_obj, closest)
+    _, near = jax.lax.top_k(-jnp.sum((pts - p_obj) ** 2, -1), n - 1)
+    cands = jnp.concatenate([p_obj[None], pts[near]])
+    return cands @ R.T + t
+
+
+def plan_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: jax.Array,
+                   T_world_obj: jax.Array, p_world: jax.Array, facing_world: jax.Array,
+                   lead_pad: int, s_range: tuple[float, float] = (0.1, 1.0),
+                   max_tilt: float = 0.5, max_offset: float = 0.01, standoff: float = 0.003,
+                   back: float = 0.01, n_path: int = 4) -> GraspPlan:
+    """Plan a grasp whose ``lead_pad`` meets one of the targets ``p_world`` facing along
+    ``facing_world``; the first candidate (in order) with a clear hand wins.
+
+    Args:
+      key: PRNG key of the candidate draws.
+      p_world: (K, 3) candidate target surface points (K candidates, static).
+      facing_world: (K, 3) unit directions the pad normal should point at each (into the object:
+        minus the outward surface normal, or the motion direction).
+      lead_pad: static pad index (0 middle proximal, 1 middle distal, ...).
+      s_range: range of the lead finger's closing parameter at contact.
+      max_tilt: largest tilt (rad) of the pad normal away from ``facing_world``.
+      max_offset: largest shift (m) of the target along the pad's length.
+      standoff: gap (m) between the lead pad's foam and the target at the planned pose.
+      back: how far (m) before the planned pose the approach starts, along the pad normal.
+      n_path: samples of the lead finger's closing path checked for collisions.
+    """
+    finger = lead_pad // 2
+    foam = gripper.pad.foam
+    T_obj_world = jnp.linalg.inv(T_world_obj)
+    p_all = p_world @ T_obj_world[:3, :3].T + T_obj_world[:3, 3]
+    f_all = facing_world @ T_obj_world[:3, :3].T
+    f_all = f_all / jnp.maximum(jnp.linalg.norm(f_all, axis=-1, keepdims=True), 1e-9)
+
+    def candidate(k, p_obj, f_obj):
+        k_s, k_roll, k_tilt_axis, k_tilt, k_off = jax.random.split(k, 5)
+        s_c = jax.random.uniform(k_s, (), minval=s_range[0], maxval=s_range[1])
+        s_lead = jnp.zeros(3).at[finger].set(s_c)
+        q_c = closing_q(gripper, s_lead)
+        pad_R, pad_t, _, _ = gripper.kinematics(q_c)
+        R_eef_pad, t_eef_pad = pad_R[lead_pad], pad_t[lead_pad]
+        # desired pad frame in the object: z towards the object, tilted; random roll about z
+        tilt_axis = _frame(f_obj, jax.random.normal(k_tilt_axis, (3,)))[:, 0]
+        z = _rotate(f_obj, tilt_axis, max_tilt * jnp.sqrt(jax.random.uniform(k_tilt)))
+        roll = jax.random.uniform(k_roll, (), minval=0.0, maxval=2 * jnp.pi)
+        R_obj_pad = _frame(z, _rotate(_frame(z, jnp.array([1.0, 0.3, 0.1]))[:, 0], z, roll))
+        offset = jax.random.uniform(k_off, (), minval=-max_offset, maxval=max_offset)
+        t_obj_pad = p_obj - (foam + standoff) * z + offset * R_obj_pad[:, 0]
+        R_obj_eef = R_obj_pad @ R_eef_pad.T
+        t_obj_eef = t_obj_pad - R_obj_eef @ t_eef_pad
+        T_obj_eef = jnp.eye(4).at[:3, :3].set(R_obj_eef).at[:3, 3].set(t_obj_eef)
+        # clear: the whole hand, open and with the lead finger along its closing path up to s_c
+        # (there the lead pad's foam stands ``standoff`` short of the target)
+        path = jnp.linspace(0.0, 1.0, n_path) * s_c
+        pen = jax.vmap(lambda s: hand_penetration(
+            gripper, geom, obj, T_obj_eef, closing_q(gripper, jnp.zeros(3).at[finger].set(s))))(path)
+        return T_obj_eef, z, jnp.max(pen)
+
+    T_obj_eef, z_obj, pen = jax.vmap(candidate)(jax.random.split(key, p_world.shape[0]), p_all, f_all)
+    clear = pen <= 0.0
+    best = jnp.where(clear.any(), jnp.argmax(clear), jnp.argmin(pen))
+    T_world_eef = T_world_obj @ T_obj_eef[best]
+    axis_world = T_world_obj[:3, :3] @ z_obj[best]
+    T_start = T_world_eef.at[:3, 3].add(-back * axis_world)
+    axis_eef = T_world_eef[:3, :3].T @ axis_world
+    return GraspPlan(T_start, axis_eef, jnp.asarray(back + standoff, jnp.float32), clear.any())
+
+
+def random_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: jax.Array,
+                     T_world_obj: jax.Array, lead_pad: int, n_candidates: int = 32,
+                     **kwargs) -> GraspPlan:
+    """A random data-collection grasp (§6.1.1-6.1.2): ``lead_pad`` onto a random surface point
+    that the hand can reach (the first of ``n_candidates`` random points with a clear
+    pre-grasp), facing against its normal."""
+    k_target, k_plan = jax.random.split(key)
+    p, n = random_surface_targets(k_target, geom, obj, T_world_obj, n_candidates)
+    return plan_pad_grasp(k_plan, gripper, geom, obj, T_world_obj, p, -n, lead_pad, **kwargs)
+
+
+def cone_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: jax.Array,
+                   T_world_obj: jax.Array, cloud, directions: jax.Array,
+                   fallback_centre: jax.Array, lead_pad: int, s_obj_max: float = 0.2,
+                   n_candidates: int = 32, **kwargs) -> GraspPlan:
+    """Coarse exploration (§4.1.3) with the lead pad's normal along the widest unexplored cone.
+
+    The robot computes the cone from its cumulative cloud (an empty cloud gives a random
+    direction towards ``fallback_centre``); the straight motion from the bounding sphere towards
+    the cone's vertex meets the object where :func:`line_surface_targets` says, and the lead pad
+    is brought there (or to the nearest reachable surface sample) facing along the motion.
+    """
+    from .cone import widest_cone
+
+    k_dir, k_plan = jax.random.split(key)
+    axis, _, vertex = widest_cone(cloud, directions)
+    empty = ~jnp.any(cloud.mask)
+    d = jax.random.normal(k_dir, (3,))
+    axis = jnp.where(empty, d / jnp.linalg.norm(d), axis)
+    vertex = jnp.where(empty, fallback_centre, vertex)
+    p = line_surface_targets(geom, obj, T_world_obj, vertex + 2.0 * s_obj_max * axis, -axis,
+                             n_candidates)
+    facing = jnp.broadcast_to(-axis, p.shape)
+    return plan_pad_grasp(k_plan, gripper, geom, obj, T_world_obj, p, facing, lead_pad, **kwargs)
+
+
+def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int):
+    """The operator's loop of §6.1.1: plan a grasp, close, look at the tactile image, and retry
+    (up to ``n_tries`` times, static) until an active pad reports contact.
+
+    Args:
+      key: PRNG key; try i uses ``fold_in(key, i)``, split into plan and measurement keys.
+      plan_fn: ``key -> GraspPlan`` (or a (4, 4) palm-first wrist pose).
+      measure_fn: ``(key, plan) -> Measurement``.
+
+    Returns:
+      The first measurement with contact (the last try's when none had any) and the number of
+      tries used, ().
+    """
+
+    def attempt(i):
+        k_plan, k_meas = jax.random.split(jax.random.fold_in(key, i))
+        return measure_fn(k_meas, plan_fn(k_plan))
+
+    first = attempt(0)
+
+    def body(carry, i):
+        best, tries = carry
+        done = jnp.any(best.valid)
+        m = attempt(i)
+        keep = lambda a, b: jnp.where(done, a, b)
+        return (jax.tree.map(keep, best, m), jnp.where(done, tries, i + 1)), None
+
+    (best, tries), _ = jax.lax.scan(body, (first, jnp.asarray(1)), jnp.arange(1, n_tries))
+    return best, tries

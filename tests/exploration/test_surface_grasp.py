@@ -1,0 +1,69 @@
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import trimesh
+
+from tactile_jax.exploration import (line_surface_targets, plan_pad_grasp, random_surface_targets,
+                                     steer_until_contact)
+from tactile_jax.sensing import Gripper, build_true_geometry
+from tactile_jax.sensing.tactile import closing_q
+
+
+def _geom(mesh):
+    return build_true_geometry([mesh], resolution=32)
+
+
+def test_targets_lie_on_the_surface_and_line_hits_first_surface(rng):
+    box = trimesh.creation.box((0.06, 0.08, 0.1))
+    geom = _geom(box)
+    T = jnp.eye(4).at[:3, 3].set(jnp.array([0.1, -0.05, 0.02]))
+    p, n = random_surface_targets(jax.random.key(0), geom, 0, T, 64)
+    p_obj = np.asarray(p) - [0.1, -0.05, 0.02]
+    assert np.abs(trimesh.proximity.signed_distance(box, p_obj)).max() < 1e-6
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-5)
+    # a ray down the z axis from above meets the top face (z = +5 cm) first
+    pts = np.asarray(line_surface_targets(geom, 0, T, jnp.array([0.1, -0.05, 0.5]),
+                                          jnp.array([0.0, 0.0, -1.0]), 8))
+    np.testing.assert_allclose(pts[0], [0.1, -0.05, 0.07], atol=1e-5)
+    assert np.linalg.norm(pts[1:] - pts[0], axis=1).max() < 0.03    # neighbours of the hit point
+
+
+def test_planned_pose_puts_the_lead_pad_on_the_target():
+    g = Gripper()
+    geom = _geom(trimesh.creation.icosphere(3, radius=0.03))
+    p = jnp.array([[0.0, 0.0, 0.03]] * 4)
+    facing = jnp.array([[0.0, 0.0, -1.0]] * 4)
+    for lead in (0, 1):
+        plan = jax.jit(plan_pad_grasp, static_argnums=(1, 7))(
+            jax.random.key(lead), g, geom, 0, jnp.eye(4), p, facing, lead, max_tilt=0.0, max_offset=0.0)
+        T_plan = np.asarray(plan.T_eef).copy()
+        T_plan[:3, 3] += 0.01 * T_plan[:3, :3] @ np.asarray(plan.axis_eef)      # undo the back-off
+        # the lead finger's closing parameter is not returned: search it along the closing path
+        best = np.inf
+        for s in np.linspace(0.1, 1.0, 181):
+            pR, pt, _, _ = map(np.asarray, g.kinematics(closing_q(g, jnp.zeros(3).at[lead // 2].set(s))))
+            z = T_plan[:3, :3] @ pR[lead][:, 2]
+            top = T_plan[:3, :3] @ (pt[lead] + g.pad.foam * pR[lead][:, 2]) + T_plan[:3, 3]
+            if np.dot(z, [0, 0, -1]) > 0.9999:
+                best = min(best, np.linalg.norm(top - (np.array([0, 0, 0.03]) + 0.003 * np.array([0, 0, 1]))))
+        assert best < 1.5e-3, (lead, best)
+        world_axis = T_plan[:3, :3] @ np.asarray(plan.axis_eef)
+        np.testing.assert_allclose(world_axis, [0, 0, -1], atol=1e-5)      # approach along the pad normal
+
+
+class _Meas(NamedTuple):
+    valid: jax.Array
+    u: jax.Array
+
+
+def test_steer_until_contact_keeps_the_first_success():
+    plan_fn = lambda k: jax.random.uniform(k)                       # a "plan" is a number here
+    meas = lambda k, u: _Meas(jnp.array([u > 0.7, False]), u)       # contact when it is large
+    key = jax.random.key(4)
+    m, tries = jax.jit(lambda k: steer_until_contact(k, plan_fn, meas, 6))(key)
+    us = [float(jax.random.uniform(jax.random.split(jax.random.fold_in(key, i))[0])) for i in range(6)]
+    first = next((i for i, u in enumerate(us) if u > 0.7), 5)
+    assert int(tries) == first + 1
+    assert float(m.u) == us[first]
