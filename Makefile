@@ -1,5 +1,5 @@
 # tactile-jax: two commands on a fresh machine.
-#   make demo   creates .venv, installs, builds the paper45 database, prints it, writes a figure
+#   make demo   creates .venv, installs, builds the paper45 database, prints it, writes figures
 #   make test   creates .venv, installs, runs the whole test suite
 PYTHON ?= python3
 VENV   ?= .venv
@@ -20,6 +20,7 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m tactile_jax.db build --objects paper45
 	$(PY) -m tactile_jax.db show --objects paper45 --quiet --png $(OUT)/db_gallery.png
+	$(PY) -m tactile_jax.sense --object pitcher --profile ground --strategy cone --grasps 8 --out $(OUT)/sense
 
 # pytest exits 5 when it collects no test: that is not a failure of the suite itself.
 test: $(STAMP)
