@@ -11,7 +11,9 @@ Simulated sensing (§3, §4.1), one grasp at a time (vmap over grasps):
     gripper = tactile_jax.Gripper(); world = tactile_jax.true_geometry_from_database(db)
     m = tactile_jax.measure(key, gripper, world, tactile_jax.GROUND, obj, T_world_obj, T_cmd_eef)
     fused = tactile_jax.fuse(tactile_jax.init_fused(centre), m, gripper)
-Exploration: random_wrist_pose, cone_wrist_pose (widest unexplored cone).
+Exploration: random_pad_grasp, cone_pad_grasp (pad first, as the paper), steer_until_contact;
+    random_wrist_pose, cone_wrist_pose (palm first).
+Estimation: log_likelihood (eq. 5-10), kabsch, icp.
 """
 
 from .geometry import (FPFH_DIM, DistanceField, Triangles, build_distance_field, estimate_normals,
@@ -23,7 +25,9 @@ from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, LoadRepor
                       display_name, load_cached, load_database, load_folder, load_mesh,
                       make_object, make_subset, object_names)
 
-from .exploration import cone_directions, cone_wrist_pose, random_wrist_pose, widest_cone
+from .estimation import ICPInfo, icp, kabsch, log_likelihood
+from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
+                          random_pad_grasp, random_wrist_pose, steer_until_contact, widest_cone)
 from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Gripper, PadSpec,
                       SensorProfile, TrueGeometry, approach, build_true_geometry, close_fingers,
                       true_geometry_from_database)

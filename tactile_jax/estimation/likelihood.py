@@ -1,0 +1,61 @@
+"""Measurement likelihoods of a hypothesis (object, pose), in log space (§4.3.2, §4.4.3).
+
+A hypothesis is an object id ``obj`` and its pose ``T_world_obj``. The clouds are in the world
+frame and are mapped into the object frame by ``T_world_obj⁻¹``; distances to the object's
+database fine cloud come from its distance field (:func:`~tactile_jax.field_distance`: trilinear
+near the object, a provable lower bound far from it). Padded points carry ``mask = False``.
+
+    e_cont(d)  = (d / d_outlier)²  if d < d_outlier, else 1                       (eq. 5)
+    log p_cont = −(1/C) Σ_i e_cont(d_i)                                           (eq. 6 / 8)
+    e_free(d)  = (d_thresh² − d²) / d_thresh²  if d ≤ d_thresh, else 0            (eq. 9)
+    log p_free = −λ Σ_i e_free(d_i)                                               (eq. 10)
+    log p      = log p_cont + log p_free                                          (eq. 7)
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..geometry.distance_field import DistanceField, field_distance
+from .se3 import inverse, transform
+
+
+def contact_error(d: jax.Array, d_outlier: float) -> jax.Array:
+    """Eq. 5, elementwise."""
+    return jnp.where(d < d_outlier, (d / d_outlier) ** 2, 1.0)
+
+
+def free_error(d: jax.Array, d_thresh: float) -> jax.Array:
+    """Eq. 9, elementwise."""
+    return jnp.where(d <= d_thresh, (d_thresh ** 2 - d ** 2) / d_thresh ** 2, 0.0)
+
+
+def _distances(fields: DistanceField, obj, T_world_obj, p_world):
+    p_obj = transform(inverse(T_world_obj), p_world)
+    return jax.vmap(lambda p: field_distance(fields, p, obj))(p_obj)
+
+
+def log_contact_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
+                           contacts: jax.Array, mask: jax.Array, d_outlier: float = 0.2) -> jax.Array:
+    """log p_cont (eq. 6/8) of contacts (C, 3) world with mask (C,); 0 when no point is valid."""
+    e = contact_error(_distances(fields, obj, T_world_obj, contacts), d_outlier)
+    n = jnp.maximum(jnp.sum(mask), 1)
+    return -jnp.sum(jnp.where(mask, e, 0.0)) / n
+
+
+def log_free_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
+                        free: jax.Array, mask: jax.Array, d_thresh: float = 0.02,
+                        lam: float = 0.02) -> jax.Array:
+    """log p_free (eq. 10) of free-space points (Q, 3) world with mask (Q,)."""
+    e = free_error(_distances(fields, obj, T_world_obj, free), d_thresh)
+    return -lam * jnp.sum(jnp.where(mask, e, 0.0))
+
+
+def log_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
+                   contacts: jax.Array, contact_mask: jax.Array, free: jax.Array,
+                   free_mask: jax.Array, d_outlier: float = 0.2, d_thresh: float = 0.02,
+                   lam: float = 0.02) -> jax.Array:
+    """log p(z | x, DB) of eq. 7: contact and free-space terms."""
+    return (log_contact_likelihood(fields, obj, T_world_obj, contacts, contact_mask, d_outlier)
+            + log_free_likelihood(fields, obj, T_world_obj, free, free_mask, d_thresh, lam))

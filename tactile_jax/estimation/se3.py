@@ -1,0 +1,130 @@
+"""Rigid transforms for the estimators: closed-form weighted Kabsch (Horn's quaternion method),
+SE(3) exponential, pose composition and the clamping of pose changes.
+
+Poses are (4, 4) homogeneous matrices; ``T_a_b`` maps points of frame b into frame a.
+
+Kabsch without an SVD: Horn's 4 × 4 symmetric matrix N has the optimal rotation's quaternion
+as its dominant eigenvector. Batched 3 × 3 SVDs are slow on GPUs; here the eigenvector comes
+from repeated squaring of N + s·I (s ≥ its spectral radius, so the shifted matrix is PSD and
+its dominant eigenvector is N's largest-eigenvalue one), which is a handful of 4 × 4 matmuls,
+then two Rayleigh power steps. Always a proper rotation (det = +1), never a reflection.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def quat_to_matrix(q: jax.Array) -> jax.Array:
+    """(3, 3) rotation of a unit quaternion q = (w, x, y, z)."""
+    w, x, y, z = q
+    return jnp.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _dominant_eigenvector(N: jax.Array, n_squarings: int) -> jax.Array:
+    s = jnp.sqrt(jnp.sum(N * N)) + 1e-30
+    M = N / s + jnp.eye(4, dtype=N.dtype)          # eigenvalues in [0, 2], same eigenvectors
+
+    def square(_, M):
+        M = M @ M
+        return M / (jnp.max(jnp.abs(M)) + 1e-30)
+
+    M = jax.lax.fori_loop(0, n_squarings, square, M)
+    v = M[:, jnp.argmax(jnp.sum(M * M, 0))]       # any column with weight on the top eigenvector
+    A = N / s + jnp.eye(4, dtype=N.dtype)
+    for _ in range(2):
+        v = A @ v
+        v = v / (jnp.linalg.norm(v) + 1e-30)
+    return v
+
+
+def kabsch(src: jax.Array, dst: jax.Array, weights: jax.Array | None = None,
+           n_squarings: int = 12) -> jax.Array:
+    """The rigid T (4, 4) minimising Σ w_i |R src_i + t − dst_i|² (closed form, Horn 1987).
+
+    Args:
+      src, dst: (N, 3) corresponding points. weights: (N,) non-negative (0 masks a pair);
+        all zero gives the identity.
+    """
+    w = jnp.ones(src.shape[0], src.dtype) if weights is None else weights.astype(src.dtype)
+    wsum = jnp.sum(w)
+    ok = wsum > 0
+    wn = w / jnp.where(ok, wsum, 1.0)
+    cs, cd = wn @ src, wn @ dst
+    a, b = src - cs, dst - cd
+    S = jnp.einsum("n,ni,nj->ij", wn, a, b)                     # S_ij = Σ w a_i b_j
+    sxx, sxy, sxz = S[0]
+    syx, syy, syz = S[1]
+    szx, szy, szz = S[2]
+    N = jnp.array([
+        [sxx + syy + szz, syz - szy, szx - sxz, sxy - syx],
+        [syz - szy, sxx - syy - szz, sxy + syx, szx + sxz],
+        [szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy],
+        [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz]])
+    q = _dominant_eigenvector(N, n_squarings)
+    R = jnp.where(ok, quat_to_matrix(q), jnp.eye(3, dtype=src.dtype))
+    t = jnp.where(ok, cd - R @ cs, jnp.zeros(3, src.dtype))
+    return make_pose(R, t)
+
+
+def make_pose(R: jax.Array, t: jax.Array) -> jax.Array:
+    return jnp.eye(4, dtype=R.dtype).at[:3, :3].set(R).at[:3, 3].set(t)
+
+
+def inverse(T: jax.Array) -> jax.Array:
+    R, t = T[:3, :3], T[:3, 3]
+    return make_pose(R.T, -R.T @ t)
+
+
+def transform(T: jax.Array, p: jax.Array) -> jax.Array:
+    """Points p (..., 3) mapped by T."""
+    return p @ T[:3, :3].T + T[:3, 3]
+
+
+def hat(w: jax.Array) -> jax.Array:
+    return jnp.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]], dtype=w.dtype)
+
+
+def so3_exp(w: jax.Array) -> jax.Array:
+    """Rotation (3, 3) of the rotation vector w (rad); exact and finite at w = 0."""
+    th2 = jnp.sum(w * w)
+    small = th2 < 1e-12
+    th = jnp.sqrt(jnp.where(small, 1.0, th2))
+    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / jnp.where(small, 1.0, th2))
+    K = hat(w)
+    return jnp.eye(3, dtype=w.dtype) + a * K + b * (K @ K)
+
+
+def so3_log(R: jax.Array) -> jax.Array:
+    """Rotation vector (3,) of R, for angles in [0, π) (double-where safe at 0)."""
+    c = jnp.clip((jnp.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    th = jnp.arccos(c)
+    v = jnp.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    small = th < 1e-4
+    s = jnp.sin(jnp.where(small, 1.0, th))
+    scale = jnp.where(small, 0.5 + th * th / 12.0, th / (2.0 * s))
+    return scale * v
+
+
+def rotation_angle(R: jax.Array) -> jax.Array:
+    """() angle (rad) of the rotation R."""
+    return jnp.arccos(jnp.clip((jnp.trace(R) - 1.0) / 2.0, -1.0, 1.0))
+
+
+def clamp_change(T_new: jax.Array, T_ref: jax.Array, max_translation: float,
+                 max_rotation: float) -> jax.Array:
+    """T_new moved back towards T_ref so that the change T_ref⁻¹ T_new has a rotation of at most
+    ``max_rotation`` (rad) and a translation of at most ``max_translation`` (m)."""
+    D = inverse(T_ref) @ T_new
+    w = so3_log(D[:3, :3])
+    th = jnp.sqrt(jnp.sum(w * w) + 1e-30)
+    w = w * jnp.minimum(1.0, max_rotation / th)
+    t = D[:3, 3]
+    n = jnp.sqrt(jnp.sum(t * t) + 1e-30)
+    t = t * jnp.minimum(1.0, max_translation / n)
+    return T_ref @ make_pose(so3_exp(w), t)

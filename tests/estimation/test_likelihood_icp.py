@@ -1,0 +1,106 @@
+"""Likelihoods (eq. 5-10) against a cKDTree oracle, and ICP acceptance over the 45 objects."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tactile_jax.estimation.icp import icp
+from tactile_jax.estimation.likelihood import (contact_error, free_error, log_contact_likelihood,
+                                               log_free_likelihood, log_likelihood)
+
+
+def _pose(R, t):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def test_errors_match_the_paper_cases():
+    d = jnp.array([0.0, 0.1, 0.2, 0.5])
+    np.testing.assert_allclose(contact_error(d, 0.2), [0.0, 0.25, 1.0, 1.0])
+    d = jnp.array([0.0, 0.01, 0.02, 0.03])
+    np.testing.assert_allclose(free_error(d, 0.02), [1.0, 0.75, 0.0, 0.0])
+
+
+def test_likelihoods_match_ckdtree_oracle(db45, rng):
+    O = db45.n_objects
+    fine = np.asarray(db45.fine_points)
+    fmask = np.asarray(db45.fine_mask)
+    B, C, Q = 64, 200, 120
+    objs = rng.integers(0, O, B)
+    Ts = np.stack([_pose(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.05)
+                   for _ in range(B)])
+    contacts = rng.normal(size=(B, C, 3)) * 0.06 + Ts[:, None, :3, 3]
+    free = rng.normal(size=(B, Q, 3)) * 0.1 + Ts[:, None, :3, 3]
+    cmask = rng.random((B, C)) < 0.8
+    qmask = rng.random((B, Q)) < 0.8
+    f = jax.jit(jax.vmap(lambda o, T, c, cm, q, qm: jnp.stack([
+        log_contact_likelihood(db45.field, o, T, c, cm, 0.2),
+        log_free_likelihood(db45.field, o, T, q, qm, 0.02, 0.02),
+        log_likelihood(db45.field, o, T, c, cm, q, qm)])))
+    got = np.asarray(f(jnp.asarray(objs), jnp.asarray(Ts, jnp.float32), jnp.asarray(contacts, jnp.float32),
+                       jnp.asarray(cmask), jnp.asarray(free, jnp.float32), jnp.asarray(qmask)))
+    for b in range(B):
+        tree = cKDTree(fine[objs[b]][fmask[objs[b]]])
+        inv = np.linalg.inv(Ts[b])
+        dc, _ = tree.query(contacts[b] @ inv[:3, :3].T + inv[:3, 3])
+        dq, _ = tree.query(free[b] @ inv[:3, :3].T + inv[:3, 3])
+        ec = np.where(dc < 0.2, (dc / 0.2) ** 2, 1.0)
+        eq = np.where(dq <= 0.02, (0.02 ** 2 - dq ** 2) / 0.02 ** 2, 0.0)
+        want_c = -ec[cmask[b]].sum() / cmask[b].sum()
+        want_q = -0.02 * eq[qmask[b]].sum()
+        # the field's distance is within a few mm of the exact one near the object and a lower
+        # bound far away: contact errors change by < 2 d Δd / d_out², free errors by < 2 d Δd / d_th²
+        assert abs(got[b, 0] - want_c) < 0.02, (b, got[b, 0], want_c)
+        assert abs(got[b, 1] - want_q) < 0.02 * (0.1 * qmask[b].sum() ** 0.5 + 0.05), (b, got[b, 1], want_q)
+        assert abs(got[b, 2] - (got[b, 0] + got[b, 1])) < 1e-5
+    assert np.isfinite(got).all()
+
+
+def _add(cloud, T_a, T_b):
+    pa = cloud @ T_a[:3, :3].T + T_a[:3, 3]
+    pb = cloud @ T_b[:3, :3].T + T_b[:3, 3]
+    add = np.linalg.norm(pa - pb, axis=1).mean()
+    adds = cKDTree(pb).query(pa)[0].mean()
+    return add, adds
+
+
+def test_icp_converges_from_1cm_10deg_on_all_objects(db45, rng):
+    """Acceptance: from a 1 cm / 10° perturbation of noise-free partial clouds, ICP reaches
+    ADD < 1 mm (ADD-S for poses that differ by a symmetry of the shape) in ≥ 95 % of trials."""
+    O, trials, C = db45.n_objects, 4, 512
+    fine = np.asarray(db45.fine_points)
+    fmask = np.asarray(db45.fine_mask)
+    objs, T_true, T_init, clouds = [], [], [], []
+    for o in range(O):
+        P = fine[o][fmask[o]]
+        for _ in range(trials):
+            d = rng.normal(size=3)
+            d /= np.linalg.norm(d)
+            part = P[(P - P.mean(0)) @ d > np.quantile((P - P.mean(0)) @ d, 0.5)]    # half the object
+            part = part[rng.choice(len(part), C, replace=len(part) < C)]
+            T = _pose(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.05)
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            tdir = rng.normal(size=3)
+            delta = _pose(Rotation.from_rotvec(np.radians(10) * axis).as_matrix(), 0.01 * tdir / np.linalg.norm(tdir))
+            objs.append(o), T_true.append(T), T_init.append(T @ delta)
+            clouds.append(part @ T[:3, :3].T + T[:3, 3])
+    run = jax.jit(jax.vmap(lambda o, T, c: icp(db45.field, db45.fine_points, o, T, c, jnp.ones(C, bool),
+                                               db45.fine_normals)))
+    T_est, info = run(jnp.asarray(objs), jnp.asarray(np.stack(T_init), jnp.float32),
+                      jnp.asarray(np.stack(clouds), jnp.float32))
+    T_est = np.asarray(T_est)
+    res = np.array([_add(fine[o][fmask[o]], T_true[i], T_est[i]) for i, o in enumerate(objs)])
+    hit = (res[:, 0] < 1e-3) | (res[:, 1] < 1e-3)
+    print(f"\nICP: ADD < 1 mm {np.mean(res[:, 0] < 1e-3):.3f}, ADD or ADD-S < 1 mm {hit.mean():.3f}, "
+          f"median ADD {np.median(res[:, 0]) * 1e3:.3f} mm, mean iterations {np.asarray(info.iterations).mean():.1f}")
+    assert np.isfinite(T_est).all()
+    assert hit.mean() >= 0.95
+    # vmap equals single calls
+    single = np.asarray(jax.jit(lambda o, T, c: icp(db45.field, db45.fine_points, o, T, c, jnp.ones(C, bool),
+                                                    db45.fine_normals)[0])(
+        objs[5], jnp.asarray(T_init[5], jnp.float32), jnp.asarray(clouds[5], jnp.float32)))
+    np.testing.assert_allclose(single, T_est[5], atol=1e-5)
