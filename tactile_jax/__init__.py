@@ -13,7 +13,8 @@ Simulated sensing (§3, §4.1), one grasp at a time (vmap over grasps):
     fused = tactile_jax.fuse(tactile_jax.init_fused(centre), m, gripper)
 Exploration: random_pad_grasp, cone_pad_grasp (pad first, as the paper), steer_until_contact;
     random_wrist_pose, cone_wrist_pose (palm first).
-Estimation: log_likelihood (eq. 5-10), kabsch, icp.
+Estimation: log_likelihood (eq. 5-10), kabsch, icp, batch_ransac (§4.3.2),
+    bricppf_init / bricppf_step (Algorithm 1) with BRICPPFParams.
 """
 
 from .geometry import (FPFH_DIM, DistanceField, Triangles, build_distance_field, estimate_normals,
@@ -25,7 +26,11 @@ from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, LoadRepor
                       display_name, load_cached, load_database, load_folder, load_mesh,
                       make_object, make_subset, object_names)
 
-from .estimation import ICPInfo, icp, kabsch, log_likelihood
+from .estimation import (PAPER_CASES, BRICPPFParams, Hypotheses, ICPInfo, Observation,
+                         ParticleState, RansacParams, StepInfo, batch_ransac, icp, kabsch,
+                         log_likelihood)
+from .estimation import init as bricppf_init
+from .estimation import step as bricppf_step
 from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
                           random_pad_grasp, random_wrist_pose, steer_until_contact, widest_cone)
 from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Gripper, PadSpec,

@@ -1,5 +1,8 @@
-"""Estimation (§4.3-4.4): likelihoods (eq. 5-10), closed-form Kabsch, vmapped ICP."""
+"""Estimation (§4.3-4.4): likelihoods (eq. 5-10), closed-form Kabsch, vmapped ICP, Batch RANSAC
+(§4.3.2) and BRICPPF (Algorithm 1)."""
 
+from .batch_ransac import PAPER_CASES, Hypotheses, RansacParams, batch_ransac, best, cloud_features
+from .bricppf import BRICPPFParams, Observation, ParticleState, StepInfo, init, step
 from .icp import ICPInfo, icp
 from .likelihood import (contact_error, free_error, log_contact_likelihood, log_free_likelihood,
                          log_likelihood)

@@ -1,0 +1,181 @@
+"""BRICPPF (Algorithm 1, §4.4): the ICP-augmented particle filter with Batch RANSAC resampling.
+
+State. A particle is a hypothesis ``(obj, T_world_obj)``: an object id of the database and the
+object's pose in the world (robot base) frame. The paper writes the state as the sensor pose in
+the object frame, T_S^O; with the sensor pose T_S^R known from the arm's kinematics the two carry
+the same information (T_O^R = T_S^R (T_S^O)⁻¹), and the object pose is what the user wants.
+
+One step (``step``), for every particle at once (vmapped inside):
+
+1. motion update (line 4): T ← T · exp(δ), δ ~ N(0, σ) with σ = 1 cm per axis and 5° per axis;
+2. ICP (line 5) against the particle's object, with a limit on the total pose change;
+3. measurement update (line 6): log w = log p_cont (eq. 8) + log p_free (eq. 10) (eq. 7);
+4. resampling: Ψ·n_p particles *without replacement* with probability ∝ w (lines 8-10; the
+   Gumbel-top-k trick, which draws exactly that way), and (1 − Ψ)·n_p with replacement from the
+   Batch RANSAC hypotheses ∝ their weights (lines 11-14); then uniform weights (lines 15-16);
+5. the recognised object and pose: the particle of maximum eq. 6 × eq. 10 weight (§4.4.4).
+
+Clouds are subsampled to fixed sizes (``eval_contacts`` random valid contact points; all free
+points) for ICP and scoring, so a step's cost does not grow with the cloud.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .batch_ransac import RansacParams, batch_ransac
+from .icp import icp
+from .likelihood import log_contact_likelihood, log_free_likelihood
+from .se3 import make_pose, so3_exp
+
+
+@dataclass(frozen=True)
+class BRICPPFParams:
+    """Static parameters (paper defaults, §6.1.5).
+
+    n_particles: n_p (100); psi: Ψ (0.8); lam: λ of eq. 10 (0.02); res_free: 4 cm, d_thresh is
+    res_free / 2; d_outlier: eq. 5 (20 cm); sigma_pos, sigma_rot: motion noise per axis (1 cm,
+    5°). ransac: Batch RANSAC inside the filter (N·R = 15 · 200 = 3000 samples).
+    icp_iter, icp_max_translation, icp_max_rotation: ICP per particle (§4.4.4 "Role of ICP").
+    eval_contacts: contact points used for ICP and scoring.
+    """
+
+    n_particles: int = 100
+    psi: float = 0.8
+    lam: float = 0.02
+    res_free: float = 0.04
+    d_outlier: float = 0.2
+    sigma_pos: float = 0.01
+    sigma_rot: float = float(np.radians(5.0))
+    ransac: RansacParams = field(default_factory=RansacParams)
+    icp_iter: int = 10
+    icp_max_translation: float = 0.03
+    icp_max_rotation: float = float(np.radians(15.0))
+    eval_contacts: int = 512
+
+    @property
+    def d_thresh(self) -> float:
+        return self.res_free / 2
+
+    @property
+    def n_keep(self) -> int:
+        """Ψ·n_p, rounded: the particles kept from the posterior."""
+        return int(round(self.psi * self.n_particles))
+
+    def __post_init__(self):
+        if not 0.0 <= self.psi <= 1.0:
+            raise ValueError(f"estimator.psi: Ψ must lie in [0, 1], got {self.psi}")
+        if self.n_particles < 1:
+            raise ValueError(f"estimator.n_particles: need at least one particle, got {self.n_particles}")
+
+
+class ParticleState(NamedTuple):
+    """obj: (n_p,) int32; T_world_obj: (n_p, 4, 4); log_w: (n_p,) normalised log weights;
+    score: (n_p,) log of eq. 6 × eq. 10 of each particle (for the maximum-weight answer)."""
+
+    obj: jax.Array
+    T_world_obj: jax.Array
+    log_w: jax.Array
+    score: jax.Array
+
+
+class Observation(NamedTuple):
+    """The fused measurements at a step (world frame): the cumulative contact cloud and PC_free."""
+
+    contacts: jax.Array
+    contact_mask: jax.Array
+    free: jax.Array
+    free_mask: jax.Array
+
+
+class StepInfo(NamedTuple):
+    """obj: () recognised object; T_world_obj: (4, 4) its pose; score: () its log weight;
+    ess: () effective sample size before resampling; icp_iterations: () mean ICP iterations."""
+
+    obj: jax.Array
+    T_world_obj: jax.Array
+    score: jax.Array
+    ess: jax.Array
+    icp_iterations: jax.Array
+
+
+def _subsample(key, points, mask, n):
+    n = min(n, points.shape[0])
+    order = jnp.argsort(jnp.where(mask, jax.random.uniform(key, mask.shape), 2.0))[:n]
+    return points[order], mask[order]
+
+
+def _score(db, params, obj, T, pc, mc, obs):
+    return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
+            + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, params.d_thresh, params.lam))
+
+
+def _answer(state: ParticleState):
+    i = jnp.argmax(state.score)
+    return state.obj[i], state.T_world_obj[i], state.score[i]
+
+
+def init(key: jax.Array, db, obs: Observation, params: BRICPPFParams = BRICPPFParams()) -> ParticleState:
+    """X_0 from Batch RANSAC on the first clouds: the n_p best hypotheses, scored by eq. 7."""
+    k_ransac, k_sub = jax.random.split(key)
+    h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac)
+    _, top = jax.lax.top_k(h.log_w, params.n_particles)
+    pc, mc = _subsample(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
+    obj, T = h.obj[top], h.T_world_obj[top]
+    score = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(obj, T)
+    score = jnp.where(jnp.isfinite(h.log_w[top]), score, -jnp.inf)
+    n = params.n_particles
+    return ParticleState(obj, T, jnp.full(n, -jnp.log(n)), score)
+
+
+def step(key: jax.Array, state: ParticleState, obs: Observation, db,
+         params: BRICPPFParams = BRICPPFParams()) -> tuple[ParticleState, StepInfo]:
+    """One BRICPPF step (Algorithm 1) with the clouds of the current exploration step."""
+    n, n_keep = params.n_particles, params.n_keep
+    k_motion, k_sub, k_keep, k_ransac, k_draw = jax.random.split(key, 5)
+    pc, mc = _subsample(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
+
+    # lines 3-7: motion update, ICP, measurement update, for every particle
+    def particle(k, obj, T):
+        k_r, k_t = jax.random.split(k)
+        delta = make_pose(so3_exp(params.sigma_rot * jax.random.normal(k_r, (3,))),
+                          params.sigma_pos * jax.random.normal(k_t, (3,)))
+        T_bar = T @ delta
+        T_icp, info = icp(db.field, db.fine_points, obj, T_bar, pc, mc, db.fine_normals,
+                          max_iter=params.icp_iter, max_translation=params.icp_max_translation,
+                          max_rotation=params.icp_max_rotation)
+        return T_icp, _score(db, params, obj, T_icp, pc, mc, obs), info.iterations
+
+    T_new, score, iters = jax.vmap(particle)(jax.random.split(k_motion, n), state.obj, state.T_world_obj)
+    score = jnp.where(jnp.isfinite(state.score), score, -jnp.inf)        # dead particles stay dead
+    lse = jax.nn.logsumexp(score)
+    log_w = jnp.where(jnp.isfinite(lse), score - lse, -jnp.log(n))      # all dead: uniform, no NaN
+    w = jnp.exp(log_w)
+    ess = 1.0 / jnp.maximum(jnp.sum(w * w), 1e-30)
+
+    # lines 8-10: Ψ·n_p without replacement ∝ w (Gumbel-top-k)
+    g = jax.random.gumbel(k_keep, (n,))
+    _, keep = jax.lax.top_k(jnp.where(jnp.isfinite(log_w), log_w + g, -jnp.inf), n_keep)
+    obj_k, T_k, s_k = state.obj[keep], T_new[keep], score[keep]
+
+    # lines 11-14: (1 − Ψ)·n_p from Batch RANSAC ∝ its weights (eq. 6)
+    n_new = n - n_keep
+    if n_new > 0:
+        h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac)
+        pick = jax.random.categorical(k_draw, jnp.where(jnp.isfinite(h.log_w), h.log_w, -jnp.inf), shape=(n_new,))
+        obj_r, T_r = h.obj[pick], h.T_world_obj[pick]
+        s_r = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(obj_r, T_r)
+        s_r = jnp.where(jnp.isfinite(h.log_w[pick]), s_r, -jnp.inf)
+        obj_k = jnp.concatenate([obj_k, obj_r])
+        T_k = jnp.concatenate([T_k, T_r])
+        s_k = jnp.concatenate([s_k, s_r])
+
+    # lines 15-16: uniform weights
+    new = ParticleState(obj_k.astype(jnp.int32), T_k, jnp.full(n, -jnp.log(n)), s_k)
+    o, T_best, s_best = _answer(new)
+    return new, StepInfo(o, T_best, s_best, ess, jnp.mean(iters.astype(jnp.float32)))

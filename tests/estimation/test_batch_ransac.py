@@ -1,0 +1,72 @@
+"""Batch RANSAC (§4.3.2): components against NumPy oracles, and recognition on noise-free clouds."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, prune,
+                                                 sample_triplet)
+from tactile_jax.geometry.voxel import voxel_filter
+
+
+def test_prune_is_exact_top_w(db45, rng):
+    F = np.asarray(db45.feat_matrix)
+    f = F[rng.integers(0, len(F))] + rng.normal(size=33).astype(np.float32)
+    got = np.asarray(jax.jit(prune, static_argnums=2)(db45.feat_matrix, jnp.asarray(f), 300))
+    want = np.argsort(((F - f) ** 2).sum(1))[:300]
+    d = ((F - f) ** 2).sum(1)
+    # same set up to ties at the boundary, in float32
+    assert np.abs(np.sort(d[got]) - np.sort(d[want])).max() < 1e-2 * d[want].max()
+
+
+def test_triplets_respect_spacing_and_mask(rng):
+    pts = jnp.asarray(rng.uniform(-0.05, 0.05, (500, 3)), jnp.float32)
+    ok = jnp.asarray(rng.random(500) < 0.5)
+    idx, found = jax.jit(jax.vmap(lambda k: sample_triplet(k, pts, ok, 0.03)))(jax.random.split(jax.random.key(0), 200))
+    idx, found = np.asarray(idx), np.asarray(found)
+    assert found.all()
+    P = np.asarray(pts)
+    for i in idx:
+        assert np.asarray(ok)[i].all()
+        assert min(np.linalg.norm(P[i[0]] - P[i[1]]), np.linalg.norm(P[i[0]] - P[i[2]]),
+                   np.linalg.norm(P[i[1]] - P[i[2]])) >= 0.03 - 1e-6
+    _, none = sample_triplet(jax.random.key(1), pts, jnp.zeros(500, bool), 0.03)
+    assert not bool(none)
+
+
+def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
+    """≥ 30 % of the surface, noise free: the best hypothesis is the right object at ADD-S < 5 mm
+    (a CPU-sized version of the acceptance: 15 objects, case b)."""
+    fine, fmask = np.asarray(db45.fine_points), np.asarray(db45.fine_mask)
+    M = 2048
+    params = RansacParams(n_triplets=50, n_registrations=200)
+    objs = list(range(0, db45.n_objects, 3))
+    clouds, masks, T_true = [], [], []
+    for o in objs:
+        P = fine[o][fmask[o]]
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        s = (P - P.mean(0)) @ d
+        part = voxel_filter(P[s > np.quantile(s, 0.6)], 0.003)          # 40 % of the points
+        part = part[rng.permutation(len(part))[:M]]
+        T = np.eye(4)
+        T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+        T[:3, 3] = rng.normal(size=3) * 0.05
+        c = np.zeros((M, 3), np.float32)
+        c[:len(part)] = part @ T[:3, :3].T + T[:3, 3]
+        clouds.append(c), masks.append(np.arange(M) < len(part)), T_true.append(T)
+    run = jax.jit(lambda ks, cs, ms: jax.lax.map(lambda a: best(batch_ransac(a[0], db45, a[1], a[2], params)),
+                                                 (ks, cs, ms)))
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(2), i))(jnp.arange(len(objs)))
+    o_est, T_est, _ = map(np.asarray, run(keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
+    hits = []
+    for i, o in enumerate(objs):
+        P = fine[o][fmask[o]]
+        a = P @ T_true[i][:3, :3].T + T_true[i][:3, 3]
+        b = P @ T_est[i][:3, :3].T + T_est[i][:3, 3]
+        adds = cKDTree(b).query(a)[0].mean()
+        hits.append(o_est[i] == o and adds < 5e-3)
+    print(f"\nBatch RANSAC (N=50, R=200) on {len(objs)} noise-free partial clouds: {np.mean(hits):.2f}")
+    assert np.mean(hits) >= 0.8

@@ -1,0 +1,97 @@
+"""BRICPPF (Algorithm 1): recognition on a fixed noise-free observation, no recompiles, batch
+independence of runs, and clear errors for bad parameters."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tactile_jax.estimation.batch_ransac import RansacParams
+from tactile_jax.estimation.bricppf import BRICPPFParams, Observation, init, step
+from tactile_jax.geometry.voxel import voxel_filter
+
+PARAMS = BRICPPFParams(n_particles=20, psi=0.8, ransac=RansacParams(n_triplets=10, n_registrations=100),
+                       eval_contacts=256)
+
+
+def _observation(db, o, rng, M=1024, Q=64):
+    fine, fmask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
+    P = fine[o][fmask[o]]
+    d = rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    s = (P - P.mean(0)) @ d
+    part = voxel_filter(P[s > np.quantile(s, 0.55)], 0.003)
+    part = part[rng.permutation(len(part))[:M]]
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+    T[:3, 3] = rng.normal(size=3) * 0.05
+    c = np.zeros((M, 3), np.float32)
+    c[:len(part)] = part @ T[:3, :3].T + T[:3, 3]
+    # free space: points well away from the object, in front of the explored side
+    q = (T[:3, :3] @ (P.mean(0) + 0.15 * d) + T[:3, 3])[None] + rng.normal(size=(Q, 3)) * 0.02
+    obs = Observation(jnp.asarray(c), jnp.asarray(np.arange(M) < len(part)),
+                      jnp.asarray(q, jnp.float32), jnp.ones(Q, bool))
+    return obs, T
+
+
+def _adds(db, o, T_a, T_b):
+    P = np.asarray(db.fine_points)[o][np.asarray(db.fine_mask)[o]]
+    a = P @ T_a[:3, :3].T + T_a[:3, 3]
+    b = P @ T_b[:3, :3].T + T_b[:3, 3]
+    return cKDTree(b).query(a)[0].mean()
+
+
+def test_bricppf_recognises_and_never_recompiles(db45, rng):
+    o = db45.index("pitcher")
+    obs, T = _observation(db45, o, rng)
+    chex.clear_trace_counter()
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def one_step(key, state, obs):
+        return step(key, state, obs, db45, PARAMS)
+
+    state = jax.jit(lambda k, ob: init(k, db45, ob, PARAMS))(jax.random.key(0), obs)
+    for t in range(3):
+        state, info = one_step(jax.random.fold_in(jax.random.key(1), t), state, obs)
+    for leaf in jax.tree.leaves(state):
+        assert np.isfinite(np.asarray(leaf)[np.isfinite(np.asarray(leaf))]).all()
+    assert np.isfinite(np.asarray(state.log_w)).all()
+    np.testing.assert_allclose(np.exp(np.asarray(state.log_w)).sum(), 1.0, atol=1e-5)
+    assert int(info.obj) == o
+    assert _adds(db45, o, T, np.asarray(info.T_world_obj)) < 5e-3
+    assert float(info.ess) >= 1.0
+
+
+def test_runs_do_not_depend_on_their_batch(db45, rng):
+    """Run 1 (sphere) batched with a nut run and with a cuboid run: identical results."""
+    obs_a, _ = _observation(db45, db45.index("nut"), rng)
+    obs_b, T_b = _observation(db45, db45.index("sphere"), rng)
+    obs_c, _ = _observation(db45, db45.index("cuboid"), rng)
+    base = jax.random.key(7)
+
+    def run(run_id, obs):
+        k_init, k_step = jax.random.split(jax.random.fold_in(base, run_id))
+        s = init(k_init, db45, obs, PARAMS)
+        s, info = step(k_step, s, obs, db45, PARAMS)
+        return info.obj, info.T_world_obj, s.obj
+
+    f = jax.jit(jax.vmap(run))
+    stack = lambda x, y: jax.tree.map(lambda a, b: jnp.stack([a, b]), x, y)
+    with_a = f(jnp.arange(2), stack(obs_a, obs_b))
+    with_c = f(jnp.arange(2), stack(obs_c, obs_b))
+    for x, y in zip(with_a, with_c):
+        np.testing.assert_array_equal(np.asarray(x)[1], np.asarray(y)[1])
+    alone = jax.jit(run)(1, obs_b)                  # unbatched: same object, pose up to round-off
+    assert int(alone[0]) == int(with_a[0][1]) == db45.index("sphere")
+    assert _adds(db45, db45.index("sphere"), np.asarray(alone[1]), np.asarray(with_a[1][1])) < 1e-3
+
+
+def test_bad_parameters_are_named():
+    with pytest.raises(ValueError, match="psi"):
+        BRICPPFParams(psi=1.5)
+    with pytest.raises(ValueError, match="n_particles"):
+        BRICPPFParams(n_particles=0)
