@@ -173,6 +173,9 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
                              (jax.random.split(k_reg, N), rows, idx), batch_size=params.triplet_batch)
     ok = ok & tri_ok[:, None]
     obj, T, ok = obj.reshape(-1), T.reshape(-1, 4, 4), ok.reshape(-1)
+    # an invalid sample (no triplet, no consistent partner) may hold a degenerate pose: mask it
+    ok = ok & jnp.all(jnp.isfinite(T), axis=(1, 2))
+    T = jnp.where(ok[:, None, None], T, jnp.eye(4, dtype=T.dtype))
 
     # evaluate on a random subset of the valid points (fixed size)
     E = min(params.eval_points, points.shape[0])
@@ -186,12 +189,16 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
         T_ref, _ = jax.vmap(lambda o, T_: icp(db.field, db.fine_points, o, T_, pe, me, db.fine_normals,
                                               max_iter=params.refine_iter))(obj[top], T[top])
         w_ref = jnp.where(jnp.isfinite(log_w[top]), score(obj[top], T_ref), -jnp.inf)
-        T = T.at[top].set(T_ref)
-        log_w = log_w.at[top].set(w_ref)
+        good = jnp.isfinite(w_ref) & jnp.all(jnp.isfinite(T_ref), axis=(1, 2))
+        T = T.at[top].set(jnp.where(good[:, None, None], T_ref, T[top]))
+        log_w = log_w.at[top].set(jnp.where(good, w_ref, log_w[top]))
     return Hypotheses(obj.astype(jnp.int32), T, log_w)
 
 
 def best(h: Hypotheses):
-    """The maximum-weight hypothesis: (obj (), T_world_obj (4, 4), log_w ())."""
+    """The maximum-weight hypothesis: (obj (), T_world_obj (4, 4), log_w ()); obj = −1 with the
+    identity pose and log_w = −inf when no hypothesis is valid (too few interior points yet)."""
     i = jnp.argmax(h.log_w)
-    return h.obj[i], h.T_world_obj[i], h.log_w[i]
+    ok = jnp.isfinite(h.log_w[i])
+    return (jnp.where(ok, h.obj[i], -1), jnp.where(ok, h.T_world_obj[i], jnp.eye(4, dtype=h.T_world_obj.dtype)),
+            h.log_w[i])

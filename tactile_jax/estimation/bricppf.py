@@ -115,9 +115,12 @@ def _score(db, params, obj, T, pc, mc, obs):
             + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, params.d_thresh, params.lam))
 
 
-def _answer(state: ParticleState):
+def answer(state: ParticleState):
+    """The maximum-weight particle; obj = −1 and the identity when every particle is dead."""
     i = jnp.argmax(state.score)
-    return state.obj[i], state.T_world_obj[i], state.score[i]
+    ok = jnp.isfinite(state.score[i])
+    return (jnp.where(ok, state.obj[i], -1), jnp.where(ok, state.T_world_obj[i], jnp.eye(4)),
+            state.score[i])
 
 
 def init(key: jax.Array, db, obs: Observation, params: BRICPPFParams = BRICPPFParams()) -> ParticleState:
@@ -152,7 +155,9 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
         return T_icp, _score(db, params, obj, T_icp, pc, mc, obs), info.iterations
 
     T_new, score, iters = jax.vmap(particle)(jax.random.split(k_motion, n), state.obj, state.T_world_obj)
-    score = jnp.where(jnp.isfinite(state.score), score, -jnp.inf)        # dead particles stay dead
+    alive = jnp.isfinite(state.score) & jnp.isfinite(score) & jnp.all(jnp.isfinite(T_new), axis=(1, 2))
+    score = jnp.where(alive, score, -jnp.inf)                            # dead particles stay dead
+    T_new = jnp.where(alive[:, None, None], T_new, state.T_world_obj)
     lse = jax.nn.logsumexp(score)
     log_w = jnp.where(jnp.isfinite(lse), score - lse, -jnp.log(n))      # all dead: uniform, no NaN
     w = jnp.exp(log_w)
@@ -170,12 +175,12 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
         pick = jax.random.categorical(k_draw, jnp.where(jnp.isfinite(h.log_w), h.log_w, -jnp.inf), shape=(n_new,))
         obj_r, T_r = h.obj[pick], h.T_world_obj[pick]
         s_r = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(obj_r, T_r)
-        s_r = jnp.where(jnp.isfinite(h.log_w[pick]), s_r, -jnp.inf)
+        s_r = jnp.where(jnp.isfinite(h.log_w[pick]) & jnp.isfinite(s_r), s_r, -jnp.inf)
         obj_k = jnp.concatenate([obj_k, obj_r])
         T_k = jnp.concatenate([T_k, T_r])
         s_k = jnp.concatenate([s_k, s_r])
 
     # lines 15-16: uniform weights
     new = ParticleState(obj_k.astype(jnp.int32), T_k, jnp.full(n, -jnp.log(n)), s_k)
-    o, T_best, s_best = _answer(new)
+    o, T_best, s_best = answer(new)
     return new, StepInfo(o, T_best, s_best, ess, jnp.mean(iters.astype(jnp.float32)))

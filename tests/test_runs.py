@@ -1,0 +1,52 @@
+"""End-to-end runs: exploration + sensing + fusion + estimation, scanned and vmapped."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from tactile_jax.estimation import BRICPPFParams, RansacParams
+from tactile_jax.runs import RunConfig, simulate_run
+from tactile_jax.sensing import GROUND, Gripper
+
+SMALL = BRICPPFParams(n_particles=12, ransac=RansacParams(n_triplets=8, n_registrations=64),
+                      eval_contacts=256, icp_iter=6)
+
+
+@pytest.mark.parametrize("estimator,strategy", [("bricppf", "cone"), ("batch_ransac", "random")])
+def test_runs_are_finite_grow_their_cloud_and_compile_once(db45, true45, rng, estimator, strategy):
+    g = Gripper()
+    cfg = RunConfig(n_steps=3, strategy=strategy, tries=2, estimator=estimator, bricppf=SMALL)
+    objs = jnp.array([db45.index("pitcher"), db45.index("nut")])
+    T = np.stack([np.eye(4)] * 2)
+    T[:, :3, :3] = Rotation.random(2, random_state=rng).as_matrix()
+    T[:, :3, 3] = rng.normal(size=(2, 3)) * 0.05
+    chex.clear_trace_counter()
+
+    @jax.jit
+    @jax.vmap
+    @chex.assert_max_traces(n=1)
+    def runs(run_id, obj, T_world_obj):
+        key = jax.random.fold_in(jax.random.key(0), run_id)
+        return simulate_run(key, db45, true45, g, GROUND, obj, T_world_obj, cfg)
+
+    r = runs(jnp.arange(2), objs, jnp.asarray(T, jnp.float32))
+    assert r.obj.shape == (2, 3) and r.T_world_obj.shape == (2, 3, 4, 4)
+    assert np.isfinite(np.asarray(r.T_world_obj)).all()
+    assert np.asarray(r.contact).all()
+    size = np.asarray(r.cloud_size)
+    assert (np.diff(size, axis=1) >= 0).all() and (size[:, -1] > size[:, 0]).all()
+    assert ((np.asarray(r.obj) >= -1) & (np.asarray(r.obj) < db45.n_objects)).all()
+    ok = np.asarray(r.obj) >= 0                              # a hypothesis exists: finite score
+    assert np.isfinite(np.asarray(r.score)[ok]).all()
+    r2 = runs(jnp.arange(2), objs, jnp.asarray(T, jnp.float32))            # no new trace
+    np.testing.assert_array_equal(np.asarray(r2.obj), np.asarray(r.obj))
+
+
+def test_run_config_names_bad_fields():
+    with pytest.raises(ValueError, match="strategy"):
+        RunConfig(strategy="spiral")
+    with pytest.raises(ValueError, match="estimator"):
+        RunConfig(estimator="icp_only")
