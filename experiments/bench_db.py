@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import tempfile
 import time
 
@@ -19,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
+from benchlib import emit_table
 
 
 def main() -> None:
@@ -27,8 +27,6 @@ def main() -> None:
     ap.add_argument("--lookups", type=int, default=1_000_000)
     ap.add_argument("--out", default=None, help="append the table to this markdown file")
     a = ap.parse_args()
-    dev = jax.devices()[0]
-    machine = f"{platform.node()} {dev.platform}:{getattr(dev, 'device_kind', '')} ({os.cpu_count()} CPU cores)"
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -60,16 +58,9 @@ def main() -> None:
     rows.append(("feature points", s["n_feature_points"], ""))
     rows.append(("fine points (all objects)", sum(s["fine_points"].values()), ""))
 
-    lines = [f"### database benchmark — {machine}, jax {jax.__version__}", "",
-             "| quantity | value | unit |", "|---|---:|---|"]
-    lines += [f"| {k} | {v:.3f} | {u} |" if isinstance(v, float) else f"| {k} | {v} | {u} |"
-              for k, v, u in rows]
-    text = "\n".join(lines)
-    print(text)
-    if a.out:
-        with open(a.out, "a") as f:
-            f.write(text + "\n\n")
-
+    emit_table("database benchmark", ["quantity", "value", "unit"],
+               [[k, f"{v:.3f}" if isinstance(v, float) else str(v), u] for k, v, u in rows],
+               a.out, align="lrl")
 
 if __name__ == "__main__":
     main()

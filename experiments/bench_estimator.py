@@ -13,8 +13,6 @@ first call of a chunk size includes compilation. Peak memory is the device's pea
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import resource
 import time
 
@@ -23,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
+from benchlib import emit_table
 from tactile_jax.runs import RunConfig, simulate_run
 from tactile_jax.sensing import GROUND, Gripper, true_geometry_from_database
 
@@ -60,8 +59,6 @@ def main() -> None:
     db = tj.load_database("paper45", progress=False)
     geom = true_geometry_from_database(db)
     g = Gripper()
-    dev = jax.devices()[0]
-    machine = f"{dev.platform}:{getattr(dev, 'device_kind', '')} ({os.cpu_count()} CPU cores, {platform.node()})"
     rows = []
     for est in a.estimators.split(","):
         cfg = RunConfig(n_steps=a.steps, estimator=est)
@@ -90,16 +87,11 @@ def main() -> None:
             dt = time.perf_counter() - t0
             rows.append((est, n, a.steps, n * a.steps / dt, t_first, _peak_bytes() / 2**30, correct / n))
             print(rows[-1], flush=True)
-    lines = [f"### estimator benchmark — {machine}, jax {jax.__version__}", "",
-             "| estimator | runs | steps | run-steps/s | first call incl. compile (s) | peak memory (GiB) | top-1 at last step |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
-    lines += [f"| {e} | {n} | {s} | {r:.3f} | {t:.1f} | {m:.2f} | {c:.2f} |" for e, n, s, r, t, m, c in rows]
-    text = "\n".join(lines)
-    print(text)
-    if a.out:
-        with open(a.out, "a") as f:
-            f.write(text + "\n\n")
-
+    emit_table("estimator benchmark", ["estimator", "runs", "steps", "run-steps/s",
+                                       "first call incl. compile (s)", "peak memory (GiB)",
+                                       "top-1 at last step"],
+               [[e, str(n), str(s), f"{r:.3f}", f"{t:.1f}", f"{m:.2f}", f"{c:.2f}"]
+                for e, n, s, r, t, m, c in rows], a.out)
 
 if __name__ == "__main__":
     main()

@@ -14,8 +14,6 @@ vmapped chunks (one compile per chunk size).
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
 import jax
@@ -23,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
+from benchlib import emit_table
 from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
 from tactile_jax.sensing import GROUND, Gripper, true_geometry_from_database
 from tactile_jax.sensing.measure import measure
@@ -71,24 +70,16 @@ def main() -> None:
             return m.points, m.valid
         return grasp
 
-    dev = jax.devices()[0]
-    machine = f"{dev.platform}:{getattr(dev, 'device_kind', '')} ({os.cpu_count()} CPU cores, {platform.node()})"
     rows = []
     for strategy in a.strategies.split(","):
         grasp = make(strategy)
         compiled = set()
         for n in (int(x) for x in a.sizes.split(",")):
             rows.append((strategy, n) + time_grasps(grasp, n, min(n, a.chunk), compiled, db.n_objects))
-    lines = [f"### sensing benchmark — {machine}, jax {jax.__version__}", "",
-             "| strategy | grasps | chunk | grasps/s | first call incl. compile (s) | with contact |",
-             "|---|---:|---:|---:|---:|---:|"]
-    lines += [f"| {st} | {n} | {c} | {r:.1f} | {t:.1f} | {h:.3f} |" for st, n, c, r, t, h in rows]
-    text = "\n".join(lines)
-    print(text)
-    if a.out:
-        with open(a.out, "a") as f:
-            f.write(text + "\n\n")
-
+    emit_table("sensing benchmark", ["strategy", "grasps", "chunk", "grasps/s",
+                                     "first call incl. compile (s)", "with contact"],
+               [[st, str(n), str(c), f"{r:.1f}", f"{t:.1f}", f"{h:.3f}"] for st, n, c, r, t, h in rows],
+               a.out)
 
 if __name__ == "__main__":
     main()

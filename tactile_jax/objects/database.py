@@ -245,7 +245,8 @@ def _pad_stack(arrays: list[np.ndarray], dtype) -> tuple[np.ndarray, np.ndarray]
     return out, mask
 
 
-def _assemble(names, meshes, built, params, info) -> dict[str, np.ndarray]:
+def _assemble(names, meshes, built) -> dict[str, np.ndarray]:
+    """Pad and stack the per-object build results into the arrays of the cache file."""
     fp, fm = _pad_stack([b["fine"] for b in built], np.float32)
     fn, _ = _pad_stack([b["fine_n"] for b in built], np.float32)
     cp, cmask = _pad_stack([b["coarse"] for b in built], np.float32)
@@ -327,7 +328,7 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
             raise RuntimeError(f"building object {name!r} failed: {e}") from e
     info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
                 scans={n: b["n_scans"] for n, b in zip(names, built)})
-    arrays = _assemble(names, meshes, built, params, info)
+    arrays = _assemble(names, meshes, built)
     if use_cache:
         out.mkdir(parents=True, exist_ok=True)
         info["cache_file"] = str(npz)
