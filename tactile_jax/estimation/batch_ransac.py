@@ -148,6 +148,14 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
     return jax.vmap(one)(jax.random.split(key, n))
 
 
+def random_valid_subset(key: jax.Array, points: jax.Array, mask: jax.Array, n: int):
+    """Up to ``n`` (static) random valid points of a masked cloud: (min(n, M), 3) and their mask
+    (valid points first, so padding is only used when fewer than n are valid)."""
+    n = min(n, points.shape[0])
+    order = jnp.argsort(jnp.where(mask, jax.random.uniform(key, mask.shape), 2.0))[:n]
+    return points[order], mask[order]
+
+
 def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
                  params: RansacParams = RansacParams()) -> Hypotheses:
     """All N·R weighted hypotheses of Batch RANSAC for one cloud (M, 3) world with mask (M,).
@@ -178,9 +186,7 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     T = jnp.where(ok[:, None, None], T, jnp.eye(4, dtype=T.dtype))
 
     # evaluate on a random subset of the valid points (fixed size)
-    E = min(params.eval_points, points.shape[0])
-    order = jnp.argsort(jnp.where(mask, jax.random.uniform(k_eval, mask.shape), 2.0))[:E]
-    pe, me = points[order], mask[order]
+    pe, me = random_valid_subset(k_eval, points, mask, params.eval_points)
     score = jax.vmap(lambda o, T_: log_contact_likelihood(db.field, o, T_, pe, me, params.d_outlier))
     log_w = jnp.where(ok, score(obj, T), -jnp.inf)
     if params.refine_top > 0:

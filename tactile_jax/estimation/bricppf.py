@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .batch_ransac import RansacParams, batch_ransac
+from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
 from .icp import icp
 from .likelihood import log_contact_likelihood, log_free_likelihood
 from .se3 import make_pose, so3_exp
@@ -104,12 +104,6 @@ class StepInfo(NamedTuple):
     icp_iterations: jax.Array
 
 
-def _subsample(key, points, mask, n):
-    n = min(n, points.shape[0])
-    order = jnp.argsort(jnp.where(mask, jax.random.uniform(key, mask.shape), 2.0))[:n]
-    return points[order], mask[order]
-
-
 def _score(db, params, obj, T, pc, mc, obs):
     return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
             + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, params.d_thresh, params.lam))
@@ -128,7 +122,7 @@ def init(key: jax.Array, db, obs: Observation, params: BRICPPFParams = BRICPPFPa
     k_ransac, k_sub = jax.random.split(key)
     h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac)
     _, top = jax.lax.top_k(h.log_w, params.n_particles)
-    pc, mc = _subsample(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
+    pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
     obj, T = h.obj[top], h.T_world_obj[top]
     score = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(obj, T)
     score = jnp.where(jnp.isfinite(h.log_w[top]), score, -jnp.inf)
@@ -141,7 +135,7 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
     """One BRICPPF step (Algorithm 1) with the clouds of the current exploration step."""
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = jax.random.split(key, 5)
-    pc, mc = _subsample(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
+    pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
 
     # lines 3-7: motion update, ICP, measurement update, for every particle
     def particle(k, obj, T):

@@ -43,6 +43,17 @@ def widest_cone(cloud: ContactCloud, directions: jax.Array):
     return directions[best], jnp.arccos(jnp.clip(closest[best], -1.0, 1.0)), vertex
 
 
+def cone_target(key: jax.Array, cloud: ContactCloud, directions: jax.Array,
+                fallback_centre: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The next exploration axis (3,) and the point it leaves from (3,): the widest cone's axis
+    and vertex, or a random direction (``key``) towards ``fallback_centre`` while the cloud is empty."""
+    axis, _, vertex = widest_cone(cloud, directions)
+    empty = ~jnp.any(cloud.mask)
+    d = jax.random.normal(key, (3,))
+    axis = jnp.where(empty, d / jnp.linalg.norm(d), axis)
+    return axis, jnp.where(empty, fallback_centre, vertex)
+
+
 def cone_wrist_pose(key: jax.Array, cloud: ContactCloud, directions: jax.Array,
                     fallback_centre: jax.Array, s_obj_max: float = 0.2) -> jax.Array:
     """Commanded wrist start pose (4, 4) for the next coarse-exploration grasp.
@@ -52,10 +63,6 @@ def cone_wrist_pose(key: jax.Array, cloud: ContactCloud, directions: jax.Array,
       fallback_centre: (3,) where to aim while the cloud is still empty.
     """
     k_roll, k_dir = jax.random.split(key)
-    axis, _, vertex = widest_cone(cloud, directions)
-    empty = ~jnp.any(cloud.mask)
-    d = jax.random.normal(k_dir, (3,))
-    axis = jnp.where(empty, d / jnp.linalg.norm(d), axis)
-    vertex = jnp.where(empty, fallback_centre, vertex)
+    axis, vertex = cone_target(k_dir, cloud, directions, fallback_centre)
     roll = jax.random.uniform(k_roll, (), minval=0.0, maxval=2 * jnp.pi)
     return look_at(vertex + 2.0 * s_obj_max * axis, vertex, roll)

@@ -31,6 +31,7 @@ from ..geometry.raycast import ray_cast
 from ..sensing.gripper import Gripper
 from ..sensing.tactile import closing_q, hand_penetration
 from ..sensing.world import TrueGeometry, object_triangles
+from .cone import cone_target
 
 
 class GraspPlan(NamedTuple):
@@ -184,14 +185,8 @@ def cone_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: ja
     the cone's vertex meets the object where :func:`line_surface_targets` says, and the lead pad
     is brought there (or to the nearest reachable surface sample) facing along the motion.
     """
-    from .cone import widest_cone
-
     k_dir, k_plan = jax.random.split(key)
-    axis, _, vertex = widest_cone(cloud, directions)
-    empty = ~jnp.any(cloud.mask)
-    d = jax.random.normal(k_dir, (3,))
-    axis = jnp.where(empty, d / jnp.linalg.norm(d), axis)
-    vertex = jnp.where(empty, fallback_centre, vertex)
+    axis, vertex = cone_target(k_dir, cloud, directions, fallback_centre)
     p = line_surface_targets(geom, obj, T_world_obj, vertex + 2.0 * s_obj_max * axis, -axis,
                              n_candidates)
     facing = jnp.broadcast_to(-axis, p.shape)

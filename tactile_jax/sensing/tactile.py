@@ -234,6 +234,15 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
     return T_world_eef.at[:3, 3].add(d * axis_w), touched & (k > 0)
 
 
+def _triangle_spheres(tris: Triangles) -> tuple[jax.Array, jax.Array]:
+    """Bounding spheres of the triangles: centroids (F, 3) and radii (F,), for culling."""
+    centroid = tris.v0 + (tris.e1 + tris.e2) / 3.0
+    radius = jnp.max(jnp.stack([jnp.linalg.norm(centroid - tris.v0, axis=-1),
+                                jnp.linalg.norm(centroid - tris.v0 - tris.e1, axis=-1),
+                                jnp.linalg.norm(centroid - tris.v0 - tris.e2, axis=-1)]), 0)
+    return centroid, radius
+
+
 def box_overlaps_triangles(tris: Triangles, centre: jax.Array, R: jax.Array, half: jax.Array) -> jax.Array:
     """(F,) whether each triangle overlaps the box (separating-axis test, 13 axes).
 
@@ -262,9 +271,12 @@ def box_overlaps_triangles(tris: Triangles, centre: jax.Array, R: jax.Array, hal
     return tris.mask & ~sep
 
 
-def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid, s,
+def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid, swept, s,
                      k_triangles: int, shrink: float):
     """Exact sweep check of the link boxes (shrunk by ``shrink``) against the object's triangles.
+
+    Args:
+      swept: the gripper's kinematics at every sample of ``grid`` (EEF frame).
 
     Returns (3,) the index of the first closing sample (of ``grid``, up to each finger's ``s``)
     at which a link of the finger overlaps a triangle (len(grid) where none does), and a (3,)
@@ -273,14 +285,10 @@ def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid,
     tris = Triangles(*(a[obj] for a in geom.tris))
     k = min(k_triangles, tris.v0.shape[0])
     half = jnp.asarray(gripper.link_half_size, jnp.float32) - shrink             # (6, 3)
-    sw = jax.vmap(lambda s_: gripper.kinematics(closing_q(gripper, jnp.full(3, s_))))(grid)
-    R_o = jnp.einsum("ij,sljk->slik", T_obj_eef[:3, :3], sw[2])                  # (S, 6, 3, 3)
-    t_o = sw[3] @ T_obj_eef[:3, :3].T + T_obj_eef[:3, 3]                         # (S, 6, 3)
+    R_o = jnp.einsum("ij,sljk->slik", T_obj_eef[:3, :3], swept[2])               # (S, 6, 3, 3)
+    t_o = swept[3] @ T_obj_eef[:3, :3].T + T_obj_eef[:3, 3]                      # (S, 6, 3)
     used = grid[:, None] <= jnp.repeat(s, 2)[None, :] + 1e-6                      # (S, 6)
-    centroid = tris.v0 + (tris.e1 + tris.e2) / 3.0
-    radius = jnp.max(jnp.stack([jnp.linalg.norm(centroid - tris.v0, axis=-1),
-                                jnp.linalg.norm(centroid - tris.v0 - tris.e1, axis=-1),
-                                jnp.linalg.norm(centroid - tris.v0 - tris.e2, axis=-1)]), 0)
+    centroid, radius = _triangle_spheres(tris)
 
     def one_link(R_l, t_l, used_l, half_l):
         # cull: triangles whose bounding sphere reaches the AABB of the used samples' boxes
@@ -345,7 +353,9 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     # The SDF cannot resolve walls thinner than about two cells. First, the links' non-sensing
     # faces: an exact sweep of the link boxes against the triangles stops a finger at the last
     # sample before its first overlap.
-    first, link_overflow = _first_link_hits(gripper, geom, obj, T_obj_eef, grid, s, k_links, link_shrink)
+    swept = jax.vmap(lambda s_: gripper.kinematics(closing_q(gripper, jnp.full(3, s_))))(grid)
+    first, link_overflow = _first_link_hits(gripper, geom, obj, T_obj_eef, grid, swept, s, k_links,
+                                            link_shrink)
     hit_link = first < n_steps
     s = jnp.where(hit_link, jnp.minimum(s, grid[jnp.maximum(first - 1, 0)] * (first > 0)), s)
     any_hit = any_hit | hit_link
@@ -357,7 +367,6 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     q = closing_q(gripper, s)
     _, compression, overflow, R_w, t_w = exact(s)
 
-    swept = jax.vmap(lambda s_: gripper.kinematics(closing_q(gripper, jnp.full(3, s_))))(grid)
     sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
     sw_t = swept[3] @ T_world_eef[:3, :3].T + T_world_eef[:3, 3]
     mask = jnp.repeat(grid[:, None] <= s[None, :] + 1e-6, 2, axis=1)             # (S, 6)
@@ -379,10 +388,7 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
     T_obj_world = _inverse(T_world_obj)
     tris = Triangles(*(a[obj] for a in geom.tris))
     k = min(k_triangles, tris.v0.shape[0])
-    centroid = tris.v0 + (tris.e1 + tris.e2) / 3.0
-    radius = jnp.max(jnp.stack([jnp.linalg.norm(centroid - tris.v0, axis=-1),
-                                jnp.linalg.norm(centroid - tris.v0 - tris.e1, axis=-1),
-                                jnp.linalg.norm(centroid - tris.v0 - tris.e2, axis=-1)]), 0)
+    centroid, radius = _triangle_spheres(tris)
     sensels = jnp.asarray(gripper.sensels_pad(), jnp.float32)
 
     half = jnp.array([gripper.pad.size_x / 2, gripper.pad.size_y / 2, foam / 2], jnp.float32)

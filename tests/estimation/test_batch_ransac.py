@@ -4,11 +4,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, prune,
                                                  sample_triplet)
-from tactile_jax.geometry.voxel import voxel_filter
+
+from .clouds import partial_view
 
 
 def test_prune_is_exact_top_w(db45, rng):
@@ -45,18 +45,8 @@ def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
     objs = list(range(0, db45.n_objects, 3))
     clouds, masks, T_true = [], [], []
     for o in objs:
-        P = fine[o][fmask[o]]
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        s = (P - P.mean(0)) @ d
-        part = voxel_filter(P[s > np.quantile(s, 0.6)], 0.003)          # 40 % of the points
-        part = part[rng.permutation(len(part))[:M]]
-        T = np.eye(4)
-        T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-        T[:3, 3] = rng.normal(size=3) * 0.05
-        c = np.zeros((M, 3), np.float32)
-        c[:len(part)] = part @ T[:3, :3].T + T[:3, 3]
-        clouds.append(c), masks.append(np.arange(M) < len(part)), T_true.append(T)
+        c, m, T, _, _ = partial_view(db45, o, rng, 0.6, M)                 # 40 % of the points
+        clouds.append(c), masks.append(m), T_true.append(T)
     run = jax.jit(lambda ks, cs, ms: jax.lax.map(lambda a: best(batch_ransac(a[0], db45, a[1], a[2], params)),
                                                  (ks, cs, ms)))
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(2), i))(jnp.arange(len(objs)))

@@ -7,32 +7,21 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from tactile_jax.estimation.batch_ransac import RansacParams
 from tactile_jax.estimation.bricppf import BRICPPFParams, Observation, init, step
-from tactile_jax.geometry.voxel import voxel_filter
+
+from .clouds import partial_view
 
 PARAMS = BRICPPFParams(n_particles=20, psi=0.8, ransac=RansacParams(n_triplets=10, n_registrations=100),
                        eval_contacts=256)
 
 
 def _observation(db, o, rng, M=1024, Q=64):
-    fine, fmask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
-    P = fine[o][fmask[o]]
-    d = rng.normal(size=3)
-    d /= np.linalg.norm(d)
-    s = (P - P.mean(0)) @ d
-    part = voxel_filter(P[s > np.quantile(s, 0.55)], 0.003)
-    part = part[rng.permutation(len(part))[:M]]
-    T = np.eye(4)
-    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-    T[:3, 3] = rng.normal(size=3) * 0.05
-    c = np.zeros((M, 3), np.float32)
-    c[:len(part)] = part @ T[:3, :3].T + T[:3, 3]
+    c, m, T, P, d = partial_view(db, o, rng, 0.55, M)
     # free space: points well away from the object, in front of the explored side
     q = (T[:3, :3] @ (P.mean(0) + 0.15 * d) + T[:3, 3])[None] + rng.normal(size=(Q, 3)) * 0.02
-    obs = Observation(jnp.asarray(c), jnp.asarray(np.arange(M) < len(part)),
+    obs = Observation(jnp.asarray(c), jnp.asarray(m),
                       jnp.asarray(q, jnp.float32), jnp.ones(Q, bool))
     return obs, T
 
