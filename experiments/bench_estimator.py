@@ -1,18 +1,26 @@
-"""Benchmark of whole exploration runs (sensing + exploration + fusion + estimator), prints a table.
+"""Benchmark of whole exploration runs (sensing + exploration + fusion + estimator) and of the
+estimator step alone against the NumPy/SciPy reference; prints two tables.
 
     python experiments/bench_estimator.py [--runs 1,4] [--steps 10] [--estimators bricppf,batch_ransac]
-                                          [--chunk 1000] [--out results.md]
+                                          [--chunk 1000] [--step-batch 1,100] [--reference-steps 2]
+                                          [--out results.md]
 
 Each run explores one of the 45 objects at a random pose (ground profile, random pad-first grasps)
 for ``--steps`` steps with paper parameters (BRICPPF: n_p = 100, Ψ = 0.8, 3000 RANSAC samples per
 step; Batch RANSAC: case a, N = 15, R = 200). Runs are vmapped in chunks of ``--chunk``; the
 first call of a chunk size includes compilation. Peak memory is the device's peak bytes in use
 (GPU) or the process's maximum resident set (CPU).
+
+The second table times one estimator step on one fixed observation (a 10-grasp contact cloud of
+the pitcher with its PC_free): the NumPy reference (:mod:`tactile_jax.estimation.reference`,
+float64, cKDTree, one particle at a time) against the jitted JAX step vmapped over
+``--step-batch`` independent runs, with the speed-up per run-step.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import resource
 import time
 
@@ -22,8 +30,9 @@ import numpy as np
 
 import tactile_jax as tj
 from benchlib import emit_table
-from tactile_jax.runs import RunConfig, simulate_run
-from tactile_jax.sensing import GROUND, Gripper, true_geometry_from_database
+
+ref_np = tj.estimation_reference
+GROUND = tj.GROUND
 
 
 def _peak_bytes() -> float:
@@ -54,18 +63,24 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--estimators", default="bricppf,batch_ransac")
     ap.add_argument("--chunk", type=int, default=1000)
+    ap.add_argument("--step-batch", default="1,4")
+    ap.add_argument("--reference-steps", type=int, default=2)
+    ap.add_argument("--triplet-batch", type=int, default=0)
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     db = tj.load_database("paper45", progress=False)
-    geom = true_geometry_from_database(db)
-    g = Gripper()
+    geom = tj.true_geometry_from_database(db)
+    g = tj.Gripper()
     rows = []
     for est in a.estimators.split(","):
-        cfg = RunConfig(n_steps=a.steps, estimator=est)
+        cfg = tj.RunConfig(n_steps=a.steps, estimator=est)
+        if a.triplet_batch:
+            cfg = dataclasses.replace(cfg, bricppf=dataclasses.replace(
+                cfg.bricppf, ransac=dataclasses.replace(cfg.bricppf.ransac, triplet_batch=a.triplet_batch)))
 
         @jax.jit
         def runs(ids, objs, T):
-            return jax.vmap(lambda i, o, t: simulate_run(jax.random.fold_in(jax.random.key(0), i), db, geom,
+            return jax.vmap(lambda i, o, t: tj.simulate_run(jax.random.fold_in(jax.random.key(0), i), db, geom,
                                                          g, GROUND, o, t, cfg))(ids, objs, T)
 
         compiled = set()
@@ -92,6 +107,67 @@ def main() -> None:
                                        "top-1 at last step"],
                [[e, str(n), str(s), f"{r:.3f}", f"{t:.1f}", f"{m:.2f}", f"{c:.2f}"]
                 for e, n, s, r, t, m, c in rows], a.out)
+    if a.reference_steps > 0:
+        step_table(db, geom, g, a)
+
+
+def _observation(db, geom, g, n_grasps=10):
+    """The fused clouds of ``n_grasps`` random pad-first grasps of the pitcher at the origin."""
+    cfg = tj.RunConfig(n_steps=n_grasps, estimator="batch_ransac")
+    obj, T = jnp.int32(db.index("pitcher")), jnp.eye(4)
+
+    @jax.jit
+    def sense(fused, k):
+        m, _ = tj.steer_until_contact(k, lambda kp: tj.random_pad_grasp(kp, g, geom, obj, T, GROUND.lead_pad),
+                                   lambda km, pl: tj.measure(km, g, geom, GROUND, obj, T, pl, cfg.fusion), 3)
+        return tj.fuse(fused, m, g, cfg.fusion)
+
+    fused = tj.init_fused(jnp.zeros(3), cfg.fusion)
+    for i in range(n_grasps):
+        fused = sense(fused, jax.random.key(100 + i))
+    free, fmask = tj.free_space_cloud(fused.occ, fused.cloud, cfg.s_obj_max, cfg.bricppf.res_free)
+    return tj.Observation(fused.cloud.points, fused.cloud.mask, free, fmask)
+
+
+def step_table(db, geom, g, a) -> None:
+    p = tj.BRICPPFParams()
+    obs = _observation(db, geom, g)
+    state = jax.jit(lambda k, o: tj.bricppf_init(k, db, o, p))(jax.random.key(0), obs)
+    ref = ref_np.ReferenceDB.from_database(db)
+    ref.trees                                                     # built once, outside the timing
+    o_np = [np.asarray(x) for x in obs]
+    rows = []
+    # NumPy reference
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    for _ in range(a.reference_steps):
+        ref_np.bricppf_step_np(rng, np.asarray(state.obj), np.asarray(state.T_world_obj),
+                               np.asarray(state.score), *o_np, ref, p)
+    t_ref = (time.perf_counter() - t0) / a.reference_steps
+    t0 = time.perf_counter()
+    for _ in range(a.reference_steps):
+        ref_np.batch_ransac_np(rng, ref, o_np[0], o_np[1], p.ransac)
+    t_ref_r = (time.perf_counter() - t0) / a.reference_steps
+    rows += [["bricppf", "numpy reference", "1", f"{1 / t_ref:.3f}", "1.0"],
+             ["batch_ransac", "numpy reference", "1", f"{1 / t_ref_r:.3f}", "1.0"]]
+    for est, t_base in (("bricppf", t_ref), ("batch_ransac", t_ref_r)):
+        for b in (int(x) for x in a.step_batch.split(",")):
+            if est == "bricppf":
+                f = jax.jit(jax.vmap(lambda k: tj.bricppf_step(k, state, obs, db, p)[1].obj))
+            else:
+                f = jax.jit(jax.vmap(lambda k: tj.best_hypothesis(tj.batch_ransac(k, db, obs.contacts, obs.contact_mask,
+                                                                 p.ransac))[0]))
+            keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(1), i))(jnp.arange(b))
+            jax.block_until_ready(f(keys))
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(keys))
+            dt = (time.perf_counter() - t0) / b
+            rows.append([est, "jax", str(b), f"{1 / dt:.3f}", f"{t_base / dt:.1f}"])
+            print(rows[-1], flush=True)
+    emit_table("estimator step on one observation, against the NumPy reference (numpy timed on this "
+               "machine's CPU)", ["estimator", "implementation", "runs at once", "run-steps/s",
+                                  "speed-up vs reference"], rows, a.out)
+
 
 if __name__ == "__main__":
     main()

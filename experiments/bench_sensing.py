@@ -22,9 +22,9 @@ import numpy as np
 
 import tactile_jax as tj
 from benchlib import emit_table
-from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
-from tactile_jax.sensing import GROUND, Gripper, true_geometry_from_database
-from tactile_jax.sensing.measure import measure
+from tactile_jax import random_pad_grasp, random_wrist_pose, steer_until_contact
+from tactile_jax import GROUND, Gripper, true_geometry_from_database
+from tactile_jax import measure
 
 
 def time_grasps(grasp, n: int, c: int, compiled: set, n_objects: int):

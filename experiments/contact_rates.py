@@ -19,10 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
-from tactile_jax.exploration import (cone_directions, cone_pad_grasp, cone_wrist_pose,
+from tactile_jax import (cone_directions, cone_pad_grasp, cone_wrist_pose,
                                      random_pad_grasp, random_wrist_pose, steer_until_contact)
-from tactile_jax.sensing import PROFILES, Gripper, true_geometry_from_database
-from tactile_jax.sensing.measure import fuse, init_fused, measure
+from tactile_jax import PROFILES, Gripper, true_geometry_from_database
+from tactile_jax import fuse, init_fused, measure
 
 
 def plan_fn(strategy, g, geom, prof, dirs):

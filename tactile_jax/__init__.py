@@ -13,8 +13,11 @@ Simulated sensing (§3, §4.1), one grasp at a time (vmap over grasps):
     fused = tactile_jax.fuse(tactile_jax.init_fused(centre), m, gripper)
 Exploration: random_pad_grasp, cone_pad_grasp (pad first, as the paper), steer_until_contact;
     random_wrist_pose, cone_wrist_pose (palm first).
-Estimation: log_likelihood (eq. 5-10), kabsch, icp, batch_ransac (§4.3.2),
-    bricppf_init / bricppf_step (Algorithm 1) with BRICPPFParams.
+Estimation: log_likelihood (eq. 5-10), kabsch, icp, batch_ransac (§4.3.2) and best_hypothesis,
+    bricppf_init / bricppf_step / bricppf_dead_state (Algorithm 1) with BRICPPFParams;
+    estimation_reference: the NumPy/SciPy reference of one estimator step (oracle, baseline).
+Runs: simulate_run(key, db, world, gripper, profile, obj, T_world_obj, RunConfig(...)), one whole
+    exploration run (sensing, fusion, estimator per step) as one scan; vmap it over runs.
 """
 
 from .geometry import (FPFH_DIM, DistanceField, Triangles, build_distance_field, estimate_normals,
@@ -29,8 +32,12 @@ from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, LoadRepor
 from .estimation import (PAPER_CASES, BRICPPFParams, Hypotheses, ICPInfo, Observation,
                          ParticleState, RansacParams, StepInfo, batch_ransac, icp, kabsch,
                          log_likelihood)
+from .estimation import reference as estimation_reference
+from .estimation import best as best_hypothesis
+from .estimation import dead_state as bricppf_dead_state
 from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
+from .runs import ESTIMATORS, STRATEGIES, RunConfig, RunResult, simulate_run
 from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
                           random_pad_grasp, random_wrist_pose, steer_until_contact, widest_cone)
 from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Gripper, PadSpec,

@@ -3,8 +3,8 @@
 A run explores one object at one true pose for ``n_steps`` exploration steps (§6.1.3): at each
 step the exploration strategy plans a grasp from what the robot has fused so far, the simulator
 measures it (approach, Close Fingers, eq. 1-3), the contact cloud, the occupancy grid and PC_free
-(eq. 4) are updated, and the estimator runs: Batch RANSAC alone, or BRICPPF (initialised by Batch
-RANSAC on the first step, one Algorithm 1 step on every later one).
+(eq. 4) are updated, and the estimator runs: Batch RANSAC alone, or one BRICPPF step (Algorithm 1;
+its particles start dead, so the first step initialises them from Batch RANSAC).
 
 ``simulate_run`` is one run; ``jax.vmap`` it over runs with keys ``fold_in(base_key, run_id)``,
 so a run's result does not depend on what it is batched with. Everything is ``lax.scan``.
@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from .estimation.batch_ransac import batch_ransac, best
-from .estimation.bricppf import BRICPPFParams, Observation, answer, init, step
+from .estimation.bricppf import BRICPPFParams, Observation, dead_state, step
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .sensing.fusion import free_space_cloud
 from .sensing.measure import FusionConfig, fuse, init_fused, measure
@@ -94,36 +94,27 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
         obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask)
         return fused, obs, m.valid.any()
 
-    k0, k_steps = jax.random.split(key)
-    k_sense0, k_est0 = jax.random.split(k0)
-    fused, obs, touched = sense(init_fused(centre, config.fusion), k_sense0)
+    def observe(fused, k):
+        k_s, k_e = jax.random.split(k)
+        fused, obs, touched = sense(fused, k_s)
+        return fused, obs, touched, k_e
 
     if config.estimator == "batch_ransac":
-        def estimate(k, obs):
-            return best(batch_ransac(k, db, obs.contacts, obs.contact_mask, p.ransac))
-
-        first = estimate(k_est0, obs)
-
         def body(fused, k):
-            k_s, k_e = jax.random.split(k)
-            fused, obs, touched = sense(fused, k_s)
-            o, T, s = estimate(k_e, obs)
+            fused, obs, touched, k_e = observe(fused, k)
+            o, T, s = best(batch_ransac(k_e, db, obs.contacts, obs.contact_mask, p.ransac))
             return fused, (o, T, s, touched, fused.cloud.mask.sum())
 
-        _, rest = jax.lax.scan(body, fused, jax.random.split(k_steps, config.n_steps - 1))
+        carry = init_fused(centre, config.fusion)
     else:
-        state = init(k_est0, db, obs, p)
-        first = answer(state)
-
+        # every particle starts dead: the first step initialises them from Batch RANSAC (X_0)
         def body(carry, k):
             fused, state = carry
-            k_s, k_e = jax.random.split(k)
-            fused, obs, touched = sense(fused, k_s)
+            fused, obs, touched, k_e = observe(fused, k)
             state, info = step(k_e, state, obs, db, p)
             return (fused, state), (info.obj, info.T_world_obj, info.score, touched, fused.cloud.mask.sum())
 
-        _, rest = jax.lax.scan(body, (fused, state), jax.random.split(k_steps, config.n_steps - 1))
-
-    head = (first[0], first[1], first[2], touched, fused.cloud.mask.sum())
-    out = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), head, rest)
+        carry = (init_fused(centre, config.fusion), dead_state(p.n_particles))
+    # one scan body for all steps: sensing and the estimator compile once
+    _, out = jax.lax.scan(body, carry, jax.random.split(key, config.n_steps))
     return RunResult(out[0].astype(jnp.int32), *out[1:])

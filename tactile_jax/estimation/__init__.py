@@ -2,7 +2,7 @@
 (§4.3.2) and BRICPPF (Algorithm 1)."""
 
 from .batch_ransac import PAPER_CASES, Hypotheses, RansacParams, batch_ransac, best, cloud_features
-from .bricppf import BRICPPFParams, Observation, ParticleState, StepInfo, init, step
+from .bricppf import BRICPPFParams, Observation, ParticleState, StepInfo, dead_state, init, step
 from .icp import ICPInfo, icp
 from .likelihood import (contact_error, free_error, log_contact_likelihood, log_free_likelihood,
                          log_likelihood)

@@ -6,7 +6,8 @@
    neighbourhood holds at least ``min_neighbors`` points and their centroid lies within
    ``boundary_offset · feature_radius`` of it.
 2. *Triplet sampling*: three interior points, each at least ``min_spacing`` from the others (capped
-   at 0.3 × the cloud's extent so a first small patch still yields triplets).
+   at 0.3 × the cloud's extent so a first small patch still yields triplets, but at least
+   ``min_spacing / 4``), and not collinear.
 3. *Feature pruning*: the W nearest rows of the cumulative feature index (exact ``top_k``).
 4. *Triplet registration*, R times per triplet: one candidate from each pruned set, from the same
    object, with inter-point distances within ``dist_tol`` of the cloud triplet's; the first is drawn
@@ -42,10 +43,18 @@ class RansacParams:
     n_triplets: N; n_registrations: R; w_prune: W (3000); d_outlier: eq. 5 (20 cm).
     min_spacing: least distance between triplet points; dist_tol: tolerance on the database
     triplet's inter-point distances. normal_radius, feature_radius: as the database (7, 10 mm).
-    eval_points: cloud points each hypothesis is scored on. triplet_batch: triplets registered
-    at once (memory: triplet_batch × R × W masks). refine_top: best hypotheses polished by ICP
-    (point-to-plane, ``refine_iter`` iterations) and re-scored; 0 turns it off (the paper's
-    plain Batch RANSAC).
+    eval_points: cloud points each hypothesis is scored on. screen_points, screen_keep: a
+    two-stage evaluation: every hypothesis is first scored on ``screen_points`` of them and only
+    the ``screen_keep`` best are re-scored on all ``eval_points`` (eq. 6 is a mean over points,
+    so both stages estimate the same weight; 0 scores every hypothesis on all points).
+    cloud_points: the cloud is reduced to this many random valid points (all of them when fewer)
+    before features are computed, so the cost follows the points, not the buffer's capacity.
+    triplet_batch: triplets registered at once; 0 (the default) registers all N at once, the
+    fastest (a loop over triplet chunks costs more than twice the time on CPU). Memory is about
+    triplet_batch × R × W × 10 bytes per run: lower it (or the runs per chunk) when thousands of
+    runs share a GPU.
+    refine_top: best hypotheses polished by ICP (point-to-plane, ``refine_iter`` iterations) and
+    re-scored; 0 turns it off (the paper's plain Batch RANSAC).
     """
 
     n_triplets: int = 15
@@ -60,9 +69,20 @@ class RansacParams:
     min_neighbors: int = 6
     boundary_offset: float = 0.35
     eval_points: int = 512
-    triplet_batch: int = 4
+    screen_points: int = 64
+    screen_keep: int = 256
+    cloud_points: int = 1024
+    triplet_batch: int = 0
     refine_top: int = 16
     refine_iter: int = 15
+
+    def __post_init__(self):
+        for name in ("n_triplets", "n_registrations", "w_prune", "eval_points", "screen_points",
+                     "cloud_points"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"ransac.{name}: must be ≥ 1, got {getattr(self, name)}")
+        if self.screen_keep < 0 or self.refine_top < 0 or self.triplet_batch < 0:
+            raise ValueError("ransac.screen_keep, ransac.refine_top and ransac.triplet_batch must be ≥ 0")
 
 
 #: The paper's cases a-d of Fig. 13: (N, R).
@@ -103,13 +123,21 @@ def cloud_features(points: jax.Array, mask: jax.Array, params: RansacParams = Ra
 
 
 def sample_triplet(key: jax.Array, points: jax.Array, ok: jax.Array, min_spacing: jax.Array):
-    """Indices (3,) of three ``ok`` points pairwise ≥ ``min_spacing`` apart, and whether found."""
+    """Indices (3,) of three ``ok`` points pairwise ≥ ``min_spacing`` apart, the third at least
+    ``min_spacing / 4`` off the line through the first two, and whether they were found."""
     k1, k2, k3 = jax.random.split(key, 3)
     pick = lambda k, m: jax.random.categorical(k, jnp.where(m, 0.0, -jnp.inf))
     i1 = pick(k1, ok)
     ok2 = ok & (jnp.linalg.norm(points - points[i1], axis=-1) >= min_spacing)
     i2 = pick(k2, ok2)
-    ok3 = ok2 & (jnp.linalg.norm(points - points[i2], axis=-1) >= min_spacing)
+    # the third point also keeps a quarter of the spacing off the line through the first two:
+    # a (nearly) collinear triplet leaves the rotation about that line undetermined
+    u = points[i2] - points[i1]
+    u = u / jnp.maximum(jnp.linalg.norm(u), 1e-12)
+    r = points - points[i1]
+    off_line = jnp.linalg.norm(r - (r @ u)[:, None] * u, axis=-1)
+    ok3 = (ok2 & (jnp.linalg.norm(points - points[i2], axis=-1) >= min_spacing)
+           & (off_line >= 0.25 * min_spacing))
     i3 = pick(k3, ok3)
     return jnp.stack([i1, i2, i3]), ok.any() & ok2.any() & ok3.any()
 
@@ -118,6 +146,28 @@ def prune(feat_matrix: jax.Array, f: jax.Array, w: int) -> jax.Array:
     """Rows (W,) of the W nearest features to f (33,) in the index (F, 33) (exact, Euclidean)."""
     d2 = jnp.sum(feat_matrix * feat_matrix, 1) - 2.0 * feat_matrix @ f
     return jax.lax.top_k(-d2, w)[1]
+
+
+def _mix32(x: jax.Array) -> jax.Array:
+    """The murmur3 32-bit finaliser: a bijective integer hash with full avalanche."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x85EBCA6B)
+    x = x ^ (x >> 13)
+    x = x * jnp.uint32(0xC2B2AE35)
+    return x ^ (x >> 16)
+
+
+def hashed_choice(seed: jax.Array, mask: jax.Array) -> jax.Array:
+    """Index of a uniformly chosen True entry of ``mask`` (W,) from one uint32 ``seed``; 0 if none.
+
+    Each entry gets the hash of (seed, index) as a random rank and the largest ranked True entry
+    wins: one fused elementwise-and-reduce pass with no (W,) intermediate, where
+    ``jax.random.categorical`` would draw W Gumbels and a cumulative-sum search would materialise
+    W counts. The registrations make 2·N·R such draws per cloud, each over W = 3000 candidates.
+    """
+    i = jnp.arange(mask.shape[0], dtype=jnp.uint32)
+    rank = _mix32(i * jnp.uint32(0x9E3779B1) + _mix32(seed))
+    return jnp.argmax(jnp.where(mask, rank, jnp.uint32(0)))
 
 
 def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n: int, dist_tol: float):
@@ -133,15 +183,15 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
     W = rows.shape[1]
 
     def one(k):
-        ka, kb, kc = jax.random.split(k, 3)
-        a = jax.random.randint(ka, (), 0, W)
+        u = jax.random.bits(k, (3,), jnp.uint32)
+        a = (u[0] % W).astype(jnp.int32)
         o, qa = obj[0, a], q[0, a]
         ok_b = (obj[1] == o) & (jnp.abs(jnp.linalg.norm(q[1] - qa, axis=-1) - d12) < dist_tol)
-        b = jax.random.categorical(kb, jnp.where(ok_b, 0.0, -jnp.inf))
+        b = hashed_choice(u[1], ok_b)
         qb = q[1, b]
         ok_c = ((obj[2] == o) & (jnp.abs(jnp.linalg.norm(q[2] - qa, axis=-1) - d13) < dist_tol)
                 & (jnp.abs(jnp.linalg.norm(q[2] - qb, axis=-1) - d23) < dist_tol))
-        c = jax.random.categorical(kc, jnp.where(ok_c, 0.0, -jnp.inf))
+        c = hashed_choice(u[2], ok_c)
         T = kabsch(jnp.stack([qa, qb, q[2, c]]), p_world)
         return o, T, ok_b.any() & ok_c.any()
 
@@ -164,21 +214,27 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
       key: PRNG key (split into triplet, registration and evaluation sub-keys).
       db: the :class:`~tactile_jax.ObjectDatabase`.
     """
-    k_tri, k_reg, k_eval = jax.random.split(key, 3)
+    k_sub, k_tri, k_reg, k_eval = jax.random.split(key, 4)
+    points, mask = random_valid_subset(k_sub, points, mask, params.cloud_points)
     feats = cloud_features(points, mask, params)
     big = 1e6
     lo = jnp.min(jnp.where(mask[:, None], points, big), 0)
     hi = jnp.max(jnp.where(mask[:, None], points, -big), 0)
     extent = jnp.max(jnp.where(mask.any(), hi - lo, 0.0))
-    spacing = jnp.minimum(params.min_spacing, 0.3 * extent)
+    # a first small patch still yields triplets, but never closer than a quarter of min_spacing
+    spacing = jnp.maximum(jnp.minimum(params.min_spacing, 0.3 * extent), 0.25 * params.min_spacing)
     N, R, W = params.n_triplets, params.n_registrations, min(params.w_prune, db.feat_matrix.shape[0])
 
     idx, tri_ok = jax.vmap(lambda k: sample_triplet(k, points, feats.interior, spacing))(
         jax.random.split(k_tri, N))                                      # (N, 3), (N,)
     rows = jax.vmap(jax.vmap(lambda f: prune(db.feat_matrix, f, W)))(feats.features[idx])   # (N, 3, W)
-    # triplets in chunks: one triplet's R registrations hold R × W candidate masks
-    obj, T, ok = jax.lax.map(lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol),
-                             (jax.random.split(k_reg, N), rows, idx), batch_size=params.triplet_batch)
+    # one triplet's R registrations hold R × W candidate masks: chunk the triplets if asked to
+    reg = lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol)
+    args = (jax.random.split(k_reg, N), rows, idx)
+    if 0 < params.triplet_batch < N:
+        obj, T, ok = jax.lax.map(reg, args, batch_size=params.triplet_batch)
+    else:
+        obj, T, ok = jax.vmap(reg)(args)
     ok = ok & tri_ok[:, None]
     obj, T, ok = obj.reshape(-1), T.reshape(-1, 4, 4), ok.reshape(-1)
     # an invalid sample (no triplet, no consistent partner) may hold a degenerate pose: mask it
@@ -188,10 +244,20 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     # evaluate on a random subset of the valid points (fixed size)
     pe, me = random_valid_subset(k_eval, points, mask, params.eval_points)
     score = jax.vmap(lambda o, T_: log_contact_likelihood(db.field, o, T_, pe, me, params.d_outlier))
-    log_w = jnp.where(ok, score(obj, T), -jnp.inf)
-    if params.refine_top > 0:
+    H = obj.shape[0]
+    if 0 < params.screen_keep < H and params.screen_points < params.eval_points:
+        # the evaluation points are in random order: their head is a random subset too
+        n_s = params.screen_points
+        screen = jax.vmap(lambda o, T_: log_contact_likelihood(db.field, o, T_, pe[:n_s], me[:n_s],
+                                                               params.d_outlier))
+        log_w = jnp.where(ok, screen(obj, T), -jnp.inf)
+        _, sel = jax.lax.top_k(log_w, params.screen_keep)
+        log_w = log_w.at[sel].set(jnp.where(ok[sel], score(obj[sel], T[sel]), -jnp.inf))
+    else:
+        log_w = jnp.where(ok, score(obj, T), -jnp.inf)
+    if min(params.refine_top, H) > 0:
         # triplet poses come from 4.5 mm coarse points: polish the best few with ICP, re-score
-        _, top = jax.lax.top_k(log_w, params.refine_top)
+        _, top = jax.lax.top_k(log_w, min(params.refine_top, H))
         T_ref, _ = jax.vmap(lambda o, T_: icp(db.field, db.fine_points, o, T_, pe, me, db.fine_normals,
                                               max_iter=params.refine_iter))(obj[top], T[top])
         w_ref = jnp.where(jnp.isfinite(log_w[top]), score(obj[top], T_ref), -jnp.inf)

@@ -117,17 +117,17 @@ def answer(state: ParticleState):
             state.score[i])
 
 
+def dead_state(n_particles: int) -> ParticleState:
+    """n_p particles with no hypothesis (weight −inf): the state before any measurement."""
+    n = n_particles
+    return ParticleState(jnp.full(n, -1, jnp.int32), jnp.tile(jnp.eye(4), (n, 1, 1)),
+                         jnp.full(n, -jnp.log(n)), jnp.full(n, -jnp.inf))
+
+
 def init(key: jax.Array, db, obs: Observation, params: BRICPPFParams = BRICPPFParams()) -> ParticleState:
-    """X_0 from Batch RANSAC on the first clouds: the n_p best hypotheses, scored by eq. 7."""
-    k_ransac, k_sub = jax.random.split(key)
-    h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac)
-    _, top = jax.lax.top_k(h.log_w, params.n_particles)
-    pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
-    obj, T = h.obj[top], h.T_world_obj[top]
-    score = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(obj, T)
-    score = jnp.where(jnp.isfinite(h.log_w[top]), score, -jnp.inf)
-    n = params.n_particles
-    return ParticleState(obj, T, jnp.full(n, -jnp.log(n)), score)
+    """X_0 (line 1) from Batch RANSAC on the first clouds: one :func:`step` from :func:`dead_state`
+    (every particle is replaced: Ψ·n_p by the best hypotheses, the rest drawn ∝ their weights)."""
+    return step(key, dead_state(params.n_particles), obs, db, params)[0]
 
 
 def step(key: jax.Array, state: ParticleState, obs: Observation, db,
@@ -148,7 +148,9 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
                           max_rotation=params.icp_max_rotation)
         return T_icp, _score(db, params, obj, T_icp, pc, mc, obs), info.iterations
 
-    T_new, score, iters = jax.vmap(particle)(jax.random.split(k_motion, n), state.obj, state.T_world_obj)
+    # dead particles (obj −1) are carried through on object 0 and masked below
+    T_new, score, iters = jax.vmap(particle)(jax.random.split(k_motion, n), jnp.maximum(state.obj, 0),
+                                             state.T_world_obj)
     alive = jnp.isfinite(state.score) & jnp.isfinite(score) & jnp.all(jnp.isfinite(T_new), axis=(1, 2))
     score = jnp.where(alive, score, -jnp.inf)                            # dead particles stay dead
     T_new = jnp.where(alive[:, None, None], T_new, state.T_world_obj)
@@ -162,17 +164,31 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
     _, keep = jax.lax.top_k(jnp.where(jnp.isfinite(log_w), log_w + g, -jnp.inf), n_keep)
     obj_k, T_k, s_k = state.obj[keep], T_new[keep], score[keep]
 
-    # lines 11-14: (1 − Ψ)·n_p from Batch RANSAC ∝ its weights (eq. 6)
+    # lines 11-14: (1 − Ψ)·n_p from Batch RANSAC ∝ its weights (eq. 6). Kept particles that are
+    # dead (no hypothesis yet, or lost) are replaced by the best RANSAC hypotheses instead: at the
+    # first step every particle is dead, and this is the initialisation X_0 (line 1).
+    h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac)
+    h_ok = jnp.isfinite(h.log_w)
     n_new = n - n_keep
-    if n_new > 0:
-        h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac)
-        pick = jax.random.categorical(k_draw, jnp.where(jnp.isfinite(h.log_w), h.log_w, -jnp.inf), shape=(n_new,))
-        obj_r, T_r = h.obj[pick], h.T_world_obj[pick]
-        s_r = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(obj_r, T_r)
-        s_r = jnp.where(jnp.isfinite(h.log_w[pick]) & jnp.isfinite(s_r), s_r, -jnp.inf)
-        obj_k = jnp.concatenate([obj_k, obj_r])
-        T_k = jnp.concatenate([T_k, T_r])
-        s_k = jnp.concatenate([s_k, s_r])
+    dead = ~jnp.isfinite(s_k)
+    if n_keep:
+        k_top = min(n_keep, h.log_w.shape[0])
+        _, top = jax.lax.top_k(h.log_w, k_top)
+        j = jnp.cumsum(dead) - 1                                             # j-th dead ← j-th best
+        fill = top[jnp.clip(j, 0, k_top - 1)]
+        dead_ok = j < k_top
+    else:
+        fill, dead_ok = jnp.zeros(0, jnp.int32), jnp.zeros(0, bool)
+    pick = jax.random.categorical(k_draw, jnp.where(h_ok, h.log_w, -jnp.inf), shape=(n_new,))
+    src = jnp.concatenate([fill, pick])                                    # (n,) hypothesis index
+    from_ransac = jnp.concatenate([dead, jnp.ones(n_new, bool)])
+    s_r = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(h.obj[src], h.T_world_obj[src])
+    src_ok = h_ok[src] & jnp.concatenate([dead_ok, jnp.ones(n_new, bool)])
+    s_r = jnp.where(src_ok & jnp.isfinite(s_r), s_r, -jnp.inf)
+    pad = lambda a: jnp.concatenate([a, a[:1].repeat(n_new, 0)]) if n_new else a
+    obj_k = jnp.where(from_ransac, h.obj[src], pad(obj_k))
+    T_k = jnp.where(from_ransac[:, None, None], h.T_world_obj[src], pad(T_k))
+    s_k = jnp.where(from_ransac, s_r, pad(s_k))
 
     # lines 15-16: uniform weights
     new = ParticleState(obj_k.astype(jnp.int32), T_k, jnp.full(n, -jnp.log(n)), s_k)

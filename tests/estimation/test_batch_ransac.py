@@ -5,7 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
-from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, prune,
+from scipy.stats import chisquare
+
+from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, hashed_choice, prune,
                                                  sample_triplet)
 
 from .clouds import partial_view
@@ -19,6 +21,20 @@ def test_prune_is_exact_top_w(db45, rng):
     d = ((F - f) ** 2).sum(1)
     # same set up to ties at the boundary, in float32
     assert np.abs(np.sort(d[got]) - np.sort(d[want])).max() < 1e-2 * d[want].max()
+
+
+def test_hashed_choice_is_uniform_over_the_true_entries(rng):
+    mask = np.zeros(3000, bool)
+    mask[rng.choice(3000, 37, replace=False)] = True
+    seeds = jnp.asarray(rng.integers(0, 2**32, 37 * 400, dtype=np.uint64).astype(np.uint32))
+    got = np.asarray(jax.jit(jax.vmap(hashed_choice, (0, None)))(seeds, jnp.asarray(mask)))
+    assert mask[got].all()
+    counts = np.bincount(got, minlength=3000)[mask]
+    assert chisquare(counts).pvalue > 1e-3, counts
+    # consecutive seeds (as from a counter) are as good
+    got = np.asarray(jax.vmap(hashed_choice, (0, None))(jnp.arange(37 * 400, dtype=jnp.uint32), jnp.asarray(mask)))
+    assert chisquare(np.bincount(got, minlength=3000)[mask]).pvalue > 1e-3
+    assert int(hashed_choice(jnp.uint32(5), jnp.zeros(3000, bool))) == 0
 
 
 def test_triplets_respect_spacing_and_mask(rng):
@@ -60,3 +76,10 @@ def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
         hits.append(o_est[i] == o and adds < 5e-3)
     print(f"\nBatch RANSAC (N=50, R=200) on {len(objs)} noise-free partial clouds: {np.mean(hits):.2f}")
     assert np.mean(hits) >= 0.8
+
+
+def test_collinear_points_give_no_triplet(rng):
+    line = jnp.asarray(np.linspace(0, 0.1, 200)[:, None] * np.array([1.0, 0.3, -0.2]), jnp.float32)
+    _, found = jax.vmap(lambda k: sample_triplet(k, line, jnp.ones(200, bool), 0.02))(
+        jax.random.split(jax.random.key(0), 50))
+    assert not np.asarray(found).any()

@@ -1,0 +1,66 @@
+"""No NaN or inf in any estimator output for an empty cloud, one point, collinear points, a
+cloud of pure noise, or a whole run with σ_sensel = 1 cm."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tactile_jax.estimation import BRICPPFParams, Observation, RansacParams, batch_ransac, best, dead_state, step
+from tactile_jax.runs import RunConfig, simulate_run
+from tactile_jax.sensing import GROUND, Gripper
+
+PARAMS = BRICPPFParams(n_particles=12, ransac=RansacParams(n_triplets=6, n_registrations=50, refine_top=3),
+                       eval_contacts=128)
+M, Q = 256, 64
+
+
+def _clouds(rng):
+    line = np.zeros((M, 3), np.float32)
+    line[:100] = np.linspace(0, 0.1, 100)[:, None] * np.array([1.0, 0.5, 0.2])
+    noise = rng.normal(size=(M, 3)).astype(np.float32) * 0.05
+    one = np.zeros((M, 3), np.float32)
+    one[0] = [0.01, 0.02, 0.03]
+    same = np.tile(np.array([[0.01, 0.0, 0.0]], np.float32), (M, 1))      # every point identical
+    n = np.arange(M)
+    return {"empty": (np.zeros((M, 3), np.float32), n < 0), "single": (one, n < 1),
+            "collinear": (line, n < 100), "noise": (noise, n < 200), "coincident": (same, n < 50)}
+
+
+def _finite_or_masked(log_w):
+    log_w = np.asarray(log_w)
+    return not np.isnan(log_w).any() and not (log_w == np.inf).any()
+
+
+def test_estimators_stay_finite_on_degenerate_clouds(db45, rng):
+    ransac = jax.jit(lambda k, p, m: batch_ransac(k, db45, p, m, PARAMS.ransac))
+    f = jax.jit(lambda k, s, ob: step(k, s, ob, db45, PARAMS))
+    free = jnp.asarray(rng.normal(size=(Q, 3)) * 0.1, jnp.float32)
+    for case, (pts, mask) in _clouds(rng).items():
+        obs = Observation(jnp.asarray(pts), jnp.asarray(mask), free, jnp.arange(Q) < (0 if case == "empty" else Q))
+        h = ransac(jax.random.key(0), obs.contacts, obs.contact_mask)
+        assert np.isfinite(np.asarray(h.T_world_obj)).all() and _finite_or_masked(h.log_w), case
+        o, T, _ = best(h)
+        assert -1 <= int(o) < db45.n_objects and np.isfinite(np.asarray(T)).all(), case
+        state = dead_state(PARAMS.n_particles)
+        for t in range(2):                                 # from dead, then from whatever it became
+            state, info = f(jax.random.key(t), state, obs)
+            for leaf in (state.T_world_obj, state.log_w, info.T_world_obj, info.ess, info.icp_iterations):
+                assert np.isfinite(np.asarray(leaf)).all(), case
+            assert _finite_or_masked(state.score) and _finite_or_masked(info.score), case
+            assert ((np.asarray(state.obj) >= -1) & (np.asarray(state.obj) < db45.n_objects)).all(), case
+        if case != "noise":
+            # no non-collinear triplet of interior points: no hypothesis, answered as "unknown"
+            assert int(info.obj) == -1 and int(o) == -1, case
+
+
+def test_a_run_with_1cm_sensel_noise_stays_finite(db45, true45, rng):
+    noisy = dataclasses.replace(GROUND, sigma_sensel=0.01)
+    cfg = RunConfig(n_steps=3, tries=2, bricppf=PARAMS)
+    r = jax.jit(lambda k: simulate_run(k, db45, true45, Gripper(), noisy, jnp.int32(db45.index("mug")),
+                                       jnp.eye(4), cfg))(jax.random.key(4))
+    assert np.isfinite(np.asarray(r.T_world_obj)).all()
+    assert _finite_or_masked(r.score)
+    assert ((np.asarray(r.obj) >= -1) & (np.asarray(r.obj) < db45.n_objects)).all()

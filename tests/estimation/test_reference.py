@@ -1,0 +1,132 @@
+"""The JAX estimator kernels against the NumPy/SciPy reference of tactile_jax.estimation.reference."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tactile_jax.estimation.batch_ransac import RansacParams, batch_ransac, best
+from tactile_jax.estimation.bricppf import BRICPPFParams, Observation, ParticleState, step
+from tactile_jax.estimation.icp import icp
+from tactile_jax.estimation.likelihood import log_contact_likelihood, log_free_likelihood
+from tactile_jax.estimation.reference import (ReferenceDB, batch_ransac_np, bricppf_step_np, icp_np,
+                                              kabsch_np, log_likelihood_np)
+from tactile_jax.estimation.se3 import kabsch
+
+from .clouds import partial_view
+
+
+@pytest.fixture(scope="module")
+def ref45(db45):
+    return ReferenceDB.from_database(db45)
+
+
+def _pose(R, t):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def _adds(P, T_a, T_b):
+    """ADD-S: a partial view may not show what breaks an object's symmetry."""
+    return cKDTree(P @ T_b[:3, :3].T + T_b[:3, 3]).query(P @ T_a[:3, :3].T + T_a[:3, 3])[0].mean()
+
+
+def _add(P, T_a, T_b):
+    return np.linalg.norm((P @ T_a[:3, :3].T + T_a[:3, 3]) - (P @ T_b[:3, :3].T + T_b[:3, 3]), axis=1).mean()
+
+
+@pytest.mark.parametrize("batch", [(7,), (3, 5)])
+def test_likelihoods_equal_the_reference_to_1e4(db45, ref45, rng, batch):
+    """Same field lookup, two implementations: relative agreement 1e-4 (float32 against float64),
+    for points on, near and far (up to 40 cm) from the object, under jit and across batch shapes."""
+    B = int(np.prod(batch))
+    C, Q = 150, 90
+    objs = rng.integers(0, db45.n_objects, B)
+    Ts = np.stack([_pose(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.05)
+                   for _ in range(B)])
+    scale = rng.choice([0.01, 0.05, 0.15, 0.4], size=(B, 1, 1))
+    contacts = rng.normal(size=(B, C, 3)) * scale + Ts[:, None, :3, 3]
+    free = rng.normal(size=(B, Q, 3)) * 0.05 + Ts[:, None, :3, 3]
+    cm, qm = rng.random((B, C)) < 0.8, rng.random((B, Q)) < 0.8
+    f = jax.jit(jnp.vectorize(lambda o, T, c, m, q, n: jnp.stack([
+        log_contact_likelihood(db45.field, o, T, c, m, 0.2),
+        log_free_likelihood(db45.field, o, T, q, n, 0.02, 0.02)]),
+        signature="(),(4,4),(c,3),(c),(q,3),(q)->(2)"))
+    rs = lambda a, tail: jnp.asarray(a.reshape(batch + tail))
+    got = np.asarray(f(rs(objs, ()), rs(Ts.astype(np.float32), (4, 4)),
+                       rs(contacts.astype(np.float32), (C, 3)), rs(cm, (C,)),
+                       rs(free.astype(np.float32), (Q, 3)), rs(qm, (Q,)))).reshape(B, 2)
+    # float32 inputs for both, so only the arithmetic differs
+    c32, q32, T32 = contacts.astype(np.float32), free.astype(np.float32), Ts.astype(np.float32)
+    want = np.array([log_likelihood_np(ref45, objs[b], T32[b], c32[b], cm[b], q32[b], qm[b], 0.2, 0.02, 0.02,
+                                       distance="field") for b in range(B)])
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+    assert np.isfinite(got).all()
+
+
+def test_kabsch_equals_svd_reference(rng):
+    for _ in range(20):
+        src = rng.normal(size=(12, 3))
+        T = _pose(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3))
+        dst = src @ T[:3, :3].T + T[:3, 3] + rng.normal(size=(12, 3)) * 0.01
+        w = rng.random(12)
+        got = np.asarray(kabsch(jnp.asarray(src, jnp.float32), jnp.asarray(dst, jnp.float32),
+                                jnp.asarray(w, jnp.float32)))
+        np.testing.assert_allclose(got, kabsch_np(src, dst, w), atol=2e-5)
+
+
+def test_icp_agrees_with_the_ckdtree_reference(db45, ref45, rng):
+    """Both ICPs from the same 1 cm / 10° perturbation land within 1 mm of each other."""
+    f = jax.jit(lambda o, T, c, m: icp(db45.field, db45.fine_points, o, T, c, m, db45.fine_normals)[0])
+    for name in ("pitcher", "cuboid", "nut", "mug"):
+        o = db45.index(name)
+        c, m, T, P, _ = partial_view(db45, o, rng, 0.5, 512)
+        d = rng.normal(size=3)
+        D = _pose(Rotation.from_rotvec(np.radians(10) * d / np.linalg.norm(d)).as_matrix(),
+                  0.01 * rng.normal(size=3) / np.sqrt(3))
+        T0 = T @ D
+        T_jax = np.asarray(f(o, jnp.asarray(T0, jnp.float32), jnp.asarray(c), jnp.asarray(m)))
+        T_np, _ = icp_np(ref45, o, T0, c, m)
+        assert _add(P, T_jax, T_np) < 1e-3, name
+        assert _add(P, T_np, T) < 1e-3, name
+
+
+def test_batch_ransac_reference_and_jax_find_the_same_answer(db45, ref45, rng):
+    # the ICP polish of the best triplet poses is what makes 4.5 mm coarse matches precise
+    params = RansacParams(n_triplets=10, n_registrations=100, refine_top=16)
+    f = jax.jit(lambda k, c, m: best(batch_ransac(k, db45, c, m, params)))
+    for i, name in enumerate(("pitcher", "cuboid", "nut")):
+        o = db45.index(name)
+        c, m, T, P, _ = partial_view(db45, o, rng, 0.5, 2048)
+        o_jax, T_jax, _ = f(jax.random.key(i), jnp.asarray(c), jnp.asarray(m))
+        ho, hT, hw = batch_ransac_np(np.random.default_rng(i), ref45, c, m, params)
+        b = int(np.argmax(hw))
+        assert int(o_jax) == o and ho[b] == o, name
+        assert _adds(P, np.asarray(T_jax), T) < 5e-3 and _adds(P, hT[b], T) < 5e-3, name
+
+
+def test_bricppf_step_reference_and_jax_agree(db45, ref45, rng):
+    """From particles near the truth mixed with wrong objects, one step of each recognises the
+    object at the same pose (within 3 mm ADD)."""
+    params = BRICPPFParams(n_particles=16, ransac=RansacParams(n_triplets=6, n_registrations=60, refine_top=2),
+                           eval_contacts=256)
+    o = db45.index("pitcher")
+    c, m, T, P, d = partial_view(db45, o, rng, 0.5, 1024)
+    q = (T[:3, :3] @ (P.mean(0) + 0.15 * d) + T[:3, 3])[None] + rng.normal(size=(32, 3)) * 0.02
+    n = params.n_particles
+    objs = np.where(np.arange(n) < n // 2, o, rng.integers(0, db45.n_objects, n))
+    Ts = np.stack([T @ _pose(Rotation.from_rotvec(rng.normal(size=3) * 0.05).as_matrix(), rng.normal(size=3) * 0.005)
+                   for _ in range(n)])
+    score = np.zeros(n)
+    state = ParticleState(jnp.asarray(objs, jnp.int32), jnp.asarray(Ts, jnp.float32), jnp.full(n, -np.log(n)),
+                          jnp.asarray(score, jnp.float32))
+    obs = Observation(jnp.asarray(c), jnp.asarray(m), jnp.asarray(q, jnp.float32), jnp.ones(len(q), bool))
+    _, info = jax.jit(lambda k, s, ob: step(k, s, ob, db45, params))(jax.random.key(3), state, obs)
+    _, (o_np, T_np) = bricppf_step_np(np.random.default_rng(3), objs, Ts, score, c, m, q, np.ones(len(q), bool),
+                                      ref45, params)
+    assert int(info.obj) == o and o_np == o
+    assert _adds(P, np.asarray(info.T_world_obj), T_np) < 3e-3
+    assert _adds(P, T_np, T) < 3e-3
