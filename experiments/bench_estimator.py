@@ -72,7 +72,7 @@ def main() -> None:
     geom = tj.true_geometry_from_database(db)
     g = tj.Gripper()
     rows = []
-    for est in a.estimators.split(","):
+    for est in [e for e in a.estimators.split(",") if e]:      # --estimators "": the step table only
         cfg = tj.RunConfig(n_steps=a.steps, estimator=est)
         if a.triplet_batch:
             cfg = dataclasses.replace(cfg, bricppf=dataclasses.replace(
@@ -102,11 +102,12 @@ def main() -> None:
             dt = time.perf_counter() - t0
             rows.append((est, n, a.steps, n * a.steps / dt, t_first, _peak_bytes() / 2**30, correct / n))
             print(rows[-1], flush=True)
-    emit_table("estimator benchmark", ["estimator", "runs", "steps", "run-steps/s",
-                                       "first call incl. compile (s)", "peak memory (GiB)",
-                                       "top-1 at last step"],
-               [[e, str(n), str(s), f"{r:.3f}", f"{t:.1f}", f"{m:.2f}", f"{c:.2f}"]
-                for e, n, s, r, t, m, c in rows], a.out)
+    if rows:
+        emit_table("estimator benchmark", ["estimator", "runs", "steps", "run-steps/s",
+                                           "first call incl. compile (s)", "peak memory (GiB)",
+                                           "top-1 at last step"],
+                   [[e, str(n), str(s), f"{r:.3f}", f"{t:.1f}", f"{m:.2f}", f"{c:.2f}"]
+                    for e, n, s, r, t, m, c in rows], a.out)
     if a.reference_steps > 0:
         step_table(db, geom, g, a)
 
@@ -132,6 +133,13 @@ def _observation(db, geom, g, n_grasps=10):
 def step_table(db, geom, g, a) -> None:
     p = tj.BRICPPFParams()
     obs = _observation(db, geom, g)
+    n_pts = int(obs.contact_mask.sum())
+    n_int = int(tj.estimation.cloud_features(obs.contacts, obs.contact_mask, p.ransac).interior.sum())
+    print(f"benchmark observation: {n_pts} contact points, {n_int} interior, "
+          f"{int(obs.free_mask.sum())} free-space points", flush=True)
+    if n_int < 3:
+        raise SystemExit("the benchmark observation has no triplet of interior points: every "
+                         "estimator would return at once, and the timing would mean nothing")
     state = jax.jit(lambda k, o: tj.bricppf_init(k, db, o, p))(jax.random.key(0), obs)
     ref = ref_np.ReferenceDB.from_database(db)
     ref.trees                                                     # built once, outside the timing

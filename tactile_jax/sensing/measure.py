@@ -98,7 +98,9 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
                      profile.eef_sigma_pos * jax.random.normal(k_eef_t, (3,)))
     T_true = T_cmd_eef @ delta
     T_true, touched = approach(gripper, geom, obj, T_world_obj, T_true, travel, axis_eef=axis_eef)
-    g = close_fingers(gripper, geom, obj, T_world_obj, T_true, profile.stop_compression)
+    # no sensel may end beyond the signal peak of Fig. 5: eq. 1 would misread it
+    g = close_fingers(gripper, geom, obj, T_world_obj, T_true, profile.stop_compression,
+                      max_compression=min(2.0 * profile.stop_compression, profile.peak_frac * gripper.pad.foam))
     T_meas = T_true @ jnp.linalg.inv(delta)
     # pad frames as the robot computes them: believed wrist pose and measured joint angles
     to_meas = T_meas @ jnp.linalg.inv(T_true)

@@ -46,8 +46,10 @@ class SensorProfile:
     sigma_sensel: σ_sensel of eq. 2, metres.
     detect_frac: detection threshold as a fraction of e_max (the paper: 10 %).
     peak_frac: compression fraction of the signal peak (Fig. 5: 80 %); drop: relative fall-off.
-    stop_compression: compression (m) at which a closing finger stops (contact detected).
-    eef_sigma_pos, eef_sigma_rot: σ of the commanded-minus-true wrist pose (m, rad per axis).
+    stop_compression: compression (m) of a finger's deepest sensel at which the finger stops
+      (contact detected). At 1 mm a pad reports one or two sensels per contact, which makes the
+      tactile clouds sparse for local features; deeper squeezing (2.5 mm) gives 2-3 times the
+      points but still needs the free-space margins adapted (an open point).
     lead_pad: the pad that pad-first exploration steers onto the surface (§4.1.3 points the middle
       finger's proximal pad, 0; underwater the only sensing pad is the middle distal one, 1).
     """
@@ -311,15 +313,17 @@ def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid,
 def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
                   T_world_eef: jax.Array, stop_compression: float = 0.001, n_steps: int = 64,
                   n_bisect: int = 7, n_backoff: int = 8, k_links: int = 256,
-                  link_shrink: float = 0.002) -> Grasp:
+                  link_shrink: float = 0.002, max_compression: float | None = None) -> Grasp:
     """Close Fingers (§4.1.3): each finger closes until contact or its joint limit.
 
     The three fingers close independently along a coupled proximal/distal motion. Contact is the
     foam penetration (or a link's non-sensing face) reaching ``stop_compression``, found on
     ``n_steps`` samples of the motion and refined by ``n_bisect`` bisection steps, using the
     object's signed distance field. The final tactile images are exact (ray casting against the
-    object's triangles); where they show more than twice the stop compression (a wall too thin
-    for the SDF), the finger is backed off by ``n_backoff`` bisection steps on the exact images.
+    object's triangles); where they show more than ``max_compression`` (default: twice the stop
+    compression; the sensor model passes the signal peak, beyond which a reading is ambiguous)
+    because the SDF is coarse there (a thin wall, a sharp edge), the finger is backed off by
+    ``n_backoff`` bisection steps on the exact images.
     Before that, the link boxes, shrunk by ``link_shrink`` (the margin free-space marking uses),
     are swept exactly against the ``k_links`` nearest triangles (separating axes); a finger whose
     link would overlap the object stops at the sample before. So no swept sample that free space
@@ -361,7 +365,8 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     any_hit = any_hit | hit_link
     # Then the pads: where the exact images show an overshoot, back the finger off by bisection
     # on the exact compression (the open hand starts clear: the approach checks it).
-    over = exact(s)[0] > 2.0 * stop_compression
+    limit = 2.0 * stop_compression if max_compression is None else max_compression
+    over = exact(s)[0] > limit
     lo2, _ = _bisect(lambda s_: exact(s_)[0] >= stop_compression, jnp.zeros(3), s, n_backoff)
     s = jnp.where(over, lo2, s)
     q = closing_q(gripper, s)
