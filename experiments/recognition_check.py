@@ -2,7 +2,7 @@
 
     python experiments/recognition_check.py [--objects pitcher,cuboid,sphere,nut] [--runs 20]
                                             [--steps 10] [--profile ground] [--strategy random]
-                                            [--chunk 20] [--out experiments/results/recognition_check]
+                                            [--chunk 20] [--out DIR (default: experiments/results/recognition_check)]
 
 Each run explores one object at a random true pose with random pad-first grasps and runs the
 estimator after every grasp (BRICPPF with paper parameters: n_p = 100, Ψ = 0.8, 3000 RANSAC
@@ -54,7 +54,8 @@ def main() -> None:
     ap.add_argument("--estimators", default="bricppf,batch_ransac")
     ap.add_argument("--chunk", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="experiments/results/recognition_check")
+    ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results",
+                                                  "recognition_check"))
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     csv_path = os.path.join(a.out, "runs.csv")
