@@ -9,7 +9,9 @@ particles and triplets. It implements the same equations with the same parameter
   of :func:`~tactile_jax.field_distance` in NumPy (trilinear inside the near grid, the same lower
   bounds outside), so that the JAX likelihoods can be checked to float32 round-off.
 * :func:`icp_np` — point-to-plane ICP with cKDTree correspondences and the pose-change limit.
-* :func:`batch_ransac_np` — §4.3.2 with the same steps as :func:`~tactile_jax.batch_ransac`.
+* :func:`batch_ransac_np` — §4.3.2 with the same steps as :func:`~tactile_jax.batch_ransac`,
+  except that every hypothesis is scored on all evaluation points (no two-stage screening) and
+  the cloud is not reduced before its features.
 * :func:`bricppf_step_np` — Algorithm 1, one step.
 
 Random draws use a ``numpy.random.Generator``; results are statistically, not bitwise, equal to
@@ -25,7 +27,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from ..geometry.reference import fpfh_reference
+from ..geometry.reference import fpfh_reference, normals_reference
 
 
 # ----------------------------------------------------------------------------- database tables
@@ -210,12 +212,7 @@ def cloud_features_np(points: np.ndarray, params):
     """Oriented PCA normals, FPFH and the interior flag of a (compact, valid) cloud (M, 3)."""
     pts = np.asarray(points, np.float64)
     tree = cKDTree(pts)
-    normals = np.zeros_like(pts)
-    for i, p in enumerate(pts):
-        nb = [j for j in tree.query_ball_point(p, params.normal_radius) if j != i]
-        if len(nb) >= 2:
-            q = pts[nb + [i]]
-            normals[i] = np.linalg.eigh(np.cov((q - q.mean(0)).T, bias=True))[1][:, 0]
+    normals = normals_reference(pts, params.normal_radius)
     away = np.sum(normals * (pts - pts.mean(0)), 1) < 0
     normals[away] *= -1
     feats = fpfh_reference(pts, normals, params.feature_radius) if len(pts) else np.zeros((0, 33))
@@ -237,7 +234,8 @@ def batch_ransac_np(rng: np.random.Generator, ref: ReferenceDB, points: np.ndarr
     if len(pts) < 3:
         return objs, Ts, log_w
     _, feats, interior = cloud_features_np(pts, params)
-    spacing = min(params.min_spacing, 0.3 * float(np.max(pts.max(0) - pts.min(0))))
+    spacing = max(min(params.min_spacing, 0.3 * float(np.max(pts.max(0) - pts.min(0)))),
+                  0.25 * params.min_spacing)
     fm2 = np.sum(ref.feat_matrix ** 2, 1)
     ev = pts[rng.permutation(len(pts))[:params.eval_points]]
     h = 0
@@ -250,6 +248,10 @@ def batch_ransac_np(rng: np.random.Generator, ref: ReferenceDB, points: np.ndarr
             i = rng.choice(np.flatnonzero(ok))
             tri.append(i)
             ok &= np.linalg.norm(pts - pts[i], axis=1) >= spacing
+            if len(tri) == 2:                            # the third point: not collinear
+                u = (pts[tri[1]] - pts[tri[0]]) / max(np.linalg.norm(pts[tri[1]] - pts[tri[0]]), 1e-12)
+                r = pts - pts[tri[0]]
+                ok &= np.linalg.norm(r - (r @ u)[:, None] * u, axis=1) >= 0.25 * spacing
         if len(tri) < 3:
             h += R
             continue
@@ -314,16 +316,21 @@ def bricppf_step_np(rng: np.random.Generator, obj: np.ndarray, T_world_obj: np.n
                                           p=w / w.sum()), keep])
     o_k, T_k, s_k = list(obj[keep]), list(T_new[keep]), list(s_new[keep])
     n_new = n - n_keep
-    if n_new > 0:                                        # lines 11-14
-        ho, hT, hw = batch_ransac_np(rng, ref, contacts, contact_mask, params.ransac, distance)
-        valid = np.isfinite(hw)
-        for _ in range(n_new):
-            if valid.any():
-                p = np.exp(hw[valid] - hw[valid].max())
-                j = rng.choice(np.flatnonzero(valid), p=p / p.sum())
-                o_k.append(ho[j]), T_k.append(hT[j]), s_k.append(lik(ho[j], hT[j]))
-            else:
-                o_k.append(0), T_k.append(np.eye(4)), s_k.append(-np.inf)
+    # lines 11-14; kept particles that are dead are refilled with the best hypotheses
+    ho, hT, hw = batch_ransac_np(rng, ref, contacts, contact_mask, params.ransac, distance)
+    valid = np.isfinite(hw)
+    best_first = [j for j in np.argsort(-hw, kind="stable") if valid[j]]
+    for i in range(len(s_k)):
+        if not np.isfinite(s_k[i]) and best_first:
+            j = best_first.pop(0)
+            o_k[i], T_k[i], s_k[i] = ho[j], hT[j], lik(ho[j], hT[j])
+    for _ in range(n_new):
+        if valid.any():
+            p = np.exp(hw[valid] - hw[valid].max())
+            j = rng.choice(np.flatnonzero(valid), p=p / p.sum())
+            o_k.append(ho[j]), T_k.append(hT[j]), s_k.append(lik(ho[j], hT[j]))
+        else:
+            o_k.append(0), T_k.append(np.eye(4)), s_k.append(-np.inf)
     o_k, T_k, s_k = np.array(o_k), np.array(T_k), np.array(s_k)
     b = int(np.argmax(s_k))
     best = (int(o_k[b]), T_k[b]) if np.isfinite(s_k[b]) else (-1, np.eye(4))
