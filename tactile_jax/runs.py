@@ -79,25 +79,24 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
     centre = T_world_obj[:3, 3]
     p = config.bricppf
 
-    def sense(fused, k):
+    def observe(fused, k):
+        """One grasp fused: the new fusion state, the observation, whether it touched, and the
+        estimator's key of this step."""
+        k_s, k_e = jax.random.split(k)
+
         def plan(kp):
             if config.strategy == "cone":
                 return cone_pad_grasp(kp, gripper, geom, obj, T_world_obj, fused.cloud, dirs, centre,
                                       profile.lead_pad, config.s_obj_max)
             return random_pad_grasp(kp, gripper, geom, obj, T_world_obj, profile.lead_pad)
 
-        m, _ = steer_until_contact(k, plan, lambda km, pl: measure(km, gripper, geom, profile, obj,
-                                                                   T_world_obj, pl, config.fusion),
+        m, _ = steer_until_contact(k_s, plan, lambda km, pl: measure(km, gripper, geom, profile, obj,
+                                                                     T_world_obj, pl, config.fusion),
                                    config.tries)
         fused = fuse(fused, m, gripper, config.fusion)
         free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, p.res_free)
         obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask)
-        return fused, obs, m.valid.any()
-
-    def observe(fused, k):
-        k_s, k_e = jax.random.split(k)
-        fused, obs, touched = sense(fused, k_s)
-        return fused, obs, touched, k_e
+        return fused, obs, m.valid.any(), k_e
 
     if config.estimator == "batch_ransac":
         def body(fused, k):
