@@ -47,9 +47,9 @@ class SensorProfile:
     detect_frac: detection threshold as a fraction of e_max (the paper: 10 %).
     peak_frac: compression fraction of the signal peak (Fig. 5: 80 %); drop: relative fall-off.
     stop_compression: compression (m) of a finger's deepest sensel at which the finger stops
-      (contact detected). At 1 mm a pad reports one or two sensels per contact, which makes the
-      tactile clouds sparse for local features; deeper squeezing (2.5 mm) gives 2-3 times the
-      points but still needs the free-space margins adapted (an open point).
+      (contact detected). 2.5 mm by default: at 1 mm a pad reports one or two sensels per
+      contact, too sparse for local features; squeezing to 2.5 mm gives 2-3 times the points.
+      Close Fingers backs a finger off where a sensel would read past the signal peak.
     lead_pad: the pad that pad-first exploration steers onto the surface (§4.1.3 points the middle
       finger's proximal pad, 0; underwater the only sensing pad is the middle distal one, 1).
     """
@@ -64,7 +64,7 @@ class SensorProfile:
     detect_frac: float = 0.1
     peak_frac: float = 0.8
     drop: float = 0.6
-    stop_compression: float = 0.001
+    stop_compression: float = 0.0025
     lead_pad: int = 0
 
     def noiseless(self) -> "SensorProfile":
@@ -97,8 +97,9 @@ class Grasp(NamedTuple):
     swept_mask: (S, 6) bool, True for samples the link actually passed through.
     cull_overflow: (6,) bool, True where a pad's triangle cull was not exact (see
       :func:`pad_compression`).
-    link_cull_overflow: (3,) bool, True where a finger's exact link sweep saw more candidate
-      triangles than it tests (conservative; see :func:`close_fingers`).
+    link_cull_overflow: (3,) bool, True where a window of a finger's exact link sweep saw more
+      candidate triangles than it tests; those samples give no free space (see
+      :func:`close_fingers`).
     """
 
     q: jax.Array
@@ -274,40 +275,60 @@ def box_overlaps_triangles(tris: Triangles, centre: jax.Array, R: jax.Array, hal
 
 
 def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid, swept, s,
-                     k_triangles: int, shrink: float):
+                     k_triangles: int, shrink: float, window: int = 4):
     """Exact sweep check of the link boxes (shrunk by ``shrink``) against the object's triangles.
+
+    The closing samples are taken in windows of ``window``. Per link and window, the triangles
+    whose bounding sphere reaches one of the window's boxes (a sphere-against-oriented-box bound)
+    are the candidates; the ``k_triangles`` nearest of them are tested exactly (separating axes).
+    A window with more candidates than that is *unsure*: it gives no free space (see
+    :func:`close_fingers`), since an overlap could hide among the untested triangles.
 
     Args:
       swept: the gripper's kinematics at every sample of ``grid`` (EEF frame).
 
     Returns (3,) the index of the first closing sample (of ``grid``, up to each finger's ``s``)
-    at which a link of the finger overlaps a triangle (len(grid) where none does), and a (3,)
-    flag where the triangle cull (the ``k_triangles`` nearest to the swept region) was not exact.
+    at which a link of the finger overlaps a tested triangle (len(grid) where none does), and an
+    (S, 6) flag of the samples whose window was unsure.
     """
     tris = Triangles(*(a[obj] for a in geom.tris))
     k = min(k_triangles, tris.v0.shape[0])
+    n_s = grid.shape[0]
+    n_w = -(-n_s // window)
+    pad = n_w * window - n_s
     half = jnp.asarray(gripper.link_half_size, jnp.float32) - shrink             # (6, 3)
     R_o = jnp.einsum("ij,sljk->slik", T_obj_eef[:3, :3], swept[2])               # (S, 6, 3, 3)
     t_o = swept[3] @ T_obj_eef[:3, :3].T + T_obj_eef[:3, 3]                      # (S, 6, 3)
     used = grid[:, None] <= jnp.repeat(s, 2)[None, :] + 1e-6                      # (S, 6)
     centroid, radius = _triangle_spheres(tris)
 
-    def one_link(R_l, t_l, used_l, half_l):
-        # cull: triangles whose bounding sphere reaches the AABB of the used samples' boxes
-        reach = jnp.linalg.norm(half_l)
-        lo = jnp.min(jnp.where(used_l[:, None], t_l, jnp.inf), 0) - reach
-        hi = jnp.max(jnp.where(used_l[:, None], t_l, -jnp.inf), 0) + reach
-        gap = jnp.linalg.norm(centroid - jnp.clip(centroid, lo, hi), axis=-1) - radius
-        gap = jnp.where(tris.mask, gap, jnp.inf)
-        _, near = jax.lax.top_k(-gap, k)
-        sub = Triangles(*(a[near] for a in tris))
-        sub = sub._replace(mask=sub.mask & (gap[near] <= 0))
-        hits = jax.lax.map(lambda rt: jnp.any(box_overlaps_triangles(sub, rt[1], rt[0], half_l)), (R_l, t_l))
-        hits = hits & used_l
-        return jnp.where(hits.any(), jnp.argmax(hits), grid.shape[0]), jnp.sum(gap <= 0) > k
+    def windows(a):                                                              # (S, ...) -> (n_w, window, ...)
+        a = jnp.concatenate([a, jnp.repeat(a[-1:], pad, 0)], 0) if pad else a
+        return a.reshape((n_w, window) + a.shape[1:])
 
-    first, overflow = jax.vmap(one_link, in_axes=(1, 1, 1, 0))(R_o, t_o, used, half)
-    return jnp.minimum(first[0::2], first[1::2]), overflow[0::2] | overflow[1::2]
+    def one_link(R_l, t_l, used_l, half_l):
+        R_w, t_w = windows(R_l), windows(t_l)
+        used_w = jnp.concatenate([used_l, jnp.zeros(pad, bool)]).reshape(n_w, window)
+
+        def one_window(args):
+            R_s, t_s, u_s = args                                                 # (W, 3, 3), (W, 3), (W,)
+            local = jnp.einsum("fj,wjk->wfk", centroid, R_s) - jnp.einsum("wj,wjk->wk", t_s, R_s)[:, None]
+            out = jnp.maximum(jnp.abs(local) - half_l, 0.0)
+            gap = jnp.sqrt(jnp.sum(out * out, -1)) - radius                       # (W, F)
+            gap = jnp.where(u_s[:, None] & tris.mask[None], gap, jnp.inf).min(0)   # (F,)
+            _, near = jax.lax.top_k(-gap, k)
+            sub = Triangles(*(a[near] for a in tris))
+            sub = sub._replace(mask=sub.mask & (gap[near] <= 0))
+            hits = jax.vmap(lambda R_, t_: jnp.any(box_overlaps_triangles(sub, t_, R_, half_l)))(R_s, t_s)
+            return hits & u_s, jnp.sum(gap <= 0) > k
+
+        hits, unsure = jax.lax.map(one_window, (R_w, t_w, used_w))              # (n_w, W), (n_w,)
+        hits = hits.reshape(-1)[:n_s]
+        unsure = jnp.repeat(unsure, window)[:n_s]
+        return jnp.where(hits.any(), jnp.argmax(hits), n_s), unsure
+
+    first, unsure = jax.vmap(one_link, in_axes=(1, 1, 1, 0), out_axes=(0, 1))(R_o, t_o, used, half)
+    return jnp.minimum(first[0::2], first[1::2]), unsure
 
 
 def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
@@ -325,9 +346,11 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     because the SDF is coarse there (a thin wall, a sharp edge), the finger is backed off by
     ``n_backoff`` bisection steps on the exact images.
     Before that, the link boxes, shrunk by ``link_shrink`` (the margin free-space marking uses),
-    are swept exactly against the ``k_links`` nearest triangles (separating axes); a finger whose
-    link would overlap the object stops at the sample before. So no swept sample that free space
-    is marked from overlaps the object, thin walls included. Open Fingers is the reset to
+    are swept exactly against the ``k_links`` nearest triangles of each window of samples
+    (separating axes); a finger whose link would overlap the object stops at the sample before.
+    Samples from a link's first overlap on, and samples whose window had more candidate triangles
+    than it tests, give no free space. So no swept sample that free space is marked from overlaps
+    the object, thin walls included. Open Fingers is the reset to
     ``gripper.q_open``.
 
     Args:
@@ -358,8 +381,9 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     # faces: an exact sweep of the link boxes against the triangles stops a finger at the last
     # sample before its first overlap.
     swept = jax.vmap(lambda s_: gripper.kinematics(closing_q(gripper, jnp.full(3, s_))))(grid)
-    first, link_overflow = _first_link_hits(gripper, geom, obj, T_obj_eef, grid, swept, s, k_links,
-                                            link_shrink)
+    first, unsure = _first_link_hits(gripper, geom, obj, T_obj_eef, grid, swept, s, k_links,
+                                     link_shrink)
+    link_overflow = unsure[:, 0::2].any(0) | unsure[:, 1::2].any(0)
     hit_link = first < n_steps
     s = jnp.where(hit_link, jnp.minimum(s, grid[jnp.maximum(first - 1, 0)] * (first > 0)), s)
     any_hit = any_hit | hit_link
@@ -374,7 +398,11 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
 
     sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
     sw_t = swept[3] @ T_world_eef[:3, :3].T + T_world_eef[:3, 3]
-    mask = jnp.repeat(grid[:, None] <= s[None, :] + 1e-6, 2, axis=1)             # (S, 6)
+    # free space comes only from samples before a link's first overlap (a finger whose link
+    # already overlaps at the open pose contributes none)
+    # and none from samples whose exact check was unsure (too many candidate triangles)
+    before = jnp.arange(n_steps)[:, None] < first[None, :]
+    mask = jnp.repeat((grid[:, None] <= s[None, :] + 1e-6) & before, 2, axis=1) & ~unsure  # (S, 6)
     return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask, overflow, link_overflow)
 
 
