@@ -94,7 +94,8 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
                                                                      T_world_obj, pl, config.fusion),
                                    config.tries)
         fused = fuse(fused, m, gripper, config.fusion)
-        free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, p.res_free)
+        free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, p.res_free,
+                                         config.fusion.occ_res)
         obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask)
         return fused, obs, m.valid.any(), k_e
 

@@ -12,7 +12,8 @@ One step (``step``), for every particle at once (vmapped inside):
 3. measurement update (line 6): log w = log p_cont (eq. 8) + log p_free (eq. 10) (eq. 7);
 4. resampling: Ψ·n_p particles *without replacement* with probability ∝ w (lines 8-10; the
    Gumbel-top-k trick, which draws exactly that way), and (1 − Ψ)·n_p with replacement from the
-   Batch RANSAC hypotheses ∝ their weights (lines 11-14); then uniform weights (lines 15-16);
+   Batch RANSAC hypotheses ∝ their weights (lines 11-14); then uniform weights (lines 15-16).
+   Both draws use adaptively tempered weights w^β (``ess_frac``; see :func:`temper`);
 5. the recognised object and pose: the particle of maximum eq. 6 × eq. 10 weight (§4.4.4).
 
 Clouds are subsampled to fixed sizes (``eval_contacts`` random valid contact points; all free
@@ -43,6 +44,13 @@ class BRICPPFParams:
     5°). ransac: Batch RANSAC inside the filter (N·R = 15 · 200 = 3000 samples).
     icp_iter, icp_max_translation, icp_max_rotation: ICP per particle (§4.4.4 "Role of ICP").
     eval_contacts: contact points used for ICP and scoring.
+    ess_frac: adaptive tempering of the resampling weights (an addition to the paper; 0 turns it
+      off). With d_outlier = 20 cm, eq. 5-8 give log weights that differ by 1e-4 between a fit
+      of 0.5 mm and one of 3 mm, so drawing ∝ w is nearly uniform: the best Batch RANSAC
+      hypothesis is one of thousands and is rarely drawn, and good particles are dropped as often
+      as bad ones. Both draws (lines 8-10 and 12-14) therefore use w^β, with the smallest β ≥ 1
+      at which the effective sample size falls to ``ess_frac`` × the number of draws. β = 1
+      (the paper) wherever the weights are already that peaked.
     """
 
     n_particles: int = 100
@@ -57,6 +65,7 @@ class BRICPPFParams:
     icp_max_translation: float = 0.03
     icp_max_rotation: float = float(np.radians(15.0))
     eval_contacts: int = 512
+    ess_frac: float = 0.5
 
     @property
     def d_thresh(self) -> float:
@@ -70,6 +79,8 @@ class BRICPPFParams:
     def __post_init__(self):
         if not 0.0 <= self.psi <= 1.0:
             raise ValueError(f"estimator.psi: Ψ must lie in [0, 1], got {self.psi}")
+        if not 0.0 <= self.ess_frac <= 1.0:
+            raise ValueError(f"estimator.ess_frac: must lie in [0, 1], got {self.ess_frac}")
         if self.n_particles < 1:
             raise ValueError(f"estimator.n_particles: need at least one particle, got {self.n_particles}")
 
@@ -107,6 +118,32 @@ class StepInfo(NamedTuple):
 def _score(db, params, obj, T, pc, mc, obs):
     return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
             + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, params.d_thresh, params.lam))
+
+
+def temper(log_w: jax.Array, n_draws: int, ess_frac: float, n_bisect: int = 40) -> jax.Array:
+    """β · log_w with the smallest β ≥ 1 at which ESS(w^β) ≤ ``ess_frac`` · n_draws (bisection
+    on log β up to β = 1e12); unchanged where ESS(w) is already below it or ``ess_frac`` is 0.
+    −inf entries stay −inf. (n,) → (n,)."""
+    if ess_frac <= 0.0:
+        return log_w
+    ok = jnp.isfinite(log_w)
+    x = jnp.where(ok, log_w - jnp.max(jnp.where(ok, log_w, -jnp.inf)), 0.0)     # ≤ 0, finite
+    target = ess_frac * n_draws
+
+    def ess(log_beta):
+        a = jnp.where(ok, jnp.exp(log_beta) * x, -jnp.inf)
+        w = jnp.exp(a - jax.nn.logsumexp(a))
+        return 1.0 / jnp.maximum(jnp.sum(w * w), 1e-30)
+
+    def body(_, lohi):
+        lo, hi = lohi
+        mid = 0.5 * (lo + hi)
+        above = ess(mid) > target
+        return jnp.where(above, mid, lo), jnp.where(above, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, n_bisect, body, (jnp.float32(0.0), jnp.float32(np.log(1e12))))
+    log_beta = jnp.where(ess(0.0) > target, hi, 0.0)
+    return jnp.where(ok, jnp.exp(log_beta) * x, -jnp.inf)
 
 
 def answer(state: ParticleState):
@@ -161,7 +198,7 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
 
     # lines 8-10: Ψ·n_p without replacement ∝ w (Gumbel-top-k)
     g = jax.random.gumbel(k_keep, (n,))
-    _, keep = jax.lax.top_k(jnp.where(jnp.isfinite(log_w), log_w + g, -jnp.inf), n_keep)
+    _, keep = jax.lax.top_k(temper(log_w, n_keep, params.ess_frac) + g, n_keep)
     obj_k, T_k, s_k = state.obj[keep], T_new[keep], score[keep]
 
     # lines 11-14: (1 − Ψ)·n_p from Batch RANSAC ∝ its weights (eq. 6). Kept particles that are
@@ -179,7 +216,8 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
         dead_ok = j < k_top
     else:
         fill, dead_ok = jnp.zeros(0, jnp.int32), jnp.zeros(0, bool)
-    pick = jax.random.categorical(k_draw, jnp.where(h_ok, h.log_w, -jnp.inf), shape=(n_new,))
+    pick = jax.random.categorical(k_draw, temper(jnp.where(h_ok, h.log_w, -jnp.inf), n_new,
+                                                 params.ess_frac), shape=(n_new,))
     src = jnp.concatenate([fill, pick])                                    # (n,) hypothesis index
     from_ransac = jnp.concatenate([dead, jnp.ones(n_new, bool)])
     s_r = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(h.obj[src], h.T_world_obj[src])

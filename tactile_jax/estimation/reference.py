@@ -287,6 +287,30 @@ def batch_ransac_np(rng: np.random.Generator, ref: ReferenceDB, points: np.ndarr
 
 # ----------------------------------------------------------------------------- BRICPPF
 
+def temper_np(log_w: np.ndarray, n_draws: int, ess_frac: float) -> np.ndarray:
+    """β · log_w with the smallest β ≥ 1 at which ESS(w^β) ≤ ess_frac · n_draws (SciPy root
+    finding on log β); the oracle of :func:`tactile_jax.estimation.bricppf.temper`."""
+    from scipy.optimize import brentq
+    log_w = np.asarray(log_w, np.float64)
+    ok = np.isfinite(log_w)
+    if ess_frac <= 0 or not ok.any():
+        return log_w
+    x = log_w[ok] - log_w[ok].max()
+    target = ess_frac * n_draws
+
+    def ess(lb):
+        a = np.exp(lb) * x
+        w = np.exp(a - np.logaddexp.reduce(a))
+        return 1.0 / np.sum(w * w)
+
+    out = np.full_like(log_w, -np.inf)
+    if ess(0.0) <= target or ess(np.log(1e12)) > target:
+        out[ok] = x if ess(0.0) <= target else 1e12 * x
+        return out
+    out[ok] = np.exp(brentq(lambda lb: ess(lb) - target, 0.0, np.log(1e12), xtol=1e-10)) * x
+    return out
+
+
 def bricppf_step_np(rng: np.random.Generator, obj: np.ndarray, T_world_obj: np.ndarray,
                     score: np.ndarray, contacts, contact_mask, free, free_mask, ref: ReferenceDB,
                     params, distance: str = "kdtree"):
@@ -311,7 +335,7 @@ def bricppf_step_np(rng: np.random.Generator, obj: np.ndarray, T_world_obj: np.n
     ok = np.isfinite(s_new)
     keep = np.flatnonzero(~ok)[:max(n_keep - ok.sum(), 0)]     # too few alive: dead ones fill up
     if ok.any():                                         # lines 8-10: without replacement ∝ w
-        w = np.exp(s_new[ok] - s_new[ok].max())
+        w = np.exp(temper_np(s_new[ok], n_keep, params.ess_frac))
         keep = np.concatenate([rng.choice(np.flatnonzero(ok), size=min(n_keep, ok.sum()), replace=False,
                                           p=w / w.sum()), keep])
     o_k, T_k, s_k = list(obj[keep]), list(T_new[keep]), list(s_new[keep])
@@ -324,9 +348,10 @@ def bricppf_step_np(rng: np.random.Generator, obj: np.ndarray, T_world_obj: np.n
         if not np.isfinite(s_k[i]) and best_first:
             j = best_first.pop(0)
             o_k[i], T_k[i], s_k[i] = ho[j], hT[j], lik(ho[j], hT[j])
+    hw_t = temper_np(hw, n_new, params.ess_frac)
     for _ in range(n_new):
         if valid.any():
-            p = np.exp(hw[valid] - hw[valid].max())
+            p = np.exp(hw_t[valid])
             j = rng.choice(np.flatnonzero(valid), p=p / p.sum())
             o_k.append(ho[j]), T_k.append(hT[j]), s_k.append(lik(ho[j], hT[j]))
         else:

@@ -12,8 +12,8 @@ Everything has a fixed shape so that a run scans over exploration steps without 
   need, and at 1 cm cells a 64³ grid (64 cm) holds box B of eq. 4 for objects up to 20 cm.
   Contacts mark their cells occupied; cells whose centres the link boxes swept through are free
   (occupied wins).
-* :func:`free_space_cloud` — PC_free: free cells inside box B of eq. 4, one point (a free cell
-  centre) per ``res_free`` cube, in a fixed-capacity buffer with a mask.
+* :func:`free_space_cloud` — PC_free: the centres of the wholly free ``res_free`` cubes inside
+  box B of eq. 4, in a fixed-capacity buffer with a mask.
 """
 
 from __future__ import annotations
@@ -147,16 +147,31 @@ def mark_swept_links(occ: Occupancy, link_R: jax.Array, link_t: jax.Array, mask:
 
 
 def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2,
-                     res_free: float = 0.04, capacity_side: int = 17):
-    """PC_free of eq. 4: one point per ``res_free`` cube of free cells inside box B.
+                     res_free: float = 0.04, occ_res: float = 0.01, capacity: int = 1024):
+    """PC_free of eq. 4: the centres of the free ``res_free`` cubes inside box B.
 
-    B is centred at the centroid of the contact cloud with sides B^cont + 2·s_obj_max.
-    Returns ``(points (K, 3), mask (K,))`` with K = capacity_side³ cubes. The default 17 covers
-    B for contact clouds up to 24 cm across at 4 cm (B = B^cont + 40 cm); cubes beyond it are
-    dropped.
+    B is centred at the centroid of the contact cloud with sides B^cont + 2·s_obj_max. The grid
+    is read at the resolution ``res_free`` (an octree queried at that depth): cubes of
+    ``res_free / occ_res`` cells per axis, on the grid's lattice. A cube is free when *every* cell
+    in it is free (unknown counts as not free), and its centre is the free-space point. That
+    centre then lies at least res_free / 2 (in every axis) from anything not known to be free,
+    which is what eq. 9's d_thresh = res_free / 2 assumes: the true object never pays a free-space
+    error. (A free cell picked inside a partly free cube can sit next to the surface, and the true
+    pose would then be penalised more than wrong ones.)
+
+    Returns ``(points (K, 3), mask (K,))`` with K = ``capacity``; if more cubes are free, the ones
+    nearest the contact centroid are kept.
+
+    Args:
+      occ_res: the grid's cell side (static: ``occ.res`` is traced); res_free must be a whole
+        multiple of it, and the grid's side a multiple of the cube.
     """
     g = occ.state.shape[0]
-    side = capacity_side
+    k = int(round(res_free / occ_res))
+    if k < 1 or abs(k * occ_res - res_free) > 1e-6 * res_free or g % k:
+        raise ValueError(f"free space: res_free ({res_free}) must be a whole multiple of the grid's "
+                         f"cell side occ_res ({occ_res}) that divides the grid ({g} cells)")
+    n = g // k
     m = cloud.mask
     any_pts = jnp.any(m)
     big = 1e6
@@ -164,14 +179,12 @@ def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2
     hi_c = jnp.max(jnp.where(m[:, None], cloud.points, -big), 0)
     centroid = jnp.sum(cloud.points * cloud.count[:, None], 0) / jnp.maximum(jnp.sum(cloud.count), 1)
     half = 0.5 * jnp.where(any_pts, hi_c - lo_c, 0.0) + s_obj_max                       # eq. 4
-    b_lo = centroid - half
-    idx = jnp.stack(jnp.meshgrid(*(jnp.arange(g),) * 3, indexing="ij"), -1).reshape(-1, 3)
-    centre = occ.origin + (idx + 0.5) * occ.res
-    free = (occ.state.reshape(-1) == FREE) & jnp.all(jnp.abs(centre - centroid) <= half, -1) & any_pts
-    cube = jnp.floor((centre - b_lo) / res_free).astype(jnp.int32)
-    ok = free & jnp.all((cube >= 0) & (cube < side), -1)
-    cid = jnp.where(ok, (cube[:, 0] * side + cube[:, 1]) * side + cube[:, 2], side ** 3)
-    # the representative of a cube is one of its free cell centres (free space by construction)
-    rep = jax.ops.segment_max(jnp.where(ok, jnp.arange(idx.shape[0]), -1), cid, num_segments=side ** 3 + 1)[:-1]
-    valid = rep >= 0
-    return jnp.where(valid[:, None], centre[jnp.maximum(rep, 0)], 0.0), valid
+    whole = jnp.all((occ.state == FREE).reshape(n, k, n, k, n, k), axis=(1, 3, 5)).reshape(-1)
+    idx = jnp.stack(jnp.meshgrid(*(jnp.arange(n),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    centre = occ.origin + (idx + 0.5) * (k * occ.res)
+    d = jnp.abs(centre - centroid)
+    ok = whole & jnp.all(d <= half, -1) & any_pts
+    cap = min(capacity, n ** 3)
+    _, pick = jax.lax.top_k(jnp.where(ok, -jnp.sum(d * d, -1), -jnp.inf), cap)
+    valid = ok[pick]
+    return jnp.where(valid[:, None], centre[pick], 0.0), valid

@@ -8,11 +8,11 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from tactile_jax.estimation.batch_ransac import RansacParams, batch_ransac, best
-from tactile_jax.estimation.bricppf import BRICPPFParams, Observation, ParticleState, step
+from tactile_jax.estimation.bricppf import BRICPPFParams, Observation, ParticleState, step, temper
 from tactile_jax.estimation.icp import icp
 from tactile_jax.estimation.likelihood import log_contact_likelihood, log_free_likelihood
 from tactile_jax.estimation.reference import (ReferenceDB, batch_ransac_np, bricppf_step_np, icp_np,
-                                              kabsch_np, log_likelihood_np)
+                                              kabsch_np, log_likelihood_np, temper_np)
 from tactile_jax.estimation.se3 import kabsch
 
 from .clouds import partial_view
@@ -130,3 +130,30 @@ def test_bricppf_step_reference_and_jax_agree(db45, ref45, rng):
     assert int(info.obj) == o and o_np == o
     assert _adds(P, np.asarray(info.T_world_obj), T_np) < 3e-3
     assert _adds(P, T_np, T) < 3e-3
+
+
+@pytest.mark.parametrize("spread", [1e-5, 1e-3, 0.1, 30.0])
+def test_tempering_equals_the_scipy_root_and_reaches_the_target_ess(rng, spread):
+    """β from bisection equals SciPy's root; the tempered ESS is the target (or β = 1 when the
+    weights are already peaked); −inf entries stay −inf; batched under jit like single calls."""
+    n, n_draws, frac = 3000, 20, 0.5
+    lw = np.stack([-spread * rng.exponential(size=n) for _ in range(3)]).astype(np.float32)
+    lw[:, :100] = -np.inf
+    got = np.asarray(jax.jit(jax.vmap(lambda a: temper(a, n_draws, frac)))(jnp.asarray(lw)))
+    for b in range(3):
+        want = temper_np(lw[b], n_draws, frac)
+        assert np.array_equal(np.isinf(got[b]), np.isinf(lw[b]))
+        ok = np.isfinite(want)
+        np.testing.assert_allclose(got[b][ok], want[ok], rtol=1e-3, atol=1e-6)
+        single = np.asarray(jax.jit(lambda a: temper(a, n_draws, frac))(jnp.asarray(lw[b])))
+        np.testing.assert_allclose(got[b], single, rtol=1e-5)   # reduction order only
+        w = np.exp(want[ok] - want[ok].max())
+        w /= w.sum()
+        ess = 1.0 / np.sum(w * w)
+        x = lw[b][ok] - lw[b][ok].max()
+        w1 = np.exp(x) / np.exp(x).sum()
+        if 1.0 / np.sum(w1 * w1) > frac * n_draws:
+            assert ess == pytest.approx(frac * n_draws, rel=1e-3)
+        else:                                                 # already peaked: the paper's weights
+            np.testing.assert_allclose(want[ok], x, rtol=1e-9)
+    assert np.array_equal(np.asarray(temper(jnp.asarray(lw[0]), n_draws, 0.0)), lw[0])  # off
