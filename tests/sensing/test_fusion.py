@@ -54,17 +54,24 @@ def test_occupancy_marks_and_free_space_cloud():
     np.testing.assert_array_equal(st == FREE, inside & (st != OCCUPIED))
     assert st[0, 0, 0] == UNKNOWN
     cloud = add_points(empty_cloud(8), contact, jnp.ones(2, bool), 0.003)
-    pts, m = free_space_cloud(occ, cloud, s_obj_max=0.2, res_free=0.04)
+    pts, m = free_space_cloud(occ, cloud, s_obj_max=0.2, res_free=0.04, occ_res=0.02)
     pts, m = np.asarray(pts)[np.asarray(m)], None
     assert len(pts) > 0
-    assert np.all(np.abs(pts - [0.1, 0, 0]) <= 0.05 - 0.002 + 1e-6)  # centres inside the box
-    # one point per 4 cm cube of box B (eq. 4: centred at the contact centroid, sides B^cont + 2 s)
-    b_lo = np.array([0.05, 0, 0]) - (0.5 * np.array([0.1, 0, 0]) + 0.2)
-    cube = np.floor((pts - b_lo) / 0.04)
-    assert len(np.unique(cube, axis=0)) == len(pts)
-    # oracle: the 4 cm cubes that hold a free cell centre
-    idx = np.argwhere(st == FREE)
-    centres = np.asarray(occ.origin) + (idx + 0.5) * 0.02
-    want = np.unique(np.floor((centres - b_lo) / 0.04), axis=0)
-    assert len(pts) == len(want)
-    np.testing.assert_array_equal(np.unique(cube, axis=0), want)
+    # oracle: the 4 cm cubes of the grid's lattice (2 × 2 × 2 cells) whose cells are all free, with
+    # their centre inside box B (eq. 4: centred at the contact centroid, sides B^cont + 2 s)
+    free = (st == FREE).reshape(16, 2, 16, 2, 16, 2).all(axis=(1, 3, 5))
+    cub = np.argwhere(free)
+    centres = np.asarray(occ.origin) + (cub + 0.5) * 0.04
+    half_b = 0.5 * np.array([0.1, 0.0, 0.0]) + 0.2
+    want = centres[np.all(np.abs(centres - [0.05, 0, 0]) <= half_b, -1)]
+    assert len(want) > 0
+    np.testing.assert_allclose(np.array(sorted(map(tuple, pts))), np.array(sorted(map(tuple, want))), atol=1e-6)
+    # every centre is at least res_free / 2 inside the swept box (less its 2 mm margin), in every axis
+    assert np.all(np.abs(pts - [0.1, 0, 0]) <= 0.048 - 0.02 + 1e-6)
+    # the buffer keeps the cubes nearest the contact centroid when it is too small
+    few, fm = free_space_cloud(occ, cloud, s_obj_max=0.2, res_free=0.04, occ_res=0.02, capacity=3)
+    few = np.asarray(few)[np.asarray(fm)]
+    d = np.sort(np.linalg.norm(want - [0.05, 0, 0], axis=1))
+    np.testing.assert_allclose(np.sort(np.linalg.norm(few - [0.05, 0, 0], axis=1)), d[:3], atol=1e-6)
+    with pytest.raises(ValueError, match="res_free"):
+        free_space_cloud(occ, cloud, res_free=0.05, occ_res=0.02)
