@@ -83,9 +83,19 @@ def main() -> None:
             return jax.vmap(lambda i, o, t: tj.simulate_run(jax.random.fold_in(jax.random.key(0), i), db, geom,
                                                          g, GROUND, o, t, cfg))(ids, objs, T)
 
+        # Batch RANSAC ranks triplet_batch × R × 3 × W candidate entries per run in one fused
+        # kernel; past 2³¹ entries in a vmapped chunk, 32-bit indexing can overflow (the likely
+        # cause of an illegal-address error on a GPU at 100 runs), so the chunk is capped.
+        rp = cfg.bricppf.ransac
+        entries = (rp.triplet_batch or rp.n_triplets) * rp.n_registrations * 3 * rp.w_prune
+        cap = max(1, (2**31 - 1) // entries)
+        if a.chunk > cap:
+            print(f"--chunk {a.chunk} capped at {cap} runs: {entries / 1e6:.0f} M candidate entries "
+                  f"per run (use --triplet-batch for larger chunks)", flush=True)
+        chunk = min(a.chunk, cap)
         compiled = set()
         for n in (int(x) for x in a.runs.split(",")):
-            c = min(n, a.chunk)
+            c = min(n, chunk)
             ids = jnp.arange(n)
             objs = ids % db.n_objects
             T = jnp.asarray(_poses(n))
