@@ -18,6 +18,8 @@ Estimation: log_likelihood (eq. 5-10), kabsch, icp, batch_ransac (§4.3.2) and b
     estimation_reference: the NumPy/SciPy reference of one estimator step (oracle, baseline).
 Runs: simulate_run(key, db, world, gripper, profile, obj, T_world_obj, RunConfig(...)), one whole
     exploration run (sensing, fusion, estimator per step) as one scan; vmap it over runs.
+Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
+    (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 """
 
 from .geometry import (FPFH_DIM, DistanceField, Triangles, build_distance_field, estimate_normals,
@@ -37,6 +39,8 @@ from .estimation import best as best_hypothesis
 from .estimation import dead_state as bricppf_dead_state
 from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
+from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pose_error_symmetric,
+                      rate_ci)
 from .runs import ESTIMATORS, STRATEGIES, RunConfig, RunResult, simulate_run
 from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
                           random_pad_grasp, random_wrist_pose, steer_until_contact, widest_cone)

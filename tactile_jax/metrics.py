@@ -1,0 +1,129 @@
+"""Metrics of the experiments (§6.1.3): recognition rate, pose error, confidence intervals, confusion.
+
+* :func:`pose_error` — the paper's pose error: the mean distance between the object's database
+  (fine) cloud points at the true and at the estimated pose, defined only when the recognised
+  object is the true one, and capped at 4 cm. JAX, one run; ``jax.vmap`` it over runs and steps.
+* :func:`pose_error_symmetric` — ADD-S: the mean distance from each point at the true pose to
+  the *nearest* point at the estimated pose, so that a pose off by a symmetry of the object costs
+  nothing. JAX, brute-force nearest neighbours (Nf² distances per call).
+* :func:`rate_ci` — a recognition rate with its 95 % Wilson score interval (NumPy).
+* :func:`mean_ci` — a mean with its 95 % Student-t interval over the valid entries (NumPy).
+* :func:`confusion_matrix` — counts of (true object, recognised object), with a last column for
+  "no answer" (object −1) (NumPy).
+
+Errors are in metres. Nothing returns NaN: an undefined error comes with ``valid = False`` and the
+value 0, and an empty set gives a rate or mean of 0 with ``n = 0``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: The paper's cap on the pose error (§6.1.3).
+POSE_ERROR_CAP = 0.04
+
+
+def _clouds(db, obj_true, T_true, T_est):
+    P = db.fine_points[obj_true]                                       # (Nf, 3) object frame
+    m = db.fine_mask[obj_true]
+    a = P @ T_true[:3, :3].T + T_true[:3, 3]
+    b = P @ T_est[:3, :3].T + T_est[:3, 3]
+    return a, b, m
+
+
+def pose_error(db, obj_true: jax.Array, T_true: jax.Array, obj_est: jax.Array, T_est: jax.Array,
+               cap: float = POSE_ERROR_CAP) -> tuple[jax.Array, jax.Array]:
+    """The pose error of §6.1.3 of one estimate.
+
+    Args:
+      obj_true, obj_est: () int object ids (obj_est −1: no answer); T_true, T_est: (4, 4)
+        T_world_obj.
+
+    Returns ``(error (), valid ())``: min(mean_i ‖T_true p_i − T_est p_i‖, cap) over the true
+    object's fine points, and whether it is defined (the recognised object is the true one).
+    """
+    a, b, m = _clouds(db, obj_true, T_true, T_est)
+    d = jnp.sqrt(jnp.sum((a - b) ** 2, -1) + 1e-30)
+    e = jnp.sum(jnp.where(m, d, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+    valid = obj_est == obj_true
+    return jnp.where(valid, jnp.minimum(e, cap), 0.0), valid
+
+
+def pose_error_symmetric(db, obj_true: jax.Array, T_true: jax.Array, obj_est: jax.Array,
+                         T_est: jax.Array, cap: float = POSE_ERROR_CAP) -> tuple[jax.Array, jax.Array]:
+    """ADD-S of one estimate: like :func:`pose_error`, with nearest-point distances."""
+    a, b, m = _clouds(db, obj_true, T_true, T_est)
+
+    def nearest(p):
+        d2 = jnp.sum((b - p) ** 2, -1)
+        return jnp.sqrt(jnp.min(jnp.where(m, d2, jnp.inf)) + 1e-30)
+
+    d = jax.lax.map(nearest, a, batch_size=256)
+    e = jnp.sum(jnp.where(m, d, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+    valid = obj_est == obj_true
+    return jnp.where(valid, jnp.minimum(e, cap), 0.0), valid
+
+
+class Interval(NamedTuple):
+    """value, lo, hi (arrays of the reduced shape) and n, the number of entries behind each."""
+
+    value: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    n: np.ndarray
+
+
+def rate_ci(hits, axis: int = 0, z: float = 1.959963984540054) -> Interval:
+    """The rate of True along ``axis`` with the Wilson score interval (95 % by default).
+
+    hits: bool array, for example (runs, steps) of "recognised at this step".
+    """
+    h = np.asarray(hits, bool)
+    n = np.asarray(h.shape[axis])
+    k = h.sum(axis)
+    nn = np.maximum(n, 1)
+    p = k / nn
+    den = 1 + z * z / nn
+    mid = (p + z * z / (2 * nn)) / den
+    half = z * np.sqrt(p * (1 - p) / nn + z * z / (4 * nn * nn)) / den
+    empty = n == 0
+    return Interval(np.where(empty, 0.0, p), np.where(empty, 0.0, np.clip(mid - half, 0, 1)),
+                    np.where(empty, 0.0, np.clip(mid + half, 0, 1)), np.broadcast_to(n, k.shape))
+
+
+def mean_ci(x, valid=None, axis: int = 0, level: float = 0.95) -> Interval:
+    """The mean of the valid entries of ``x`` along ``axis`` with a Student-t interval.
+
+    Where fewer than two entries are valid the interval collapses to the mean (0 with none).
+    """
+    from scipy import stats
+    x = np.asarray(x, np.float64)
+    v = np.ones_like(x, bool) if valid is None else np.asarray(valid, bool)
+    n = v.sum(axis)
+    s1 = np.where(v, x, 0.0).sum(axis)
+    mean = s1 / np.maximum(n, 1)
+    dev = np.where(v, x - np.expand_dims(mean, axis), 0.0)
+    var = (dev ** 2).sum(axis) / np.maximum(n - 1, 1)
+    t = stats.t.ppf(0.5 + level / 2, np.maximum(n - 1, 1))
+    half = np.where(n >= 2, t * np.sqrt(var / np.maximum(n, 1)), 0.0)
+    return Interval(mean, mean - half, mean + half, n)
+
+
+def confusion_matrix(obj_true, obj_est, n_objects: int) -> np.ndarray:
+    """(n_objects, n_objects + 1) counts: row the true object, column the recognised one; the last
+    column counts "no answer" (−1). Ids outside [−1, n_objects) raise a ValueError."""
+    t = np.asarray(obj_true).ravel()
+    e = np.asarray(obj_est).ravel()
+    if t.shape != e.shape:
+        raise ValueError(f"confusion_matrix: obj_true {t.shape} and obj_est {e.shape} differ in size")
+    if t.size and (t.min() < 0 or t.max() >= n_objects):
+        raise ValueError(f"confusion_matrix: true ids must lie in [0, {n_objects}), got {t.min()}..{t.max()}")
+    if e.size and (e.min() < -1 or e.max() >= n_objects):
+        raise ValueError(f"confusion_matrix: recognised ids must lie in [-1, {n_objects}), got {e.min()}..{e.max()}")
+    c = np.zeros((n_objects, n_objects + 1), np.int64)
+    np.add.at(c, (t, np.where(e < 0, n_objects, e)), 1)
+    return c

@@ -1,0 +1,97 @@
+"""The experiment metrics against NumPy/SciPy oracles (cKDTree, scipy.stats)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tactile_jax.metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error,
+                                 pose_error_symmetric, rate_ci)
+
+
+def _poses(rng, n, scale):
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = Rotation.from_rotvec(rng.normal(size=(n, 3)) * scale).as_matrix()
+    T[:, :3, 3] = rng.normal(size=(n, 3)) * scale * 0.05
+    return T.astype(np.float32)
+
+
+def test_pose_errors_match_numpy_and_ckdtree_under_jit_and_vmap(db45, rng):
+    n = 6
+    objs = rng.integers(0, db45.n_objects, n).astype(np.int32)
+    T_true = _poses(rng, n, 1.0)
+    T_est = T_true @ _poses(rng, n, 0.05)                            # a few mm to cm off
+    est = objs.copy()
+    est[0] = (objs[0] + 1) % db45.n_objects                           # wrong object: undefined
+    est[1] = -1                                                       # no answer: undefined
+    T_est[2, :3, 3] += 0.5                                            # far off: capped at 4 cm
+    f = jax.jit(jax.vmap(lambda *a: pose_error(db45, *a)))
+    g = jax.jit(jax.vmap(lambda *a: pose_error_symmetric(db45, *a)))
+    args = tuple(map(jnp.asarray, (objs, T_true, est, T_est)))
+    e, v = map(np.asarray, f(*args))
+    es, vs = map(np.asarray, g(*args))
+    fine, fm = np.asarray(db45.fine_points, np.float64), np.asarray(db45.fine_mask)
+    for i in range(n):
+        P = fine[objs[i]][fm[objs[i]]]
+        a = P @ T_true[i, :3, :3].T + T_true[i, :3, 3]
+        b = P @ T_est[i, :3, :3].T + T_est[i, :3, 3]
+        add = min(np.linalg.norm(a - b, axis=1).mean(), POSE_ERROR_CAP)
+        adds = min(cKDTree(b).query(a)[0].mean(), POSE_ERROR_CAP)
+        assert v[i] == vs[i] == (est[i] == objs[i])
+        if v[i]:
+            assert e[i] == pytest.approx(add, abs=2e-6)
+            assert es[i] == pytest.approx(adds, abs=2e-6)
+            assert es[i] <= e[i] + 1e-6                               # ADD-S never exceeds ADD
+        else:
+            assert e[i] == 0.0 and es[i] == 0.0
+        single = pose_error(db45, *(jnp.asarray(x[i]) for x in (objs, T_true, est, T_est)))
+        assert float(single[0]) == pytest.approx(float(e[i]), abs=1e-7)
+    assert e[2] == pytest.approx(POSE_ERROR_CAP)
+    assert np.isfinite(e).all() and np.isfinite(es).all()
+
+
+def test_rate_ci_is_the_wilson_interval_of_scipy(rng):
+    hits = rng.random((20, 7)) < np.linspace(0.0, 1.0, 7)             # runs × steps, 0 % … 100 %
+    r = rate_ci(hits, axis=0)
+    for s in range(7):
+        k = int(hits[:, s].sum())
+        ci = stats.binomtest(k, 20).proportion_ci(confidence_level=0.95, method="wilson")
+        assert r.value[s] == pytest.approx(k / 20)
+        assert r.lo[s] == pytest.approx(ci.low, abs=1e-9)
+        assert r.hi[s] == pytest.approx(ci.high, abs=1e-9)
+    empty = rate_ci(np.zeros((0, 3), bool))
+    assert np.all(empty.value == 0) and np.all(empty.n == 0)
+
+
+def test_mean_ci_is_the_student_t_interval_over_valid_entries(rng):
+    x = rng.normal(0.01, 0.003, (15, 4))
+    valid = rng.random((15, 4)) < 0.7
+    valid[:, 3] = False
+    valid[0, 3] = True                                                # one entry: no spread
+    m = mean_ci(x, valid)
+    for s in range(3):
+        xs = x[valid[:, s], s]
+        lo, hi = stats.t.interval(0.95, len(xs) - 1, loc=xs.mean(), scale=stats.sem(xs))
+        assert m.value[s] == pytest.approx(xs.mean())
+        assert m.lo[s] == pytest.approx(lo) and m.hi[s] == pytest.approx(hi)
+    assert m.value[3] == m.lo[3] == m.hi[3] == pytest.approx(x[0, 3]) and m.n[3] == 1
+    none = mean_ci(x, np.zeros_like(valid))
+    assert np.all(none.value == 0) and np.all(np.isfinite(none.lo))
+
+
+def test_confusion_matrix_counts_and_bad_ids(rng):
+    t = rng.integers(0, 5, 200)
+    e = np.where(rng.random(200) < 0.1, -1, rng.integers(0, 5, 200))
+    c = confusion_matrix(t, e, 5)
+    want = np.zeros((5, 6), int)
+    for a, b in zip(t, e):
+        want[a, 5 if b < 0 else b] += 1
+    np.testing.assert_array_equal(c, want)
+    assert c.sum() == 200
+    with pytest.raises(ValueError, match="recognised ids"):
+        confusion_matrix([0], [7], 5)
+    with pytest.raises(ValueError, match="true ids"):
+        confusion_matrix([-1], [0], 5)
