@@ -335,9 +335,9 @@ def bricppf_step_np(rng: np.random.Generator, obj: np.ndarray, T_world_obj: np.n
     ok = np.isfinite(s_new)
     keep = np.flatnonzero(~ok)[:max(n_keep - ok.sum(), 0)]     # too few alive: dead ones fill up
     if ok.any():                                         # lines 8-10: without replacement ∝ w
-        w = np.exp(temper_np(s_new[ok], n_keep, params.ess_frac))
-        keep = np.concatenate([rng.choice(np.flatnonzero(ok), size=min(n_keep, ok.sum()), replace=False,
-                                          p=w / w.sum()), keep])
+        # without replacement ∝ w, in log space (Gumbel keys: tempered weights may underflow)
+        lw = temper_np(s_new[ok], n_keep, params.ess_frac) + rng.gumbel(size=ok.sum())
+        keep = np.concatenate([np.flatnonzero(ok)[np.argsort(-lw, kind="stable")[:min(n_keep, ok.sum())]], keep])
     o_k, T_k, s_k = list(obj[keep]), list(T_new[keep]), list(s_new[keep])
     n_new = n - n_keep
     # lines 11-14; kept particles that are dead are refilled with the best hypotheses
