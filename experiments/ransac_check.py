@@ -1,0 +1,92 @@
+"""Batch RANSAC on noise-free partial clouds of all 45 objects (the estimator issue's acceptance).
+
+    python experiments/ransac_check.py [--trials 2] [--case b] [--keep 0.4] [--out FILE]
+
+Each trial takes one object's fine cloud, keeps the points beyond the (1 − keep) quantile along a
+random direction (about ``keep`` of the surface), voxel-filters them at 3 mm (a contact cloud's
+resolution) and puts them at a random pose. Batch RANSAC (the paper's case, with W = 3000 and
+d_outlier = 20 cm) answers with its maximum-weight hypothesis. A hit is the right object with
+ADD-S < 5 mm (the symmetry-aware distance: the database has no symmetry labels, so the strict ADD
+rate is printed too). Prints the rates over all trials and the objects that missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+import tactile_jax as tj
+from benchlib import emit_table
+
+
+def partial_view(P: np.ndarray, rng: np.random.Generator, keep: float, M: int):
+    """(M, 3) padded world cloud, its mask and the true pose of a noise-free partial view of P."""
+    d = rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    s = (P - P.mean(0)) @ d
+    part = tj.voxel_filter(P[s > np.quantile(s, 1.0 - keep)], 0.003)
+    part = part[rng.permutation(len(part))[:M]]
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+    T[:3, 3] = rng.normal(size=3) * 0.05
+    c = np.zeros((M, 3), np.float32)
+    c[:len(part)] = part @ T[:3, :3].T + T[:3, 3]
+    return c, np.arange(M) < len(part), T
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--trials", type=int, default=2, help="trials per object")
+    ap.add_argument("--case", default="b", choices=sorted(tj.PAPER_CASES))
+    ap.add_argument("--keep", type=float, default=0.4, help="fraction of the surface seen")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    db = tj.load_database("paper45", progress=False)
+    N, R = tj.PAPER_CASES[a.case]
+    params = dataclasses.replace(tj.RansacParams(), n_triplets=N, n_registrations=R)
+    fine, fmask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
+    rng = np.random.default_rng(a.seed)
+    M = 2048
+    clouds, masks, T_true, objs = [], [], [], []
+    for o in range(db.n_objects):
+        for _ in range(a.trials):
+            c, m, T = partial_view(fine[o][fmask[o]], rng, a.keep, M)
+            clouds.append(c), masks.append(m), T_true.append(T), objs.append(o)
+    run = jax.jit(lambda ks, cs, ms: jax.lax.map(
+        lambda x: tj.best_hypothesis(tj.batch_ransac(x[0], db, x[1], x[2], params)), (ks, cs, ms)))
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(a.seed), i))(jnp.arange(len(objs)))
+    t0 = time.perf_counter()
+    o_est, T_est, _ = map(np.asarray, run(keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
+    dt = time.perf_counter() - t0
+    hit_s, hit_a, missed = [], [], []
+    for i, o in enumerate(objs):
+        P = fine[o][fmask[o]]
+        a_ = P @ T_true[i][:3, :3].T + T_true[i][:3, 3]
+        b_ = P @ T_est[i][:3, :3].T + T_est[i][:3, 3]
+        ok = o_est[i] == o
+        hit_s.append(ok and cKDTree(b_).query(a_)[0].mean() < 5e-3)
+        hit_a.append(ok and np.linalg.norm(a_ - b_, axis=1).mean() < 5e-3)
+        if not hit_s[-1]:
+            missed.append(f"{db.names[o]}→{db.names[o_est[i]] if o_est[i] >= 0 else 'none'}")
+    rows = [[f"{a.case} (N={N}, R={R})", str(len(objs)), f"{a.keep:.0%}", f"{np.mean(hit_s):.3f}",
+             f"{np.mean(hit_a):.3f}", f"{dt:.0f}"]]
+    emit_table("Batch RANSAC on noise-free partial clouds of the 45 objects",
+               ["case", "trials", "surface seen", "hit (object, ADD-S < 5 mm)", "object and ADD < 5 mm",
+                "time incl. compile (s)"], rows, a.out)
+    note = "missed: " + (", ".join(missed) if missed else "none")
+    print(note)
+    if a.out:
+        with open(a.out, "a") as f:
+            f.write(note + "\n\n")
+
+
+if __name__ == "__main__":
+    main()
