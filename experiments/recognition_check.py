@@ -104,22 +104,22 @@ def summarise(csv_path: str, names: list, a) -> None:
         rows = list(csv.DictReader(f))
     ests = a.estimators.split(",")
     table, curves = [], {}
+    fmt = lambda ci, s: f"{ci.value[s]:.2f} [{ci.lo[s]:.2f}, {ci.hi[s]:.2f}]"
     for est in ests:
-        for name in names:
-            hits = np.array([[c == "1" for c in r["steps_recognised"]] for r in rows
-                             if r["estimator"] == est and r["object"] == name])
-            if len(hits) == 0:
+        groups = [(name, [r for r in rows if r["estimator"] == est and r["object"] == name]) for name in names]
+        groups.append(("**all**", [r for r in rows if r["estimator"] == est and r["object"] in names]))
+        for name, sel in groups:
+            if not sel:
                 continue
-            rate = hits.mean(0)
-            curves[(est, name)] = rate
-            table.append([est, name, str(len(hits)), f"{rate[0]:.2f}", f"{rate[min(4, len(rate) - 1)]:.2f}",
-                          f"{rate[-1]:.2f}"])
-        allh = np.array([[c == "1" for c in r["steps_recognised"]] for r in rows if r["estimator"] == est])
-        if len(allh):
-            table.append([est, "**all**", str(len(allh)), f"{allh.mean(0)[0]:.2f}",
-                          f"{allh.mean(0)[min(4, allh.shape[1] - 1)]:.2f}", f"{allh.mean(0)[-1]:.2f}"])
-    emit_table(f"recognition, {a.profile} profile, {a.strategy} grasps", ["estimator", "object", "runs",
-               "step 1", "step 5", f"step {a.steps}"], table, os.path.join(a.out, "recognition.md"))
+            hits = np.array([[c == "1" for c in r["steps_recognised"]] for r in sel])
+            ci = tj.rate_ci(hits, axis=0)                       # Wilson 95 % per step
+            if name != "**all**":
+                curves[(est, name)] = ci
+            last = hits.shape[1] - 1
+            table.append([est, name, str(len(hits)), fmt(ci, 0), fmt(ci, min(4, last)), fmt(ci, last)])
+    emit_table(f"recognition, {a.profile} profile, {a.strategy} grasps (rate [95 % Wilson interval])",
+               ["estimator", "object", "runs", "step 1", "step 5", f"step {a.steps}"], table,
+               os.path.join(a.out, "recognition.md"))
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -127,8 +127,10 @@ def summarise(csv_path: str, names: list, a) -> None:
     for ax, name in zip(np.atleast_1d(axes), names):
         for est in ests:
             if (est, name) in curves:
-                r = curves[(est, name)]
-                ax.plot(np.arange(1, len(r) + 1), r, marker="o", ms=3, label=est)
+                ci = curves[(est, name)]
+                x = np.arange(1, len(ci.value) + 1)
+                ax.plot(x, ci.value, marker="o", ms=3, label=est)
+                ax.fill_between(x, ci.lo, ci.hi, alpha=0.15)
         ax.set_title(tj.display_name(name))
         ax.set_xlabel("exploration step")
         ax.set_ylim(-0.02, 1.02)
