@@ -153,11 +153,12 @@ def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2
     B is centred at the centroid of the contact cloud with sides B^cont + 2·s_obj_max. The grid
     is read at the resolution ``res_free`` (an octree queried at that depth): cubes of
     ``res_free / occ_res`` cells per axis, on the grid's lattice. A cube is free when *every* cell
-    in it is free (unknown counts as not free), and its centre is the free-space point. That
-    centre then lies at least res_free / 2 (in every axis) from anything not known to be free,
-    which is what eq. 9's d_thresh = res_free / 2 assumes: the true object never pays a free-space
-    error. (A free cell picked inside a partly free cube can sit next to the surface, and the true
-    pose would then be penalised more than wrong ones.)
+    in it is free (unknown counts as not free), and the centre of its central cell is the
+    free-space point (free by construction). That point lies about res_free / 2 (in every axis;
+    half a cell less for an even number of cells) from anything not known to be free, which is
+    what eq. 9's d_thresh = res_free / 2 assumes: the true object pays almost no free-space error.
+    (A free cell picked inside a partly free cube can sit next to the surface, and the true pose
+    would then be penalised more than wrong ones.)
 
     Returns ``(points (K, 3), mask (K,))`` with K = ``capacity``; if more cubes are free, the ones
     nearest the contact centroid are kept.
@@ -181,7 +182,10 @@ def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2
     half = 0.5 * jnp.where(any_pts, hi_c - lo_c, 0.0) + s_obj_max                       # eq. 4
     whole = jnp.all((occ.state == FREE).reshape(n, k, n, k, n, k), axis=(1, 3, 5)).reshape(-1)
     idx = jnp.stack(jnp.meshgrid(*(jnp.arange(n),) * 3, indexing="ij"), -1).reshape(-1, 3)
-    centre = occ.origin + (idx + 0.5) * (k * occ.res)
+    # the point is the cube's central cell centre (for even k, the one just above the middle):
+    # free by construction, where the cube's geometric centre is a cell corner that a wall
+    # thinner than a cell could pass through
+    centre = occ.origin + (idx * k + k // 2 + 0.5) * occ.res
     d = jnp.abs(centre - centroid)
     ok = whole & jnp.all(d <= half, -1) & any_pts
     cap = min(capacity, n ** 3)

@@ -61,13 +61,16 @@ def test_occupancy_marks_and_free_space_cloud():
     # their centre inside box B (eq. 4: centred at the contact centroid, sides B^cont + 2 s)
     free = (st == FREE).reshape(16, 2, 16, 2, 16, 2).all(axis=(1, 3, 5))
     cub = np.argwhere(free)
-    centres = np.asarray(occ.origin) + (cub + 0.5) * 0.04
+    centres = np.asarray(occ.origin) + (cub * 2 + 1 + 0.5) * 0.02      # the central cell's centre
     half_b = 0.5 * np.array([0.1, 0.0, 0.0]) + 0.2
     want = centres[np.all(np.abs(centres - [0.05, 0, 0]) <= half_b, -1)]
     assert len(want) > 0
     np.testing.assert_allclose(np.array(sorted(map(tuple, pts))), np.array(sorted(map(tuple, want))), atol=1e-6)
-    # every centre is at least res_free / 2 inside the swept box (less its 2 mm margin), in every axis
-    assert np.all(np.abs(pts - [0.1, 0, 0]) <= 0.048 - 0.02 + 1e-6)
+    # every point is a free cell centre, about res_free / 2 inside the swept box (less its 2 mm
+    # margin and half a cell), in every axis
+    idx = np.floor((pts - np.asarray(occ.origin)) / 0.02).astype(int)
+    assert np.all(st[tuple(idx.T)] == FREE)
+    assert np.all(np.abs(pts - [0.1, 0, 0]) <= 0.048 - 0.01 + 1e-6)
     # the buffer keeps the cubes nearest the contact centroid when it is too small
     few, fm = free_space_cloud(occ, cloud, s_obj_max=0.2, res_free=0.04, occ_res=0.02, capacity=3)
     few = np.asarray(few)[np.asarray(fm)]

@@ -8,7 +8,7 @@ import trimesh
 
 from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
 from tactile_jax.sensing import GROUND, UNDERWATER, Gripper
-from tactile_jax.sensing.fusion import free_space_cloud
+from tactile_jax.sensing.fusion import FREE, free_space_cloud
 from tactile_jax.sensing.measure import fuse, init_fused, measure
 
 
@@ -61,18 +61,28 @@ def test_free_space_never_inside_an_object(db45, true45):
             return fuse(fused, m, g), None
 
         fused, _ = jax.lax.scan(step, fused, jax.random.split(key, 6))
-        return free_space_cloud(fused.occ, fused.cloud)
+        return free_space_cloud(fused.occ, fused.cloud), fused.occ
 
-    free, mask = jax.jit(jax.vmap(run))(jax.random.split(jax.random.key(5), db45.n_objects),
-                                        jnp.arange(db45.n_objects))
-    total = 0
+    (free, mask), occ = jax.jit(jax.vmap(run))(jax.random.split(jax.random.key(5), db45.n_objects),
+                                               jnp.arange(db45.n_objects))
+    state, origin, res = np.asarray(occ.state), np.asarray(occ.origin), np.asarray(occ.res)
+    sample = np.random.default_rng(0)
+    near_cells = 0
     for o in range(db45.n_objects):
+        mesh = db45.mesh(o)
+        # PC_free (wholly free 4 cm cubes: few points) and, the stronger check, the free cells
+        # themselves near the object (within its bounds + 1 cm), up to 300 of them per object
         F = np.asarray(free[o])[np.asarray(mask[o])]
-        total += len(F)
-        if len(F):
-            sd = trimesh.proximity.signed_distance(db45.mesh(o), F)      # positive inside
+        cells = origin[o] + (np.argwhere(state[o] == FREE) + 0.5) * res[o]
+        lo, hi = mesh.bounds[0] - 0.01, mesh.bounds[1] + 0.01
+        cells = cells[np.all((cells >= lo) & (cells <= hi), -1)]
+        near_cells += len(cells)
+        cells = cells[sample.permutation(len(cells))[:300]]
+        P = np.concatenate([F, cells])
+        if len(P):
+            sd = trimesh.proximity.signed_distance(mesh, P)              # positive inside
             assert sd.max() <= 1e-9, (db45.names[o], sd.max())   # on the surface is not inside
-    assert total > 45 * 20
+    assert near_cells > 45 * 20
 
 
 def test_pad_first_grasps_make_contact_on_all_objects(db45, true45):
