@@ -20,25 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 import tactile_jax as tj
 from benchlib import emit_table
-
-
-def partial_view(P: np.ndarray, rng: np.random.Generator, keep: float, M: int):
-    """(M, 3) padded world cloud, its mask and the true pose of a noise-free partial view of P."""
-    d = rng.normal(size=3)
-    d /= np.linalg.norm(d)
-    s = (P - P.mean(0)) @ d
-    part = tj.voxel_filter(P[s > np.quantile(s, 1.0 - keep)], 0.003)
-    part = part[rng.permutation(len(part))[:M]]
-    T = np.eye(4)
-    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-    T[:3, 3] = rng.normal(size=3) * 0.05
-    c = np.zeros((M, 3), np.float32)
-    c[:len(part)] = part @ T[:3, :3].T + T[:3, 3]
-    return c, np.arange(M) < len(part), T
 
 
 def main() -> None:
@@ -58,7 +42,7 @@ def main() -> None:
     clouds, masks, T_true, objs = [], [], [], []
     for o in range(db.n_objects):
         for _ in range(a.trials):
-            c, m, T = partial_view(fine[o][fmask[o]], rng, a.keep, M)
+            c, m, T, _, _ = tj.partial_view(db, o, rng, 1.0 - a.keep, M)
             clouds.append(c), masks.append(m), T_true.append(T), objs.append(o)
     run = jax.jit(lambda ks, cs, ms: jax.lax.map(
         lambda x: tj.best_hypothesis(tj.batch_ransac(x[0], db, x[1], x[2], params)), (ks, cs, ms)))

@@ -29,7 +29,7 @@ from .geometry import (FPFH_DIM, DistanceField, Triangles, build_distance_field,
 from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, LoadReport, MeshLoadError,
                       ObjectDatabase, ScannerConfig, build_database, default_cache_dir,
                       display_name, load_cached, load_database, load_folder, load_mesh,
-                      make_object, make_subset, object_names)
+                      make_object, make_subset, object_names, partial_view)
 
 from .estimation import (PAPER_CASES, BRICPPFParams, Hypotheses, ICPInfo, Observation,
                          ParticleState, RansacParams, StepInfo, batch_ransac, icp, kabsch,

@@ -5,3 +5,4 @@ from .database import (DatabaseParams, ObjectDatabase, build_database, default_c
                        load_cached, load_database)
 from .meshio import LoadOptions, LoadReport, MeshLoadError, load_folder, load_mesh
 from .scanner import ScannerConfig, scan_object, widest_unexplored_cone
+from .views import partial_view

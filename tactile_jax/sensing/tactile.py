@@ -50,6 +50,7 @@ class SensorProfile:
       (contact detected). 2.5 mm by default: at 1 mm a pad reports one or two sensels per
       contact, too sparse for local features; squeezing to 2.5 mm gives 2-3 times the points.
       Close Fingers backs a finger off where a sensel would read past the signal peak.
+    eef_sigma_pos, eef_sigma_rot: σ of the commanded-minus-true wrist pose (m, rad per axis).
     lead_pad: the pad that pad-first exploration steers onto the surface (§4.1.3 points the middle
       finger's proximal pad, 0; underwater the only sensing pad is the middle distal one, 1).
     """
@@ -399,8 +400,8 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
     sw_t = swept[3] @ T_world_eef[:3, :3].T + T_world_eef[:3, 3]
     # free space comes only from samples before a link's first overlap (a finger whose link
-    # already overlaps at the open pose contributes none)
-    # and none from samples whose exact check was unsure (too many candidate triangles)
+    # already overlaps at the open pose contributes none), and none from samples whose exact
+    # check was unsure (too many candidate triangles)
     before = jnp.arange(n_steps)[:, None] < first[None, :]
     mask = jnp.repeat((grid[:, None] <= s[None, :] + 1e-6) & before, 2, axis=1) & ~unsure  # (S, 6)
     return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask, overflow, link_overflow)
