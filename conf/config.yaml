@@ -1,7 +1,36 @@
-# Root hydra config. The experiment groups (sensor, exploration, estimator, experiment) join
-# this file as they are built; today it selects the object database.
+# Root hydra config of `python -m experiments.run`. Pick groups on the command line:
+#   python -m experiments.run experiment=fig17 scale=small
+#   python -m experiments.run -m estimator.psi=0.5,0.8,0.95 estimator.n_particles=25,100,400
+# The composed config is validated at start (tactile_jax.experiment_from_config): a wrong key or
+# value fails with a message naming it. Results go to outputs/<experiment>/<overrides>/, so the
+# same command resumes a killed run.
 defaults:
   - db: paper45
+  - sensor: ground
+  - exploration: random
+  - estimator: bricppf
+  - experiment: demo
   - _self_
 
 seed: 0
+# paper: the paper's numbers of runs and steps; small: the experiment's `small` overrides
+# (minutes on a laptop CPU)
+scale: paper
+
+hydra:
+  run:
+    dir: outputs/${experiment.name}/${tj_dirname:${hydra.job.override_dirname}}
+  sweep:
+    dir: multirun/${experiment.name}
+    subdir: ${tj_dirname:${hydra.job.override_dirname}}
+  job:
+    chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [experiment]
+  job_logging:
+    root:
+      level: WARNING     # MJX logs its device at INFO on every model upload
+  callbacks:
+    sweep_table:
+      _target_: tactile_jax.experiment.SweepTable

@@ -92,9 +92,12 @@ def main() -> None:
                 with open(csv_path, "a", newline="") as f:
                     w = csv.writer(f)
                     if new:
-                        w.writerow(["estimator", "object", "run", "steps_recognised", "cloud_size_last"])
+                        w.writerow(["estimator", "object", "run", "steps_recognised", "cloud_size_last",
+                                    "answers"])
                     for r, g_obj, cs in zip(part, got, np.asarray(res.cloud_size)[:len(part), -1]):
-                        w.writerow([est, name, r, "".join("1" if x == o else "0" for x in g_obj), int(cs)])
+                        # answers: the recognised object per step (−1: no hypothesis yet)
+                        w.writerow([est, name, r, "".join("1" if x == o else "0" for x in g_obj), int(cs),
+                                    " ".join(db.names[x] if x >= 0 else "-1" for x in g_obj)])
                 print(f"{est} {name}: runs {part[0]}..{part[-1]} in {dt:.1f} s", flush=True)
     summarise(csv_path, names, a)
 

@@ -18,6 +18,9 @@ Estimation: log_likelihood (eq. 5-10), kabsch, icp, batch_ransac (§4.3.2) and b
     estimation_reference: the NumPy/SciPy reference of one estimator step (oracle, baseline).
 Runs: simulate_run(key, db, world, gripper, profile, obj, T_world_obj, RunConfig(...)), one whole
     exploration run (sensing, fusion, estimator per step) as one scan; vmap it over runs.
+Experiments (§6): experiment_from_config (a composed hydra config -> ExperimentConfig),
+    run_experiment (sharded over local devices, incremental, resumable), summarise,
+    combine_summaries (one table over a sweep); from_dict / ConfigError for validated configs.
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
     (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 """
@@ -41,6 +44,9 @@ from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
 from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pose_error_symmetric,
                       rate_ci)
+from .config import ConfigError, from_dict, to_dict
+from .experiment import (ExperimentConfig, Variant, combine_summaries, experiment_from_config,
+                         read_records, run_experiment, summarise, true_poses)
 from .runs import ESTIMATORS, STRATEGIES, RunConfig, RunResult, simulate_run
 from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
                           random_pad_grasp, random_wrist_pose, steer_until_contact, widest_cone)

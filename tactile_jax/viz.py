@@ -112,3 +112,54 @@ def fusion_3d(contacts, free_points, mesh=None, path: str | Path = "fusion.png",
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def experiment_figure(summary: dict, path: str | Path = "figure.png") -> Path:
+    """Recognition rate (left) and average pose error with 95 % intervals (right) against the
+    exploration step, one line per variant and object: the layout of the paper's Figs. 13-18.
+
+    Args:
+      summary: the dict of :func:`tactile_jax.experiment.summarise` (``summary.json``).
+    """
+    groups = [g for g in summary["groups"] if g["object"] != "all" or len(summary["groups"]) == 1]
+    n_var = len({g["variant"] for g in groups})
+    fig, (ax_r, ax_e) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for k, g in enumerate(groups):
+        x = np.arange(1, len(g["rate"]) + 1)
+        name = _label(g["object"]) if g["object"] != "all" else "all objects"
+        label = name if n_var == 1 else (f"{g['variant']}" if len({h['object'] for h in groups}) == 1
+                                         else f"{g['variant']} · {name}")
+        line, = ax_r.plot(x, 100 * np.asarray(g["rate"]), marker="o", ms=3, label=label)
+        ax_r.fill_between(x, 100 * np.asarray(g["rate_lo"]), 100 * np.asarray(g["rate_hi"]),
+                          color=line.get_color(), alpha=0.12)
+        n = np.asarray(g["pose_error_n"])
+        ok = n > 0
+        mean = np.asarray(g["pose_error_mm"]) / 10.0           # cm, as the paper
+        lo, hi = np.asarray(g["pose_error_lo"]) / 10.0, np.asarray(g["pose_error_hi"]) / 10.0
+        ax_e.errorbar(x[ok] + 0.08 * (k - len(groups) / 2), mean[ok],
+                      yerr=[np.maximum(mean - lo, 0)[ok], np.maximum(hi - mean, 0)[ok]],
+                      color=line.get_color(), marker="o", ms=3, capsize=2, lw=1, label=label)
+        if "adds_mm" in g:        # the symmetry-aware ADD-S, dashed
+            ax_e.plot(x[ok], np.asarray(g["adds_mm"])[ok] / 10.0, color=line.get_color(), ls="--", lw=0.8)
+    ax_r.set_xlabel("exploration step")
+    ax_r.set_ylabel("recognition rate (%)")
+    ax_r.set_ylim(-2, 102)
+    ax_e.set_xlabel("exploration step")
+    ax_e.set_ylabel("average pose error (cm)")
+    ax_e.set_ylim(bottom=0)
+    ax_e.set_title("solid: §6.1.3 error with 95 % CI; dashed: ADD-S", fontsize=7)
+    from matplotlib.ticker import MaxNLocator
+    for ax in (ax_r, ax_e):
+        ax.grid(alpha=0.3)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax_r.legend(fontsize=7, loc="lower right")
+    title = summary.get("title") or summary.get("name", "")
+    runs = max((g["runs"] for g in groups if g["object"] != "all"), default=0)
+    fig.suptitle(f"{title}\n{summary.get('db', '')} database, {summary.get('profile', '')} profile, "
+                 f"{runs} runs per object", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -43,6 +43,10 @@ class RansacParams:
     n_triplets: N; n_registrations: R; w_prune: W (3000); d_outlier: eq. 5 (20 cm).
     min_spacing: least distance between triplet points; dist_tol: tolerance on the database
     triplet's inter-point distances. normal_radius, feature_radius: as the database (7, 10 mm).
+    min_neighbors, boundary_offset: the interior test of triplet points (at least 4 neighbours
+    within the feature radius, their centroid within 0.6 × that radius). A stricter test (6, 0.35)
+    left a large object's sparse first patches (a pitcher grasp gives about 15 points) without a
+    single triplet for 5-9 grasps; this one gives hypotheses from the second or third grasp.
     eval_points: cloud points each hypothesis is scored on. screen_points, screen_keep: a
     two-stage evaluation: every hypothesis is first scored on ``screen_points`` of them and only
     the ``screen_keep`` best are re-scored on all ``eval_points`` (eq. 6 is a mean over points,
@@ -66,8 +70,8 @@ class RansacParams:
     normal_radius: float = 0.007
     feature_radius: float = 0.010
     k_neighbors: int = 32
-    min_neighbors: int = 6
-    boundary_offset: float = 0.35
+    min_neighbors: int = 4
+    boundary_offset: float = 0.6
     eval_points: int = 512
     screen_points: int = 64
     screen_keep: int = 256

@@ -1,0 +1,15 @@
+# BRICPPF (Algorithm 1) with the paper's parameters (§6.1.5); fields of tactile_jax.BRICPPFParams.
+name: bricppf
+n_particles: 100      # n_p
+psi: 0.8              # Ψ: share of particles kept from the posterior
+lam: 0.02             # λ of eq. 10
+res_free: 0.04        # free-space resolution (m); d_thresh = res_free / 2 (eq. 9)
+d_outlier: 0.2        # eq. 5 (m)
+sigma_pos: 0.01       # motion noise per axis (m)
+sigma_rot: 0.08726646259971647  # motion noise per axis (rad): 5°
+icp_iter: 10
+ess_frac: 0.5         # adaptive tempering of the resampling weights; 0: the paper's plain draws
+ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
+  n_triplets: 15
+  n_registrations: 200
+  w_prune: 3000       # W

@@ -1,0 +1,578 @@
+"""Experiments (§6): many exploration runs of one or more estimator variants, recorded and summarised.
+
+An experiment explores each of some ``objects`` ``n_runs`` times at random true poses, with every
+estimator *variant* (the paper's figures compare BRICPPF with Batch RANSAC, or Batch RANSAC's
+cases a-d), for ``n_steps`` exploration steps, and reports per step:
+
+* the recognition rate (top-1: the maximum-weight hypothesis is the true object) with its 95 %
+  Wilson interval;
+* the pose error of §6.1.3 (mean distance of the database cloud at the true and at the estimated
+  pose, only where the object is right, capped at 4 cm) with its 95 % Student-t interval, and the
+  symmetry-aware ADD-S;
+* the computation time per run-step (a chunk's wall time over its runs × steps; the first chunk
+  of each variant, which includes compilation, is reported apart).
+
+Runs are independent: run ``r`` of object ``o`` has the key ``fold_in(fold_in(key(seed), o), r)``
+and the true pose drawn from the same numbers, so every variant sees the same poses and, with the
+same exploration, the same grasps; and a run's result does not depend on its chunk or device.
+Chunks of runs are vmapped and sharded over all local devices along a ``runs`` mesh axis
+(:func:`jax.sharding.NamedSharding`); a chunk is padded to a multiple of the device count.
+
+Output directory (everything is written incrementally; a killed experiment resumes from it):
+
+* ``experiment.json`` — the configuration; a rerun into the same directory with another
+  configuration is refused;
+* ``records/<variant>__<object>__<first run>.csv`` and ``.npz`` — one tidy table (one row per run
+  and step) and the raw arrays of every finished chunk, each written atomically;
+* ``runs.csv`` — all records together; ``summary.json``, ``summary.md`` (with the paper's reported
+  numbers next to ours) and ``figure.png`` / ``figure.pdf``, from :func:`summarise`.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .config import ConfigError, from_dict, to_dict
+from .estimation.batch_ransac import PAPER_CASES
+from .estimation.bricppf import BRICPPFParams
+from .objects.database import DatabaseParams
+from .objects.meshio import LoadOptions
+from .metrics import pose_error, pose_error_symmetric, mean_ci, rate_ci
+from .runs import RunConfig, simulate_run
+from .sensing.measure import FusionConfig
+
+PAD_CHOICES = (72, 324)
+RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
+                  "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One estimator setting of an experiment: a label for tables and plots, and the run config."""
+
+    label: str
+    run: RunConfig
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A whole experiment (hashable, static). See the module docstring.
+
+    name: the experiment (``fig14``); title: the figure's title. db: a catalog subset
+    (``paper45``, ``paper5``, ``edges20``) unless ``db_folder`` names a folder of meshes.
+    profile: ``ground`` or ``underwater``; pads: 72 or 324 sensels. objects: the explored objects.
+    n_runs: runs per object and variant; chunk: runs vmapped at once (per device count);
+    pose_offset: the true pose's translation, uniform in ± this (m), its rotation uniform.
+    paper: the paper's reported results, one line each, for ``summary.md``.
+    """
+
+    name: str
+    objects: tuple[str, ...]
+    variants: tuple[Variant, ...]
+    db: str = "paper45"
+    db_folder: str | None = None
+    profile: str = "ground"
+    pads: int = 72
+    n_runs: int = 20
+    chunk: int = 20
+    seed: int = 0
+    pose_offset: float = 0.05
+    title: str = ""
+    paper: tuple[str, ...] = ()
+    db_params: DatabaseParams = field(default_factory=DatabaseParams)
+    db_load: LoadOptions = field(default_factory=LoadOptions)
+    db_skip_bad: bool = False
+
+    def __post_init__(self):
+        from .sensing import PROFILES
+        if not self.objects:
+            raise ConfigError("experiment.objects: no object to explore")
+        if not self.variants:
+            raise ConfigError("experiment.variants: no estimator variant")
+        labels = [v.label for v in self.variants]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"experiment.variants: labels must differ, got {labels}")
+        if self.profile not in PROFILES:
+            raise ConfigError(f"sensor.profile: {self.profile!r} is not one of {sorted(PROFILES)}")
+        if self.pads not in PAD_CHOICES:
+            raise ConfigError(f"sensor.pads: {self.pads} is not one of {PAD_CHOICES}")
+        if self.n_runs < 1 or self.chunk < 1:
+            raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
+        if len({v.run.n_steps for v in self.variants}) != 1:
+            raise ConfigError("experiment.variants: all variants must run the same number of steps")
+
+    @property
+    def n_steps(self) -> int:
+        return self.variants[0].run.n_steps
+
+
+# --------------------------------------------------------------------------- configuration
+
+def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
+                         fusion: Mapping | None = None, where: str = "estimator") -> RunConfig:
+    """A :class:`RunConfig` from an ``estimator`` group: ``name`` (bricppf or batch_ransac), an
+    optional Batch RANSAC ``case`` (a-d, Fig. 13: sets N and R) and any :class:`BRICPPFParams`
+    field (``ransac`` nested). Batch RANSAC alone uses the ``ransac`` fields."""
+    est = dict(est or {})
+    name = est.pop("name", "bricppf")
+    case = est.pop("case", None)
+    if case is not None:
+        if case not in PAPER_CASES:
+            raise ConfigError(f"{where}.case: {case!r} is not one of {sorted(PAPER_CASES)}")
+        n, r = PAPER_CASES[case]
+        est["ransac"] = {**(est.get("ransac") or {}), "n_triplets": n, "n_registrations": r}
+    params = from_dict(BRICPPFParams, est, where)
+    try:
+        return RunConfig(n_steps=n_steps, strategy=strategy, tries=tries, estimator=name,
+                         fusion=from_dict(FusionConfig, fusion, "fusion"), bricppf=params)
+    except ConfigError:
+        raise
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
+    """The frozen :class:`ExperimentConfig` of a composed hydra config (as plain containers).
+
+    Expected groups: ``db`` (``objects`` or ``folder``), ``sensor`` (``profile``, ``pads``),
+    ``exploration`` (``strategy``, ``tries``), ``estimator`` and ``experiment`` (``name``,
+    ``objects``, ``n_runs``, ``n_steps``, ``chunk``, optional ``variants``: a list of
+    ``{label, estimator}``, ``paper``), plus ``seed`` and ``scale`` (``paper`` or ``small``:
+    ``small`` applies the experiment's ``small`` overrides, minutes on a CPU).
+    """
+    cfg = dict(cfg)
+    known = {"db", "sensor", "exploration", "estimator", "experiment", "fusion", "seed", "scale", "hydra"}
+    for k in cfg:
+        if k not in known:
+            raise ConfigError(f"{k}: unknown top-level key; known: {sorted(known)}")
+    exp = dict(cfg.get("experiment") or {})
+    scale = cfg.get("scale", "paper")
+    if scale not in ("paper", "small"):
+        raise ConfigError(f"scale: {scale!r} is not 'paper' or 'small'")
+    small = exp.pop("small", None) or {}
+    if scale == "small":
+        for k in small:
+            if k not in exp and k not in ("objects",):
+                raise ConfigError(f"experiment.small.{k}: not a key of the experiment")
+        exp.update(small)
+    allowed = {"name", "title", "objects", "n_runs", "n_steps", "chunk", "pose_offset", "variants", "paper"}
+    for k in exp:
+        if k not in allowed:
+            raise ConfigError(f"experiment.{k}: unknown key; known: {sorted(allowed)}")
+    sensor = dict(cfg.get("sensor") or {})
+    for k in sensor:
+        if k not in ("profile", "pads"):
+            raise ConfigError(f"sensor.{k}: unknown key; known: ['pads', 'profile']")
+    explo = dict(cfg.get("exploration") or {})
+    for k in explo:
+        if k not in ("strategy", "tries"):
+            raise ConfigError(f"exploration.{k}: unknown key; known: ['strategy', 'tries']")
+    db = dict(cfg.get("db") or {})
+    for k in db:
+        if k not in ("objects", "folder", "params", "scale", "max_extent", "center", "skip_bad"):
+            raise ConfigError(f"db.{k}: unknown key; known: ['center', 'folder', 'max_extent', "
+                              "'objects', 'params', 'scale', 'skip_bad']")
+    if not db.get("objects") and not db.get("folder"):
+        raise ConfigError("db: set db.objects (a catalog subset) or db.folder (a folder of meshes)")
+    try:
+        db_params = DatabaseParams.from_dict(db.get("params") or {}, "db.params")
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    db_load = from_dict(LoadOptions, {k: db[k] for k in ("scale", "max_extent", "center") if k in db}, "db")
+    n_steps = exp.get("n_steps", 40)
+    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+        raise ConfigError(f"experiment.n_steps: expected an integer ≥ 1, got {n_steps!r}")
+    strategy, tries = explo.get("strategy", "random"), explo.get("tries", 3)
+    fusion = cfg.get("fusion")
+    variants = exp.get("variants")
+    if variants:
+        vs = []
+        for i, v in enumerate(variants):
+            v = dict(v)
+            for k in v:
+                if k not in ("label", "estimator"):
+                    raise ConfigError(f"experiment.variants[{i}].{k}: unknown key; known: ['estimator', 'label']")
+            est = v.get("estimator") or {}
+            label = v.get("label") or est.get("name", "bricppf")
+            vs.append(Variant(str(label), estimator_run_config(est, n_steps, strategy, tries, fusion,
+                                                               f"experiment.variants[{i}].estimator")))
+    else:
+        est = dict(cfg.get("estimator") or {})
+        label = est.get("name", "bricppf") + (f" case {est['case']}" if est.get("case") else "")
+        vs = [Variant(label, estimator_run_config(est, n_steps, strategy, tries, fusion))]
+    objects = exp.get("objects") or ()
+    if isinstance(objects, str):
+        objects = objects.split(",")
+    kw = dict(name=str(exp.get("name", "experiment")), objects=tuple(objects), variants=tuple(vs),
+              db=db.get("objects") or "folder", db_folder=db.get("folder"),
+              profile=sensor.get("profile", "ground"), pads=sensor.get("pads", 72),
+              n_runs=exp.get("n_runs", 20), chunk=exp.get("chunk", 20), seed=cfg.get("seed", 0),
+              pose_offset=exp.get("pose_offset", 0.05), title=exp.get("title", ""),
+              paper=tuple(exp.get("paper") or ()), db_params=db_params, db_load=db_load,
+              db_skip_bad=bool(db.get("skip_bad", False)))
+    for k in ("n_runs", "chunk", "seed", "pads"):
+        if isinstance(kw[k], bool) or not isinstance(kw[k], int):
+            raise ConfigError(f"{k}: expected an integer, got {kw[k]!r}")
+    if not kw["db_folder"]:
+        from .objects.catalog import object_names
+        try:
+            names = object_names(kw["db"])
+        except (KeyError, ValueError) as e:
+            raise ConfigError(f"db.objects: {e}") from None
+        for n in kw["objects"]:
+            if n not in names:
+                raise ConfigError(f"experiment.objects: {n!r} is not in the {kw['db']!r} database")
+    return ExperimentConfig(**kw)
+
+
+def load_experiment_database(exp: ExperimentConfig, progress: bool = True):
+    """The database an experiment matches against (built once, then cached)."""
+    from .objects.database import load_database
+    if exp.db_folder:
+        return load_database(folder=exp.db_folder, params=exp.db_params, load_options=exp.db_load,
+                             skip_bad=exp.db_skip_bad, progress=progress)
+    return load_database(exp.db, params=exp.db_params, progress=progress)
+
+
+# --------------------------------------------------------------------------- running
+
+def true_poses(seed: int, obj: int, n_runs: int, offset: float) -> np.ndarray:
+    """(n_runs, 4, 4) float32 true T_world_obj of an object's runs: uniform rotations, translations
+    uniform in ± ``offset``. Run r's pose depends only on (seed, obj, r)."""
+    from scipy.spatial.transform import Rotation
+    T = np.tile(np.eye(4), (n_runs, 1, 1))
+    for r in range(n_runs):
+        rng = np.random.default_rng([seed, obj, r])
+        T[r, :3, :3] = Rotation.random(random_state=rng).as_matrix()
+        T[r, :3, 3] = rng.uniform(-offset, offset, 3)
+    return T.astype(np.float32)
+
+
+def _slug(s: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "-" for c in s)
+
+
+def _manifest(exp: ExperimentConfig) -> dict:
+    return {"format": 1, "experiment": to_dict(exp)}
+
+
+def _check_out_dir(out: Path, exp: ExperimentConfig) -> None:
+    path = out / "experiment.json"
+    want = _manifest(exp)
+    if path.exists():
+        have = json.loads(path.read_text())
+        if have != json.loads(json.dumps(want)):
+            a, b = have.get("experiment", {}), want["experiment"]
+            diff = sorted(k for k in set(a) | set(b) if a.get(k) != json.loads(json.dumps(b.get(k))))
+            raise ConfigError(f"{out}: holds results of another configuration (differs in {diff}); "
+                              "use another output directory (hydra.run.dir=...)")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(want, indent=1))
+    os.replace(tmp, path)
+
+
+_RUNNERS: dict = {}
+
+
+def _runner(db, world, gripper, profile, cfg: RunConfig, seed: int, mesh):
+    """jit(vmap(simulate_run)) over a chunk, with the chunk sharded along the mesh's runs axis.
+
+    The database and geometry are arguments (replicated), not constants, so one compiled runner
+    serves every experiment with the same static settings; runners are kept per
+    (run config, seed, profile, pads, devices) for the life of the process.
+    """
+    cache_key = (cfg, seed, profile, gripper.pad, tuple(mesh.devices.flat))
+    if cache_key in _RUNNERS:
+        f, replicated, runs_axis = _RUNNERS[cache_key]
+        db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
+        return lambda obj, run, T: f(db_r, world_r, *[jax.device_put(jnp.asarray(a), runs_axis)
+                                                      for a in (obj, run, T)])
+    from jax.sharding import NamedSharding, PartitionSpec as P
+    runs_axis = NamedSharding(mesh, P("runs"))
+    base = jax.random.key(seed)
+
+    def one(db_, world_, obj, run, T_true):
+        key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
+        r = simulate_run(key, db_, world_, gripper, profile, obj, T_true, cfg)
+        err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
+        adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
+        return r, err, adds, ok
+
+    batched = jax.vmap(one, in_axes=(None, None, 0, 0, 0))
+    f = jax.jit(batched, out_shardings=runs_axis)
+    replicated = NamedSharding(mesh, P())
+    _RUNNERS[cache_key] = (f, replicated, runs_axis)
+    db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
+
+    def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray):
+        args = [jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)]
+        return f(db_r, world_r, *args)
+
+    return call
+
+
+def _write_atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, progress: bool = True,
+                   devices=None, max_chunks: int | None = None) -> Path:
+    """Run (or resume) an experiment into ``out_dir``; returns the directory.
+
+    Runs already recorded in ``out_dir/records`` are skipped, so a killed experiment restarts
+    where it stopped; nothing finished is redone. ``db``: the database, if already loaded (it must
+    be the experiment's). ``devices``: the devices to shard runs over (default: all local
+    devices). ``max_chunks``: stop after computing this many chunks (a time-boxed session; the
+    next call goes on). Ends with :func:`summarise`.
+    """
+    from jax.sharding import Mesh
+    from .sensing import PROFILES, Gripper, PAD_72, PAD_324, true_geometry_from_database
+
+    out = Path(out_dir)
+    _check_out_dir(out, exp)
+    rec_dir = out / "records"
+    rec_dir.mkdir(exist_ok=True)
+    db = db if db is not None else load_experiment_database(exp, progress=progress)
+    for n in exp.objects:
+        if n not in db.names:
+            raise ConfigError(f"experiment.objects: {n!r} is not in the database {exp.db!r} "
+                              f"(it has {', '.join(db.names[:8])}{', ...' if db.n_objects > 8 else ''})")
+    world = true_geometry_from_database(db)
+    gripper = Gripper(PAD_324 if exp.pads == 324 else PAD_72)
+    profile = PROFILES[exp.profile]
+    devs = list(devices) if devices is not None else jax.local_devices()
+    mesh = Mesh(np.array(devs), ("runs",))
+    n_dev = len(devs)
+    chunk = -(-min(exp.chunk, exp.n_runs) // n_dev) * n_dev          # a multiple of the devices
+
+    done = {(r["variant"], r["object"], int(r["run"])) for r in read_records(out)}
+    todo = []        # chunks of the runs not yet recorded (whatever chunking wrote the others)
+    for vi, v in enumerate(exp.variants):
+        for name in exp.objects:
+            left = [r for r in range(exp.n_runs) if (v.label, name, r) not in done]
+            for i in range(0, len(left), chunk):
+                todo.append((vi, name, np.asarray(left[i:i + chunk])))
+    total = len(exp.variants) * len(exp.objects) * exp.n_runs
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=total, initial=total - sum(len(t[2]) for t in todo), unit="run",
+                   desc=exp.name, dynamic_ncols=True)
+    runners: dict[int, Any] = {}
+    compiled: set = set()
+    if max_chunks is not None:
+        todo = todo[:max_chunks]
+    for vi, name, runs in todo:
+        v = exp.variants[vi]
+        o = db.index(name)
+        if vi not in runners:
+            runners[vi] = _runner(db, world, gripper, profile, v.run, exp.seed, mesh)
+        first = vi not in compiled                # this call may compile (or reuse a runner)
+        compiled.add(vi)
+        n = len(runs)
+        stem = f"{_slug(v.label)}__{_slug(name)}__{runs[0]:05d}-{runs[-1]:05d}"
+        pad = np.concatenate([runs, np.full(chunk - n, runs[-1])])   # one compiled chunk size
+        T_true = true_poses(exp.seed, o, exp.n_runs, exp.pose_offset)[pad]
+        if bar is not None:
+            bar.set_postfix_str(f"{v.label} · {name} · runs {runs[0]}-{runs[-1]}"
+                                + (" (compiling)" if first else ""))
+        t0 = time.perf_counter()
+        r, err, adds, ok = runners[vi](np.full(chunk, o, np.int32), pad.astype(np.int32), T_true)
+        r, err, adds, ok = jax.tree.map(lambda a: np.asarray(a)[:n], (r, err, adds, ok))
+        dt = time.perf_counter() - t0
+        per = dt / (n * exp.n_steps)
+        rows = []
+        for i, run in enumerate(runs):
+            for s in range(exp.n_steps):
+                ans = int(r.obj[i, s])
+                rows.append([v.label, name, int(run), s + 1, db.names[ans] if ans >= 0 else "",
+                             int(ans == o), f"{err[i, s] * 1e3:.4f}" if ok[i, s] else "",
+                             f"{adds[i, s] * 1e3:.4f}" if ok[i, s] else "", int(r.cloud_size[i, s]),
+                             int(r.contact[i, s]), f"{per:.6g}", int(first)])
+
+        def write_csv(p):
+            with open(p, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(RECORD_COLUMNS)
+                w.writerows(rows)
+
+        _write_atomic(rec_dir / f"{stem}.npz", lambda p: np.savez_compressed(
+            open(p, "wb"), runs=runs, obj_true=np.full(n, o), T_true=T_true[:n], obj=r.obj,
+            T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
+            pose_error=err, adds=adds, valid=ok, seconds=dt))
+        _write_atomic(rec_dir / f"{stem}.csv", write_csv)          # the csv marks the chunk done
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
+    summarise(out)
+    return out
+
+
+# --------------------------------------------------------------------------- summaries
+
+def read_records(out_dir: str | os.PathLike) -> list[dict]:
+    """All finished records of an experiment directory (rows of ``RECORD_COLUMNS``)."""
+    rows = []
+    for p in sorted((Path(out_dir) / "records").glob("*.csv")):
+        with open(p, newline="") as f:
+            rows.extend(csv.DictReader(f))
+    return rows
+
+
+def _steps_shown(n_steps: int) -> list[int]:
+    return sorted({s for s in (1, 3, 5, 10, 15, 20, 30, 40, n_steps) if s <= n_steps})
+
+
+def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
+    """Write ``runs.csv``, ``summary.json``, ``summary.md`` and the figure of an experiment
+    directory from its finished records; returns the summary."""
+    out = Path(out_dir)
+    exp = json.loads((out / "experiment.json").read_text())["experiment"]
+    rows = read_records(out)
+    with open(out / "runs.csv.tmp", "w", newline="") as f:
+        w = csv.DictWriter(f, RECORD_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(out / "runs.csv.tmp", out / "runs.csv")
+    n_steps = exp["variants"][0]["run"]["n_steps"]
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["variant"], r["object"]), []).append(r)
+    summary = {"name": exp["name"], "title": exp.get("title", ""), "n_steps": n_steps,
+               "profile": exp["profile"], "db": exp["db_folder"] or exp["db"], "groups": []}
+    for v in [v["label"] for v in exp["variants"]]:
+        for name in exp["objects"] + ["all"]:
+            sel = [r for r in rows if r["variant"] == v and (name == "all" or r["object"] == name)]
+            if not sel or (name == "all" and len(exp["objects"]) == 1):
+                continue
+            keys = sorted({(r["object"], int(r["run"])) for r in sel})
+            idx = {k: i for i, k in enumerate(keys)}
+            hit = np.zeros((len(keys), n_steps), bool)
+            err = np.zeros((len(keys), n_steps))
+            adds = np.zeros((len(keys), n_steps))
+            ok = np.zeros((len(keys), n_steps), bool)
+            sec, sec_compile = [], []
+            for r in sel:
+                i, s = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
+                hit[i, s] = r["correct"] == "1"
+                if r["pose_error_mm"]:
+                    ok[i, s] = True
+                    err[i, s], adds[i, s] = float(r["pose_error_mm"]), float(r["adds_mm"])
+                (sec_compile if r["includes_compile"] == "1" else sec).append(float(r["sec_per_run_step"]))
+            rate, pe, pa = rate_ci(hit, axis=0), mean_ci(err, ok, axis=0), mean_ci(adds, ok, axis=0)
+            summary["groups"].append({
+                "variant": v, "object": name, "runs": len(keys),
+                "rate": rate.value.tolist(), "rate_lo": rate.lo.tolist(), "rate_hi": rate.hi.tolist(),
+                "pose_error_mm": pe.value.tolist(), "pose_error_lo": pe.lo.tolist(),
+                "pose_error_hi": pe.hi.tolist(), "pose_error_n": pe.n.tolist(),
+                "adds_mm": pa.value.tolist(),
+                "sec_per_run_step": float(np.median(sec)) if sec else None,
+                "sec_per_run_step_incl_compile": float(np.median(sec_compile)) if sec_compile else None})
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (out / "summary.md").write_text(_summary_md(summary, exp))
+    if plot and summary["groups"]:
+        from .viz import experiment_figure
+        experiment_figure(summary, out / "figure.png")
+        experiment_figure(summary, out / "figure.pdf")
+    return summary
+
+
+def _summary_md(summary: dict, exp: dict) -> str:
+    steps = _steps_shown(summary["n_steps"])
+    lines = [f"# {summary['name']}: {summary['title']}".rstrip(": "), "",
+             f"{summary['db']} database, {summary['profile']} profile, "
+             f"{exp['n_runs']} runs per object and variant, {summary['n_steps']} steps.", "",
+             "Recognition rate (top-1) [95 % Wilson interval], then the pose error in mm (§6.1.3, "
+             "mean over the runs that recognised the object) / ADD-S, per exploration step. "
+             "s / run-step: the median wall time per run and step, compilation excluded.", "",
+             "| variant | object | runs | " + " | ".join(f"step {s}" for s in steps) + " | s / run-step |",
+             "|---|---|---:|" + "---:|" * len(steps) + "---:|"]
+    for g in summary["groups"]:
+        cells = []
+        for s in steps:
+            i = s - 1
+            e = (f", {g['pose_error_mm'][i]:.1f} / {g['adds_mm'][i]:.1f} mm" if g["pose_error_n"][i]
+                 else "")
+            cells.append(f"{g['rate'][i]:.2f} [{g['rate_lo'][i]:.2f}, {g['rate_hi'][i]:.2f}]{e}")
+        if g["sec_per_run_step"] is not None:
+            tail = f" | {g['sec_per_run_step']:.3g} |"
+        elif g["sec_per_run_step_incl_compile"] is not None:     # only a compiling chunk ran
+            tail = f" | {g['sec_per_run_step_incl_compile']:.3g} (incl. compile) |"
+        else:
+            tail = " | |"
+        lines.append(f"| {g['variant']} | {g['object']} | {g['runs']} | " + " | ".join(cells) + tail)
+    if exp.get("paper"):
+        lines += ["", "## The paper reports", ""] + [f"- {p}" for p in exp["paper"]]
+    return "\n".join(lines) + "\n"
+
+
+def config_digest(exp: ExperimentConfig) -> str:
+    """A short stable hash of an experiment's configuration."""
+    return hashlib.sha1(json.dumps(to_dict(exp), sort_keys=True).encode()).hexdigest()[:10]
+
+
+def combine_summaries(sweep_dir: str | os.PathLike, out: str | os.PathLike | None = None) -> str:
+    """One Markdown table over the jobs of a hydra multirun directory: each job's overrides with
+    its recognition rate at the last step (per group). Written to ``sweep_dir/sweep.md`` and
+    ``sweep.csv``; returns the Markdown."""
+    sweep = Path(sweep_dir)
+    rows = []
+    for sj in sorted(sweep.glob("**/summary.json")):
+        s = json.loads(sj.read_text())
+        job = sj.parent
+        ov = job / ".hydra" / "overrides.yaml"
+        overrides = ""
+        if ov.exists():
+            overrides = " ".join(x.strip("- \n") for x in ov.read_text().splitlines() if x.strip())
+        for g in s["groups"]:
+            last = s["n_steps"] - 1
+            rows.append({"job": str(job.relative_to(sweep)), "overrides": overrides, "variant": g["variant"],
+                         "object": g["object"], "runs": g["runs"], "steps": s["n_steps"],
+                         "rate_last": g["rate"][last], "rate_lo": g["rate_lo"][last],
+                         "rate_hi": g["rate_hi"][last],
+                         "pose_error_mm_last": g["pose_error_mm"][last] if g["pose_error_n"][last] else None})
+    with open(sweep / "sweep.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, list(rows[0]) if rows else ["job"])
+        w.writeheader()
+        w.writerows(rows)
+    md = ["| overrides | variant | object | runs | rate at last step | pose error (mm) |",
+          "|---|---|---|---:|---:|---:|"]
+    for r in rows:
+        pe = f"{r['pose_error_mm_last']:.1f}" if r["pose_error_mm_last"] is not None else ""
+        md.append(f"| {r['overrides'] or '(defaults)'} | {r['variant']} | {r['object']} | {r['runs']} | "
+                  f"{r['rate_last']:.2f} [{r['rate_lo']:.2f}, {r['rate_hi']:.2f}] | {pe} |")
+    text = "\n".join(md) + "\n"
+    (Path(out) if out else sweep / "sweep.md").write_text(text)
+    return text
+
+
+try:  # a hydra callback that writes the combined table when a multirun ends
+    from hydra.experimental.callback import Callback as _Callback
+
+    class SweepTable(_Callback):
+        """``hydra.callbacks.sweep_table._target_: tactile_jax.experiment.SweepTable``: after
+        ``-m`` sweeps, writes ``sweep.md`` / ``sweep.csv`` in the sweep directory."""
+
+        def on_multirun_end(self, config, **kwargs) -> None:
+            d = Path(config.hydra.sweep.dir)
+            if d.exists():
+                print(combine_summaries(d))
+except ImportError:  # pragma: no cover - hydra is a dependency; the library works without it
+    pass

@@ -1,0 +1,268 @@
+"""Experiments: validated hydra configs, incremental records that resume, summaries and figures,
+identical results on 1 and 4 (forced CPU) devices, and sweeps through the hydra CLI."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from scipy import stats
+
+import tactile_jax as tj
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+FIGURES = ["demo", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18"]
+# what each figure runs at paper scale (§6.1): runs, steps, profile, database, objects
+PAPER = {"fig13": (50, 40, "underwater", "paper45", ("pitcher",)),
+         "fig14": (20, 40, "underwater", "paper45", ("pitcher",)),
+         "fig15": (20, 40, "underwater", "paper45", ("cuboid", "nut", "sphere")),
+         "fig16": (50, 40, "underwater", "paper5", ("pitcher", "cuboid", "nut", "sphere")),
+         "fig17": (20, 20, "ground", "paper45", ("pitcher", "nut", "sphere")),
+         "fig18": (20, 20, "ground", "paper5", ("pitcher", "nut", "sphere"))}
+# a tiny estimator (compiles and runs in about a minute on 2 cores)
+TINY = ["estimator.n_particles=8", "estimator.ransac.n_triplets=4", "estimator.ransac.n_registrations=32",
+        "estimator.eval_contacts=128", "estimator.icp_iter=4"]
+TIMING = ("sec_per_run_step", "includes_compile")
+
+
+def composed(*overrides) -> dict:
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return OmegaConf.to_container(compose("config", overrides=list(overrides)), resolve=True)
+
+
+@pytest.mark.parametrize("scale", ["paper", "small"])
+@pytest.mark.parametrize("fig", FIGURES)
+def test_experiment_files_compose_and_validate(fig, scale):
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", f"scale={scale}"))
+    assert exp.name == fig and exp.title and exp.paper
+    assert set(exp.objects) <= set(tj.object_names(exp.db))
+    if scale == "small":
+        assert exp.n_runs <= 3 and exp.n_steps <= 5
+    elif fig in PAPER:
+        assert (exp.n_runs, exp.n_steps, exp.profile, exp.db, exp.objects) == PAPER[fig]
+    if fig == "fig13":
+        got = [(v.run.estimator, v.run.bricppf.ransac.n_triplets, v.run.bricppf.ransac.n_registrations)
+               for v in exp.variants]
+        assert got == [("batch_ransac",) + tj.PAPER_CASES[c] for c in "abcd"]
+    if fig == "fig14":
+        assert [v.run.estimator for v in exp.variants] == ["bricppf", "batch_ransac"]
+        assert exp.variants[0].run.bricppf.ransac.n_triplets * exp.variants[0].run.bricppf.ransac.n_registrations == 3000
+    hash(exp)                                                    # static: usable under jit
+
+
+def test_estimator_group_carries_the_paper_defaults():
+    exp = tj.experiment_from_config(composed())
+    assert exp.variants[0].run.bricppf == tj.BRICPPFParams()
+    exp = tj.experiment_from_config(composed("estimator=batch_ransac", "estimator.case=c"))
+    r = exp.variants[0].run
+    assert r.estimator == "batch_ransac" and (r.bricppf.ransac.n_triplets, r.bricppf.ransac.n_registrations) == (50, 500)
+
+
+@pytest.mark.parametrize("override,message", [
+    ("estimator.psi=1.5", r"estimator.*psi"),
+    ("+estimator.n_particle=10", r"estimator\.n_particle: unknown field of BRICPPFParams"),
+    ("estimator.ransac.n_triplets=2.5", r"estimator\.ransac\.n_triplets: expected an integer"),
+    ("+estimator.ransac.w=3", r"estimator\.ransac\.w: unknown field of RansacParams"),
+    ("sensor.pads=100", r"sensor\.pads: 100 is not one of"),
+    ("sensor.profile=mars", r"sensor\.profile: 'mars'"),
+    ("exploration.strategy=spiral", r"strategy"),
+    ("scale=huge", r"scale: 'huge'"),
+    ("experiment.objects=[teapott]", r"experiment\.objects: 'teapott' is not in the 'paper45' database"),
+    ("experiment.n_steps=0", r"experiment\.n_steps"),
+    ("+experiment.runs=3", r"experiment\.runs: unknown key"),
+    ("db.params.fine_res=-1", r"db\.params\.fine_res: must be positive"),
+])
+def test_bad_values_fail_at_start_naming_the_field(override, message):
+    with pytest.raises(tj.ConfigError, match=message):
+        tj.experiment_from_config(composed(override))
+
+
+def test_batch_ransac_case_is_checked():
+    with pytest.raises(tj.ConfigError, match=r"estimator\.case: 'e'"):
+        tj.experiment_from_config(composed("estimator=batch_ransac", "estimator.case=e"))
+
+
+def test_true_poses_depend_only_on_seed_object_and_run():
+    a = tj.true_poses(0, 3, 5, 0.05)
+    b = tj.true_poses(0, 3, 2, 0.05)
+    np.testing.assert_array_equal(a[:2], b)
+    R = a[:, :3, :3].astype(np.float64)
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
+    assert np.abs(a[:, :3, 3]).max() <= 0.05 and not np.allclose(a[0], tj.true_poses(1, 3, 1, 0.05)[0])
+
+
+def _tiny_experiment():
+    cfg = composed("experiment=demo", "scale=small", *TINY, "experiment.n_runs=3", "experiment.chunk=2",
+                   "experiment.objects=[pitcher,sphere]")
+    cfg["experiment"]["variants"] = [
+        {"label": "BRICPPF", "estimator": {**cfg["estimator"]}},
+        {"label": "Batch RANSAC", "estimator": {"name": "batch_ransac",
+                                                 "ransac": {"n_triplets": 4, "n_registrations": 32}}}]
+    return tj.experiment_from_config(cfg)
+
+
+def _table(path):
+    with open(path, newline="") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(db45, tmp_path_factory):
+    """The tiny experiment, stopped after 3 of its 8 chunks, then resumed."""
+    exp = _tiny_experiment()
+    out = tmp_path_factory.mktemp("tiny")
+    tj.run_experiment(exp, out, db=db45, progress=False, max_chunks=3)
+    first = {p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.csv")}
+    first_rows = _table(out / "runs.csv")
+    tj.run_experiment(exp, out, db=db45, progress=False)
+    return exp, out, first, first_rows
+
+
+def test_a_stopped_experiment_resumes_without_redoing_runs(tiny_run):
+    exp, out, first, first_rows = tiny_run
+    assert len(first) == 3
+    recs = {p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.csv")}
+    assert len(recs) == 2 * 2 * 2                              # variants × objects × chunks (2 + 1 runs)
+    assert all(recs[k] == v for k, v in first.items())         # nothing finished was rewritten
+    rows = _table(out / "runs.csv")
+    keys = [(r["variant"], r["object"], r["run"], r["step"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 2 * 2 * 3 * exp.n_steps
+    old = {(r["variant"], r["object"], r["run"], r["step"]): r for r in first_rows}
+    assert all(r == old[k] for k, r in zip(keys, rows) if k in old)
+    assert len(list((out / "records").glob("*.npz"))) == 8
+
+
+def test_outputs_summary_and_figure(tiny_run, db45):
+    exp, out, _, _ = tiny_run
+    for name in ("experiment.json", "runs.csv", "summary.json", "summary.md", "figure.png", "figure.pdf"):
+        assert (out / name).stat().st_size > 0, name
+    s = json.loads((out / "summary.json").read_text())
+    rows = _table(out / "runs.csv")
+    for g in s["groups"]:
+        sel = [r for r in rows if r["variant"] == g["variant"] and g["object"] in ("all", r["object"])]
+        for step in range(1, exp.n_steps + 1):
+            at = [r for r in sel if int(r["step"]) == step]
+            k = sum(r["correct"] == "1" for r in at)
+            assert g["rate"][step - 1] == pytest.approx(k / len(at))
+            ci = stats.binomtest(k, len(at)).proportion_ci(method="wilson")
+            assert (g["rate_lo"][step - 1], g["rate_hi"][step - 1]) == pytest.approx((ci.low, ci.high), abs=1e-9)
+            errs = [float(r["pose_error_mm"]) for r in at if r["pose_error_mm"]]
+            assert g["pose_error_n"][step - 1] == len(errs) == k
+            if errs:
+                assert g["pose_error_mm"][step - 1] == pytest.approx(np.mean(errs))
+                assert max(errs) <= 40.0 + 1e-6                  # capped at 4 cm (§6.1.3)
+    md = (out / "summary.md").read_text()
+    assert "The paper reports" in md and "| BRICPPF | pitcher | 3 |" in md
+    # the answers are database names or empty (no hypothesis yet)
+    assert {r["answer"] for r in rows} <= set(db45.names) | {""}
+    # the npz records hold the same answers as the csv
+    for p in (out / "records").glob("*.npz"):
+        z = np.load(p)
+        stem = p.name[:-4]
+        with open(out / "records" / f"{stem}.csv", newline="") as f:
+            c = list(csv.DictReader(f))
+        ans = [db45.names[o] if o >= 0 else "" for o in z["obj"].ravel()]
+        assert ans == [r["answer"] for r in c]
+
+
+def test_a_recomputed_chunk_is_identical(tiny_run, db45):
+    """Same seed, same device: deleting a record and rerunning gives the same rows."""
+    exp, out, _, _ = tiny_run
+    before = _table(out / "runs.csv")
+    victim = sorted((out / "records").glob("Batch-RANSAC__sphere__*.csv"))[0]
+    victim.unlink()
+    tj.run_experiment(exp, out, db=db45, progress=False)
+    assert _table(out / "runs.csv") == before
+
+
+def test_another_configuration_is_refused_in_the_same_directory(tiny_run, db45):
+    exp, out, _, _ = tiny_run
+    import dataclasses
+    with pytest.raises(tj.ConfigError, match="another configuration"):
+        tj.run_experiment(dataclasses.replace(exp, seed=7), out, db=db45, progress=False)
+
+
+SHARD_SCRIPT = textwrap.dedent("""
+    import csv, sys
+    import jax
+    import tactile_jax as tj
+    assert len(jax.devices()) == 4, jax.devices()
+    cfg = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 72},
+           "exploration": {"strategy": "random", "tries": 2}, "seed": 3,
+           "estimator": {"name": "batch_ransac", "ransac": {"n_triplets": 4, "n_registrations": 32}},
+           "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 2, "chunk": 4}}
+    exp = tj.experiment_from_config(cfg)
+    db = tj.load_database("paper45", out=sys.argv[1], progress=False)
+    for n, d in ((1, sys.argv[2]), (4, sys.argv[3])):
+        tj.run_experiment(exp, d, db=db, progress=False, devices=jax.devices()[:n])
+""")
+
+
+def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    a, b = tmp_path / "one", tmp_path / "four"
+    subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(a), str(b)], env=env,
+                   check=True, cwd=ROOT, timeout=1800)
+    ta, tb = _table(a / "runs.csv"), _table(b / "runs.csv")
+    assert len(ta) == 2 * 4 * 2 and ta == tb
+    for p in (a / "records").glob("*.npz"):
+        za, zb = np.load(p), np.load(b / "records" / p.name)
+        np.testing.assert_array_equal(za["obj"], zb["obj"])
+        np.testing.assert_allclose(za["T_world_obj"], zb["T_world_obj"], atol=1e-6)
+
+
+@pytest.mark.slow
+def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):
+    """``-m estimator.psi=0.5,0.8`` through the hydra CLI with the basic launcher: killed once the
+    first chunk of the first job is on disk, then rerun: nothing finished is redone."""
+    sweep = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "experiments.run", "-m", "experiment=demo", "scale=small", *TINY,
+           "experiment.objects=[sphere]", "experiment.n_runs=2", "experiment.chunk=1",
+           "estimator.psi=0.5,0.8", f"hydra.sweep.dir={sweep}"]
+    env = {**os.environ, "TACTILE_JAX_CACHE": str(cache_dir), "JAX_PLATFORMS": "cpu"}
+    p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         start_new_session=True)
+    t0 = time.time()
+    while not list(sweep.glob("*/records/*.csv")):
+        assert p.poll() is None, p.stderr.read().decode()[-3000:]
+        assert time.time() - t0 < 1500, "no record written"
+        time.sleep(1)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    first = {q: q.stat().st_mtime_ns for q in sweep.glob("*/records/*.csv")}
+    assert len(first) == 1
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    recs = list(sweep.glob("*/records/*.csv"))
+    assert len(recs) == 2 * 2                                  # 2 jobs × 2 one-run chunks
+    assert all(q.stat().st_mtime_ns == t for q, t in first.items())
+    assert len([d for d in sweep.iterdir() if d.is_dir()]) == 2
+    table = (sweep / "sweep.md").read_text()
+    assert "estimator.psi=0.5" in table and "estimator.psi=0.8" in table
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fig", ["fig13", "fig14", "fig15", "fig16", "fig17", "fig18"])
+def test_figure_commands_at_small_scale(fig, db45, cache_dir, tmp_path):
+    """Each paper figure at ``scale=small`` writes its records, summary and figure."""
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
+    db = db45 if exp.db == "paper45" else tj.load_database(exp.db, out=cache_dir, progress=False)
+    tj.run_experiment(exp, tmp_path, db=db, progress=False)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    want = {(v.label, o) for v in exp.variants for o in exp.objects}
+    assert {(g["variant"], g["object"]) for g in s["groups"] if g["object"] != "all"} == want
+    for g in s["groups"]:
+        assert len(g["rate"]) == exp.n_steps and all(0.0 <= x <= 1.0 for x in g["rate"])
+        assert all(np.isfinite(g["pose_error_mm"]))
+    for name in ("summary.md", "figure.png", "figure.pdf", "runs.csv"):
+        assert (tmp_path / name).stat().st_size > 0
