@@ -1,13 +1,18 @@
 # tactile-jax: two commands on a fresh machine.
-#   make demo   creates .venv, installs, builds the paper45 database, prints it, writes figures
-#   make test   creates .venv, installs, runs the whole test suite
+#   make demo      creates .venv, installs, builds the paper45 database, runs a short BRICPPF
+#                  experiment (4 objects x 8 runs x 10 steps, ~15 min on 2 CPU cores), prints the
+#                  recognition table and writes the figure to outputs/demo
+#   make test      creates .venv, installs, runs the whole test suite
+#   make figures   every paper figure (13-18, A1); SCALE=small for minutes on a CPU
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= outputs/demo
+SCALE  ?= paper
+FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 figA1
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test figures bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +25,10 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m tactile_jax.db build --objects paper45
 	$(PY) -m tactile_jax.db show --objects paper45 --quiet --png $(OUT)/db_gallery.png
-	$(PY) -m tactile_jax.sense --object pitcher --profile ground --strategy cone --grasps 8 --out $(OUT)/sense
+	$(PY) -m experiments.run experiment=demo hydra.run.dir=$(OUT)
+
+figures: $(STAMP)
+	for f in $(FIGURES); do $(PY) -m experiments.run experiment=$$f scale=$(SCALE) || exit 1; done
 
 # pytest exits 5 when it collects no test: that is not a failure of the suite itself.
 test: $(STAMP)

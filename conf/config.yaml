@@ -10,12 +10,10 @@ defaults:
   - exploration: random
   - estimator: bricppf
   - experiment: demo
+  - scale: paper       # or small: 2 runs x 3 steps, minutes on a laptop CPU
   - _self_
 
 seed: 0
-# paper: the paper's numbers of runs and steps; small: the experiment's `small` overrides
-# (minutes on a laptop CPU)
-scale: paper
 
 hydra:
   run:

@@ -35,13 +35,21 @@ OmegaConf.register_new_resolver("tj_dirname", _dirname, replace=True)
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
+    out = HydraConfig.get().runtime.output_dir
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    if plain.get("experiment", {}).get("kind") == "descriptors":       # Fig. A1: no runs
+        e = plain["experiment"]
+        db = tj.load_database(plain["db"]["objects"])
+        tj.run_descriptiveness(db, out, e["normal_radius"], e["feature_radius"], tuple(e.get("paper", ())))
+        print(open(f"{out}/summary.md").read())
+        print(f"summary and figure in {out}")
+        return
     try:
         # a frozen, validated config: nothing mutable reaches jit
-        exp = tj.experiment_from_config(OmegaConf.to_container(cfg, resolve=True))
+        exp = tj.experiment_from_config(plain)
     except tj.ConfigError as e:
         print(f"config error: {e}", file=sys.stderr)
         raise SystemExit(2)
-    out = HydraConfig.get().runtime.output_dir
     tj.run_experiment(exp, out)
     print(open(f"{out}/summary.md").read())
     print(f"results, summary and figure in {out}")

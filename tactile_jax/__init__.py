@@ -20,7 +20,8 @@ Runs: simulate_run(key, db, world, gripper, profile, obj, T_world_obj, RunConfig
     exploration run (sensing, fusion, estimator per step) as one scan; vmap it over runs.
 Experiments (§6): experiment_from_config (a composed hydra config -> ExperimentConfig),
     run_experiment (sharded over local devices, incremental, resumable), summarise,
-    combine_summaries (one table over a sweep); from_dict / ConfigError for validated configs.
+    combine_summaries (one table over a sweep); from_dict / ConfigError for validated configs;
+    descriptiveness / run_descriptiveness (Fig. A1: Spin Image, PFH, FPFH over 19 shapes).
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
     (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 """
@@ -44,6 +45,7 @@ from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
 from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pose_error_symmetric,
                       rate_ci)
+from .descriptiveness import descriptiveness, run_descriptiveness
 from .config import ConfigError, from_dict, to_dict
 from .experiment import (ExperimentConfig, Variant, combine_summaries, experiment_from_config,
                          read_records, run_experiment, summarise, true_poses)

@@ -149,24 +149,15 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     Expected groups: ``db`` (``objects`` or ``folder``), ``sensor`` (``profile``, ``pads``),
     ``exploration`` (``strategy``, ``tries``), ``estimator`` and ``experiment`` (``name``,
     ``objects``, ``n_runs``, ``n_steps``, ``chunk``, optional ``variants``: a list of
-    ``{label, estimator}``, ``paper``), plus ``seed`` and ``scale`` (``paper`` or ``small``:
-    ``small`` applies the experiment's ``small`` overrides, minutes on a CPU).
+    ``{label, estimator}``, ``paper``), plus ``seed``. (The ``scale`` group of ``conf/`` sets
+    ``experiment.n_runs`` etc. before this sees them.)
     """
     cfg = dict(cfg)
-    known = {"db", "sensor", "exploration", "estimator", "experiment", "fusion", "seed", "scale", "hydra"}
+    known = {"db", "sensor", "exploration", "estimator", "experiment", "fusion", "seed", "hydra"}
     for k in cfg:
         if k not in known:
             raise ConfigError(f"{k}: unknown top-level key; known: {sorted(known)}")
     exp = dict(cfg.get("experiment") or {})
-    scale = cfg.get("scale", "paper")
-    if scale not in ("paper", "small"):
-        raise ConfigError(f"scale: {scale!r} is not 'paper' or 'small'")
-    small = exp.pop("small", None) or {}
-    if scale == "small":
-        for k in small:
-            if k not in exp and k not in ("objects",):
-                raise ConfigError(f"experiment.small.{k}: not a key of the experiment")
-        exp.update(small)
     allowed = {"name", "title", "objects", "n_runs", "n_steps", "chunk", "pose_offset", "variants", "paper"}
     for k in exp:
         if k not in allowed:

@@ -163,3 +163,25 @@ def experiment_figure(summary: dict, path: str | Path = "figure.png") -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def descriptiveness_figure(result, path: str | Path = "figure.png") -> Path:
+    """Fig. A1: one heat map per descriptor of the pairwise distances between the 19 shapes,
+    each scaled by its largest distance (yellow: indistinguishable, red: far apart)."""
+    names = list(result.distances)
+    fig, axes = plt.subplots(1, len(names), figsize=(5.6 * len(names), 5.6), constrained_layout=True)
+    for ax, name in zip(np.atleast_1d(axes), names):
+        d = np.asarray(result.distances[name])
+        im = ax.imshow(d / max(d.max(), 1e-12), cmap="YlOrRd", vmin=0, vmax=1)
+        ax.set_title(name, fontsize=10)
+        ax.set_xticks(range(len(result.labels)))
+        ax.set_yticks(range(len(result.labels)))
+        ax.set_xticklabels(result.labels, rotation=90, fontsize=6)
+        ax.set_yticklabels(result.labels, fontsize=6)
+    fig.colorbar(im, ax=axes, shrink=0.6, label="distance / largest distance")
+    fig.suptitle("Discriminative characteristics of the descriptors (Fig. A1)", fontsize=10)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -21,7 +21,7 @@ import tactile_jax as tj
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
-FIGURES = ["demo", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18"]
+FIGURES = ["demo", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18"]   # figA1: no runs, below
 # what each figure runs at paper scale (§6.1): runs, steps, profile, database, objects
 PAPER = {"fig13": (50, 40, "underwater", "paper45", ("pitcher",)),
          "fig14": (20, 40, "underwater", "paper45", ("pitcher",)),
@@ -47,7 +47,7 @@ def test_experiment_files_compose_and_validate(fig, scale):
     assert exp.name == fig and exp.title and exp.paper
     assert set(exp.objects) <= set(tj.object_names(exp.db))
     if scale == "small":
-        assert exp.n_runs <= 3 and exp.n_steps <= 5
+        assert exp.n_runs == 2 and exp.n_steps == 3
     elif fig in PAPER:
         assert (exp.n_runs, exp.n_steps, exp.profile, exp.db, exp.objects) == PAPER[fig]
     if fig == "fig13":
@@ -76,7 +76,6 @@ def test_estimator_group_carries_the_paper_defaults():
     ("sensor.pads=100", r"sensor\.pads: 100 is not one of"),
     ("sensor.profile=mars", r"sensor\.profile: 'mars'"),
     ("exploration.strategy=spiral", r"strategy"),
-    ("scale=huge", r"scale: 'huge'"),
     ("experiment.objects=[teapott]", r"experiment\.objects: 'teapott' is not in the 'paper45' database"),
     ("experiment.n_steps=0", r"experiment\.n_steps"),
     ("+experiment.runs=3", r"experiment\.runs: unknown key"),
@@ -85,6 +84,17 @@ def test_estimator_group_carries_the_paper_defaults():
 def test_bad_values_fail_at_start_naming_the_field(override, message):
     with pytest.raises(tj.ConfigError, match=message):
         tj.experiment_from_config(composed(override))
+
+
+def test_an_unknown_scale_is_refused_by_hydra():
+    from hydra.errors import MissingConfigException
+    with pytest.raises(MissingConfigException, match="huge"):
+        composed("scale=huge")
+
+
+def test_command_line_overrides_win_over_the_scale():
+    exp = tj.experiment_from_config(composed("experiment=fig14", "scale=small", "experiment.n_runs=3"))
+    assert exp.n_runs == 3 and exp.n_steps == 3
 
 
 def test_batch_ransac_case_is_checked():
@@ -249,6 +259,23 @@ def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):
     assert len([d for d in sweep.iterdir() if d.is_dir()]) == 2
     table = (sweep / "sweep.md").read_text()
     assert "estimator.psi=0.5" in table and "estimator.psi=0.8" in table
+
+
+def test_fig_a1_through_the_cli(cache_dir, tmp_path):
+    """``experiment=figA1`` computes the 19-shape heat maps (no runs) and writes its outputs."""
+    env = {**os.environ, "TACTILE_JAX_CACHE": str(cache_dir), "JAX_PLATFORMS": "cpu"}
+    r = subprocess.run([sys.executable, "-m", "experiments.run", "experiment=figA1", f"hydra.run.dir={tmp_path}"],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert len(s["labels"]) == 19 and set(s["distances"]) == {"Spin Image", "PFH", "FPFH"}
+    for d in s["distances"].values():
+        d = np.asarray(d)
+        assert d.shape == (19, 19) and np.isfinite(d).all()
+        np.testing.assert_allclose(d, d.T, atol=1e-9)
+        assert np.allclose(np.diag(d), 0) and (d[~np.eye(19, dtype=bool)] > 0).all()
+    for name in ("figure.png", "figure.pdf", "summary.md"):
+        assert (tmp_path / name).stat().st_size > 0
 
 
 @pytest.mark.slow

@@ -7,7 +7,10 @@ res_free: 0.04        # free-space resolution (m); d_thresh = res_free / 2 (eq. 
 d_outlier: 0.2        # eq. 5 (m)
 sigma_pos: 0.01       # motion noise per axis (m)
 sigma_rot: 0.08726646259971647  # motion noise per axis (rad): 5°
-icp_iter: 10
+icp_iter: 10          # ICP per particle (§4.4.4 "Role of ICP"), with a limit on the pose change:
+icp_max_translation: 0.03
+icp_max_rotation: 0.2617993877991494   # 15°
+eval_contacts: 512    # contact points used for ICP and scoring
 ess_frac: 0.5         # adaptive tempering of the resampling weights; 0: the paper's plain draws
 ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   n_triplets: 15

@@ -12,8 +12,3 @@ experiment:
   variants: null        # null: the `estimator` group is the one variant
   paper:
     - "Fig. 17 (ground, 45 objects): 80-100 % recognition after 5-7 exploration steps."
-  small:
-    objects: [pitcher, sphere]
-    n_runs: 2
-    n_steps: 3
-    chunk: 2

@@ -21,7 +21,3 @@ experiment:
   paper:
     - "Recognition rates rise with the explored surface and with N x R, but stay unstable and only moderate even for case d (100,000 samples)."
     - "Time per step on a quad-core i7: 2-8 s (case a), 8-25 s (b), 12-40 s (c), 35-100 s (d)."
-  small:
-    n_runs: 2
-    n_steps: 3
-    chunk: 2

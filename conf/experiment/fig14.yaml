@@ -20,7 +20,3 @@ experiment:
     - "BRICPPF: about 90 % recognition after 20 steps, more than double Batch RANSAC's; pose error below 0.5 cm."
     - "Batch RANSAC case d: unstable recognition, pose error around 1 cm at the end."
     - "Time per step: BRICPPF 19-80 s on a quad-core i7 (steps 1-40), comparable to case d."
-  small:
-    n_runs: 2
-    n_steps: 3
-    chunk: 2

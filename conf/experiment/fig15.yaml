@@ -16,8 +16,3 @@ experiment:
   variants: null
   paper:
     - "80-100 % recognition after 15-20 steps; pose error well below 1 cm for all objects."
-  small:
-    objects: [cuboid, sphere]
-    n_runs: 2
-    n_steps: 3
-    chunk: 2

@@ -16,8 +16,3 @@ experiment:
   variants: null
   paper:
     - "80-100 % recognition after only 5 steps for all objects; pose error well below 1 cm."
-  small:
-    objects: [pitcher, sphere]
-    n_runs: 2
-    n_steps: 3
-    chunk: 2

@@ -16,8 +16,3 @@ experiment:
   variants: null
   paper:
     - "80-100 % recognition after only 3 steps for all objects; pose error below 0.5 cm."
-  small:
-    objects: [pitcher, sphere]
-    n_runs: 2
-    n_steps: 3
-    chunk: 2

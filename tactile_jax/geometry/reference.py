@@ -84,3 +84,59 @@ def normals_reference(points: np.ndarray, radius: float) -> np.ndarray:
 def nearest_distance_reference(cloud: np.ndarray, queries: np.ndarray) -> np.ndarray:
     """Exact Euclidean distance from each query to the closest cloud point (cKDTree)."""
     return cKDTree(np.asarray(cloud, np.float64)).query(np.asarray(queries, np.float64))[0]
+
+
+def _pair_np(ps, ns, pt, nt):
+    """(θ, α, φ) of one pair as :func:`tactile_jax.geometry.fpfh.pair_features`, or None."""
+    d = pt - ps
+    dist = math.sqrt(d @ d)
+    if dist <= 1e-9:
+        return None
+    d = d / dist
+    if abs(ns @ d) < abs(nt @ d):
+        ps, ns, pt, nt, d = pt, nt, ps, ns, -d
+    v = np.cross(d, ns)
+    vn = math.sqrt(v @ v)
+    if vn <= 1e-9:
+        return None
+    v /= vn
+    w = np.cross(ns, v)
+    return math.atan2(w @ nt, ns @ nt), v @ nt, ns @ d
+
+
+def pfh_reference(points: np.ndarray, normals: np.ndarray, query: int, radius: float) -> np.ndarray:
+    """PFH (125 bins) of one point: all pairs of {query} ∪ its neighbours within ``radius``."""
+    pts = np.asarray(points, np.float64)
+    nrm = np.asarray(normals, np.float64)
+    nb = [query] + [j for j in cKDTree(pts).query_ball_point(pts[query], radius) if j != query]
+    h = np.zeros(125)
+    b5 = lambda x, lo, hi: min(max(int(math.floor((x - lo) / (hi - lo) * 5)), 0), 4)
+    for a in range(len(nb)):
+        for b in range(a + 1, len(nb)):
+            f = _pair_np(pts[nb[a]], nrm[nb[a]], pts[nb[b]], nrm[nb[b]])
+            if f is not None:
+                h[b5(f[0], -math.pi, math.pi) + 5 * b5(f[1], -1, 1) + 25 * b5(f[2], -1, 1)] += 1
+    return h * 100.0 / h.sum() if h.sum() > 0 else h
+
+
+def spin_image_reference(points: np.ndarray, normals: np.ndarray, query: int, radius: float,
+                         width: int = 8) -> np.ndarray:
+    """Spin image ((width + 1)·(2·width + 1) bins, bilinear) of one point over its neighbours
+    within ``radius`` (the point itself included, at a = β = 0)."""
+    pts = np.asarray(points, np.float64)
+    p, n = pts[query], np.asarray(normals, np.float64)[query]
+    img = np.zeros((width + 1, 2 * width + 1))
+    for j in cKDTree(pts).query_ball_point(p, radius):
+        d = pts[j] - p
+        beta = d @ n
+        a = math.sqrt(max(d @ d - beta * beta, 0.0))
+        if a > radius or abs(beta) > radius:
+            continue
+        u, v = a / radius * width, (beta / radius + 1) * width
+        iu, iv = min(int(u), width - 1), min(int(v), 2 * width - 1)
+        fu, fv = u - iu, v - iv
+        img[iu, iv] += (1 - fu) * (1 - fv)
+        img[iu + 1, iv] += fu * (1 - fv)
+        img[iu, iv + 1] += (1 - fu) * fv
+        img[iu + 1, iv + 1] += fu * fv
+    return (img / img.sum() if img.sum() > 0 else img).ravel()
