@@ -10,6 +10,8 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= outputs/demo
 SCALE  ?= paper
+# pytest workers (pytest-xdist; one test module per worker, so module fixtures are built once)
+WORKERS ?= 2
 FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 figA1
 
 .PHONY: install demo test figures bench clean
@@ -32,7 +34,7 @@ figures: $(STAMP)
 
 # pytest exits 5 when it collects no test: that is not a failure of the suite itself.
 test: $(STAMP)
-	$(PY) -m pytest -q; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
+	$(PY) -m pytest -q -n $(WORKERS) --dist loadfile; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
 
 bench: $(STAMP)
 	$(PY) experiments/bench_db.py

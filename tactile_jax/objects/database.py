@@ -333,11 +333,13 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
         out.mkdir(parents=True, exist_ok=True)
         info["cache_file"] = str(npz)
         meta = dict(format=FORMAT_VERSION, names=names, params=params.to_json(), info=info)
-        tmp = npz.with_suffix(".tmp.npz")
+        tmp = npz.with_suffix(f".{os.getpid()}.tmp.npz")     # per process: parallel builds don't mix
         np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
         os.replace(tmp, npz)                       # atomic: a killed build leaves no half file
         db = _from_arrays(arrays, names, params, info)
-        js.write_text(json.dumps(db.summary(), indent=1))
+        tmp_js = js.with_suffix(f".{os.getpid()}.tmp")
+        tmp_js.write_text(json.dumps(db.summary(), indent=1))
+        os.replace(tmp_js, js)
         return db
     return _from_arrays(arrays, names, params, info)
 
