@@ -107,8 +107,11 @@ def main() -> None:
             t0 = time.perf_counter()
             correct = 0
             for s in range(0, n, c):
-                r = runs(ids[s:s + c], objs[s:s + c], T[s:s + c])
-                correct += int((np.asarray(r.obj)[:, -1] == np.asarray(objs[s:s + c])).sum())
+                # a short last chunk is padded to the compiled size (a new shape would recompile)
+                sel = np.minimum(np.arange(s, s + c), n - 1)
+                r = runs(ids[sel], objs[sel], T[sel])
+                m = min(c, n - s)
+                correct += int((np.asarray(r.obj)[:m, -1] == np.asarray(objs[s:s + m])).sum())
             dt = time.perf_counter() - t0
             rows.append((est, n, a.steps, n * a.steps / dt, t_first, _peak_bytes() / 2**30, correct / n))
             print(rows[-1], flush=True)
