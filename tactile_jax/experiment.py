@@ -565,5 +565,5 @@ try:  # a hydra callback that writes the combined table when a multirun ends
             d = Path(config.hydra.sweep.dir)
             if d.exists():
                 print(combine_summaries(d))
-except Exception:  # pragma: no cover - hydra is a dependency; the library works without it
+except Exception:  # pragma: no cover - hydra may not import (a mismatched antlr4 runtime); the rest works without it
     pass
