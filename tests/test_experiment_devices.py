@@ -1,0 +1,85 @@
+"""Experiments across processes: 1 vs 4 forced CPU devices, and a hydra sweep killed and resumed."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from .test_experiment import ROOT, TINY, _table
+
+SHARD_SCRIPT = textwrap.dedent("""
+    import csv, sys
+    import jax
+    import tactile_jax as tj
+    assert len(jax.devices()) == 4, jax.devices()
+    cfg = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 72},
+           "exploration": {"strategy": "random", "tries": 2}, "seed": 3,
+           "estimator": {"name": "batch_ransac", "ransac": {"n_triplets": 4, "n_registrations": 32}},
+           "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 2, "chunk": 4}}
+    exp = tj.experiment_from_config(cfg)
+    db = tj.load_database("paper45", out=sys.argv[1], progress=False)
+    for n, d in ((1, sys.argv[2]), (4, sys.argv[3])):
+        tj.run_experiment(exp, d, db=db, progress=False, devices=jax.devices()[:n])
+""")
+
+
+def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    a, b = tmp_path / "one", tmp_path / "four"
+    subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(a), str(b)], env=env,
+                   check=True, cwd=ROOT, timeout=1800)
+    ta, tb = _table(a / "runs.csv"), _table(b / "runs.csv")
+    assert len(ta) == len(tb) == 2 * 4 * 2
+    exact = ("variant", "object", "run", "step", "answer", "correct", "cloud_size", "contact")
+    assert [[r[k] for k in exact] for r in ta] == [[r[k] for k in exact] for r in tb]
+    # the same runs on 1 device (a batch of 4) and on 4 (batches of 1): XLA may vectorise the two
+    # batch shapes differently, so poses agree to float rounding amplified by near-tied
+    # hypotheses, not bit for bit; the recognition table is identical
+    for k in ("pose_error_mm", "adds_mm"):
+        va = np.array([float(r[k]) if r[k] else np.nan for r in ta])
+        vb = np.array([float(r[k]) if r[k] else np.nan for r in tb])
+        np.testing.assert_allclose(va, vb, atol=0.1, equal_nan=True)
+    sa = json.loads((a / "summary.json").read_text())
+    sb = json.loads((b / "summary.json").read_text())
+    assert [g["rate"] for g in sa["groups"]] == [g["rate"] for g in sb["groups"]]
+    for p in (a / "records").glob("*.npz"):
+        za, zb = np.load(p), np.load(b / "records" / p.name)
+        np.testing.assert_array_equal(za["obj"], zb["obj"])
+        # positions (a sphere's rotation is arbitrary, so a near tie may rotate it)
+        np.testing.assert_allclose(za["T_world_obj"][..., :3, 3], zb["T_world_obj"][..., :3, 3], atol=1e-3)
+
+
+@pytest.mark.slow
+def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):
+    """``-m estimator.psi=0.5,0.8`` through the hydra CLI with the basic launcher: killed once the
+    first chunk of the first job is on disk, then rerun: nothing finished is redone."""
+    sweep = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "experiments.run", "-m", "experiment=demo", "scale=small", *TINY,
+           "experiment.objects=[sphere]", "experiment.n_runs=2", "experiment.chunk=1",
+           "estimator.psi=0.5,0.8", f"hydra.sweep.dir={sweep}"]
+    env = {**os.environ, "TACTILE_JAX_CACHE": str(cache_dir), "JAX_PLATFORMS": "cpu"}
+    p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         start_new_session=True)
+    t0 = time.time()
+    while not list(sweep.glob("*/records/*.csv")):
+        assert p.poll() is None, p.stderr.read().decode()[-3000:]
+        assert time.time() - t0 < 1500, "no record written"
+        time.sleep(1)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    first = {q: q.stat().st_mtime_ns for q in sweep.glob("*/records/*.csv")}
+    assert len(first) == 1
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    recs = list(sweep.glob("*/records/*.csv"))
+    assert len(recs) == 2 * 2                                  # 2 jobs × 2 one-run chunks
+    assert all(q.stat().st_mtime_ns == t for q, t in first.items())
+    assert len([d for d in sweep.iterdir() if d.is_dir()]) == 2
+    table = (sweep / "sweep.md").read_text()
+    assert "estimator.psi=0.5" in table and "estimator.psi=0.8" in table

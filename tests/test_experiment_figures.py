@@ -1,0 +1,49 @@
+"""Every paper figure command at ``scale=small`` (Figs. 13-18 in process, Fig. A1 through the CLI)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import tactile_jax as tj
+
+from .test_experiment import ROOT, composed
+
+def test_fig_a1_through_the_cli(cache_dir, tmp_path):
+    """``experiment=figA1`` computes the 19-shape heat maps (no runs) and writes its outputs."""
+    env = {**os.environ, "TACTILE_JAX_CACHE": str(cache_dir), "JAX_PLATFORMS": "cpu"}
+    r = subprocess.run([sys.executable, "-m", "experiments.run", "experiment=figA1", f"hydra.run.dir={tmp_path}"],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert len(s["labels"]) == 19 and set(s["distances"]) == {"Spin Image", "PFH", "FPFH"}
+    for d in s["distances"].values():
+        d = np.asarray(d)
+        assert d.shape == (19, 19) and np.isfinite(d).all()
+        np.testing.assert_allclose(d, d.T, atol=1e-9)
+        assert np.allclose(np.diag(d), 0)
+        # two planar faces look alike to every descriptor; a face and an edge do not
+        face5, face10, edge5 = (s["labels"].index(x) for x in ("cube 5 face", "cube 10 face", "cube 5 edge"))
+        assert d[face5, face10] < 0.25 * d[face5, edge5]
+    for name in ("figure.png", "figure.pdf", "summary.md"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fig", ["fig13", "fig14", "fig15", "fig16", "fig17", "fig18"])
+def test_figure_commands_at_small_scale(fig, db45, cache_dir, tmp_path):
+    """Each paper figure at ``scale=small`` writes its records, summary and figure."""
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
+    db = db45 if exp.db == "paper45" else tj.load_database(exp.db, out=cache_dir, progress=False)
+    tj.run_experiment(exp, tmp_path, db=db, progress=False)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    want = {(v.label, o) for v in exp.variants for o in exp.objects}
+    assert {(g["variant"], g["object"]) for g in s["groups"] if g["object"] != "all"} == want
+    for g in s["groups"]:
+        assert len(g["rate"]) == exp.n_steps and all(0.0 <= x <= 1.0 for x in g["rate"])
+        assert all(np.isfinite(g["pose_error_mm"]))
+    for name in ("summary.md", "figure.png", "figure.pdf", "runs.csv"):
+        assert (tmp_path / name).stat().st_size > 0
