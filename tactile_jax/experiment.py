@@ -31,8 +31,6 @@ Output directory (everything is written incrementally; a killed experiment resum
 from __future__ import annotations
 
 import csv
-import dataclasses
-import hashlib
 import json
 import os
 import time
@@ -286,32 +284,26 @@ def _runner(db, world, gripper, profile, cfg: RunConfig, seed: int, mesh):
     serves every experiment with the same static settings; runners are kept per
     (run config, seed, profile, pads, devices) for the life of the process.
     """
-    cache_key = (cfg, seed, profile, gripper.pad, tuple(mesh.devices.flat))
-    if cache_key in _RUNNERS:
-        f, replicated, runs_axis = _RUNNERS[cache_key]
-        db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
-        return lambda obj, run, T: f(db_r, world_r, *[jax.device_put(jnp.asarray(a), runs_axis)
-                                                      for a in (obj, run, T)])
     from jax.sharding import NamedSharding, PartitionSpec as P
-    runs_axis = NamedSharding(mesh, P("runs"))
-    base = jax.random.key(seed)
+    cache_key = (cfg, seed, profile, gripper.pad, tuple(mesh.devices.flat))
+    if cache_key not in _RUNNERS:
+        base = jax.random.key(seed)
 
-    def one(db_, world_, obj, run, T_true):
-        key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
-        r = simulate_run(key, db_, world_, gripper, profile, obj, T_true, cfg)
-        err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
-        adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
-        return r, err, adds, ok
+        def one(db_, world_, obj, run, T_true):
+            key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
+            r = simulate_run(key, db_, world_, gripper, profile, obj, T_true, cfg)
+            err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
+            adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
+            return r, err, adds, ok
 
-    batched = jax.vmap(one, in_axes=(None, None, 0, 0, 0))
-    f = jax.jit(batched, out_shardings=runs_axis)
-    replicated = NamedSharding(mesh, P())
-    _RUNNERS[cache_key] = (f, replicated, runs_axis)
+        batched = jax.vmap(one, in_axes=(None, None, 0, 0, 0))
+        _RUNNERS[cache_key] = jax.jit(batched, out_shardings=NamedSharding(mesh, P("runs")))
+    f = _RUNNERS[cache_key]
+    runs_axis, replicated = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
 
     def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray):
-        args = [jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)]
-        return f(db_r, world_r, *args)
+        return f(db_r, world_r, *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
 
     return call
 
@@ -512,11 +504,6 @@ def _summary_md(summary: dict, exp: dict) -> str:
     if exp.get("paper"):
         lines += ["", "## The paper reports", ""] + [f"- {p}" for p in exp["paper"]]
     return "\n".join(lines) + "\n"
-
-
-def config_digest(exp: ExperimentConfig) -> str:
-    """A short stable hash of an experiment's configuration."""
-    return hashlib.sha1(json.dumps(to_dict(exp), sort_keys=True).encode()).hexdigest()[:10]
 
 
 def combine_summaries(sweep_dir: str | os.PathLike, out: str | os.PathLike | None = None) -> str:

@@ -1,6 +1,5 @@
 """The ablation notebooks execute end to end (nbclient) with tiny settings."""
 
-import os
 from pathlib import Path
 
 import nbformat
