@@ -1,0 +1,6 @@
+"""Edge detection on tactile images and edge following (§5.1)."""
+
+from .detect import (EdgeImage, EdgeParams, PadEdges, canny, edge_endpoints, hysteresis,
+                     non_max_suppression, pad_edges, pad_pitch, smooth3, sobel)
+from .follow import (EdgeState, FollowInfo, FollowParams, PadPress, follow_edges, follow_step,
+                     init_follow, merge_edges, press, press_aligned)
