@@ -36,11 +36,13 @@ class EdgeParams:
       the signal noise (1 % of e_max) is far below the thresholds, and smoothing spreads a step.
     high, low: hysteresis thresholds of the Sobel magnitude. A step of a face pressed to 2.5 mm
       (0.78 e_max) gives 0.39; the fading rim of a patch on a 5 cm sphere about 0.2 and below.
+    end_radius: edge points within this many pitches of an end point give its direction.
     """
 
     smooth: bool = False
     high: float = 0.30
     low: float = 0.15
+    end_radius: float = 4.0
 
 
 def _pad_edge(img: jax.Array) -> jax.Array:
@@ -223,7 +225,23 @@ def pad_edges(img: jax.Array, p_pad: jax.Array, valid: jax.Array, pad_R_w: jax.A
     mask = (ed.edge & src_ok).reshape(-1)
     pts = p_local @ pad_R_w.T + pad_t_w
     is_end, d2 = edge_endpoints(ed.edge & src_ok)
-    d_local = jnp.concatenate([d2 * pitch_v, jnp.zeros((rows, cols, 1))], -1).reshape(-1, 3)
+    # refine each end's direction with the sub-pixel edge points near it: the principal axis of
+    # those within ``end_radius`` pitches, signed like the mask-filter direction (a staircase of
+    # pixels along a slightly turned edge makes the mask direction wobble by tens of degrees)
+    xy_f = xy.reshape(-1, 2)
+    near = (jnp.linalg.norm((xy_f[:, None] - xy_f[None]) / pitch_v, axis=-1) <= params.end_radius) & mask[None]
+    w = near.astype(jnp.float32)
+    cnt = jnp.maximum(w.sum(1), 1.0)
+    mu = (w @ xy_f) / cnt[:, None]
+    dq = xy_f[None] - mu[:, None]                                             # (n, n, 2)
+    C = jnp.einsum("ab,abi,abj->aij", w, dq, dq) / cnt[:, None, None]
+    # principal axis of a 2 × 2 covariance in closed form
+    ang = 0.5 * jnp.arctan2(2 * C[:, 0, 1], C[:, 0, 0] - C[:, 1, 1])
+    axis = jnp.stack([jnp.cos(ang), jnp.sin(ang)], -1)
+    d_mask = (d2 * pitch_v).reshape(-1, 2)
+    axis = jnp.where(jnp.sum(axis * d_mask, -1, keepdims=True) < 0, -axis, axis)
+    d2r = jnp.where((w.sum(1) >= 3)[:, None], axis, d_mask)
+    d_local = jnp.concatenate([d2r, jnp.zeros((rows * cols, 1))], -1)
     n = jnp.linalg.norm(d_local, axis=-1, keepdims=True)
     d_local = jnp.where(n > 1e-9, d_local / jnp.where(n > 1e-9, n, 1.0), 0.0)
     return PadEdges(jnp.where(mask[:, None], pts, 0.0), mask, jnp.where(is_end.reshape(-1, 1), pts, 0.0),

@@ -52,6 +52,8 @@ class FollowParams:
     explored; margin: how far inside the pad's border that place must be.
     capacity: cumulative edge-point slots; max_ends: end-point slots; max_labels: edge labels.
     align_iters: plane fits per step. regain_back: how far the pad backs off when contact is lost.
+    ahead_angle: an open end within this angle (rad) of the last move continues it (see
+    :func:`next_direction`).
     """
 
     step: float = 0.01
@@ -67,6 +69,7 @@ class FollowParams:
     max_labels: int = 32
     align_iters: int = 2
     regain_back: float = 0.03
+    ahead_angle: float = 1.0471975511965976
     edge: EdgeParams = field(default_factory=EdgeParams)
 
 
@@ -181,6 +184,7 @@ class EdgeState(NamedTuple):
     n_labels: () labels used so far; current: () label being followed (-1: none).
     R, t: (3, 3), (3,) the pad pose commanded for the next press.
     centroid_sum, n_contacts: running sum and count of contact points (for regaining contact).
+    heading: (3,) the direction of the last move (at first the pad's x axis).
     done: () True once no open end point remains (after at least one edge).
     """
 
@@ -196,6 +200,7 @@ class EdgeState(NamedTuple):
     t: jax.Array
     centroid_sum: jax.Array
     n_contacts: jax.Array
+    heading: jax.Array
     done: jax.Array
 
 
@@ -219,7 +224,8 @@ def init_follow(R_world_pad: jax.Array, t_world_pad: jax.Array, params: FollowPa
     return EdgeState(jnp.zeros((C, 3)), jnp.full(C, -1, jnp.int32), jnp.zeros((M, 3)), jnp.zeros((M, 3)),
                      jnp.full(M, -1, jnp.int32), jnp.zeros(M, bool), jnp.int32(0), jnp.int32(-1),
                      jnp.asarray(R_world_pad, jnp.float32), jnp.asarray(t_world_pad, jnp.float32),
-                     jnp.zeros(3), jnp.float32(0.0), jnp.array(False))
+                     jnp.zeros(3), jnp.float32(0.0), jnp.asarray(R_world_pad, jnp.float32)[:, 0],
+                     jnp.array(False))
 
 
 def _append(buf: jax.Array, new: jax.Array, take: jax.Array, free: jax.Array):
@@ -268,18 +274,30 @@ def merge_edges(state: EdgeState, e: PadEdges, params: FollowParams) -> tuple[Ed
 
 def explored_ends(state: EdgeState, R: jax.Array, t: jax.Array, contact: jax.Array, pad: PadSpec,
                   params: FollowParams) -> jax.Array:
-    """(M,) open flags after an image at pad pose (R, t): an end point whose place ``probe_ahead``
-    beyond it lies inside the pad's footprint (``margin`` in from the border) is explored."""
+    """(M,) open flags after an image at pad pose (R, t).
+
+    An end point is explored when the place ``probe_ahead`` beyond it lies inside this pad's
+    footprint (``margin`` in from the border) with contact, or already has a cumulative edge point
+    within ``merge_dist``.
+    """
     probe = state.ends + params.probe_ahead * state.end_dir
     loc = (probe - t) @ R                                                      # pad frame
     inside = ((jnp.abs(loc[:, 0]) <= pad.size_x / 2 - params.margin)
               & (jnp.abs(loc[:, 1]) <= pad.size_y / 2 - params.margin)
               & (jnp.abs(loc[:, 2] - pad.foam) <= pad.foam + params.merge_dist))
-    return state.end_open & (state.end_label >= 0) & ~(inside & contact)
+    # ... or where the cumulative edge already continues (an earlier image reached past it)
+    d = jnp.linalg.norm(probe[:, None] - state.points[None], axis=-1)
+    known = jnp.any((d < params.merge_dist) & (state.label[None] >= 0), axis=1)
+    return state.end_open & (state.end_label >= 0) & ~(inside & contact) & ~known
 
 
 def next_direction(state: EdgeState, t: jax.Array, params: FollowParams):
-    """The open end point to follow: the closest, on the current edge if it has one open.
+    """The open end point to follow: the closest, on the current edge if it has one open (§5.1.2).
+
+    One more tie-break than the paper states: among the current edge's open ends, those that
+    continue the last move (within ``ahead_angle``) come first. Where an image shows an edge
+    turning (an L at a box's corner), the short arm's end is always nearer to the pad's centre
+    than the long arm's, and the nearest-end rule alone would turn back and forth at every corner.
 
     Returns (index, found).
     """
@@ -287,7 +305,9 @@ def next_direction(state: EdgeState, t: jax.Array, params: FollowParams):
     dist = jnp.linalg.norm(state.ends - t, axis=-1)
     on_current = ok & (state.end_label == state.current)
     pool = jnp.where(jnp.any(on_current), on_current, ok)
-    i = jnp.argmin(jnp.where(pool, dist, jnp.inf))
+    ahead = pool & (state.end_dir @ state.heading > jnp.cos(params.ahead_angle))
+    pool = jnp.where(jnp.any(ahead), ahead, pool)
+    i = jnp.argmin(jnp.where(pool, dist, 1e9))
     return i, jnp.any(ok)
 
 
@@ -346,6 +366,7 @@ def follow_step(key: jax.Array, state: EdgeState, geom: TrueGeometry, obj: jax.A
         current=jnp.where(found, st.end_label[i], st.current),
         centroid_sum=st.centroid_sum + jnp.sum(jnp.where(valid[:, None], contacts, 0.0), 0),
         n_contacts=st.n_contacts + n_new.astype(jnp.float32),
+        heading=jnp.where(found, d, st.heading),
         done=st.done | (~found & (st.n_labels > 0)))
     info = FollowInfo(pr.contact, pr.R, pr.t, img, edges, contacts, valid, jnp.where(found, d, 0.0), regain)
     return st, info

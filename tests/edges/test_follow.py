@@ -1,0 +1,69 @@
+"""Edge following in simulation (§5.1.2): a box's long edge traced from end to end."""
+
+import numpy as np
+import pytest
+
+import jax
+import jax.numpy as jnp
+import trimesh
+
+import tactile_jax as tj
+from tactile_jax.edges import FollowParams, follow_edges
+
+SIZE = np.array([0.16, 0.06, 0.06])
+N_STEPS = 13
+
+
+def _box_edges():
+    h = SIZE / 2
+    v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
+    return [(v[a], v[b]) for a in range(8) for b in range(a + 1, 8)
+            if int(np.sum(np.abs(v[a] - v[b]) > 1e-9)) == 1]
+
+
+def _dist_to_edges(p):
+    d = []
+    for a, b in _box_edges():
+        L2 = np.sum((b - a) ** 2)
+        u = np.clip((p - a) @ (b - a) / L2, 0, 1)
+        d.append(np.linalg.norm(p - (a + u[:, None] * (b - a)), axis=1))
+    return np.min(d, axis=0)
+
+
+@pytest.fixture(scope="module")
+def traced():
+    geom = tj.build_true_geometry([trimesh.creation.box(SIZE)])
+    R = jnp.array(np.stack([[1, 0, 0], [0, -1, 0], [0, 0, -1]], 1), jnp.float32)   # facing down, x along the edge
+    starts = jnp.array([[-0.06, 0.026, 0.04], [-0.058, 0.022, 0.045]], jnp.float32)
+    p = FollowParams()
+    run = lambda k, t: follow_edges(k, geom, jnp.int32(0), jnp.eye(4), R, t, tj.GROUND, N_STEPS, p)
+    keys = jnp.stack([jax.random.key(0), jax.random.key(1)])
+    batched = jax.jit(jax.vmap(run))(keys, starts)
+    single = jax.jit(run)(keys[1], starts[1])
+    return batched, single
+
+
+def test_long_edge_traced_from_end_to_end(traced):
+    (st, info), _ = traced
+    for r in range(2):
+        assert bool(info.contact[r].all())
+        lab = np.asarray(st.label[r])
+        P = np.asarray(st.points[r])[lab >= 0]
+        # every cumulative edge point lies on a true edge of the box: within half a sensel pitch
+        # (1.25 mm, the step's place between two sensels) plus 3 σ of the arm's 0.5 mm error
+        # (the single-image acceptance of 2 mm is in test_detect)
+        assert _dist_to_edges(P).max() < 0.0025
+        # the top long edge y = +3 cm, z = +3 cm is covered from corner to corner, without gaps
+        on = P[(np.abs(P[:, 1] - 0.03) < 0.002) & (np.abs(P[:, 2] - 0.03) < 0.002)][:, 0]
+        assert on.min() < -0.08 + 0.003 and on.max() > 0.08 - 0.003, (on.min(), on.max())
+        assert np.diff(np.sort(on)).max() < 0.005
+        # one connected cumulative edge
+        assert len(np.unique(lab[lab >= 0])) == 1
+
+
+def test_vmap_over_runs_equals_single_runs(traced):
+    (st, info), (st1, info1) = traced
+    np.testing.assert_allclose(np.asarray(st.points[1]), np.asarray(st1.points), atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(st.label[1]), np.asarray(st1.label))
+    np.testing.assert_allclose(np.asarray(info.t[1]), np.asarray(info1.t), atol=1e-6)
+    assert np.isfinite(np.asarray(st.points)).all() and np.isfinite(np.asarray(info.t)).all()
