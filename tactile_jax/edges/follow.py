@@ -19,8 +19,8 @@ pose a low-level controller sets. Each step:
 6. **Move**: the next direction is that of the open end point closest to the sensor, the
    currently followed edge first; the pad is displaced by ``step`` along it (re-centred on the
    edge line, its long axis turned along it). With no open end point the pad stays (``done``).
-   Lost contact is regained as in the paper: back off along the line to the centroid of the
-   contact cloud, translate, re-approach that centroid, then align.
+   Lost contact is regained as in the paper: the next press backs off along the line to the
+   centroid of the contact cloud, translates, re-approaches that centroid, then aligns.
 
 State frames: everything is in the world frame; the pad frame has z along the sensel rays (towards
 the object) and x along its 27-sensel rows.
@@ -92,8 +92,9 @@ def _sensels(pad: PadSpec) -> jax.Array:
 
 
 def press(geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array, R: jax.Array, t: jax.Array,
-          pad: PadSpec, params: FollowParams) -> PadPress:
-    """Press the pad (pose R, t in the world) along its z from ``standoff`` behind t.
+          pad: PadSpec, params: FollowParams, standoff=None, travel=None) -> PadPress:
+    """Press the pad (pose R, t in the world) along its z from ``standoff`` behind t, for at most
+    ``travel`` (both default to ``params``; they may be traced).
 
     Exact: every sensel ray is cast against all of the object's triangles once; moving the pad by d
     along z shortens every hit distance by d, so the stop is d* = min_j t_j − (foam − stop) and the
@@ -102,7 +103,9 @@ def press(geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array, R: jax.Arr
     foam = pad.foam
     R_o, p_o = T_world_obj[:3, :3], T_world_obj[:3, 3]
     tris = Triangles(*(a[obj] for a in geom.tris))
-    start = t - params.standoff * R[:, 2]
+    standoff = params.standoff if standoff is None else standoff
+    travel = params.travel if travel is None else travel
+    start = t - standoff * R[:, 2]
     base_w = _sensels(pad) @ R.T + start
     base_o = (base_w - p_o) @ R_o
     dir_o = R_o.T @ R[:, 2]
@@ -116,8 +119,8 @@ def press(geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array, R: jax.Arr
     th = jnp.where(th < far, th, far)
     t_min = jnp.min(th)
     d = t_min - (foam - params.stop_compression)
-    contact = (t_min < far) & (d <= params.travel) & (d >= 0.0)
-    d = jnp.where(contact, d, params.standoff)
+    contact = (t_min < far) & (d <= travel) & (d >= 0.0)
+    d = jnp.where(contact, d, standoff)
     comp = jnp.where(contact, jnp.clip(foam - th + d, 0.0, foam), 0.0)
     return PadPress(R, start + d * R[:, 2], contact, comp)
 
@@ -158,8 +161,10 @@ def _plane_normal(p: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
     return vecs[:, 0], ok
 
 
-def press_aligned(geom, obj, T_world_obj, R, t, pad: PadSpec, params: FollowParams) -> PadPress:
-    """Press, then (``align_iters`` times) turn the pad onto the fitted plane of its contact and press again."""
+def press_aligned(geom, obj, T_world_obj, R, t, pad: PadSpec, params: FollowParams, standoff=None,
+                  travel=None) -> PadPress:
+    """Press (from ``standoff``, at most ``travel``), then (``align_iters`` times) turn the pad onto
+    the fitted plane of its contact and press again (from ``params.standoff``)."""
     sensels = _sensels(pad)
 
     def body(pr, _):
@@ -170,7 +175,7 @@ def press_aligned(geom, obj, T_world_obj, R, t, pad: PadSpec, params: FollowPara
         pr2 = press(geom, obj, T_world_obj, R2, pr.t, pad, params)
         return jax.tree.map(lambda a, b: jnp.where(pr2.contact, a, b), pr2, pr), None
 
-    pr = press(geom, obj, T_world_obj, R, t, pad, params)
+    pr = press(geom, obj, T_world_obj, R, t, pad, params, standoff, travel)
     pr, _ = jax.lax.scan(body, pr, None, length=params.align_iters)
     return pr
 
@@ -185,6 +190,8 @@ class EdgeState(NamedTuple):
     R, t: (3, 3), (3,) the pad pose commanded for the next press.
     centroid_sum, n_contacts: running sum and count of contact points (for regaining contact).
     heading: (3,) the direction of the last move (at first the pad's x axis).
+    standoff, travel: () the next press's start-back distance and longest travel (longer after a
+      lost contact or a jump). regaining: () the next press regains a lost contact.
     done: () True once no open end point remains (after at least one edge).
     """
 
@@ -201,6 +208,9 @@ class EdgeState(NamedTuple):
     centroid_sum: jax.Array
     n_contacts: jax.Array
     heading: jax.Array
+    standoff: jax.Array
+    travel: jax.Array
+    regaining: jax.Array
     done: jax.Array
 
 
@@ -225,6 +235,7 @@ def init_follow(R_world_pad: jax.Array, t_world_pad: jax.Array, params: FollowPa
                      jnp.full(M, -1, jnp.int32), jnp.zeros(M, bool), jnp.int32(0), jnp.int32(-1),
                      jnp.asarray(R_world_pad, jnp.float32), jnp.asarray(t_world_pad, jnp.float32),
                      jnp.zeros(3), jnp.float32(0.0), jnp.asarray(R_world_pad, jnp.float32)[:, 0],
+                     jnp.float32(params.standoff), jnp.float32(params.travel), jnp.array(False),
                      jnp.array(False))
 
 
@@ -316,17 +327,8 @@ def follow_step(key: jax.Array, state: EdgeState, geom: TrueGeometry, obj: jax.A
                 pad: PadSpec = PAD_324) -> tuple[EdgeState, FollowInfo]:
     """One edge-following step (press, align, read, detect, merge, choose and move)."""
     k_read, k_model, k_pose_r, k_pose_t = jax.random.split(key, 4)
-    # regain contact if the commanded place has none: back off from the cloud's centroid along the
-    # line through it, translate, re-approach the centroid
-    pr = press_aligned(geom, obj, T_world_obj, state.R, state.t, pad, params)
-    centroid = state.centroid_sum / jnp.maximum(state.n_contacts, 1.0)
-    to_c = centroid - state.t
-    z_re = to_c / jnp.maximum(jnp.linalg.norm(to_c), 1e-9)
-    R_re = _frame(z_re, state.R[:, 0])
-    t_re = state.t - params.regain_back * z_re
-    pr_re = press_aligned(geom, obj, T_world_obj, R_re, t_re, pad, params)
-    regain = ~pr.contact & (state.n_contacts > 0) & pr_re.contact
-    pr = jax.tree.map(lambda a, b: jnp.where(regain, a, b), pr_re, pr)
+    pr = press_aligned(geom, obj, T_world_obj, state.R, state.t, pad, params, state.standoff, state.travel)
+    regain = state.regaining & pr.contact
 
     # read the image (Fig. 5 signal, noise), eq. 1-2, eq. 3 with the measured pad pose
     e = signal(pr.compression, profile, pad.foam)
@@ -360,9 +362,21 @@ def follow_step(key: jax.Array, state: EdgeState, geom: TrueGeometry, obj: jax.A
     t_next = pr.t + lateral + params.step * d
     R_next = _frame(pr.R[:, 2], d)
     move = found
+    R_next, t_next = jnp.where(move, R_next, pr.R), jnp.where(move, t_next, pr.t)
+    # contact lost: the next press backs off from the cloud's centroid along the line through it,
+    # translates, and re-approaches the centroid (the paper's regain; aligned as every press)
+    centroid = state.centroid_sum / jnp.maximum(state.n_contacts, 1.0)
+    to_c = centroid - state.t
+    dist_c = jnp.linalg.norm(to_c)
+    z_re = to_c / jnp.maximum(dist_c, 1e-9)
+    lost = ~pr.contact & (state.n_contacts > 0)
+    R_next = jnp.where(lost, _frame(z_re, state.R[:, 0]), R_next)
+    t_next = jnp.where(lost, state.t + state.heading * params.step, t_next)
+    standoff = jnp.where(lost, params.regain_back, params.standoff)
+    travel = jnp.where(lost, params.regain_back + dist_c, params.travel)
     n_new = jnp.sum(valid)
     st = st._replace(
-        R=jnp.where(move, R_next, pr.R), t=jnp.where(move, t_next, pr.t),
+        R=R_next, t=t_next, standoff=standoff, travel=travel, regaining=lost,
         current=jnp.where(found, st.end_label[i], st.current),
         centroid_sum=st.centroid_sum + jnp.sum(jnp.where(valid[:, None], contacts, 0.0), 0),
         n_contacts=st.n_contacts + n_new.astype(jnp.float32),

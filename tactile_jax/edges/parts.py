@@ -1,0 +1,264 @@
+"""The part database (§5.2): objects scanned by edge following, split into edge-defined sub-parts.
+
+Each database object, at the origin of the world, is scanned with the simulated 324-sensel pad:
+edge following (:mod:`.follow`) while a cumulative edge has open end points, and a jump by the
+widest unexplored cone (§4.1.3) of the contact cloud once none is left (or contact is lost). The
+scan is one ``lax.scan`` per object, vmapped over objects.
+
+A sub-part is one cumulative edge (a connected label) with the object's surface points (its
+fine laser cloud, §4.2) within ``surface_radius`` of the edge's points. Each part is stored in its
+own frame (centroid and principal axes of its points) with its 6-DoF transform ``T_obj_part``, so
+that a match of the part gives ``T_world_part`` and the object pose it implies is
+``T_world_part · T_obj_part⁻¹``.
+
+The parts form an :class:`~tactile_jax.ObjectDatabase` of their own (one "object" per part: fine
+and coarse clouds in the part frame, the FPFH of the object's coarse points that fall in the
+part, a distance field of the part's fine cloud), so Batch RANSAC and BRICPPF match regions
+against parts unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..exploration.cone import cone_directions, widest_cone
+from ..geometry import build_distance_field
+from ..sensing.fusion import ContactCloud, add_points, empty_cloud
+from ..sensing.gripper import PAD_324, PadSpec
+from ..sensing.tactile import SensorProfile
+from ..sensing.world import TrueGeometry
+from .follow import EdgeState, FollowParams, _frame, follow_step, init_follow
+
+
+@dataclass(frozen=True)
+class PartScanParams:
+    """Settings of the autonomous part-database scan (static). Lengths in metres.
+
+    n_steps: scan steps per object (edge-following steps and cone jumps together; the paper scans
+      "a few hundred iterations"). surface_radius: surface points this close to an edge belong to
+      its part. min_edge_points: a label with fewer edge points is noise, not a part.
+    s_obj_max: the largest object size (jumps start this far out along the cone's axis).
+    n_directions: candidate cone axes. cloud_res, cloud_capacity: the scan's contact cloud.
+    """
+
+    n_steps: int = 300
+    surface_radius: float = 0.012
+    min_edge_points: int = 12
+    s_obj_max: float = 0.2
+    n_directions: int = 256
+    cloud_res: float = 0.004
+    cloud_capacity: int = 4096
+    follow: FollowParams = field(default_factory=FollowParams)
+
+
+class ScanState(NamedTuple):
+    edges: EdgeState
+    cloud: ContactCloud
+    n_jumps: jax.Array
+
+
+class ScanInfo(NamedTuple):
+    contact: jax.Array
+    jumped: jax.Array
+    n_edge_points: jax.Array
+
+
+def _jump_pose(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, params: PartScanParams):
+    """The pad pose of a widest-unexplored-cone jump: ``s_obj_max`` out along the cone's axis,
+    facing the cloud's centroid (the next press travels up to ``2 s_obj_max``). With an empty
+    cloud the axis is random."""
+    axis, _, vertex = widest_cone(cloud, directions)
+    empty = ~jnp.any(cloud.mask)
+    rnd = jax.random.normal(key, (3,))
+    axis = jnp.where(empty, rnd / jnp.linalg.norm(rnd), axis)
+    vertex = jnp.where(empty, T_world_obj[:3, 3], vertex)
+    return _frame(-axis, st.R[:, 0]), vertex + params.s_obj_max * axis
+
+
+def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, params: PartScanParams,
+              pad: PadSpec = PAD_324):
+    """One scan step: an edge-following step, then a cone jump is commanded if no open end point
+    is left (or the press found no contact and nothing is known yet to regain from)."""
+    k_follow, k_jump = jax.random.split(key)
+    st, info = follow_step(k_follow, s.edges, geom, obj, T_world_obj, profile, params.follow, pad)
+    cloud = add_points(s.cloud, info.contacts, info.contact_mask, params.cloud_res)
+    open_left = jnp.any(st.end_open & (st.end_label >= 0))
+    jump = (~open_left & info.contact) | (~info.contact & ~st.regaining) | (~info.contact & s.edges.regaining)
+    R, t = _jump_pose(k_jump, st, cloud, T_world_obj, directions, params)
+    st = st._replace(R=jnp.where(jump, R, st.R), t=jnp.where(jump, t, st.t),
+                     current=jnp.where(jump, -1, st.current),
+                     heading=jnp.where(jump, R[:, 0], st.heading),
+                     standoff=jnp.where(jump, 0.0, st.standoff),
+                     travel=jnp.where(jump, 2.0 * params.s_obj_max, st.travel),
+                     regaining=st.regaining & ~jump,
+                     done=jnp.where(jump, False, st.done))
+    n_pts = jnp.sum(st.label >= 0)
+    return ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), ScanInfo(info.contact, jump, n_pts)
+
+
+def scan_object(key: jax.Array, geom: TrueGeometry, obj: jax.Array, profile: SensorProfile,
+                params: PartScanParams = PartScanParams(), pad: PadSpec = PAD_324):
+    """Scan one object at the world origin: ``params.n_steps`` steps as one ``lax.scan``.
+
+    Returns the final :class:`ScanState` (cumulative edges and contact cloud) and the stacked
+    :class:`ScanInfo`. vmap over ``key`` and ``obj`` for a database.
+    """
+    T = jnp.eye(4)
+    directions = cone_directions(params.n_directions)
+    k0, k_steps = jax.random.split(key)
+    st0 = init_follow(jnp.eye(3), jnp.zeros(3), params.follow)
+    cloud0 = empty_cloud(params.cloud_capacity)
+    R, t = _jump_pose(k0, st0, cloud0, T, directions, params)
+    st0 = st0._replace(R=R, t=t, heading=R[:, 0], standoff=jnp.float32(0.0),
+                       travel=jnp.float32(2.0 * params.s_obj_max))
+    s0 = ScanState(st0, cloud0, jnp.int32(0))
+    keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(params.n_steps))
+    return jax.lax.scan(lambda s, k: scan_step(k, s, geom, obj, T, profile, directions, params, pad), s0, keys)
+
+
+# ----------------------------------------------------------------------------- parts (host side)
+@dataclass(frozen=True)
+class Part:
+    """One sub-part (NumPy, object frame unless stated).
+
+    obj: index of its object in the source database; label: its edge label in the scan.
+    edge_points: (E, 3) cumulative edge points; fine_idx, coarse_idx: indices into the object's
+    fine and coarse clouds of the part's surface points; T_obj_part: (4, 4).
+    """
+
+    obj: int
+    label: int
+    edge_points: np.ndarray
+    fine_idx: np.ndarray
+    coarse_idx: np.ndarray
+    T_obj_part: np.ndarray
+
+
+def _principal_frame(p: np.ndarray) -> np.ndarray:
+    mu = p.mean(0)
+    _, vecs = np.linalg.eigh(np.cov((p - mu).T) + 1e-12 * np.eye(3))
+    R = vecs[:, ::-1].copy()                           # x: the longest axis
+    if np.linalg.det(R) < 0:
+        R[:, 2] *= -1
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, mu
+    return T
+
+
+def parts_from_scan(edges_points: np.ndarray, edges_label: np.ndarray, fine: np.ndarray,
+                    coarse: np.ndarray, obj: int, params: PartScanParams) -> list[Part]:
+    """Split one scanned object into parts: each label with ``min_edge_points`` edge points, with
+    the fine and coarse points within ``surface_radius`` of its edge points (cKDTree)."""
+    parts = []
+    for lab in np.unique(edges_label[edges_label >= 0]):
+        e = edges_points[edges_label == lab]
+        if len(e) < params.min_edge_points:
+            continue
+        te = cKDTree(e)
+        fi = np.nonzero(te.query(fine, distance_upper_bound=params.surface_radius)[0] < np.inf)[0]
+        ci = np.nonzero(te.query(coarse, distance_upper_bound=params.surface_radius)[0] < np.inf)[0]
+        if len(fi) < 10 or len(ci) < 3:
+            continue
+        parts.append(Part(obj, int(lab), e, fi, ci, _principal_frame(fine[fi])))
+    return parts
+
+
+class PartDatabase(NamedTuple):
+    """Parts as a database of their own, plus where each part sits on its object.
+
+    parts: an :class:`~tactile_jax.ObjectDatabase` with one entry per part (clouds in the part frame).
+    part_object: (P,) int32 object index (into ``object_names``) of each part.
+    T_obj_part: (P, 4, 4) each part's pose in its object's frame.
+    object_names: the source database's names; n_points: (P,) fine points per part.
+    """
+
+    parts: object
+    part_object: jax.Array
+    T_obj_part: jax.Array
+    object_names: tuple
+    n_points: jax.Array
+
+    @property
+    def n_parts(self) -> int:
+        return len(self.parts.names)
+
+    def parts_per_object(self) -> dict[str, int]:
+        po = np.asarray(self.part_object)
+        return {n: int((po == i).sum()) for i, n in enumerate(self.object_names)}
+
+
+def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
+    """An :class:`PartDatabase` from the parts of objects of ``db`` (same database parameters)."""
+    from ..objects.database import (_from_arrays, _pad_stack)  # the database's own assembly
+    if not parts:
+        raise ValueError("no parts: the scan found no cumulative edge with enough points "
+                         "(PartScanParams.min_edge_points)")
+    p = db.params
+    built = []
+    for part in parts:
+        Tinv = np.linalg.inv(part.T_obj_part)
+        fine = np.asarray(db.fine_cloud(part.obj))[part.fine_idx]
+        fn = np.asarray(db.fine_normals[part.obj])[np.asarray(db.fine_mask[part.obj])][part.fine_idx]
+        coarse = np.asarray(db.coarse_cloud(part.obj))[part.coarse_idx]
+        cn = np.asarray(db.coarse_normals[part.obj])[np.asarray(db.coarse_mask[part.obj])][part.coarse_idx]
+        feats = np.asarray(db.features[part.obj])[np.asarray(db.coarse_mask[part.obj])][part.coarse_idx]
+        to = lambda x: x @ Tinv[:3, :3].T + Tinv[:3, 3]
+        rot = lambda n: n @ Tinv[:3, :3].T
+        fld = build_distance_field(to(fine), p.field_resolution, p.field_margin, p.far_resolution, p.far_margin)
+        built.append(dict(fine=to(fine), fine_n=rot(fn), coarse=to(coarse), coarse_n=rot(cn), feats=feats,
+                          field=fld))
+    names = [f"{db.names[q.obj]}/{k}" for k, q in enumerate(parts)]
+    fp, fm = _pad_stack([b["fine"] for b in built], np.float32)
+    fnn, _ = _pad_stack([b["fine_n"] for b in built], np.float32)
+    cp, cm = _pad_stack([b["coarse"] for b in built], np.float32)
+    cnn, _ = _pad_stack([b["coarse_n"] for b in built], np.float32)
+    ft, _ = _pad_stack([b["feats"] for b in built], np.float32)
+    obj_of = np.concatenate([np.full(len(b["coarse"]), i, np.int32) for i, b in enumerate(built)])
+    pt = np.concatenate([np.arange(len(b["coarse"]), dtype=np.int32) for b in built])
+    src = [q.obj for q in parts]
+    arrays = dict(fine_points=fp, fine_normals=fnn, fine_mask=fm, coarse_points=cp, coarse_normals=cnn,
+                  coarse_mask=cm, features=ft, feat_matrix=ft[obj_of, pt], feat_obj=obj_of, feat_point=pt,
+                  extents=np.asarray(db.extents)[src], mesh_vertices=np.asarray(db.mesh_vertices)[src],
+                  mesh_faces=np.asarray(db.mesh_faces)[src],
+                  mesh_n_vertices=np.asarray(db.mesh_n_vertices)[src],
+                  mesh_n_faces=np.asarray(db.mesh_n_faces)[src])
+    from ..geometry import DistanceField
+    for k in DistanceField._fields:
+        arrays["field_" + k] = np.stack([np.asarray(getattr(b["field"], k)) for b in built])
+    pdb = _from_arrays(arrays, names, p, {"kind": "parts"})
+    return PartDatabase(pdb, jnp.asarray(src, jnp.int32), jnp.asarray(np.stack([q.T_obj_part for q in parts]),
+                                                                     jnp.float32),
+                        tuple(db.names), jnp.asarray([len(q.fine_idx) for q in parts], jnp.int32))
+
+
+def build_part_database(key: jax.Array, db, geom: TrueGeometry, profile: SensorProfile,
+                        params: PartScanParams = PartScanParams(), pad: PadSpec = PAD_324,
+                        batch: int = 4) -> tuple[PartDatabase, dict]:
+    """Scan every object of ``db`` (vmapped in batches of ``batch`` objects) and build its parts.
+
+    Returns the :class:`PartDatabase` and a report: parts per object, jumps and edge points per
+    object.
+    """
+    run = jax.jit(jax.vmap(lambda k, o: scan_object(k, geom, o, profile, params, pad)))
+    O = db.n_objects
+    parts, report = [], {"parts": {}, "jumps": {}, "edge_points": {}}
+    for s in range(0, O, batch):
+        ids = np.minimum(np.arange(s, s + batch), O - 1)           # pad the last batch: one shape
+        keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.asarray(ids))
+        st, _ = run(keys, jnp.asarray(ids, jnp.int32))
+        for b, o in enumerate(ids[: min(batch, O - s)]):
+            lab = np.asarray(st.edges.label[b])
+            pts = np.asarray(st.edges.points[b])
+            found = parts_from_scan(pts, lab, db.fine_cloud(int(o)), db.coarse_cloud(int(o)), int(o), params)
+            parts += found
+            name = db.names[int(o)]
+            report["parts"][name] = len(found)
+            report["jumps"][name] = int(st.n_jumps[b])
+            report["edge_points"][name] = int((lab >= 0).sum())
+    return assemble_part_database(db, parts), report
