@@ -22,6 +22,10 @@ Experiments (§6): experiment_from_config (a composed hydra config -> Experiment
     run_experiment (sharded over local devices, incremental, resumable), summarise,
     combine_summaries (one table over a sweep); from_dict / ConfigError for validated configs;
     descriptiveness / run_descriptiveness (Fig. A1: Spin Image, PFH, FPFH over 19 shapes).
+Edges and parts (§5): canny / sobel / pad_edges on tactile images, follow_edges (edge following
+    with one 324-sensel pad), scan_object / build_part_database (the part database of §5.2),
+    part_fitting (Algorithms 2-3, eq. 11-12) with PartMatches / PartFittingParams,
+    overlap_fraction and region_recognised (part match evaluation).
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
     (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 """
@@ -57,6 +61,14 @@ from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Grip
                       true_geometry_from_database)
 from .sensing.fusion import ContactCloud, Occupancy, free_space_cloud
 from .sensing.measure import FusionConfig, Fused, Measurement, fuse, init_fused, measure
+
+from .edges import (EdgeParams, EdgeState, FollowParams, PadEdges, canny, follow_edges, follow_step,
+                    init_follow, pad_edges, press_aligned, sobel)
+from .edges.parts import (Part, PartDatabase, PartScanParams, assemble_part_database,
+                          build_part_database, parts_from_scan, scan_object)
+from .estimation.part_fitting import (PartFittingParams, PartHypotheses, PartMatches,
+                                      best_hypothesis as best_part_hypothesis, check_part_placement,
+                                      overlap_fraction, part_fitting, region_recognised, top_matches)
 
 __version__ = "0.1.0"
 

@@ -1,0 +1,246 @@
+"""Recognition by parts (§5.3): part match evaluation, part fitting (Algorithms 2-3, eq. 11-12).
+
+Inputs are the part matches of every region: for region r, BRICPPF against the part database
+(:mod:`tactile_jax.edges.parts`) gives t weighted matches p_i^r = (part, T_world_part, W). A part
+belongs to one object and sits at ``T_obj_part`` on it, so a match implies the object pose
+``T_world_obj = T_world_part · T_obj_part⁻¹``.
+
+Part fitting (Algorithm 2) draws N one-region hypotheses, then R rounds of Q tries, each drawing a
+hypothesis from the growing set S and extending it by AddRegion (Algorithm 3: up to K draws of a
+region not yet in it and of a match by the CDF of its weights; the first match of the same object
+that passes CheckPartPlacement is added). Every hypothesis carries its weight (eq. 11). All sizes
+are fixed: S holds N + R·Q hypotheses, the loops are ``lax.scan``, and AddRegion's K draws are
+evaluated at once with the first success taken (the ``break`` of line 12).
+
+Eq. 12 as printed, Π δ_dof / thresh_dof, is zero for a perfect fit and grows with the error, so a
+worse placement would weigh more in eq. 11. We use the closeness Π (1 − δ_dof / thresh_dof)
+instead: 1 for a perfect fit, 0 at the rejection threshold of CheckPartPlacement. The region a
+hypothesis starts from defines its pose and gets 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .se3 import inverse, so3_log
+
+
+@dataclass(frozen=True)
+class PartFittingParams:
+    """Algorithm 2-3 settings (paper §6.2.3: N = 100, t = 50, R = 100, Q = 50, K = 100).
+
+    thresh_pos, thresh_rot: thresh_dof of CheckPartPlacement and eq. 12, per translation axis (m)
+      and per rotation axis (rad) in the expected part frame (the paper gives no values).
+    overlap_frac, overlap_dist: part match evaluation, a region is satisfactorily matched when at
+      least ``overlap_frac`` (0.3, §5.3) of the part's points have a region point within
+      ``overlap_dist``; quality_index: and the best match's eq. 7 log weight per contact point is
+      above it.
+    """
+
+    n_init: int = 100
+    t_matches: int = 50
+    n_rounds: int = 100
+    q_tries: int = 50
+    k_tries: int = 100
+    thresh_pos: float = 0.02
+    thresh_rot: float = float(np.radians(15.0))
+    overlap_frac: float = 0.3
+    overlap_dist: float = 0.005
+    quality_index: float = -3.0
+
+    @property
+    def capacity(self) -> int:
+        return self.n_init + self.n_rounds * self.q_tries
+
+
+class PartMatches(NamedTuple):
+    """Weighted part matches of G regions (world frame).
+
+    part: (G, t) int32 part index (-1: no match); T_world_part: (G, t, 4, 4);
+    weight: (G, t) importance weights (normalised within each region; 0 where no match);
+    n_points: (G,) contact points of each region (pts_r); valid: (G,) the region exists.
+    """
+
+    part: jax.Array
+    T_world_part: jax.Array
+    weight: jax.Array
+    n_points: jax.Array
+    valid: jax.Array
+
+
+class PartHypotheses(NamedTuple):
+    """The state S of Algorithm 2, capacity ``N + R·Q``.
+
+    obj: (S,) int32 object (-1: empty slot); T_world_obj: (S, 4, 4);
+    member: (S, G) bool regions in the hypothesis; match: (S, G) int32 index of the chosen match
+    of each member region; error: (S, G) eq. 12 closeness of each member; weight: (S,) eq. 11.
+    """
+
+    obj: jax.Array
+    T_world_obj: jax.Array
+    member: jax.Array
+    match: jax.Array
+    error: jax.Array
+    weight: jax.Array
+
+
+def top_matches(part: jax.Array, T_world_part: jax.Array, score: jax.Array, t: int):
+    """The t highest-scoring particles of one region's BRICPPF state as weighted matches.
+
+    part, score: (n_p,); T_world_part: (n_p, 4, 4). Weights ∝ exp(score), normalised over the
+    kept ones (dead particles, score −inf, get 0 and part −1).
+    """
+    t = min(t, score.shape[0])
+    s, i = jax.lax.top_k(jnp.where(jnp.isfinite(score), score, -1e30), t)
+    ok = s > -1e29
+    lse = jax.nn.logsumexp(jnp.where(ok, s, -jnp.inf))
+    w = jnp.where(ok & jnp.isfinite(lse), jnp.exp(s - jnp.where(jnp.isfinite(lse), lse, 0.0)), 0.0)
+    return jnp.where(ok, part[i], -1), T_world_part[i], w
+
+
+def placement_delta(T_world_obj: jax.Array, T_obj_part: jax.Array, T_world_part: jax.Array) -> jax.Array:
+    """(6,) |δ_dof|: the matched part pose against the expected one, T_world_obj · T_obj_part,
+    as translation (3) and rotation vector (3) in the expected part frame."""
+    D = inverse(T_world_obj @ T_obj_part) @ T_world_part
+    return jnp.abs(jnp.concatenate([D[:3, 3], so3_log(D[:3, :3])]))
+
+
+def _thresholds(p: PartFittingParams) -> jax.Array:
+    return jnp.array([p.thresh_pos] * 3 + [p.thresh_rot] * 3, jnp.float32)
+
+
+def check_part_placement(T_world_obj, T_obj_part, T_world_part, params: PartFittingParams):
+    """CheckPartPlacement: every dof within its threshold. Returns (ok, eq. 12 closeness)."""
+    r = placement_delta(T_world_obj, T_obj_part, T_world_part) / _thresholds(params)
+    ok = jnp.all(r < 1.0)
+    return ok, jnp.where(ok, jnp.prod(jnp.clip(1.0 - r, 0.0, 1.0)), 0.0)
+
+
+def calculate_weight(member: jax.Array, match: jax.Array, error: jax.Array, m: PartMatches) -> jax.Array:
+    """Eq. 11: Σ_r W_{p^r} · pts_r / max_r pts_r · Error_r over the member regions."""
+    pts = m.n_points.astype(jnp.float32)
+    ratio = pts / jnp.maximum(jnp.max(jnp.where(m.valid, pts, 0.0)), 1.0)
+    W = jnp.take_along_axis(m.weight, match[:, None], axis=1)[:, 0]
+    return jnp.sum(jnp.where(member, W * ratio * error, 0.0))
+
+
+def _sample_match(key, m: PartMatches, r):
+    """A match of region r drawn by the CDF of its weights (index; -1 if it has none)."""
+    w = m.weight[r]
+    i = jax.random.categorical(key, jnp.where(w > 0, jnp.log(jnp.where(w > 0, w, 1.0)), -jnp.inf))
+    return jnp.where(jnp.sum(w) > 0, i, -1)
+
+
+def _sample_region(key, allowed):
+    i = jax.random.categorical(key, jnp.where(allowed, 0.0, -jnp.inf))
+    return jnp.where(jnp.any(allowed), i, -1)
+
+
+def add_region(key, obj, T_world_obj, member, match, error, m: PartMatches, part_object, T_obj_part,
+               params: PartFittingParams):
+    """Algorithm 3 for one hypothesis: K draws at once, the first success is added (or none)."""
+    G = m.valid.shape[0]
+
+    def attempt(k):
+        k_r, k_m = jax.random.split(k)
+        r = _sample_region(k_r, m.valid & ~member)
+        i = _sample_match(k_m, m, jnp.maximum(r, 0))
+        part = jnp.where((r >= 0) & (i >= 0), m.part[jnp.maximum(r, 0), jnp.maximum(i, 0)], -1)
+        same = (part >= 0) & (part_object[jnp.maximum(part, 0)] == obj)
+        ok, err = check_part_placement(T_world_obj, T_obj_part[jnp.maximum(part, 0)],
+                                       m.T_world_part[jnp.maximum(r, 0), jnp.maximum(i, 0)], params)
+        return same & ok, r, i, err
+
+    ok, r, i, err = jax.vmap(attempt)(jax.random.split(key, params.k_tries))
+    first = jnp.argmax(ok)
+    success = ok[first]
+    rr = jnp.maximum(r[first], 0)
+    upd = success & (jnp.arange(G) == rr)
+    member2 = member | upd
+    match2 = jnp.where(upd, i[first], match)
+    error2 = jnp.where(upd, err[first], error)
+    return member2, match2, error2, success
+
+
+def part_fitting(key: jax.Array, m: PartMatches, part_object: jax.Array, T_obj_part: jax.Array,
+                 params: PartFittingParams = PartFittingParams()) -> PartHypotheses:
+    """Algorithm 2: the hypothesis set S over the regions' part matches (see the module docstring).
+
+    part_object: (P,) object of each part; T_obj_part: (P, 4, 4).
+    """
+    G = m.valid.shape[0]
+    S = params.capacity
+    k_init, k_rounds = jax.random.split(key)
+
+    # lines 3-9: N one-region hypotheses
+    def one(k):
+        k_r, k_m = jax.random.split(k)
+        r = _sample_region(k_r, m.valid)
+        i = _sample_match(k_m, m, jnp.maximum(r, 0))
+        ok = (r >= 0) & (i >= 0)
+        rr, ii = jnp.maximum(r, 0), jnp.maximum(i, 0)
+        part = m.part[rr, ii]
+        ok = ok & (part >= 0)
+        pp = jnp.maximum(part, 0)
+        T = m.T_world_part[rr, ii] @ inverse(T_obj_part[pp])
+        member = ok & (jnp.arange(G) == rr)
+        match = jnp.where(member, ii, 0)
+        error = jnp.where(member, 1.0, 0.0)
+        return (jnp.where(ok, part_object[pp], -1), T, member, match, error,
+                calculate_weight(member, match, error, m))
+
+    o, T, mem, mat, err, w = jax.vmap(one)(jax.random.split(k_init, params.n_init))
+    pad = S - params.n_init
+    hyp = PartHypotheses(jnp.concatenate([o, jnp.full(pad, -1, jnp.int32)]),
+                         jnp.concatenate([T, jnp.tile(jnp.eye(4), (pad, 1, 1))]),
+                         jnp.concatenate([mem, jnp.zeros((pad, G), bool)]),
+                         jnp.concatenate([mat, jnp.zeros((pad, G), jnp.int32)]),
+                         jnp.concatenate([err, jnp.zeros((pad, G))]),
+                         jnp.concatenate([w, jnp.zeros(pad)]))
+
+    # lines 10-14: R rounds of Q tries; each draws s from S (filled slots) and adds AddRegion(s)
+    def body(h, xs):
+        k, slot = xs
+        k_s, k_a = jax.random.split(k)
+        filled = jnp.arange(S) < slot
+        j = jax.random.categorical(k_s, jnp.where(filled & (h.obj >= 0), 0.0, -jnp.inf))
+        any_ok = jnp.any(filled & (h.obj >= 0))
+        member, match, error, _ = add_region(k_a, h.obj[j], h.T_world_obj[j], h.member[j], h.match[j],
+                                             h.error[j], m, part_object, T_obj_part, params)
+        new = (jnp.where(any_ok, h.obj[j], -1), h.T_world_obj[j], member & any_ok, match, error,
+               jnp.where(any_ok, calculate_weight(member, match, error, m), 0.0))
+        h = PartHypotheses(*(a.at[slot].set(v) for a, v in zip(h, new)))
+        return h, None
+
+    n_add = params.n_rounds * params.q_tries
+    keys = jax.random.split(k_rounds, n_add)
+    slots = params.n_init + jnp.arange(n_add)
+    hyp, _ = jax.lax.scan(body, hyp, (keys, slots))
+    return hyp
+
+
+def best_hypothesis(h: PartHypotheses):
+    """The maximum-weight hypothesis: (obj, T_world_obj, weight, member regions); obj −1 if none."""
+    i = jnp.argmax(jnp.where(h.obj >= 0, h.weight, -1.0))
+    ok = h.obj[i] >= 0
+    return jnp.where(ok, h.obj[i], -1), h.T_world_obj[i], h.weight[i], h.member[i] & ok
+
+
+def overlap_fraction(part_points: jax.Array, part_mask: jax.Array, T_world_part: jax.Array,
+                     region: jax.Array, region_mask: jax.Array, dist: float) -> jax.Array:
+    """n_overlap / N of §5.3: the share of the part's points (moved by T_world_part) that have a
+    region point within ``dist``. part_points (N, 3) in the part frame, region (M, 3) world."""
+    p = part_points @ T_world_part[:3, :3].T + T_world_part[:3, 3]
+    d2 = jnp.sum((p[:, None] - region[None]) ** 2, -1)
+    near = jnp.any((d2 < dist * dist) & region_mask[None], axis=1) & part_mask
+    return jnp.sum(near) / jnp.maximum(jnp.sum(part_mask), 1)
+
+
+def region_recognised(overlap: jax.Array, log_w_per_point: jax.Array, params: PartFittingParams) -> jax.Array:
+    """Part match evaluation (§5.3): both criteria hold, so exploration may leave the region."""
+    return (overlap >= params.overlap_frac) & (log_w_per_point >= params.quality_index)
