@@ -25,7 +25,8 @@ Experiments (§6): experiment_from_config (a composed hydra config -> Experiment
 Edges and parts (§5): canny / sobel / pad_edges on tactile images, follow_edges (edge following
     with one 324-sensel pad), scan_object / build_part_database (the part database of §5.2),
     part_fitting (Algorithms 2-3, eq. 11-12) with PartMatches / PartFittingParams,
-    overlap_fraction and region_recognised (part match evaluation).
+    overlap_fraction and region_recognised (part match evaluation); parts_step: one step of
+    region segmentation, BRICPPF per region against the parts, evaluation and part fitting.
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
     (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 """
@@ -69,6 +70,9 @@ from .edges.parts import (Part, PartDatabase, PartScanParams, assemble_part_data
 from .estimation.part_fitting import (PartFittingParams, PartHypotheses, PartMatches,
                                       best_hypothesis as best_part_hypothesis, check_part_placement,
                                       overlap_fraction, part_fitting, region_recognised, top_matches)
+
+from .estimation.part_recognition import (PartRecognitionParams, PartStepInfo, RegionSlots, init_slots,
+                                          parts_step, segment_regions)
 
 __version__ = "0.1.0"
 

@@ -73,3 +73,64 @@ def test_parts_and_part_database(db45, scanned):
         # the part frame sits at the part's centroid
         np.testing.assert_allclose(fine_part.mean(0), 0.0, atol=1e-5)
     assert int(pdb.parts.feat_matrix.shape[0]) == sum(len(q.coarse_idx) for q in parts)
+
+
+# ---- recognition by parts on the scanned clouds ----------------------------------------------
+
+from tactile_jax.estimation.part_recognition import (PartRecognitionParams, init_slots, parts_step,
+                                                     segment_regions)
+from tactile_jax.estimation.part_fitting import PartFittingParams
+
+SMALL_REC = PartRecognitionParams(
+    n_regions=3,
+    bricppf=tj.BRICPPFParams(n_particles=24, ransac=tj.RansacParams(n_triplets=6, n_registrations=60,
+                                                                    w_prune=300, cloud_points=512),
+                             eval_contacts=256),
+    fitting=PartFittingParams(n_init=20, t_matches=8, n_rounds=6, q_tries=8, k_tries=16))
+
+
+@pytest.fixture(scope="module")
+def part_db(db45, scanned):
+    ids, st, _ = scanned
+    parts = []
+    for b in range(len(NAMES)):
+        o = int(ids[b])
+        parts += parts_from_scan(np.asarray(st.edges.points[b]), np.asarray(st.edges.label[b]),
+                                 db45.fine_cloud(o), db45.coarse_cloud(o), o, PARAMS)
+    return assemble_part_database(db45, parts)
+
+
+def test_segment_regions_against_ckdtree(scanned):
+    _, st, _ = scanned
+    e, lab = st.edges.points[1], st.edges.label[1]
+    c, cm = st.cloud.points[1], st.cloud.mask[1]
+    labels, masks = jax.jit(lambda *a: segment_regions(*a, SMALL_REC, PARAMS.follow.max_labels))(e, lab, c, cm)
+    lab_np, e_np, c_np, cm_np = (np.asarray(x) for x in (lab, e, c, cm))
+    u, n = np.unique(lab_np[lab_np >= 0], return_counts=True)
+    assert int(labels[0]) == u[np.argmax(n)]                     # the largest edge first
+    for g, l in enumerate(np.asarray(labels)):
+        if l < 0:
+            assert not np.asarray(masks[g]).any()
+            continue
+        d, _ = cKDTree(e_np[lab_np == l]).query(c_np)
+        np.testing.assert_array_equal(np.asarray(masks[g]), (d < SMALL_REC.region_radius) & cm_np)
+
+
+def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
+    """The L-bracket's own scan clouds (object at the origin) matched against the parts of the
+    cube and the L-bracket: part fitting names the L-bracket, nothing is NaN, and the slots keep
+    their particles when the labels stay."""
+    ids, st, _ = scanned
+    b = 1
+    args = (st.edges.points[b], st.edges.label[b], st.cloud.points[b], st.cloud.mask[b])
+    f = jax.jit(lambda k, s, *a: parts_step(k, s, *a, part_db.parts, part_db.part_object, part_db.T_obj_part,
+                                            SMALL_REC, PARAMS.follow.max_labels))
+    slots, info = f(jax.random.key(0), init_slots(SMALL_REC), *args)
+    slots2, info2 = f(jax.random.key(1), slots, *args)
+    for x in (info, info2):
+        assert all(np.isfinite(np.asarray(v, float)).all() for v in (x.T_world_obj, x.weight, x.overlap))
+    assert bool(info.region_valid.any())
+    np.testing.assert_array_equal(np.asarray(slots2.label), np.asarray(slots.label))
+    assert int(info2.obj) == int(ids[b]), (int(info2.obj), np.asarray(info2.top_parts))
+    # the recognised object's pose is the origin, where it was scanned
+    assert np.linalg.norm(np.asarray(info2.T_world_obj)[:3, 3]) < 0.01
