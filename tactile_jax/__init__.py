@@ -26,7 +26,9 @@ Edges and parts (§5): canny / sobel / pad_edges on tactile images, follow_edges
     with one 324-sensel pad), scan_object / build_part_database (the part database of §5.2),
     part_fitting (Algorithms 2-3, eq. 11-12) with PartMatches / PartFittingParams,
     overlap_fraction and region_recognised (part match evaluation); parts_step: one step of
-    region segmentation, BRICPPF per region against the parts, evaluation and part fitting.
+    region segmentation, BRICPPF per region against the parts, evaluation and part fitting;
+    simulate_parts_run(key, part_db, world, profile, obj, T_world_obj, PartsRunConfig(...)): one
+    edge-following run with recognition by parts and the feedback of Fig. 10 (vmap over runs).
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
     (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 """
@@ -54,7 +56,8 @@ from .descriptiveness import descriptiveness, run_descriptiveness
 from .config import ConfigError, from_dict, to_dict
 from .experiment import (ExperimentConfig, Variant, combine_summaries, experiment_from_config,
                          read_records, run_experiment, summarise, true_poses)
-from .runs import ESTIMATORS, STRATEGIES, RunConfig, RunResult, simulate_run
+from .runs import (ESTIMATORS, STRATEGIES, PartsRunConfig, PartsRunResult, RunConfig, RunResult,
+                   simulate_parts_run, simulate_run)
 from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
                           random_pad_grasp, random_wrist_pose, steer_until_contact, widest_cone)
 from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Gripper, PadSpec,

@@ -118,3 +118,134 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
     # one scan body for all steps: sensing and the estimator compile once
     _, out = jax.lax.scan(body, carry, jax.random.split(key, config.n_steps))
     return RunResult(out[0].astype(jnp.int32), *out[1:])
+
+
+# ----------------------------------------------------------------------------- recognition by parts
+@dataclass(frozen=True)
+class PartsRunConfig:
+    """Static description of an edge-following run with recognition by parts (§5, §6.2).
+
+    n_steps: exploration steps. follow: edge following; scan: the cone jumps and the run's contact
+    cloud (the same settings as the part database's scan); recognition: regions, BRICPPF per
+    region, part fitting. explore_recognised: leave a region once part match evaluation accepts
+    it, and jump to the best hypothesis's unexplored part (the feedback of Fig. 10).
+    """
+
+    n_steps: int = 20
+    follow: "FollowParams" = None
+    scan: "PartScanParams" = None
+    recognition: "PartRecognitionParams" = None
+    explore_recognised: bool = True
+
+    def __post_init__(self):
+        from .edges.follow import FollowParams
+        from .edges.parts import PartScanParams
+        from .estimation.part_recognition import PartRecognitionParams
+        for name, cls in (("follow", FollowParams), ("scan", PartScanParams),
+                          ("recognition", PartRecognitionParams)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, cls())
+        if self.n_steps < 1:
+            raise ValueError(f"run: n_steps must be ≥ 1, got {self.n_steps}")
+
+
+class PartsRunResult(NamedTuple):
+    """Per step (leading axis n_steps): obj, T_world_obj, weight (eq. 11) of the best object
+    hypothesis; contact; cloud_size; part_top5: a correct part (the true object's, placed within
+    CheckPartPlacement's thresholds of the truth) is among the top five of the largest region
+    (Fig. 19 left); explored: the largest share of a true part covered by that region (Fig. 19
+    right); n_regions: regions with enough points."""
+
+    obj: jax.Array
+    T_world_obj: jax.Array
+    score: jax.Array
+    contact: jax.Array
+    cloud_size: jax.Array
+    part_top5: jax.Array
+    explored: jax.Array
+    n_regions: jax.Array
+
+
+def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T_world_obj: jax.Array,
+                       config: PartsRunConfig = PartsRunConfig()) -> PartsRunResult:
+    """One edge-following run with recognition by parts on object ``obj`` at ``T_world_obj``.
+
+    ``part_db`` is a :class:`~tactile_jax.edges.parts.PartDatabase` whose parts come from the
+    objects of the simulator's ``geom`` (same object order). The sensor is the 324-sensel pad.
+    """
+    from .edges.follow import _frame, follow_step, init_follow
+    from .edges.parts import ScanState, _jump_pose
+    from .estimation.part_fitting import check_part_placement, overlap_fraction
+    from .estimation.part_recognition import init_slots, parts_step, segment_regions
+    from .sensing.fusion import add_points, empty_cloud
+    from .sensing.gripper import PAD_324
+
+    fp, sp, rp = config.follow, config.scan, config.recognition
+    dirs = cone_directions(sp.n_directions)
+    pdb = part_db.parts
+    P = part_db.part_object.shape[0]
+    k0, k_steps = jax.random.split(key)
+
+    st0 = init_follow(jnp.eye(3), jnp.zeros(3), fp)
+    cloud0 = empty_cloud(sp.cloud_capacity)
+    # the first press: from a random direction towards the workspace centre (the object's place)
+    R, t = _jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
+    st0 = st0._replace(R=R, t=t, heading=R[:, 0], standoff=jnp.float32(0.0),
+                       travel=jnp.float32(2.0 * sp.s_obj_max))
+    carry0 = (ScanState(st0, cloud0, jnp.int32(0)), init_slots(rp))
+
+    def body(carry, k):
+        s, slots = carry
+        k_f, k_j, k_r = jax.random.split(k, 3)
+        st, info = follow_step(k_f, s.edges, geom, obj, T_world_obj, profile, fp, PAD_324)
+        cloud = add_points(s.cloud, info.contacts, info.contact_mask, sp.cloud_res)
+        slots, pi = parts_step(k_r, slots, st.points, st.label, cloud.points, cloud.mask, pdb,
+                               part_db.part_object, part_db.T_obj_part, rp, fp.max_labels)
+        # feedback (Fig. 10): leave the current region once it is recognised
+        on_current = (slots.label == st.current) & (st.current >= 0)
+        done_region = config.explore_recognised & jnp.any(pi.recognised & on_current)
+        open_left = jnp.any(st.end_open & (st.end_label >= 0))
+        jump = (~open_left & info.contact) | (~info.contact & (s.edges.regaining | ~st.regaining)) | done_region
+        # where to: the best hypothesis's part farthest from every contact, else the widest cone
+        centres = jnp.einsum("ij,pjk->pik", pi.T_world_obj, part_db.T_obj_part)[:, :3, 3]        # (P, 3)
+        d_c = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], jnp.sum((centres[:, None] - cloud.points[None]) ** 2, -1),
+                                         1e6), axis=1))
+        mine = (part_db.part_object == pi.obj) & (pi.obj >= 0)
+        far = jnp.where(mine, d_c, -1.0)
+        q = jnp.argmax(far)
+        use_part = config.explore_recognised & (far[q] > rp.region_radius)
+        centre_obj = pi.T_world_obj[:3, 3]
+        out = centres[q] - centre_obj
+        out = out / jnp.maximum(jnp.linalg.norm(out), 1e-6)
+        R_c, t_c = _jump_pose(k_j, st, cloud, T_world_obj, dirs, sp)
+        R_p, t_p = _frame(-out, st.R[:, 0]), centres[q] + 0.5 * sp.s_obj_max * out
+        R_j, t_j = jnp.where(use_part, R_p, R_c), jnp.where(use_part, t_p, t_c)
+        st = st._replace(R=jnp.where(jump, R_j, st.R), t=jnp.where(jump, t_j, st.t),
+                         current=jnp.where(jump, -1, st.current),
+                         heading=jnp.where(jump, R_j[:, 0], st.heading),
+                         standoff=jnp.where(jump, 0.0, st.standoff),
+                         travel=jnp.where(jump, 2.0 * sp.s_obj_max, st.travel),
+                         regaining=st.regaining & ~jump, done=jnp.where(jump, False, st.done))
+
+        # Fig. 19 metrics on the largest region (slot 0)
+        tp = pi.top_parts[0]
+        def correct(p_, T_):
+            ok, _ = check_part_placement(T_world_obj, part_db.T_obj_part[jnp.maximum(p_, 0)], T_, rp.fitting)
+            return (p_ >= 0) & (part_db.part_object[jnp.maximum(p_, 0)] == obj) & ok
+        top5 = jnp.any(jax.vmap(correct)(tp, pi.top_T_world_part[0])) & pi.region_valid[0]
+        _, masks = segment_regions(st.points, st.label, cloud.points, cloud.mask, rp, fp.max_labels)
+
+        def cover(pidx):
+            T_wp = T_world_obj @ part_db.T_obj_part[pidx]
+            return overlap_fraction(pdb.coarse_points[pidx], pdb.coarse_mask[pidx], T_wp, cloud.points,
+                                    masks[0], rp.fitting.overlap_dist)
+
+        cov = jax.vmap(cover)(jnp.arange(P))
+        explored = jnp.max(jnp.where(part_db.part_object == obj, cov, 0.0))
+        out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, explored,
+                jnp.sum(pi.region_valid))
+        return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), slots), out_
+
+    keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(config.n_steps))
+    _, out = jax.lax.scan(body, carry0, keys)
+    return PartsRunResult(out[0].astype(jnp.int32), *out[1:])

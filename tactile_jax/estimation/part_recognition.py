@@ -48,7 +48,8 @@ class RegionSlots(NamedTuple):
 
 class PartStepInfo(NamedTuple):
     """obj: () recognised object (-1: none); T_world_obj: (4, 4); weight: () eq. 11 weight;
-    region_valid: (G,); region_points: (G,) pts_r; top_parts: (G, top_k) part indices ranked;
+    region_valid: (G,); region_points: (G,) pts_r; top_parts: (G, top_k) part indices ranked,
+    top_T_world_part: (G, top_k, 4, 4) their poses;
     overlap: (G,) n_overlap / N of the best match; recognised: (G,) both criteria hold;
     member: (G,) regions in the best hypothesis."""
 
@@ -58,6 +59,7 @@ class PartStepInfo(NamedTuple):
     region_valid: jax.Array
     region_points: jax.Array
     top_parts: jax.Array
+    top_T_world_part: jax.Array
     overlap: jax.Array
     recognised: jax.Array
     member: jax.Array
@@ -132,5 +134,6 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
 
     ov, rec = jax.vmap(evaluate)(jnp.arange(G))
     k = min(params.top_k, part.shape[1])
-    info = PartStepInfo(obj, T, weight, valid, n_pts, part[:, :k], jnp.where(valid, ov, 0.0), rec, member)
+    info = PartStepInfo(obj, T, weight, valid, n_pts, part[:, :k], T_wp[:, :k], jnp.where(valid, ov, 0.0), rec,
+                        member)
     return RegionSlots(lab, new_p), info
