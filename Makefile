@@ -12,7 +12,7 @@ OUT    ?= outputs/demo
 SCALE  ?= paper
 # pytest workers (pytest-xdist; one test module per worker, so module fixtures are built once)
 WORKERS ?= 2
-FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 figA1
+FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 fig19 fig20 figA1
 
 .PHONY: install demo test figures bench clean
 

@@ -31,6 +31,7 @@ Output directory (everything is written incrementally; a killed experiment resum
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import time
@@ -48,12 +49,13 @@ from .estimation.bricppf import BRICPPFParams
 from .objects.database import DatabaseParams
 from .objects.meshio import LoadOptions
 from .metrics import pose_error, pose_error_symmetric, mean_ci, rate_ci
-from .runs import RunConfig, simulate_run
+from .runs import PartsRunConfig, RunConfig, simulate_parts_run, simulate_run
 from .sensing.measure import FusionConfig
 
 PAD_CHOICES = (72, 324)
 RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
-                  "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile")
+                  "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile",
+                  "part_top5", "explored")
 
 
 @dataclass(frozen=True)
@@ -61,7 +63,7 @@ class Variant:
     """One estimator setting of an experiment: a label for tables and plots, and the run config."""
 
     label: str
-    run: RunConfig
+    run: "RunConfig | PartsRunConfig"
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,12 @@ class ExperimentConfig:
     db_params: DatabaseParams = field(default_factory=DatabaseParams)
     db_load: LoadOptions = field(default_factory=LoadOptions)
     db_skip_bad: bool = False
+    parts_scan: "PartScanParams | None" = None
+
+    @property
+    def by_parts(self) -> bool:
+        """Recognition by parts (§5): edge following with the 324-sensel pad, a part database."""
+        return any(isinstance(v.run, PartsRunConfig) for v in self.variants)
 
     def __post_init__(self):
         from .sensing import PROFILES
@@ -110,6 +118,13 @@ class ExperimentConfig:
             raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
         if len({v.run.n_steps for v in self.variants}) != 1:
             raise ConfigError("experiment.variants: all variants must run the same number of steps")
+        if self.by_parts:
+            if not all(isinstance(v.run, PartsRunConfig) for v in self.variants):
+                raise ConfigError("experiment.variants: recognition by parts cannot be mixed with "
+                                  "grasp-based estimators in one experiment")
+            if self.pads != 324:
+                raise ConfigError(f"sensor.pads: edge following needs the 324-sensel pad (sensor=highres), "
+                                  f"got {self.pads}")
 
     @property
     def n_steps(self) -> int:
@@ -119,12 +134,29 @@ class ExperimentConfig:
 # --------------------------------------------------------------------------- configuration
 
 def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
-                         fusion: Mapping | None = None, where: str = "estimator") -> RunConfig:
+                         fusion: Mapping | None = None, where: str = "estimator",
+                         follow: Mapping | None = None, scan: "PartScanParams | None" = None):
     """A :class:`RunConfig` from an ``estimator`` group: ``name`` (bricppf or batch_ransac), an
     optional Batch RANSAC ``case`` (a-d, Fig. 13: sets N and R) and any :class:`BRICPPFParams`
     field (``ransac`` nested). Batch RANSAC alone uses the ``ransac`` fields."""
     est = dict(est or {})
     name = est.pop("name", "bricppf")
+    if (name == "parts") != (strategy == "edges"):
+        raise ConfigError(f"{where}.name: {name!r} with exploration.strategy {strategy!r}: recognition "
+                          "by parts goes with edge following (estimator=parts exploration=edges), and only with it")
+    if name == "parts":
+        from .edges.follow import FollowParams
+        from .edges.parts import PartScanParams
+        from .estimation.part_recognition import PartRecognitionParams
+        fp = from_dict(FollowParams, follow or {}, "exploration.follow")
+        sp = dataclasses.replace(scan or PartScanParams(), follow=fp)
+        try:
+            return PartsRunConfig(n_steps=n_steps, follow=fp, scan=sp,
+                                  recognition=from_dict(PartRecognitionParams, est, where))
+        except ConfigError:
+            raise
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
     case = est.pop("case", None)
     if case is not None:
         if case not in PAPER_CASES:
@@ -166,13 +198,15 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
             raise ConfigError(f"sensor.{k}: unknown key; known: ['pads', 'profile']")
     explo = dict(cfg.get("exploration") or {})
     for k in explo:
-        if k not in ("strategy", "tries"):
-            raise ConfigError(f"exploration.{k}: unknown key; known: ['strategy', 'tries']")
+        if k not in ("strategy", "tries", "follow"):
+            raise ConfigError(f"exploration.{k}: unknown key; known: ['follow', 'strategy', 'tries']")
+    if explo.get("follow") and explo.get("strategy") != "edges":
+        raise ConfigError("exploration.follow: edge-following settings need exploration.strategy: edges")
     db = dict(cfg.get("db") or {})
     for k in db:
-        if k not in ("objects", "folder", "params", "scale", "max_extent", "center", "skip_bad"):
+        if k not in ("objects", "folder", "params", "scale", "max_extent", "center", "skip_bad", "parts"):
             raise ConfigError(f"db.{k}: unknown key; known: ['center', 'folder', 'max_extent', "
-                              "'objects', 'params', 'scale', 'skip_bad']")
+                              "'objects', 'params', 'parts', 'scale', 'skip_bad']")
     if not db.get("objects") and not db.get("folder"):
         raise ConfigError("db: set db.objects (a catalog subset) or db.folder (a folder of meshes)")
     try:
@@ -184,6 +218,8 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
         raise ConfigError(f"experiment.n_steps: expected an integer ≥ 1, got {n_steps!r}")
     strategy, tries = explo.get("strategy", "random"), explo.get("tries", 3)
+    from .edges.parts import PartScanParams
+    scan = from_dict(PartScanParams, {k: v for k, v in (db.get("parts") or {}).items()}, "db.parts")
     fusion = cfg.get("fusion")
     variants = exp.get("variants")
     if variants:
@@ -196,11 +232,13 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
             est = v.get("estimator") or {}
             label = v.get("label") or est.get("name", "bricppf")
             vs.append(Variant(str(label), estimator_run_config(est, n_steps, strategy, tries, fusion,
-                                                               f"experiment.variants[{i}].estimator")))
+                                                               f"experiment.variants[{i}].estimator",
+                                                               explo.get("follow"), scan)))
     else:
         est = dict(cfg.get("estimator") or {})
         label = est.get("name", "bricppf") + (f" case {est['case']}" if est.get("case") else "")
-        vs = [Variant(label, estimator_run_config(est, n_steps, strategy, tries, fusion))]
+        vs = [Variant(label, estimator_run_config(est, n_steps, strategy, tries, fusion,
+                                                  follow=explo.get("follow"), scan=scan))]
     objects = exp.get("objects") or ()
     if isinstance(objects, str):
         objects = objects.split(",")
@@ -210,7 +248,8 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
               n_runs=exp.get("n_runs", 20), chunk=exp.get("chunk", 20), seed=cfg.get("seed", 0),
               pose_offset=exp.get("pose_offset", 0.05), title=exp.get("title", ""),
               paper=tuple(exp.get("paper") or ()), db_params=db_params, db_load=db_load,
-              db_skip_bad=bool(db.get("skip_bad", False)))
+              db_skip_bad=bool(db.get("skip_bad", False)),
+              parts_scan=scan if strategy == "edges" else None)
     for k in ("n_runs", "chunk", "seed", "pads"):
         if isinstance(kw[k], bool) or not isinstance(kw[k], int):
             raise ConfigError(f"{k}: expected an integer, got {kw[k]!r}")
@@ -277,7 +316,7 @@ def _check_out_dir(out: Path, exp: ExperimentConfig) -> None:
 _RUNNERS: dict = {}
 
 
-def _runner(db, world, gripper, profile, cfg: RunConfig, seed: int, mesh):
+def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     """jit(vmap(simulate_run)) over a chunk, with the chunk sharded along the mesh's runs axis.
 
     The database and geometry are arguments (replicated), not constants, so one compiled runner
@@ -285,25 +324,30 @@ def _runner(db, world, gripper, profile, cfg: RunConfig, seed: int, mesh):
     (run config, seed, profile, pads, devices) for the life of the process.
     """
     from jax.sharding import NamedSharding, PartitionSpec as P
-    cache_key = (cfg, seed, profile, gripper.pad, tuple(mesh.devices.flat))
+    parts = isinstance(cfg, PartsRunConfig)
+    cache_key = (cfg, seed, profile, gripper.pad, tuple(mesh.devices.flat), parts and part_db.n_parts)
     if cache_key not in _RUNNERS:
         base = jax.random.key(seed)
 
-        def one(db_, world_, obj, run, T_true):
+        def one(db_, world_, pdb_, obj, run, T_true):
             key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
-            r = simulate_run(key, db_, world_, gripper, profile, obj, T_true, cfg)
+            if parts:
+                r = simulate_parts_run(key, pdb_, world_, profile, obj, T_true, cfg)
+            else:
+                r = simulate_run(key, db_, world_, gripper, profile, obj, T_true, cfg)
             err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
             adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
             return r, err, adds, ok
 
-        batched = jax.vmap(one, in_axes=(None, None, 0, 0, 0))
+        batched = jax.vmap(one, in_axes=(None, None, None, 0, 0, 0))
         _RUNNERS[cache_key] = jax.jit(batched, out_shardings=NamedSharding(mesh, P("runs")))
     f = _RUNNERS[cache_key]
     runs_axis, replicated = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
+    pdb_r = jax.device_put(part_db, replicated) if parts else None
 
     def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray):
-        return f(db_r, world_r, *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
+        return f(db_r, world_r, pdb_r, *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
 
     return call
 
@@ -339,6 +383,11 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
     world = true_geometry_from_database(db)
     gripper = Gripper(PAD_324 if exp.pads == 324 else PAD_72)
     profile = PROFILES[exp.profile]
+    part_db = None
+    if exp.by_parts:
+        from .edges.parts import load_part_database
+        part_db, report = load_part_database(db, world, profile, exp.parts_scan, exp.seed, progress=progress)
+        (out / "part_database.json").write_text(json.dumps(report, indent=1))
     devs = list(devices) if devices is not None else jax.local_devices()
     mesh = Mesh(np.array(devs), ("runs",))
     n_dev = len(devs)
@@ -365,7 +414,7 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
         v = exp.variants[vi]
         o = db.index(name)
         if vi not in runners:
-            runners[vi] = _runner(db, world, gripper, profile, v.run, exp.seed, mesh)
+            runners[vi] = _runner(db, world, gripper, profile, v.run, exp.seed, mesh, part_db)
         first = vi not in compiled                # this call may compile (or reuse a runner)
         compiled.add(vi)
         n = len(runs)
@@ -387,7 +436,9 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
                 rows.append([v.label, name, int(run), s + 1, db.names[ans] if ans >= 0 else "",
                              int(ans == o), f"{err[i, s] * 1e3:.4f}" if ok[i, s] else "",
                              f"{adds[i, s] * 1e3:.4f}" if ok[i, s] else "", int(r.cloud_size[i, s]),
-                             int(r.contact[i, s]), f"{per:.6g}", int(first)])
+                             int(r.contact[i, s]), f"{per:.6g}", int(first),
+                             int(r.part_top5[i, s]) if exp.by_parts else "",
+                             f"{r.explored[i, s]:.4f}" if exp.by_parts else ""])
 
         def write_csv(p):
             with open(p, "w", newline="") as f:
@@ -398,7 +449,8 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
         _write_atomic(rec_dir / f"{stem}.npz", lambda p: np.savez_compressed(
             open(p, "wb"), runs=runs, obj_true=np.full(n, o), T_true=T_true[:n], obj=r.obj,
             T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
-            pose_error=err, adds=adds, valid=ok, seconds=dt))
+            pose_error=err, adds=adds, valid=ok, seconds=dt,
+            **({"part_top5": r.part_top5, "explored": r.explored} if exp.by_parts else {})))
         _write_atomic(rec_dir / f"{stem}.csv", write_csv)          # the csv marks the chunk done
         if bar is not None:
             bar.update(n)
@@ -460,6 +512,17 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                     err[i, s], adds[i, s] = float(r["pose_error_mm"]), float(r["adds_mm"])
                 (sec_compile if r["includes_compile"] == "1" else sec).append(float(r["sec_per_run_step"]))
             rate, pe, pa = rate_ci(hit, axis=0), mean_ci(err, ok, axis=0), mean_ci(adds, ok, axis=0)
+            part = {}
+            if sel[0].get("part_top5", "") != "":
+                top5 = np.zeros((len(keys), n_steps), bool)
+                expl = np.zeros((len(keys), n_steps))
+                for r in sel:
+                    i, s_ = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
+                    top5[i, s_], expl[i, s_] = r["part_top5"] == "1", float(r["explored"])
+                pr, ex = rate_ci(top5, axis=0), mean_ci(expl, np.ones_like(top5), axis=0)
+                part = {"part_rate": pr.value.tolist(), "part_rate_lo": pr.lo.tolist(),
+                        "part_rate_hi": pr.hi.tolist(), "explored": ex.value.tolist(),
+                        "explored_lo": ex.lo.tolist(), "explored_hi": ex.hi.tolist()}
             summary["groups"].append({
                 "variant": v, "object": name, "runs": len(keys),
                 "rate": rate.value.tolist(), "rate_lo": rate.lo.tolist(), "rate_hi": rate.hi.tolist(),
@@ -467,13 +530,18 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 "pose_error_hi": pe.hi.tolist(), "pose_error_n": pe.n.tolist(),
                 "adds_mm": pa.value.tolist(),
                 "sec_per_run_step": float(np.median(sec)) if sec else None,
-                "sec_per_run_step_incl_compile": float(np.median(sec_compile)) if sec_compile else None})
+                "sec_per_run_step_incl_compile": float(np.median(sec_compile)) if sec_compile else None,
+                **part})
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     (out / "summary.md").write_text(_summary_md(summary, exp))
     if plot and summary["groups"]:
         from .viz import experiment_figure
         experiment_figure(summary, out / "figure.png")
         experiment_figure(summary, out / "figure.pdf")
+        if any("part_rate" in g for g in summary["groups"]):
+            from .viz import parts_figure
+            parts_figure(summary, out / "parts_figure.png")
+            parts_figure(summary, out / "parts_figure.pdf")
     return summary
 
 
@@ -501,6 +569,16 @@ def _summary_md(summary: dict, exp: dict) -> str:
         else:
             tail = " | |"
         lines.append(f"| {g['variant']} | {g['object']} | {g['runs']} | " + " | ".join(cells) + tail)
+    if any("part_rate" in g for g in summary["groups"]):
+        lines += ["", "Recognition by parts: a correct part among the top five of the largest region "
+                  "[95 % Wilson interval] / the share of a true part explored, per step (Fig. 19).", "",
+                  "| variant | object | " + " | ".join(f"step {s}" for s in steps) + " |",
+                  "|---|---|" + "---:|" * len(steps)]
+        for g in summary["groups"]:
+            if "part_rate" in g:
+                lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(
+                    f"{g['part_rate'][s - 1]:.2f} [{g['part_rate_lo'][s - 1]:.2f}, {g['part_rate_hi'][s - 1]:.2f}]"
+                    f" / {g['explored'][s - 1]:.2f}" for s in steps) + " |")
     if exp.get("paper"):
         lines += ["", "## The paper reports", ""] + [f"- {p}" for p in exp["paper"]]
     return "\n".join(lines) + "\n"

@@ -185,3 +185,32 @@ def descriptiveness_figure(result, path: str | Path = "figure.png") -> Path:
     fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def parts_figure(summary: dict, path: str | Path = "parts_figure.png") -> Path:
+    """Fig. 19's layout: part recognition rate (a correct part in the top five of the largest
+    region, with the Wilson band) and the average share of the part explored, per step."""
+    groups = [g for g in summary["groups"] if "part_rate" in g and (g["object"] != "all" or len(summary["groups"]) == 1)]
+    fig, (ax_r, ax_x) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for g in groups:
+        x = np.arange(1, len(g["part_rate"]) + 1)
+        label = _label(g["object"]) if g["object"] != "all" else "all objects"
+        line, = ax_r.plot(x, 100 * np.asarray(g["part_rate"]), marker="o", ms=3, label=label)
+        ax_r.fill_between(x, 100 * np.asarray(g["part_rate_lo"]), 100 * np.asarray(g["part_rate_hi"]),
+                          color=line.get_color(), alpha=0.12)
+        ax_x.plot(x, 100 * np.asarray(g["explored"]), marker="o", ms=3, color=line.get_color(), label=label)
+        ax_x.fill_between(x, 100 * np.asarray(g["explored_lo"]), 100 * np.asarray(g["explored_hi"]),
+                          color=line.get_color(), alpha=0.12)
+    ax_r.set_ylabel("part recognition rate, top 5 (%)")
+    ax_x.set_ylabel("part surface explored (%)")
+    for ax in (ax_r, ax_x):
+        ax.set_xlabel("exploration step")
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+    ax_r.legend(fontsize=7, loc="lower right")
+    fig.suptitle((summary.get("title") or summary.get("name", "")) + " (parts)", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path

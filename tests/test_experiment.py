@@ -15,14 +15,17 @@ import tactile_jax as tj
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
-FIGURES = ["demo", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18"]   # figA1: no runs, below
+FIGURES = ["demo", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18", "fig19", "fig20"]   # figA1: below
 # what each figure runs at paper scale (§6.1): runs, steps, profile, database, objects
 PAPER = {"fig13": (50, 40, "underwater", "paper45", ("pitcher",)),
          "fig14": (20, 40, "underwater", "paper45", ("pitcher",)),
          "fig15": (20, 40, "underwater", "paper45", ("cuboid", "nut", "sphere")),
          "fig16": (50, 40, "underwater", "paper5", ("pitcher", "cuboid", "nut", "sphere")),
          "fig17": (20, 20, "ground", "paper45", ("pitcher", "nut", "sphere")),
-         "fig18": (20, 20, "ground", "paper5", ("pitcher", "nut", "sphere"))}
+         "fig18": (20, 20, "ground", "paper5", ("pitcher", "nut", "sphere")),
+         # §6.2: 20 runs each; Fig. 19 spreads its 20 runs over four objects with clear edges
+         "fig19": (5, 20, "ground", "edges20", ("cube_8cm", "l_bracket", "hex_prism", "u_channel")),
+         "fig20": (20, 20, "ground", "edges20", ("pitcher", "teapot", "martini_glass"))}
 # a tiny estimator (compiles and runs in about a minute on 2 cores)
 TINY = ["estimator.n_particles=8", "estimator.ransac.n_triplets=4", "estimator.ransac.n_registrations=32",
         "estimator.eval_contacts=128", "estimator.icp_iter=4"]
@@ -51,7 +54,29 @@ def test_experiment_files_compose_and_validate(fig, scale):
     if fig == "fig14":
         assert [v.run.estimator for v in exp.variants] == ["bricppf", "batch_ransac"]
         assert exp.variants[0].run.bricppf.ransac.n_triplets * exp.variants[0].run.bricppf.ransac.n_registrations == 3000
+    if fig in ("fig19", "fig20"):
+        r = exp.variants[0].run
+        assert exp.by_parts and exp.pads == 324 and isinstance(r, tj.PartsRunConfig)
+        f = r.recognition.fitting
+        assert (f.n_init, f.t_matches, f.n_rounds, f.q_tries, f.k_tries) == (100, 50, 100, 50, 100)
+        assert r.recognition.bricppf.n_particles == 100 and f.overlap_frac == 0.3
+        assert exp.parts_scan.n_steps == (24 if scale == "small" else 300)
+    else:
+        assert not exp.by_parts and exp.parts_scan is None
     hash(exp)                                                    # static: usable under jit
+
+
+def test_parts_settings_are_checked():
+    with pytest.raises(tj.ConfigError, match=r"recognition by parts goes with edge following"):
+        tj.experiment_from_config(composed("estimator=parts"))
+    with pytest.raises(tj.ConfigError, match=r"recognition by parts goes with edge following"):
+        tj.experiment_from_config(composed("exploration=edges"))
+    with pytest.raises(tj.ConfigError, match=r"sensor\.pads: edge following needs the 324-sensel pad"):
+        tj.experiment_from_config(composed("experiment=fig20", "sensor=ground"))
+    with pytest.raises(tj.ConfigError, match=r"estimator\.fitting\.k_trie: unknown field"):
+        tj.experiment_from_config(composed("experiment=fig20", "+estimator.fitting.k_trie=3"))
+    with pytest.raises(tj.ConfigError, match=r"db\.parts\.n_step: unknown field"):
+        tj.experiment_from_config(composed("experiment=fig20", "+db.parts.n_step=3"))
 
 
 def test_estimator_group_carries_the_paper_defaults():

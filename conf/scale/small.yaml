@@ -5,3 +5,6 @@ experiment:
   n_runs: 2
   n_steps: 3
   chunk: 2
+db:
+  parts:
+    n_steps: 24           # part-database scan steps per object (edges20 experiments only)

@@ -169,20 +169,22 @@ def parts_from_scan(edges_points: np.ndarray, edges_label: np.ndarray, fine: np.
     return parts
 
 
-class PartDatabase(NamedTuple):
-    """Parts as a database of their own, plus where each part sits on its object.
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class PartDatabase:
+    """Parts as a database of their own, plus where each part sits on its object (a pytree).
 
     parts: an :class:`~tactile_jax.ObjectDatabase` with one entry per part (clouds in the part frame).
     part_object: (P,) int32 object index (into ``object_names``) of each part.
     T_obj_part: (P, 4, 4) each part's pose in its object's frame.
-    object_names: the source database's names; n_points: (P,) fine points per part.
+    object_names: the source database's names (static); n_points: (P,) fine points per part.
     """
 
     parts: object
     part_object: jax.Array
     T_obj_part: jax.Array
-    object_names: tuple
-    n_points: jax.Array
+    object_names: tuple = field(metadata=dict(static=True))
+    n_points: jax.Array = None
 
     @property
     def n_parts(self) -> int:
@@ -262,3 +264,61 @@ def build_part_database(key: jax.Array, db, geom: TrueGeometry, profile: SensorP
             report["jumps"][name] = int(st.n_jumps[b])
             report["edge_points"][name] = int((lab >= 0).sum())
     return assemble_part_database(db, parts), report
+
+
+def part_database_key(db, profile: SensorProfile, params: PartScanParams, seed: int) -> str:
+    """Cache key of a part database: the source database's content, the profile, the scan."""
+    import hashlib
+    import json
+    from ..config import to_dict
+    h = hashlib.sha256()
+    h.update(b"tactile_jax-parts-v1")
+    h.update(json.dumps([list(db.names), to_dict(db.params), to_dict(profile), to_dict(params), seed],
+                        sort_keys=True, default=str).encode())
+    h.update(np.ascontiguousarray(np.asarray(db.fine_points)).tobytes())
+    return h.hexdigest()[:16]
+
+
+def load_part_database(db, geom: TrueGeometry, profile: SensorProfile, params: PartScanParams = PartScanParams(),
+                       seed: int = 0, out=None, progress: bool = True) -> tuple[PartDatabase, dict]:
+    """The part database of ``db``: built once (:func:`build_part_database`), then cached as
+    ``parts-<key>.npz`` + ``.json`` (the report) in the database cache directory."""
+    import json
+    import os
+    from pathlib import Path
+    from ..objects.database import _from_arrays, default_cache_dir
+    from ..geometry import DistanceField
+    out = Path(out) if out is not None else default_cache_dir()
+    key = part_database_key(db, profile, params, seed)
+    npz, js = out / f"parts-{key}.npz", out / f"parts-{key}.json"
+    if npz.exists() and js.exists():
+        meta = json.loads(js.read_text())
+        with np.load(npz) as z:
+            a = {k: z[k] for k in z.files}
+        extra = {k: a.pop(k) for k in ("part_object", "T_obj_part", "n_points")}
+        pdb = _from_arrays(a, meta["names"], db.params, {"kind": "parts"})
+        return PartDatabase(pdb, jnp.asarray(extra["part_object"]), jnp.asarray(extra["T_obj_part"]),
+                            tuple(db.names), jnp.asarray(extra["n_points"])), meta["report"]
+    if progress:
+        print(f"building the part database of {len(db.names)} objects ({params.n_steps} scan steps each) ...",
+              flush=True)
+    part_db, report = build_part_database(jax.random.key(seed), db, geom, profile, params)
+    out.mkdir(parents=True, exist_ok=True)
+    p = part_db.parts
+    arrays = {f: np.asarray(getattr(p, f)) for f in ("fine_points", "fine_normals", "fine_mask", "coarse_points",
+                                                     "coarse_normals", "coarse_mask", "features", "feat_matrix",
+                                                     "feat_obj", "feat_point", "extents", "mesh_vertices",
+                                                     "mesh_faces", "mesh_n_vertices", "mesh_n_faces")}
+    for k in DistanceField._fields:
+        arrays["field_" + k] = np.asarray(getattr(p.field, k))
+    arrays.update(part_object=np.asarray(part_db.part_object), T_obj_part=np.asarray(part_db.T_obj_part),
+                  n_points=np.asarray(part_db.n_points))
+    tmp = npz.with_name(npz.name + f".{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    os.replace(tmp, npz)
+    report = dict(report, n_parts=part_db.n_parts)
+    tmpj = js.with_name(js.name + f".{os.getpid()}.tmp")
+    tmpj.write_text(json.dumps({"names": list(p.names), "report": report}, indent=1))
+    os.replace(tmpj, js)
+    return part_db, report

@@ -1,0 +1,16 @@
+# Recognition by parts (§5.3): BRICPPF per region against the part database, part match
+# evaluation and part fitting (Algorithms 2-3). Fields of tactile_jax.PartRecognitionParams.
+name: parts
+n_regions: 4              # region slots (the largest cumulative edges)
+region_radius: 0.015      # contact points this close to an edge form its region (m)
+top_k: 5                  # Fig. 19 counts a correct part among the top five
+bricppf:                  # BRICPPF per region, paper parameters
+  n_particles: 100
+  psi: 0.8
+fitting:                  # §6.2.3: N = 100, t = 50, R = 100, Q = 50; K = 100
+  n_init: 100
+  t_matches: 50
+  n_rounds: 100
+  q_tries: 50
+  k_tries: 100
+  overlap_frac: 0.3       # part match evaluation (§5.3)

@@ -1,0 +1,19 @@
+# @package _global_
+# Fig. 20: object recognition and pose error by part fitting (Algorithms 2-3), Pitcher, Teapot
+# and Martini glass, 20-object edge database, 20 runs.
+defaults:
+  - override /db: edges20
+  - override /sensor: highres
+  - override /exploration: edges
+  - override /estimator: parts
+experiment:
+  name: fig20
+  title: "Fig. 20: recognition by parts, 20-object edge database"
+  objects: [pitcher, teapot, martini_glass]
+  n_runs: 20
+  n_steps: 20
+  chunk: 10
+  pose_offset: 0.05
+  variants: null
+  paper:
+    - "80-100 % recognition in 15-20 exploration steps; pose error below 1 cm."
