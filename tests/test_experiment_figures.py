@@ -1,4 +1,5 @@
-"""Every paper figure command at ``scale=small`` (Figs. 13-18 in process, Fig. A1 through the CLI)."""
+"""Every paper figure command at ``scale=small`` (Figs. 14-18 in process, Fig. A1 through the CLI;
+Fig. 13, the longest, in test_experiment_fig13.py so that the two pytest workers share the load)."""
 
 import json
 import os
@@ -33,9 +34,13 @@ def test_fig_a1_through_the_cli(cache_dir, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fig", ["fig13", "fig14", "fig15", "fig16", "fig17", "fig18"])
+@pytest.mark.parametrize("fig", ["fig14", "fig15", "fig16", "fig17", "fig18"])
 def test_figure_commands_at_small_scale(fig, db45, cache_dir, tmp_path):
     """Each paper figure at ``scale=small`` writes its records, summary and figure."""
+    check_figure_at_small_scale(fig, db45, cache_dir, tmp_path)
+
+
+def check_figure_at_small_scale(fig, db45, cache_dir, tmp_path):
     exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
     db = db45 if exp.db == "paper45" else tj.load_database(exp.db, out=cache_dir, progress=False)
     tj.run_experiment(exp, tmp_path, db=db, progress=False)
