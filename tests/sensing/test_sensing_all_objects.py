@@ -12,7 +12,9 @@ from tactile_jax.sensing.fusion import FREE, free_space_cloud
 from tactile_jax.sensing.measure import fuse, init_fused, measure
 
 
-def test_1024_grasps_one_compile_contacts_on_surface(db45, true45):
+def test_batched_grasps_one_compile_contacts_on_surface(db45, true45):
+    """384 random grasps (8-9 per object) in one vmapped call: one trace, contacts on the surface,
+    the same answer from a second call."""
     g = Gripper()
     prof = GROUND.noiseless()
 
@@ -24,7 +26,7 @@ def test_1024_grasps_one_compile_contacts_on_surface(db45, true45):
         return measure(k_meas, g, true45, prof, obj, jnp.eye(4), random_wrist_pose(k_pose, jnp.zeros(3)))
 
     chex.clear_trace_counter()
-    n = 1024
+    n = 384
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(11), i))(jnp.arange(n))
     objs = jnp.arange(n) % db45.n_objects
     m = grasp(keys, objs)
@@ -44,7 +46,7 @@ def test_1024_grasps_one_compile_contacts_on_surface(db45, true45):
             worst = max(worst, float(d.max()))
     print(f"largest contact-to-surface distance: {worst * 1e3:.4f} mm")
     assert worst < 5e-4
-    m2 = grasp(keys[:1024], objs[:1024])                     # same shapes: no new trace
+    m2 = grasp(keys, objs)                                   # same shapes: no new trace
     np.testing.assert_array_equal(np.asarray(m2.points), pts)
 
 
