@@ -134,3 +134,23 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     assert int(info2.obj) == int(ids[b]), (int(info2.obj), np.asarray(info2.top_parts))
     # the recognised object's pose is the origin, where it was scanned
     assert np.linalg.norm(np.asarray(info2.T_world_obj)[:3, 3]) < 0.01
+
+
+def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
+    """Whole edge-following runs with recognition by parts (tiny settings): finite per-step
+    outputs, answers among the database's objects, and a batch of two runs equal to each alone."""
+    cfg = tj.PartsRunConfig(n_steps=4, scan=PARAMS, recognition=SMALL_REC)
+    o = jnp.int32(db45.index("l_bracket"))
+    T = jnp.asarray(tj.true_poses(0, int(o), 2, 0.05))
+    keys = jnp.stack([jax.random.key(3), jax.random.key(4)])
+    run = lambda k, T_: tj.simulate_parts_run(k, part_db, true45, tj.GROUND, o, T_, cfg)
+    rb = jax.jit(jax.vmap(run))(keys, T)
+    r1 = jax.jit(run)(keys[1], T[1])
+    for name in ("T_world_obj", "score", "explored"):
+        assert np.isfinite(np.asarray(getattr(rb, name), float)).all(), name
+    assert set(np.asarray(rb.obj).ravel()) <= {-1} | set(np.asarray(part_db.part_object).tolist())
+    assert bool(rb.contact.all())
+    assert ((np.asarray(rb.explored) >= 0) & (np.asarray(rb.explored) <= 1)).all()
+    assert (np.asarray(rb.cloud_size[:, -1]) > np.asarray(rb.cloud_size[:, 0])).all()   # the cloud grows
+    np.testing.assert_array_equal(np.asarray(rb.obj[1]), np.asarray(r1.obj))
+    np.testing.assert_allclose(np.asarray(rb.explored[1]), np.asarray(r1.explored), atol=1e-6)
