@@ -3,6 +3,7 @@
     python -m tactile_jax.db build --objects paper45          # or --folder PATH
     python -m tactile_jax.db info  --objects paper45 --json
     python -m tactile_jax.db show  --objects paper45 --png gallery.png
+    python -m tactile_jax.db parts --objects edges20 --scan-steps 300   # the part database (§5.2)
 
 Every subcommand takes ``--out DIR`` (the cache folder; default ``$TACTILE_JAX_CACHE`` or
 ``~/.cache/tactile_jax``). ``info`` and ``show`` build the database first if it is not cached.
@@ -47,6 +48,10 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("show", parents=[common], help="write a PNG gallery of the objects (Fig. 7)")
     s.add_argument("--png", type=Path, default=Path("db_gallery.png"), help="output file")
     s.add_argument("--clouds", action="store_true", help="draw the coarse clouds instead of meshes")
+    pp = sub.add_parser("parts", parents=[common],
+                        help="build (or load) the part database by edge following (§5.2) and list its parts")
+    pp.add_argument("--scan-steps", type=int, default=300, help="scan steps per object (default 300)")
+    pp.add_argument("--profile", default="ground", help="sensing profile of the scan (ground, underwater)")
     return p
 
 
@@ -81,6 +86,25 @@ def main(argv: list[str] | None = None) -> int:
         elif a.command == "info":
             db = _load(a)
             print(json.dumps(db.summary(), indent=1) if a.json else _table(db))
+        elif a.command == "parts":
+            from .edges.parts import PartScanParams, load_part_database
+            from .sensing import PROFILES
+            if a.scan_steps < 1:
+                raise ValueError(f"--scan-steps: must be ≥ 1, got {a.scan_steps}")
+            if a.profile not in PROFILES:
+                raise ValueError(f"--profile: {a.profile!r} is not one of {sorted(PROFILES)}")
+            db = _load(a)
+            t0 = time.perf_counter()
+            pdb, report = load_part_database(db, None, PROFILES[a.profile],
+                                             PartScanParams(n_steps=a.scan_steps), seed=a.seed, out=a.out,
+                                             progress=not a.quiet)
+            rows = [f"{'object':<18} {'parts':>5} {'edge points':>11} {'cone jumps':>10}"]
+            for n in db.names:
+                rows.append(f"{n:<18} {report['parts'].get(n, 0):>5} {report['edge_points'].get(n, 0):>11} "
+                            f"{report['jumps'].get(n, 0):>10}")
+            rows.append(f"{pdb.n_parts} parts over {db.n_objects} objects (the paper: 64 over 20), "
+                        f"ready in {time.perf_counter() - t0:.1f} s")
+            print("\n".join(rows))
         elif a.command == "show":
             from .viz import gallery
             db = _load(a)

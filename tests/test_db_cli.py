@@ -41,3 +41,11 @@ def test_folder_with_a_bad_file(tmp_path, capsys):
     assert info["names"] == ["ball"] and info["skipped"][0][0].endswith("bad.obj")
     assert cli.main(["info", "--objects", "nonsense", "--out", out, "-q"]) == 2
     assert "unknown object subset" in capsys.readouterr().err
+
+
+def test_parts_subcommand_refuses_bad_settings_before_any_work(tmp_path, capsys):
+    assert cli.main(["parts", "--objects", "edges20", "--out", str(tmp_path), "--scan-steps", "0", "-q"]) == 2
+    assert "--scan-steps: must be ≥ 1" in capsys.readouterr().err
+    assert cli.main(["parts", "--objects", "edges20", "--out", str(tmp_path), "--profile", "mars", "-q"]) == 2
+    assert "--profile: 'mars'" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())                      # nothing was built

@@ -279,10 +279,11 @@ def part_database_key(db, profile: SensorProfile, params: PartScanParams, seed: 
     return h.hexdigest()[:16]
 
 
-def load_part_database(db, geom: TrueGeometry, profile: SensorProfile, params: PartScanParams = PartScanParams(),
+def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, params: PartScanParams = PartScanParams(),
                        seed: int = 0, out=None, progress: bool = True) -> tuple[PartDatabase, dict]:
     """The part database of ``db``: built once (:func:`build_part_database`), then cached as
-    ``parts-<key>.npz`` + ``.json`` (the report) in the database cache directory."""
+    ``parts-<key>.npz`` + ``.json`` (the report) in the database cache directory. ``geom``: the
+    true geometry of ``db``'s objects; None builds it only if the part database must be built."""
     import json
     import os
     from pathlib import Path
@@ -302,6 +303,9 @@ def load_part_database(db, geom: TrueGeometry, profile: SensorProfile, params: P
     if progress:
         print(f"building the part database of {len(db.names)} objects ({params.n_steps} scan steps each) ...",
               flush=True)
+    if geom is None:
+        from ..sensing.world import true_geometry_from_database
+        geom = true_geometry_from_database(db)
     part_db, report = build_part_database(jax.random.key(seed), db, geom, profile, params)
     out.mkdir(parents=True, exist_ok=True)
     p = part_db.parts
