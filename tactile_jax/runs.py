@@ -174,9 +174,9 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     objects of the simulator's ``geom`` (same object order). The sensor is the 324-sensel pad.
     """
     from .edges.follow import _frame, follow_step, init_follow
-    from .edges.parts import ScanState, _jump_pose
+    from .edges.parts import ScanState, _jump_pose, command_jump, needs_jump
     from .estimation.part_fitting import check_part_placement, overlap_fraction
-    from .estimation.part_recognition import init_slots, parts_step, segment_regions
+    from .estimation.part_recognition import init_slots, parts_step
     from .sensing.fusion import add_points, empty_cloud
     from .sensing.gripper import PAD_324
 
@@ -190,8 +190,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     cloud0 = empty_cloud(sp.cloud_capacity)
     # the first press: from a random direction towards the workspace centre (the object's place)
     R, t = _jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
-    st0 = st0._replace(R=R, t=t, heading=R[:, 0], standoff=jnp.float32(0.0),
-                       travel=jnp.float32(2.0 * sp.s_obj_max))
+    st0 = command_jump(st0, jnp.array(True), R, t, sp.s_obj_max)
     carry0 = (ScanState(st0, cloud0, jnp.int32(0)), init_slots(rp))
 
     def body(carry, k):
@@ -204,8 +203,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         # feedback (Fig. 10): leave the current region once it is recognised
         on_current = (slots.label == st.current) & (st.current >= 0)
         done_region = config.explore_recognised & jnp.any(pi.recognised & on_current)
-        open_left = jnp.any(st.end_open & (st.end_label >= 0))
-        jump = (~open_left & info.contact) | (~info.contact & (s.edges.regaining | ~st.regaining)) | done_region
+        jump = needs_jump(s.edges, st, info.contact) | done_region
         # where to: the best hypothesis's part farthest from every contact, else the widest cone
         centres = jnp.einsum("ij,pjk->pik", pi.T_world_obj, part_db.T_obj_part)[:, :3, 3]        # (P, 3)
         d_c = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], jnp.sum((centres[:, None] - cloud.points[None]) ** 2, -1),
@@ -220,12 +218,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         R_c, t_c = _jump_pose(k_j, st, cloud, T_world_obj, dirs, sp)
         R_p, t_p = _frame(-out, st.R[:, 0]), centres[q] + 0.5 * sp.s_obj_max * out
         R_j, t_j = jnp.where(use_part, R_p, R_c), jnp.where(use_part, t_p, t_c)
-        st = st._replace(R=jnp.where(jump, R_j, st.R), t=jnp.where(jump, t_j, st.t),
-                         current=jnp.where(jump, -1, st.current),
-                         heading=jnp.where(jump, R_j[:, 0], st.heading),
-                         standoff=jnp.where(jump, 0.0, st.standoff),
-                         travel=jnp.where(jump, 2.0 * sp.s_obj_max, st.travel),
-                         regaining=st.regaining & ~jump, done=jnp.where(jump, False, st.done))
+        st = command_jump(st, jump, R_j, t_j, sp.s_obj_max)
 
         # Fig. 19 metrics on the largest region (slot 0)
         tp = pi.top_parts[0]
@@ -233,12 +226,10 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
             ok, _ = check_part_placement(T_world_obj, part_db.T_obj_part[jnp.maximum(p_, 0)], T_, rp.fitting)
             return (p_ >= 0) & (part_db.part_object[jnp.maximum(p_, 0)] == obj) & ok
         top5 = jnp.any(jax.vmap(correct)(tp, pi.top_T_world_part[0])) & pi.region_valid[0]
-        _, masks = segment_regions(st.points, st.label, cloud.points, cloud.mask, rp, fp.max_labels)
-
         def cover(pidx):
             T_wp = T_world_obj @ part_db.T_obj_part[pidx]
             return overlap_fraction(pdb.coarse_points[pidx], pdb.coarse_mask[pidx], T_wp, cloud.points,
-                                    masks[0], rp.fitting.overlap_dist)
+                                    pi.region_mask[0], rp.fitting.overlap_dist)
 
         cov = jax.vmap(cover)(jnp.arange(P))
         explored = jnp.max(jnp.where(part_db.part_object == obj, cov, 0.0))

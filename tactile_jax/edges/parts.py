@@ -81,6 +81,24 @@ def _jump_pose(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions,
     return _frame(-axis, st.R[:, 0]), vertex + params.s_obj_max * axis
 
 
+def needs_jump(prev: EdgeState, st: EdgeState, contact: jax.Array) -> jax.Array:
+    """A cone (or part) jump is due: the press touched and no open end point is left, or it
+    found no contact and there is nothing to regain from (no contact yet, or a regain failed)."""
+    open_left = jnp.any(st.end_open & (st.end_label >= 0))
+    return (~open_left & contact) | (~contact & (prev.regaining | ~st.regaining))
+
+
+def command_jump(st: EdgeState, jump: jax.Array, R: jax.Array, t: jax.Array, s_obj_max: float) -> EdgeState:
+    """Where ``jump``: the next press starts at pose (R, t) with no stand-off and travels up to
+    ``2 s_obj_max``; no edge is being followed."""
+    return st._replace(R=jnp.where(jump, R, st.R), t=jnp.where(jump, t, st.t),
+                       current=jnp.where(jump, -1, st.current),
+                       heading=jnp.where(jump, R[:, 0], st.heading),
+                       standoff=jnp.where(jump, 0.0, st.standoff),
+                       travel=jnp.where(jump, 2.0 * s_obj_max, st.travel),
+                       regaining=st.regaining & ~jump, done=jnp.where(jump, False, st.done))
+
+
 def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, params: PartScanParams,
               pad: PadSpec = PAD_324):
     """One scan step: an edge-following step, then a cone jump is commanded if no open end point
@@ -88,16 +106,9 @@ def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, pa
     k_follow, k_jump = jax.random.split(key)
     st, info = follow_step(k_follow, s.edges, geom, obj, T_world_obj, profile, params.follow, pad)
     cloud = add_points(s.cloud, info.contacts, info.contact_mask, params.cloud_res)
-    open_left = jnp.any(st.end_open & (st.end_label >= 0))
-    jump = (~open_left & info.contact) | (~info.contact & ~st.regaining) | (~info.contact & s.edges.regaining)
+    jump = needs_jump(s.edges, st, info.contact)
     R, t = _jump_pose(k_jump, st, cloud, T_world_obj, directions, params)
-    st = st._replace(R=jnp.where(jump, R, st.R), t=jnp.where(jump, t, st.t),
-                     current=jnp.where(jump, -1, st.current),
-                     heading=jnp.where(jump, R[:, 0], st.heading),
-                     standoff=jnp.where(jump, 0.0, st.standoff),
-                     travel=jnp.where(jump, 2.0 * params.s_obj_max, st.travel),
-                     regaining=st.regaining & ~jump,
-                     done=jnp.where(jump, False, st.done))
+    st = command_jump(st, jump, R, t, params.s_obj_max)
     n_pts = jnp.sum(st.label >= 0)
     return ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), ScanInfo(info.contact, jump, n_pts)
 
@@ -115,8 +126,7 @@ def scan_object(key: jax.Array, geom: TrueGeometry, obj: jax.Array, profile: Sen
     st0 = init_follow(jnp.eye(3), jnp.zeros(3), params.follow)
     cloud0 = empty_cloud(params.cloud_capacity)
     R, t = _jump_pose(k0, st0, cloud0, T, directions, params)
-    st0 = st0._replace(R=R, t=t, heading=R[:, 0], standoff=jnp.float32(0.0),
-                       travel=jnp.float32(2.0 * params.s_obj_max))
+    st0 = command_jump(st0, jnp.array(True), R, t, params.s_obj_max)
     s0 = ScanState(st0, cloud0, jnp.int32(0))
     keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(params.n_steps))
     return jax.lax.scan(lambda s, k: scan_step(k, s, geom, obj, T, profile, directions, params, pad), s0, keys)
@@ -197,7 +207,7 @@ class PartDatabase:
 
 def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
     """An :class:`PartDatabase` from the parts of objects of ``db`` (same database parameters)."""
-    from ..objects.database import (_from_arrays, _pad_stack)  # the database's own assembly
+    from ..objects.database import _assemble, _from_arrays  # the database's own assembly
     if not parts:
         raise ValueError("no parts: the scan found no cumulative edge with enough points "
                          "(PartScanParams.min_edge_points)")
@@ -205,38 +215,34 @@ def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
     built = []
     for part in parts:
         Tinv = np.linalg.inv(part.T_obj_part)
-        fine = np.asarray(db.fine_cloud(part.obj))[part.fine_idx]
-        fn = np.asarray(db.fine_normals[part.obj])[np.asarray(db.fine_mask[part.obj])][part.fine_idx]
-        coarse = np.asarray(db.coarse_cloud(part.obj))[part.coarse_idx]
-        cn = np.asarray(db.coarse_normals[part.obj])[np.asarray(db.coarse_mask[part.obj])][part.coarse_idx]
-        feats = np.asarray(db.features[part.obj])[np.asarray(db.coarse_mask[part.obj])][part.coarse_idx]
+        fmask, cmask = np.asarray(db.fine_mask[part.obj]), np.asarray(db.coarse_mask[part.obj])
+        fine = db.fine_cloud(part.obj)[part.fine_idx]
+        fn = np.asarray(db.fine_normals[part.obj])[fmask][part.fine_idx]
+        coarse = db.coarse_cloud(part.obj)[part.coarse_idx]
+        cn = np.asarray(db.coarse_normals[part.obj])[cmask][part.coarse_idx]
+        feats = np.asarray(db.features[part.obj])[cmask][part.coarse_idx]
         to = lambda x: x @ Tinv[:3, :3].T + Tinv[:3, 3]
         rot = lambda n: n @ Tinv[:3, :3].T
         fld = build_distance_field(to(fine), p.field_resolution, p.field_margin, p.far_resolution, p.far_margin)
         built.append(dict(fine=to(fine), fine_n=rot(fn), coarse=to(coarse), coarse_n=rot(cn), feats=feats,
                           field=fld))
     names = [f"{db.names[q.obj]}/{k}" for k, q in enumerate(parts)]
-    fp, fm = _pad_stack([b["fine"] for b in built], np.float32)
-    fnn, _ = _pad_stack([b["fine_n"] for b in built], np.float32)
-    cp, cm = _pad_stack([b["coarse"] for b in built], np.float32)
-    cnn, _ = _pad_stack([b["coarse_n"] for b in built], np.float32)
-    ft, _ = _pad_stack([b["feats"] for b in built], np.float32)
-    obj_of = np.concatenate([np.full(len(b["coarse"]), i, np.int32) for i, b in enumerate(built)])
-    pt = np.concatenate([np.arange(len(b["coarse"]), dtype=np.int32) for b in built])
-    src = [q.obj for q in parts]
-    arrays = dict(fine_points=fp, fine_normals=fnn, fine_mask=fm, coarse_points=cp, coarse_normals=cnn,
-                  coarse_mask=cm, features=ft, feat_matrix=ft[obj_of, pt], feat_obj=obj_of, feat_point=pt,
-                  extents=np.asarray(db.extents)[src], mesh_vertices=np.asarray(db.mesh_vertices)[src],
-                  mesh_faces=np.asarray(db.mesh_faces)[src],
-                  mesh_n_vertices=np.asarray(db.mesh_n_vertices)[src],
-                  mesh_n_faces=np.asarray(db.mesh_n_faces)[src])
-    from ..geometry import DistanceField
-    for k in DistanceField._fields:
-        arrays["field_" + k] = np.stack([np.asarray(getattr(b["field"], k)) for b in built])
+    # each part carries its object's mesh (the true geometry, for pictures; sensing uses ``db``'s)
+    arrays = _assemble(names, {n: db.mesh(q.obj) for n, q in zip(names, parts)}, built)
     pdb = _from_arrays(arrays, names, p, {"kind": "parts"})
-    return PartDatabase(pdb, jnp.asarray(src, jnp.int32), jnp.asarray(np.stack([q.T_obj_part for q in parts]),
-                                                                     jnp.float32),
+    return PartDatabase(pdb, jnp.asarray([q.obj for q in parts], jnp.int32),
+                        jnp.asarray(np.stack([q.T_obj_part for q in parts]), jnp.float32),
                         tuple(db.names), jnp.asarray([len(q.fine_idx) for q in parts], jnp.int32))
+
+
+def _database_arrays(d) -> dict[str, np.ndarray]:
+    """The arrays of an ObjectDatabase under the names of its cache file (the inverse of
+    ``_from_arrays``)."""
+    import dataclasses
+    out = {f.name: np.asarray(getattr(d, f.name)) for f in dataclasses.fields(d)
+           if not f.metadata.get("static") and f.name != "field"}
+    out.update({"field_" + k: np.asarray(v) for k, v in d.field._asdict().items()})
+    return out
 
 
 def build_part_database(key: jax.Array, db, geom: TrueGeometry, profile: SensorProfile,
@@ -288,7 +294,6 @@ def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, pa
     import os
     from pathlib import Path
     from ..objects.database import _from_arrays, default_cache_dir
-    from ..geometry import DistanceField
     out = Path(out) if out is not None else default_cache_dir()
     key = part_database_key(db, profile, params, seed)
     npz, js = out / f"parts-{key}.npz", out / f"parts-{key}.json"
@@ -309,12 +314,7 @@ def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, pa
     part_db, report = build_part_database(jax.random.key(seed), db, geom, profile, params)
     out.mkdir(parents=True, exist_ok=True)
     p = part_db.parts
-    arrays = {f: np.asarray(getattr(p, f)) for f in ("fine_points", "fine_normals", "fine_mask", "coarse_points",
-                                                     "coarse_normals", "coarse_mask", "features", "feat_matrix",
-                                                     "feat_obj", "feat_point", "extents", "mesh_vertices",
-                                                     "mesh_faces", "mesh_n_vertices", "mesh_n_faces")}
-    for k in DistanceField._fields:
-        arrays["field_" + k] = np.asarray(getattr(p.field, k))
+    arrays = _database_arrays(p)
     arrays.update(part_object=np.asarray(part_db.part_object), T_obj_part=np.asarray(part_db.T_obj_part),
                   n_points=np.asarray(part_db.n_points))
     tmp = npz.with_name(npz.name + f".{os.getpid()}.tmp")

@@ -51,7 +51,7 @@ class PartStepInfo(NamedTuple):
     region_valid: (G,); region_points: (G,) pts_r; top_parts: (G, top_k) part indices ranked,
     top_T_world_part: (G, top_k, 4, 4) their poses;
     overlap: (G,) n_overlap / N of the best match; recognised: (G,) both criteria hold;
-    member: (G,) regions in the best hypothesis."""
+    member: (G,) regions in the best hypothesis; region_mask: (G, M) each region's contact points."""
 
     obj: jax.Array
     T_world_obj: jax.Array
@@ -63,6 +63,7 @@ class PartStepInfo(NamedTuple):
     overlap: jax.Array
     recognised: jax.Array
     member: jax.Array
+    region_mask: jax.Array
 
 
 def init_slots(params: PartRecognitionParams) -> RegionSlots:
@@ -135,5 +136,5 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     ov, rec = jax.vmap(evaluate)(jnp.arange(G))
     k = min(params.top_k, part.shape[1])
     info = PartStepInfo(obj, T, weight, valid, n_pts, part[:, :k], T_wp[:, :k], jnp.where(valid, ov, 0.0), rec,
-                        member)
+                        member, masks)
     return RegionSlots(lab, new_p), info
