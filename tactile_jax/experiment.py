@@ -219,7 +219,7 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
         raise ConfigError(f"experiment.n_steps: expected an integer ≥ 1, got {n_steps!r}")
     strategy, tries = explo.get("strategy", "random"), explo.get("tries", 3)
     from .edges.parts import PartScanParams
-    scan = from_dict(PartScanParams, {k: v for k, v in (db.get("parts") or {}).items()}, "db.parts")
+    scan = from_dict(PartScanParams, db.get("parts") or {}, "db.parts")
     fusion = cfg.get("fusion")
     variants = exp.get("variants")
     if variants:
