@@ -48,7 +48,7 @@ from .estimation.batch_ransac import PAPER_CASES
 from .estimation.bricppf import BRICPPFParams
 from .objects.database import DatabaseParams
 from .objects.meshio import LoadOptions
-from .metrics import pose_error, pose_error_symmetric, mean_ci, rate_ci
+from .metrics import POSE_ERROR_CAP, pose_error, pose_error_symmetric, mean_ci, rate_ci
 from .runs import PartsRunConfig, RunConfig, simulate_parts_run, simulate_run
 from .sensing.measure import FusionConfig
 
@@ -511,7 +511,9 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                     ok[i, s] = True
                     err[i, s], adds[i, s] = float(r["pose_error_mm"]), float(r["adds_mm"])
                 (sec_compile if r["includes_compile"] == "1" else sec).append(float(r["sec_per_run_step"]))
-            rate, pe, pa = rate_ci(hit, axis=0), mean_ci(err, ok, axis=0), mean_ci(adds, ok, axis=0)
+            cap_mm = (0.0, 1000 * POSE_ERROR_CAP)
+            rate = rate_ci(hit, axis=0)
+            pe, pa = mean_ci(err, ok, axis=0, bounds=cap_mm), mean_ci(adds, ok, axis=0, bounds=cap_mm)
             part = {}
             if sel[0].get("part_top5", "") != "":
                 top5 = np.zeros((len(keys), n_steps), bool)
@@ -519,7 +521,7 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 for r in sel:
                     i, s_ = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
                     top5[i, s_], expl[i, s_] = r["part_top5"] == "1", float(r["explored"])
-                pr, ex = rate_ci(top5, axis=0), mean_ci(expl, np.ones_like(top5), axis=0)
+                pr, ex = rate_ci(top5, axis=0), mean_ci(expl, np.ones_like(top5), axis=0, bounds=(0.0, 1.0))
                 part = {"part_rate": pr.value.tolist(), "part_rate_lo": pr.lo.tolist(),
                         "part_rate_hi": pr.hi.tolist(), "explored": ex.value.tolist(),
                         "explored_lo": ex.lo.tolist(), "explored_hi": ex.hi.tolist()}

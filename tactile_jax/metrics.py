@@ -95,10 +95,12 @@ def rate_ci(hits, axis: int = 0, z: float = 1.959963984540054) -> Interval:
                     np.where(empty, 0.0, np.clip(mid + half, 0, 1)), np.broadcast_to(n, k.shape))
 
 
-def mean_ci(x, valid=None, axis: int = 0, level: float = 0.95) -> Interval:
+def mean_ci(x, valid=None, axis: int = 0, level: float = 0.95, bounds: tuple[float, float] | None = None) -> Interval:
     """The mean of the valid entries of ``x`` along ``axis`` with a Student-t interval.
 
     Where fewer than two entries are valid the interval collapses to the mean (0 with none).
+    ``bounds``: the range the quantity can take (a fraction: (0, 1); a capped error: (0, cap));
+    the interval is clipped to it, since a t-interval of a few bounded values can leave it.
     """
     from scipy import stats
     x = np.asarray(x, np.float64)
@@ -110,7 +112,10 @@ def mean_ci(x, valid=None, axis: int = 0, level: float = 0.95) -> Interval:
     var = (dev ** 2).sum(axis) / np.maximum(n - 1, 1)
     t = stats.t.ppf(0.5 + level / 2, np.maximum(n - 1, 1))
     half = np.where(n >= 2, t * np.sqrt(var / np.maximum(n, 1)), 0.0)
-    return Interval(mean, mean - half, mean + half, n)
+    lo, hi = mean - half, mean + half
+    if bounds is not None:
+        lo, hi = np.clip(lo, *bounds), np.clip(hi, *bounds)
+    return Interval(mean, lo, hi, n)
 
 
 def confusion_matrix(obj_true, obj_est, n_objects: int) -> np.ndarray:

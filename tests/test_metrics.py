@@ -82,6 +82,17 @@ def test_mean_ci_is_the_student_t_interval_over_valid_entries(rng):
     assert np.all(none.value == 0) and np.all(np.isfinite(none.lo))
 
 
+def test_mean_ci_clips_to_the_bounds_of_the_quantity():
+    """Two explored fractions, 0.0 and 0.1: the t-interval (12.7 × half their spread) leaves
+    [0, 1]; with bounds it is clipped, and the mean is unchanged."""
+    x = np.array([[0.0], [0.1]])
+    free = mean_ci(x)
+    assert free.lo[0] < 0
+    b = mean_ci(x, bounds=(0.0, 1.0))
+    assert b.value[0] == pytest.approx(0.05)
+    assert b.lo[0] == 0.0 and b.hi[0] == pytest.approx(free.hi[0])
+
+
 def test_confusion_matrix_counts_and_bad_ids(rng):
     t = rng.integers(0, 5, 200)
     e = np.where(rng.random(200) < 0.1, -1, rng.integers(0, 5, 200))
