@@ -1,0 +1,48 @@
+"""Figs. 19 and 20 (recognition by parts, §5) at ``scale=small``: the 20-object edge database and
+its part database are built (24 scan steps per object at this scale), then each figure command
+writes its records, summary, tables and figures. In a module of its own so that pytest-xdist
+(``--dist loadfile``) runs both on one worker, which builds the two databases once."""
+
+import json
+
+import numpy as np
+import pytest
+
+import tactile_jax as tj
+
+from .test_experiment import composed
+
+
+@pytest.fixture(scope="module")
+def edges20(cache_dir):
+    return tj.load_database("edges20", out=cache_dir, progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fig", ["fig19", "fig20"])
+def test_parts_figures_at_small_scale(fig, edges20, cache_dir, tmp_path, monkeypatch):
+    # the part database is cached next to the object database, in the session's cache
+    monkeypatch.setenv("TACTILE_JAX_CACHE", str(cache_dir))
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
+    assert exp.by_parts and exp.db == "edges20" and exp.parts_scan.n_steps == 24
+    tj.run_experiment(exp, tmp_path, db=edges20, progress=False)
+
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert {g["object"] for g in s["groups"]} == set(exp.objects) | {"all"}
+    for g in s["groups"]:
+        assert len(g["rate"]) == exp.n_steps and all(0.0 <= x <= 1.0 for x in g["rate"])
+        assert all(np.isfinite(g["pose_error_mm"]))
+        # Fig. 19's quantities: top-5 part recognition and the explored share of a true part
+        for k in ("part_rate", "part_rate_lo", "part_rate_hi", "explored", "explored_lo", "explored_hi"):
+            assert len(g[k]) == exp.n_steps and all(0.0 <= x <= 1.0 for x in g[k]), (k, g[k])
+        assert all(lo <= v <= hi for lo, v, hi in zip(g["explored_lo"], g["explored"], g["explored_hi"]))
+    # the part database the runs matched against: every edges20 object was scanned
+    pdb = json.loads((tmp_path / "part_database.json").read_text())
+    assert set(pdb["parts"]) == set(edges20.names) and sum(pdb["parts"].values()) > 0
+    md = (tmp_path / "summary.md").read_text()
+    assert "Recognition by parts" in md and "The paper reports" in md
+    for name in ("figure.png", "figure.pdf", "parts_figure.png", "parts_figure.pdf", "runs.csv"):
+        assert (tmp_path / name).stat().st_size > 0
+    rows = (tmp_path / "runs.csv").read_text().splitlines()
+    assert len(rows) == 1 + len(exp.objects) * exp.n_runs * exp.n_steps
+    assert "part_top5" in rows[0] and "explored" in rows[0]
