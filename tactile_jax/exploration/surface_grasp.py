@@ -213,12 +213,16 @@ def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int):
 
     first = attempt(0)
 
-    def body(carry, i):
+    # a while loop, not a scan over all tries: most grasps touch at the first try, and the later
+    # tries (each a full closing and tactile image) then cost nothing; under vmap the loop runs
+    # while any run of the batch still lacks contact.
+    def cond(carry):
         best, tries = carry
-        done = jnp.any(best.valid)
-        m = attempt(i)
-        keep = lambda a, b: jnp.where(done, a, b)
-        return (jax.tree.map(keep, best, m), jnp.where(done, tries, i + 1)), None
+        return (tries < n_tries) & ~jnp.any(best.valid)
 
-    (best, tries), _ = jax.lax.scan(body, (first, jnp.asarray(1)), jnp.arange(1, n_tries))
+    def body(carry):
+        _, tries = carry
+        return attempt(tries), tries + 1
+
+    best, tries = jax.lax.while_loop(cond, body, (first, jnp.asarray(1)))
     return best, tries

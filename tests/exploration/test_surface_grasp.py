@@ -67,3 +67,20 @@ def test_steer_until_contact_keeps_the_first_success():
     first = next((i for i, u in enumerate(us) if u > 0.7), 5)
     assert int(tries) == first + 1
     assert float(m.u) == us[first]
+
+
+def test_steer_until_contact_vmapped_equals_single_calls():
+    """Under vmap the loop runs until every run has contact; each run still keeps its own first
+    success, or its last try when none touched (threshold 0.9: some runs never touch in 3 tries)."""
+    plan_fn = lambda k: jax.random.uniform(k)
+    meas = lambda k, u: _Meas(jnp.array([u > 0.9, False]), u)
+    f = jax.jit(lambda k: steer_until_contact(k, plan_fn, meas, 3))
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(7), i))(jnp.arange(16))
+    mb, tb = jax.jit(jax.vmap(f))(keys)
+    singles = [f(k) for k in keys]
+    np.testing.assert_array_equal(np.asarray(tb), [int(t) for _, t in singles])
+    np.testing.assert_array_equal(np.asarray(mb.u), [float(m.u) for m, _ in singles])
+    assert set(np.asarray(tb).tolist()) >= {1, 3}          # early and late (or failed) runs mixed
+    for (m, t) in singles:
+        if not bool(m.valid[0]):
+            assert int(t) == 3                             # none touched: the last try is kept
