@@ -3,7 +3,8 @@
 #                  experiment (4 objects x 8 runs x 10 steps, ~15 min on 2 CPU cores), prints the
 #                  recognition table and writes the figure to outputs/demo
 #   make test      creates .venv, installs, runs the whole test suite
-#   make figures   every paper figure (13-18, A1); SCALE=small for minutes on a CPU
+#   make figures   every paper figure (13-20, A1); SCALE=small for minutes on a CPU, SCALE=medium
+#                  for a CPU comparison with the paper (5 runs x 10 steps)
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python

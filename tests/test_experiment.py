@@ -30,6 +30,7 @@ PAPER = {"fig13": (50, 40, "underwater", "paper45", ("pitcher",)),
 TINY = ["estimator.n_particles=8", "estimator.ransac.n_triplets=4", "estimator.ransac.n_registrations=32",
         "estimator.eval_contacts=128", "estimator.icp_iter=4"]
 TIMING = ("sec_per_run_step", "includes_compile")
+SCALES = {"small": (2, 3), "medium": (5, 10)}                     # runs per object and variant, steps
 
 
 def composed(*overrides) -> dict:
@@ -37,14 +38,14 @@ def composed(*overrides) -> dict:
         return OmegaConf.to_container(compose("config", overrides=list(overrides)), resolve=True)
 
 
-@pytest.mark.parametrize("scale", ["paper", "small"])
+@pytest.mark.parametrize("scale", ["paper", "medium", "small"])
 @pytest.mark.parametrize("fig", FIGURES)
 def test_experiment_files_compose_and_validate(fig, scale):
     exp = tj.experiment_from_config(composed(f"experiment={fig}", f"scale={scale}"))
     assert exp.name == fig and exp.title and exp.paper
     assert set(exp.objects) <= set(tj.object_names(exp.db))
-    if scale == "small":
-        assert exp.n_runs == 2 and exp.n_steps == 3
+    if scale in SCALES:
+        assert (exp.n_runs, exp.n_steps) == SCALES[scale]
     elif fig in PAPER:
         assert (exp.n_runs, exp.n_steps, exp.profile, exp.db, exp.objects) == PAPER[fig]
     if fig == "fig13":
@@ -60,7 +61,7 @@ def test_experiment_files_compose_and_validate(fig, scale):
         f = r.recognition.fitting
         assert (f.n_init, f.t_matches, f.n_rounds, f.q_tries, f.k_tries) == (100, 50, 100, 50, 100)
         assert r.recognition.bricppf.n_particles == 100 and f.overlap_frac == 0.3
-        assert exp.parts_scan.n_steps == (24 if scale == "small" else 300)
+        assert exp.parts_scan.n_steps == {"small": 24, "medium": 60, "paper": 300}[scale]
     else:
         assert not exp.by_parts and exp.parts_scan is None
     hash(exp)                                                    # static: usable under jit
