@@ -40,6 +40,18 @@ def test_figure_commands_at_small_scale(fig, db45, cache_dir, tmp_path):
     check_figure_at_small_scale(fig, db45, cache_dir, tmp_path)
 
 
+def check_paper_table(fig, exp, out):
+    """experiments/paper_table.py reads the figure's outputs: one row per compared quantity and
+    matching variant, at the paper's step, or at our last one when our runs are shorter."""
+    from experiments import paper_table
+    rows = paper_table.rows_for(out)
+    points = paper_table.PAPER[fig]
+    assert len(rows) == sum(sum(sub in v.label for v in exp.variants) for sub, *_ in points) > 0
+    steps = [min(step, exp.n_steps) for sub, _, step, *_ in points for v in exp.variants if sub in v.label]
+    assert [int(r[4].split()[0]) for r in rows] == steps
+    assert all(r[0] == fig and f"{exp.n_runs} runs × {exp.n_steps} steps" in r[2] for r in rows)
+
+
 def check_figure_at_small_scale(fig, db45, cache_dir, tmp_path):
     exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
     db = db45 if exp.db == "paper45" else tj.load_database(exp.db, out=cache_dir, progress=False)
@@ -52,3 +64,4 @@ def check_figure_at_small_scale(fig, db45, cache_dir, tmp_path):
         assert all(np.isfinite(g["pose_error_mm"]))
     for name in ("summary.md", "figure.png", "figure.pdf", "runs.csv"):
         assert (tmp_path / name).stat().st_size > 0
+    check_paper_table(fig, exp, tmp_path)

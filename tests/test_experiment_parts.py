@@ -11,6 +11,7 @@ import pytest
 import tactile_jax as tj
 
 from .test_experiment import composed
+from .test_experiment_figures import check_paper_table
 
 
 @pytest.fixture(scope="module")
@@ -46,3 +47,4 @@ def test_parts_figures_at_small_scale(fig, edges20, cache_dir, tmp_path, monkeyp
     rows = (tmp_path / "runs.csv").read_text().splitlines()
     assert len(rows) == 1 + len(exp.objects) * exp.n_runs * exp.n_steps
     assert "part_top5" in rows[0] and "explored" in rows[0]
+    check_paper_table(fig, exp, tmp_path)
