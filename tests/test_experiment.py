@@ -15,7 +15,7 @@ import tactile_jax as tj
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
-FIGURES = ["demo", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18", "fig19", "fig20"]   # figA1: below
+FIGURES = ["demo", "check_bricppf", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18", "fig19", "fig20"]   # figA1: below
 # what each figure runs at paper scale (§6.1): runs, steps, profile, database, objects
 PAPER = {"fig13": (50, 40, "underwater", "paper45", ("pitcher",)),
          "fig14": (20, 40, "underwater", "paper45", ("pitcher",)),
@@ -25,7 +25,9 @@ PAPER = {"fig13": (50, 40, "underwater", "paper45", ("pitcher",)),
          "fig18": (20, 20, "ground", "paper5", ("pitcher", "nut", "sphere")),
          # §6.2: 20 runs each; Fig. 19 spreads its 20 runs over four objects with clear edges
          "fig19": (5, 20, "ground", "edges20", ("cube_8cm", "l_bracket", "hex_prism", "u_channel")),
-         "fig20": (20, 20, "ground", "edges20", ("pitcher", "teapot", "martini_glass"))}
+         "fig20": (20, 20, "ground", "edges20", ("pitcher", "teapot", "martini_glass")),
+         # not a figure: issue 4's end-to-end check of the estimator
+         "check_bricppf": (20, 10, "ground", "paper45", ("pitcher", "cuboid", "sphere", "nut"))}
 # a tiny estimator (compiles and runs in about a minute on 2 cores)
 TINY = ["estimator.n_particles=8", "estimator.ransac.n_triplets=4", "estimator.ransac.n_registrations=32",
         "estimator.eval_contacts=128", "estimator.icp_iter=4"]
