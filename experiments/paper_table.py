@@ -6,7 +6,10 @@ Reads ``<dir>/<fig>/summary.json`` and ``experiment.json`` (as written by ``pyth
 experiments.run experiment=<fig> hydra.run.dir=<dir>/<fig>``) for each figure present. The paper's
 numbers are read off its figures and text (§6); each row compares them with ours at the paper's
 step, or at our last step when our runs are shorter (the row says so). "all" pools the figure's
-objects; "worst" is its lowest object. Rates carry their 95 % Wilson interval.
+objects; "worst" is its lowest object. Rates carry their 95 % Wilson interval. The pose error is
+§6.1.3's (mean distance of corresponding points, capped at 4 cm), then the symmetry-aware ADD-S,
+over the runs that recognised the object; for a symmetric object (sphere, nut, cylinders) only
+ADD-S is meaningful, since every rotation about the symmetry fits the contacts equally.
 """
 
 from __future__ import annotations
@@ -58,7 +61,8 @@ def rows_for(fig_dir: Path) -> list[list[str]]:
             worst = min(per_obj, key=lambda t: t[1]) if per_obj else ("—", float("nan"))
             err = _at(allg, "pose_error_mm", st) if q == "rate" else None
             n_err = _at(allg, "pose_error_n", st) if q == "rate" else None
-            err_s = f"{err:.1f} mm (n={n_err})" if n_err else "—"
+            adds = _at(allg, "adds_mm", st) if q == "rate" else None
+            err_s = f"{err:.1f} / {adds:.1f} mm (n={n_err})" if n_err else "—"
             verdict = "—" if lower is None else ("meets" if v >= lower else "below")
             step_s = str(st) if st == step else f"{st} (paper: {step})"
             out.append([fig, variant, setting, q, step_s, paper, ours, f"{worst[0]} {worst[1]:.2f}",
@@ -77,7 +81,7 @@ def main() -> None:
     if not figs:
         raise SystemExit(f"paper_table: no summary.json under {', '.join(a.dirs)}")
     head = ["figure", "variant", "our setting", "quantity", "step", "paper", "ours (all objects)",
-            "worst object", "our pose error", "vs paper's bound"]
+            "worst object", "our pose error §6.1.3 / ADD-S", "vs paper's bound"]
     rows = [r for f in figs for r in rows_for(f)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
