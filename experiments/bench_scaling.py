@@ -93,7 +93,7 @@ def main() -> None:
         c0 = min(c, a.per_device)
         if reference is None:
             reference = first[:c0]
-        same = bool(np.array_equal(first[:c0], reference))
+        same = "—" if k == counts[0] else ("yes" if np.array_equal(first[:c0], reference) else "NO")
         for n in (int(x) for x in a.runs.split(",")):
             t0 = time.perf_counter()
             for s in range(0, n, c):
@@ -105,11 +105,11 @@ def main() -> None:
             rate_one.setdefault(n, rate if k == 1 else None)
             eff = rate / (k * rate_one[n]) if rate_one.get(n) else float("nan")
             rows.append([str(k), str(n), str(a.steps), str(c), f"{rate:.1f}", f"{eff:.2f}", f"{t_compile:.1f}",
-                         f"{_peak_per_device(devs) / 2**30:.2f}", "yes" if same else "NO"])
+                         f"{_peak_per_device(devs) / 2**30:.2f}", same])
             print(rows[-1], flush=True)
     emit_table("BRICPPF scaling over devices" + (" (--small estimator)" if a.small else ""),
                ["devices", "runs", "steps", "chunk", "run-steps/s", "efficiency", "first chunk incl. compile (s)",
-                "peak memory per device (GiB)", "first chunk = one device"], rows, a.out)
+                "peak memory per device (GiB)", f"first chunk = {counts[0]} device(s)"], rows, a.out)
 
 
 if __name__ == "__main__":
