@@ -50,7 +50,8 @@ def rows_for(fig_dir: Path) -> list[list[str]]:
         groups = [g for g in s["groups"] if sub in g["variant"]]
         for variant in dict.fromkeys(g["variant"] for g in groups):
             gs = [g for g in groups if g["variant"] == variant]
-            allg = next(g for g in gs if g["object"] == "all")
+            # the pooled group; a one-object figure has only its object's
+            allg = next((g for g in gs if g["object"] == "all"), gs[0])
             st = min(step, n_steps)
             v = _at(allg, q, st)
             if q in ("rate", "part_rate"):
