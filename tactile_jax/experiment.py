@@ -450,7 +450,8 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
             open(p, "wb"), runs=runs, obj_true=np.full(n, o), T_true=T_true[:n], obj=r.obj,
             T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
             pose_error=err, adds=adds, valid=ok, seconds=dt,
-            **({"part_top5": r.part_top5, "explored": r.explored} if exp.by_parts else {})))
+            **({"part_top5": r.part_top5, "part_top5_placed": r.part_top5_placed, "explored": r.explored}
+               if exp.by_parts else {})))
         _write_atomic(rec_dir / f"{stem}.csv", write_csv)          # the csv marks the chunk done
         if bar is not None:
             bar.update(n)
@@ -572,8 +573,9 @@ def _summary_md(summary: dict, exp: dict) -> str:
             tail = " | |"
         lines.append(f"| {g['variant']} | {g['object']} | {g['runs']} | " + " | ".join(cells) + tail)
     if any("part_rate" in g for g in summary["groups"]):
-        lines += ["", "Recognition by parts: a correct part among the top five of the largest region "
-                  "[95 % Wilson interval] / the share of a true part explored, per step (Fig. 19).", "",
+        lines += ["", "Recognition by parts: a correct part (one of the true object's, as §6.2.2 counts it; "
+                  "the records' npz also holds part_top5_placed, which requires its pose too) among the "
+                  "top five of the largest region [95 % Wilson interval] / the share of a true part explored, per step (Fig. 19).", "",
                   "| variant | object | " + " | ".join(f"step {s}" for s in steps) + " |",
                   "|---|---|" + "---:|" * len(steps)]
         for g in summary["groups"]:

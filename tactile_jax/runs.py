@@ -151,9 +151,11 @@ class PartsRunConfig:
 
 class PartsRunResult(NamedTuple):
     """Per step (leading axis n_steps): obj, T_world_obj, weight (eq. 11) of the best object
-    hypothesis; contact; cloud_size; part_top5: a correct part (the true object's, placed within
-    CheckPartPlacement's thresholds of the truth) is among the top five of the largest region
-    (Fig. 19 left); explored: the largest share of a true part covered by that region (Fig. 19
+    hypothesis; contact; cloud_size; part_top5: a correct part (one of the true object's) is among
+    the top five matches of the largest region, the measure of Fig. 19 left (§6.2.2 counts "at
+    least one correct part ranked in the top five", pose unchecked); part_top5_placed: the same,
+    with that part also placed within CheckPartPlacement's thresholds of its true pose (ours,
+    stricter); explored: the largest share of a true part covered by that region (Fig. 19
     right); n_regions: regions with enough points."""
 
     obj: jax.Array
@@ -162,6 +164,7 @@ class PartsRunResult(NamedTuple):
     contact: jax.Array
     cloud_size: jax.Array
     part_top5: jax.Array
+    part_top5_placed: jax.Array
     explored: jax.Array
     n_regions: jax.Array
 
@@ -224,8 +227,11 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         tp = pi.top_parts[0]
         def correct(p_, T_):
             ok, _ = check_part_placement(T_world_obj, part_db.T_obj_part[jnp.maximum(p_, 0)], T_, rp.fitting)
-            return (p_ >= 0) & (part_db.part_object[jnp.maximum(p_, 0)] == obj) & ok
-        top5 = jnp.any(jax.vmap(correct)(tp, pi.top_T_world_part[0])) & pi.region_valid[0]
+            right = (p_ >= 0) & (part_db.part_object[jnp.maximum(p_, 0)] == obj)
+            return right, right & ok
+        right, placed = jax.vmap(correct)(tp, pi.top_T_world_part[0])
+        top5 = jnp.any(right) & pi.region_valid[0]
+        top5_placed = jnp.any(placed) & pi.region_valid[0]
         def cover(pidx):
             T_wp = T_world_obj @ part_db.T_obj_part[pidx]
             return overlap_fraction(pdb.coarse_points[pidx], pdb.coarse_mask[pidx], T_wp, cloud.points,
@@ -233,8 +239,8 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
 
         cov = jax.vmap(cover)(jnp.arange(P))
         explored = jnp.max(jnp.where(part_db.part_object == obj, cov, 0.0))
-        out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, explored,
-                jnp.sum(pi.region_valid))
+        out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, top5_placed,
+                explored, jnp.sum(pi.region_valid))
         return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), slots), out_
 
     keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(config.n_steps))

@@ -151,6 +151,9 @@ def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     assert set(np.asarray(rb.obj).ravel()) <= {-1} | set(np.asarray(part_db.part_object).tolist())
     assert bool(rb.contact.all())
     assert ((np.asarray(rb.explored) >= 0) & (np.asarray(rb.explored) <= 1)).all()
+    # a part placed at its true pose is a correct part: placed implies the paper's top-5 hit
+    assert not (np.asarray(rb.part_top5_placed) & ~np.asarray(rb.part_top5)).any()
     assert (np.asarray(rb.cloud_size[:, -1]) > np.asarray(rb.cloud_size[:, 0])).all()   # the cloud grows
     np.testing.assert_array_equal(np.asarray(rb.obj[1]), np.asarray(r1.obj))
+    np.testing.assert_array_equal(np.asarray(rb.part_top5[1]), np.asarray(r1.part_top5))
     np.testing.assert_allclose(np.asarray(rb.explored[1]), np.asarray(r1.explored), atol=1e-6)
