@@ -20,7 +20,6 @@ float64, cKDTree, one particle at a time) against the jitted JAX step vmapped ov
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import resource
 import time
 
@@ -29,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
-from benchlib import emit_table
+from benchlib import emit_table, with_triplet_batch
 
 ref_np = tj.estimation_reference
 GROUND = tj.GROUND
@@ -73,10 +72,7 @@ def main() -> None:
     g = tj.Gripper()
     rows = []
     for est in [e for e in a.estimators.split(",") if e]:      # --estimators "": the step table only
-        cfg = tj.RunConfig(n_steps=a.steps, estimator=est)
-        if a.triplet_batch:
-            cfg = dataclasses.replace(cfg, bricppf=dataclasses.replace(
-                cfg.bricppf, ransac=dataclasses.replace(cfg.bricppf.ransac, triplet_batch=a.triplet_batch)))
+        cfg = with_triplet_batch(tj.RunConfig(n_steps=a.steps, estimator=est), a.triplet_batch)
 
         @jax.jit
         def runs(ids, objs, T):

@@ -26,7 +26,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 import tactile_jax as tj
 from bench_estimator import _peak_bytes, _poses
-from benchlib import emit_table
+from benchlib import emit_table, with_triplet_batch
 
 
 def _run_config(steps: int, small: bool, triplet_batch: int) -> "tj.RunConfig":
@@ -35,15 +35,13 @@ def _run_config(steps: int, small: bool, triplet_batch: int) -> "tj.RunConfig":
     if small:
         p = dataclasses.replace(p, n_particles=8, icp_iter=4, eval_contacts=128,
                                 ransac=dataclasses.replace(p.ransac, n_triplets=4, n_registrations=32))
-    if triplet_batch:
-        p = dataclasses.replace(p, ransac=dataclasses.replace(p.ransac, triplet_batch=triplet_batch))
-    return dataclasses.replace(cfg, bricppf=p)
+    return with_triplet_batch(dataclasses.replace(cfg, bricppf=p), triplet_batch)
 
 
 def _peak_per_device(devs) -> float:
     """The largest peak bytes in use over ``devs`` (GPU), else the process's maximum RSS."""
-    peaks = [d.memory_stats().get("peak_bytes_in_use", 0) for d in devs
-             if hasattr(d, "memory_stats") and d.memory_stats()]
+    stats = [d.memory_stats() if hasattr(d, "memory_stats") else None for d in devs]
+    peaks = [st.get("peak_bytes_in_use", 0) for st in stats if st]
     return float(max(peaks)) if peaks else _peak_bytes()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 
@@ -31,3 +32,13 @@ def emit_table(title: str, columns: list[str], rows: list[list[str]], out: str |
         with open(out, "a") as f:
             f.write(text + "\n\n")
     return text
+
+
+def with_triplet_batch(cfg, triplet_batch: int):
+    """``cfg`` (a ``tj.RunConfig``) with Batch RANSAC's triplets scored ``triplet_batch`` at a time
+    (0: unchanged), which bounds the candidate entries of one fused kernel."""
+    if not triplet_batch:
+        return cfg
+    p = cfg.bricppf
+    return dataclasses.replace(cfg, bricppf=dataclasses.replace(
+        p, ransac=dataclasses.replace(p.ransac, triplet_batch=triplet_batch)))
