@@ -66,8 +66,8 @@ from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Grip
 from .sensing.fusion import ContactCloud, Occupancy, free_space_cloud
 from .sensing.measure import FusionConfig, Fused, Measurement, fuse, init_fused, measure
 
-from .edges import (EdgeParams, EdgeState, FollowParams, PadEdges, canny, follow_edges, follow_step,
-                    init_follow, pad_edges, press_aligned, sobel)
+from .edges import (EdgeParams, EdgeSplitParams, EdgeState, FollowParams, PadEdges, canny, follow_edges,
+                    follow_step, init_follow, pad_edges, press_aligned, sobel, split_at_corners)
 from .edges.parts import (Part, PartDatabase, PartScanParams, assemble_part_database,
                           build_part_database, parts_from_scan, scan_object)
 from .estimation.part_fitting import (PartFittingParams, PartHypotheses, PartMatches,

@@ -178,6 +178,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     """
     from .edges.follow import _frame, follow_step, init_follow
     from .edges.parts import ScanState, _jump_pose, command_jump, needs_jump
+    from .edges.segments import split_at_corners
     from .estimation.part_fitting import check_part_placement, overlap_fraction
     from .estimation.part_recognition import init_slots, parts_step
     from .sensing.fusion import add_points, empty_cloud
@@ -201,10 +202,14 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         k_f, k_j, k_r = jax.random.split(k, 3)
         st, info = follow_step(k_f, s.edges, geom, obj, T_world_obj, profile, fp, PAD_324)
         cloud = add_points(s.cloud, info.contacts, info.contact_mask, sp.cloud_res)
-        slots, pi = parts_step(k_r, slots, st.points, st.label, cloud.points, cloud.mask, pdb,
-                               part_db.part_object, part_db.T_obj_part, rp, fp.max_labels)
-        # feedback (Fig. 10): leave the current region once it is recognised
-        on_current = (slots.label == st.current) & (st.current >= 0)
+        # regions follow edge segments, split at corners as the part database's edges were
+        seg = split_at_corners(st.points, st.label, sp.split)
+        slots, pi = parts_step(k_r, slots, st.points, seg, cloud.points, cloud.mask, pdb,
+                               part_db.part_object, part_db.T_obj_part, rp, fp.capacity)
+        # feedback (Fig. 10): leave the current region once it is recognised (a slot's segment id
+        # is the index of one of its points, whose edge label is the followed edge's)
+        slot_edge = jnp.where(slots.label >= 0, st.label[jnp.maximum(slots.label, 0)], -1)
+        on_current = (slot_edge == st.current) & (st.current >= 0)
         done_region = config.explore_recognised & jnp.any(pi.recognised & on_current)
         jump = needs_jump(s.edges, st, info.contact) | done_region
         # where to: the best hypothesis's part farthest from every contact, else the widest cone

@@ -4,3 +4,4 @@ from .detect import (EdgeImage, EdgeParams, PadEdges, canny, edge_endpoints, hys
                      non_max_suppression, pad_edges, pad_pitch, smooth3, sobel)
 from .follow import (EdgeState, FollowInfo, FollowParams, PadPress, follow_edges, follow_step,
                      init_follow, merge_edges, press, press_aligned)
+from .segments import EdgeSplitParams, local_directions, split_at_corners

@@ -5,8 +5,9 @@ edge following (:mod:`.follow`) while a cumulative edge has open end points, and
 widest unexplored cone (§4.1.3) of the contact cloud once none is left (or contact is lost). The
 scan is one ``lax.scan`` per object, vmapped over objects.
 
-A sub-part is one cumulative edge (a connected label) with the object's surface points (its
-fine laser cloud, §4.2) within ``surface_radius`` of the edge's points. Each part is stored in its
+A sub-part is one edge segment (a cumulative edge split at its corners, :mod:`.segments`) with
+the object's surface points (its fine laser cloud, §4.2) within ``surface_radius`` of the
+segment's points. Each part is stored in its
 own frame (centroid and principal axes of its points) with its 6-DoF transform ``T_obj_part``, so
 that a match of the part gives ``T_world_part`` and the object pose it implies is
 ``T_world_part · T_obj_part⁻¹``.
@@ -34,6 +35,7 @@ from ..sensing.gripper import PAD_324, PadSpec
 from ..sensing.tactile import SensorProfile
 from ..sensing.world import TrueGeometry
 from .follow import EdgeState, FollowParams, _frame, follow_step, init_follow
+from .segments import EdgeSplitParams, split_at_corners
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,8 @@ class PartScanParams:
       its part. min_edge_points: a label with fewer edge points is noise, not a part.
     s_obj_max: the largest object size (jumps start this far out along the cone's axis).
     n_directions: candidate cone axes. cloud_res, cloud_capacity: the scan's contact cloud.
+    split: how cumulative edges are split at corners into the edges of parts
+      (:mod:`.segments`); a recognition run splits its own edges the same way.
     """
 
     n_steps: int = 300
@@ -55,6 +59,7 @@ class PartScanParams:
     cloud_res: float = 0.004
     cloud_capacity: int = 4096
     follow: FollowParams = field(default_factory=FollowParams)
+    split: EdgeSplitParams = field(default_factory=EdgeSplitParams)
 
 
 class ScanState(NamedTuple):
@@ -163,8 +168,9 @@ def _principal_frame(p: np.ndarray) -> np.ndarray:
 
 def parts_from_scan(edges_points: np.ndarray, edges_label: np.ndarray, fine: np.ndarray,
                     coarse: np.ndarray, obj: int, params: PartScanParams) -> list[Part]:
-    """Split one scanned object into parts: each label with ``min_edge_points`` edge points, with
-    the fine and coarse points within ``surface_radius`` of its edge points (cKDTree)."""
+    """Split one scanned object into parts: each label (edge segment, see
+    :func:`~tactile_jax.edges.segments.split_at_corners`) with ``min_edge_points`` edge points,
+    with the fine and coarse points within ``surface_radius`` of its edge points (cKDTree)."""
     parts = []
     for lab in np.unique(edges_label[edges_label >= 0]):
         e = edges_points[edges_label == lab]
@@ -253,22 +259,26 @@ def build_part_database(key: jax.Array, db, geom: TrueGeometry, profile: SensorP
     Returns the :class:`PartDatabase` and a report: parts per object, jumps and edge points per
     object.
     """
-    run = jax.jit(jax.vmap(lambda k, o: scan_object(k, geom, o, profile, params, pad)))
+    def scan_split(k, o):
+        st, _ = scan_object(k, geom, o, profile, params, pad)
+        return st, split_at_corners(st.edges.points, st.edges.label, params.split)
+
+    run = jax.jit(jax.vmap(scan_split))
     O = db.n_objects
     parts, report = [], {"parts": {}, "jumps": {}, "edge_points": {}}
     for s in range(0, O, batch):
         ids = np.minimum(np.arange(s, s + batch), O - 1)           # pad the last batch: one shape
         keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.asarray(ids))
-        st, _ = run(keys, jnp.asarray(ids, jnp.int32))
+        st, segs = run(keys, jnp.asarray(ids, jnp.int32))
         for b, o in enumerate(ids[: min(batch, O - s)]):
-            lab = np.asarray(st.edges.label[b])
+            lab = np.asarray(segs[b])
             pts = np.asarray(st.edges.points[b])
             found = parts_from_scan(pts, lab, db.fine_cloud(int(o)), db.coarse_cloud(int(o)), int(o), params)
             parts += found
             name = db.names[int(o)]
             report["parts"][name] = len(found)
             report["jumps"][name] = int(st.n_jumps[b])
-            report["edge_points"][name] = int((lab >= 0).sum())
+            report["edge_points"][name] = int((np.asarray(st.edges.label[b]) >= 0).sum())
     return assemble_part_database(db, parts), report
 
 
@@ -278,7 +288,7 @@ def part_database_key(db, profile: SensorProfile, params: PartScanParams, seed: 
     import json
     from ..config import to_dict
     h = hashlib.sha256()
-    h.update(b"tactile_jax-parts-v1")
+    h.update(b"tactile_jax-parts-v2")
     h.update(json.dumps([list(db.names), to_dict(db.params), to_dict(profile), to_dict(params), seed],
                         sort_keys=True, default=str).encode())
     h.update(np.ascontiguousarray(np.asarray(db.fine_points)).tobytes())

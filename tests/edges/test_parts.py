@@ -75,6 +75,39 @@ def test_parts_and_part_database(db45, scanned):
     assert int(pdb.parts.feat_matrix.shape[0]) == sum(len(q.coarse_idx) for q in parts)
 
 
+def test_scanned_cube_edges_split_at_corners(db45, scanned):
+    """The cube's scan joins its edges into one label; split at corners, each segment runs
+    along one of the cube's edges (its points within 5 mm of one edge line) and the parts are
+    several, each smaller than the whole edge set."""
+    from tactile_jax.edges.segments import split_at_corners
+    ids, st, _ = scanned
+    b = NAMES.index("cube_6cm")
+    seg = np.asarray(jax.jit(split_at_corners)(st.edges.points[b], st.edges.label[b]))
+    pts = np.asarray(st.edges.points[b])
+    lab = np.asarray(st.edges.label[b])
+    assert len(np.unique(lab[lab >= 0])) <= 2                  # what edge following merged
+    segs = np.unique(seg[seg >= 0])
+    assert len(segs) >= 3, len(segs)
+    m = db45.mesh(int(ids[b]))
+    half = 0.5 * float(np.max(m.extents))
+    centre = m.bounds.mean(0)
+    for s in segs:
+        q = pts[seg == s] - centre
+        # an edge of an axis-aligned cube: two coordinates sit at ±half, one varies
+        at_face = np.abs(np.abs(q) - half) < 0.005
+        assert (at_face.sum(1) >= 2).mean() > 0.9, s
+        axis = np.argmin(at_face.mean(0))
+        others = [k for k in range(3) if k != axis]
+        signs = np.sign(q[:, others])
+        assert (signs == signs[0]).all(1).mean() > 0.9          # one edge, not two
+    parts = parts_from_scan(pts, seg, db45.fine_cloud(int(ids[b])), db45.coarse_cloud(int(ids[b])),
+                            int(ids[b]), PARAMS)
+    whole = parts_from_scan(pts, lab, db45.fine_cloud(int(ids[b])), db45.coarse_cloud(int(ids[b])),
+                            int(ids[b]), PARAMS)
+    assert len(parts) > len(whole)
+    assert max(len(q.fine_idx) for q in parts) < max(len(q.fine_idx) for q in whole)
+
+
 # ---- recognition by parts on the scanned clouds ----------------------------------------------
 
 from tactile_jax.estimation.part_recognition import (PartRecognitionParams, init_slots, parts_step,
