@@ -6,8 +6,9 @@ Each trial takes one object's fine cloud, keeps the points beyond the (1 − kee
 random direction (about ``keep`` of the surface), voxel-filters them at 3 mm (a contact cloud's
 resolution) and puts them at a random pose. Batch RANSAC (the paper's case, with W = 3000 and
 d_outlier = 20 cm) answers with its maximum-weight hypothesis. A hit is the right object with
-ADD-S < 5 mm (the symmetry-aware distance: the database has no symmetry labels, so the strict ADD
-rate is printed too). Prints the rates over all trials and the objects that missed.
+ADD < 5 mm, or ADD-S < 5 mm for an object with a rotational symmetry (found geometrically by
+``tactile_jax.symmetric_objects``). The rates with ADD-S for every object and with ADD for every
+object are printed too. Prints the rates over all trials and the trials that missed.
 """
 
 from __future__ import annotations
@@ -50,7 +51,10 @@ def main() -> None:
     t0 = time.perf_counter()
     o_est, T_est, _ = map(np.asarray, run(keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
     dt = time.perf_counter() - t0
-    hit_s, hit_a, missed = [], [], []
+    sym = tj.symmetric_objects(db)
+    print("asymmetric objects (hits need ADD < 5 mm): "
+          + ", ".join(n for n, k in zip(db.names, sym) if not k), flush=True)
+    hit, hit_s, hit_a, missed = [], [], [], []
     for i, o in enumerate(objs):
         P = fine[o][fmask[o]]
         a_ = P @ T_true[i][:3, :3].T + T_true[i][:3, 3]
@@ -58,13 +62,15 @@ def main() -> None:
         ok = o_est[i] == o
         hit_s.append(ok and cKDTree(b_).query(a_)[0].mean() < 5e-3)
         hit_a.append(ok and np.linalg.norm(a_ - b_, axis=1).mean() < 5e-3)
-        if not hit_s[-1]:
-            missed.append(f"{db.names[o]}→{db.names[o_est[i]] if o_est[i] >= 0 else 'none'}")
-    rows = [[f"{a.case} (N={N}, R={R})", str(len(objs)), f"{a.keep:.0%}", f"{np.mean(hit_s):.3f}",
-             f"{np.mean(hit_a):.3f}", f"{dt:.0f}"]]
+        hit.append(hit_s[-1] if sym[o] else hit_a[-1])
+        if not hit[-1]:
+            why = "" if o_est[i] != o else (" (ADD ≥ 5 mm)" if hit_s[-1] else " (pose)")
+            missed.append(f"{db.names[o]}→{db.names[o_est[i]] if o_est[i] >= 0 else 'none'}{why}")
+    rows = [[f"{a.case} (N={N}, R={R})", str(len(objs)), f"{a.keep:.0%}", f"{np.mean(hit):.3f}",
+             f"{np.mean(hit_s):.3f}", f"{np.mean(hit_a):.3f}", f"{dt:.0f}"]]
     emit_table("Batch RANSAC on noise-free partial clouds of the 45 objects",
-               ["case", "trials", "surface seen", "hit (object, ADD-S < 5 mm)", "object and ADD < 5 mm",
-                "time incl. compile (s)"], rows, a.out)
+               ["case", "trials", "surface seen", "hit (object; ADD, ADD-S if symmetric, < 5 mm)",
+                "object and ADD-S < 5 mm", "object and ADD < 5 mm", "time incl. compile (s)"], rows, a.out)
     note = "missed: " + (", ".join(missed) if missed else "none")
     print(note)
     if a.out:

@@ -6,6 +6,8 @@
 * :func:`pose_error_symmetric` — ADD-S: the mean distance from each point at the true pose to
   the *nearest* point at the estimated pose, so that a pose off by a symmetry of the object costs
   nothing. JAX, brute-force nearest neighbours (Nf² distances per call).
+* :func:`symmetric_objects` — which objects a nontrivial rotation maps onto themselves (NumPy,
+  cKDTree), so that a hit can use ADD for the others and ADD-S for these.
 * :func:`rate_ci` — a recognition rate with its 95 % Wilson score interval (NumPy).
 * :func:`mean_ci` — a mean with its 95 % Student-t interval over the valid entries (NumPy).
 * :func:`confusion_matrix` — counts of (true object, recognised object), with a last column for
@@ -66,6 +68,55 @@ def pose_error_symmetric(db, obj_true: jax.Array, T_true: jax.Array, obj_est: ja
     e = jnp.sum(jnp.where(m, d, 0.0)) / jnp.maximum(jnp.sum(m), 1)
     valid = obj_est == obj_true
     return jnp.where(valid, jnp.minimum(e, cap), 0.0), valid
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    a = axis / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def symmetry_of_points(points: np.ndarray, tol: float = 0.0015, min_shift: float = 0.005):
+    """The largest-shift rotation that maps a point cloud onto itself, if any (NumPy, cKDTree).
+
+    Candidates: rotations about the cloud's centroid, about its three principal axes and the
+    frame's x, y, z axes (the principal axes are arbitrary where the inertia is isotropic, as for
+    a cube), by 2π k / n for n in 2, 3, 4, 5, 6, 8, 12. A candidate is a symmetry when the
+    rotated cloud's mean nearest-point distance to the original (ADD-S) is below ``tol`` while
+    points move by ``min_shift`` or more on average (ADD): the poses it relates are
+    indistinguishable, but ADD would call them ``min_shift`` apart. The default ``tol`` suits the
+    databases' 2.5 mm fine clouds: over the 45 built-in objects, true symmetries give 0.2-1.2 mm
+    (a scan samples the two sides differently), the closest non-symmetry 1.7 mm (the pipe elbow).
+
+    Returns ``(symmetric, R)``: whether one was found, and that (3, 3) rotation (identity if not).
+    """
+    from scipy.spatial import cKDTree
+    p = np.asarray(points, np.float64)
+    c = p.mean(0)
+    q = p - c
+    _, vecs = np.linalg.eigh(np.cov(q.T))
+    axes = list(vecs.T) + list(np.eye(3))
+    angles = sorted({round(2 * np.pi * k / n, 9) for n in (2, 3, 4, 5, 6, 8, 12) for k in range(1, n)})
+    tree = cKDTree(q)
+    best, R_best = 0.0, np.eye(3)
+    for a in axes:
+        for th in angles:
+            R = _rotation(a, th)
+            r = q @ R.T
+            shift = np.linalg.norm(r - q, axis=1).mean()
+            if shift < min_shift or shift <= best:
+                continue
+            if tree.query(r, distance_upper_bound=10 * tol)[0].clip(max=10 * tol).mean() < tol:
+                best, R_best = shift, R
+    return best > 0, R_best
+
+
+def symmetric_objects(db, tol: float = 0.0015, min_shift: float = 0.005) -> np.ndarray:
+    """(O,) bool: which objects of ``db`` have a rotational symmetry (:func:`symmetry_of_points`
+    on each fine cloud). The estimator acceptance counts a hit on these with ADD-S, on the rest
+    with ADD."""
+    fine, mask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
+    return np.array([symmetry_of_points(fine[o][mask[o]], tol, min_shift)[0] for o in range(len(fine))])
 
 
 class Interval(NamedTuple):

@@ -106,3 +106,33 @@ def test_confusion_matrix_counts_and_bad_ids(rng):
         confusion_matrix([0], [7], 5)
     with pytest.raises(ValueError, match="true ids"):
         confusion_matrix([-1], [0], 5)
+
+
+def test_symmetry_of_points_finds_a_three_fold_axis_and_none_in_a_blob(rng):
+    from tactile_jax.metrics import symmetry_of_points
+    # an irregular blob of points 2 mm apart on average: no rotation maps it onto itself
+    blob = rng.normal(0, 1, (600, 3)) * np.array([0.05, 0.03, 0.02])
+    blob = blob @ Rotation.from_rotvec(rng.normal(size=3)).as_matrix().T
+    ok, R = symmetry_of_points(blob)
+    assert not ok and np.allclose(R, np.eye(3))
+    # the blob with its copies turned by 120° and 240° about an axis through its centroid
+    base = np.abs(rng.normal(0, 1, (300, 3))) * np.array([0.04, 0.01, 0.03]) + np.array([0.02, 0, 0])
+    axis = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+    three = np.concatenate([base @ Rotation.from_rotvec([0, 0, a]).as_matrix().T for a in (0, 2 * np.pi / 3, 4 * np.pi / 3)])
+    three = three @ axis.T + np.array([0.1, -0.2, 0.3])
+    ok, R = symmetry_of_points(three)
+    assert ok
+    c = three.mean(0)
+    moved = (three - c) @ R.T + c
+    assert cKDTree(three).query(moved)[0].max() < 1e-6                # an exact symmetry
+    angle = np.degrees(Rotation.from_matrix(R).magnitude())
+    assert min(abs(angle - 120), abs(angle - 240)) < 1e-3, angle
+
+
+def test_symmetric_objects_of_the_database(db45):
+    from tactile_jax.metrics import symmetry_of_points
+    fine, mask = np.asarray(db45.fine_points), np.asarray(db45.fine_mask)
+    for name, want in (("sphere", True), ("cube_6cm", True), ("cylinder_r3_h12", True), ("nut", True),
+                       ("mug", False), ("hammer", False), ("teapot", False)):
+        o = db45.index(name)
+        assert symmetry_of_points(fine[o][mask[o]])[0] == want, name

@@ -10,14 +10,18 @@ part-database scan and in a recognition run:
 1. Each edge point gets the principal direction ``v_i`` and the linearity
    ``λ₁ / (λ₁ + λ₂ + λ₃)`` of the covariance of the same-label points within ``radius``.
    Points near a corner see two arms and have a low linearity.
-2. Two points are linked when they share a label, lie within ``link`` of each other, are both
-   linear (linearity ≥ ``min_linearity``) and their directions differ by less than ``max_angle``
-   (undirected: ``|v_i · v_j| ≥ cos max_angle``). A circular rim stays one segment, because its
-   direction turns slowly; a corner cuts it, because the points around it are not linear.
+2. Two points are linked when they share a label, lie within ``link`` of each other, and
+   either both are linear (linearity ≥ ``min_linearity``) with directions less than
+   ``max_angle`` apart (undirected: ``|v_i · v_j| ≥ cos max_angle``), or neither is linear. A
+   circular rim stays one segment, because its direction turns slowly; a corner cuts it, because
+   the points around it are not linear. Edge points that are nowhere line-like (a rounded rim
+   the detector smears into a band a centimetre wide, as on the pitcher) stay one blob segment,
+   as edge following merged them.
 3. The segments are the connected components of the links, found by min-index propagation with
    pointer jumping in a ``lax.while_loop``. A segment's id is the smallest index of its points,
    so it stays the same while points are added, as long as no point with a smaller index joins.
-   Segments with fewer than ``min_points`` points, and the corner points themselves, get -1.
+   Line segments with fewer than ``min_points`` points and blobs with fewer than
+   ``min_blob_points`` (the points around a box's corner) get -1.
 
 The NumPy/SciPy oracle in the tests builds the same links and uses
 ``scipy.sparse.csgraph.connected_components``.
@@ -37,8 +41,10 @@ class EdgeSplitParams:
     """enabled: split at corners (False: a segment is a whole label, as edge following merged it).
     radius: neighbourhood of the direction fit (m); link: points closer than this connect (m),
     a little more than the spacing of cumulative edge points; max_angle: largest direction change
-    between linked points (rad); min_linearity: λ₁ / trace below this is a corner point;
-    min_points: smaller segments are dropped."""
+    between linked points (rad); min_linearity: λ₁ / trace below this is not line-like;
+    min_points: smaller line segments are dropped; min_blob_points: the same for segments of
+    points that are not line-like (the few points around a box's corner are dropped, a band
+    of edge points along a rounded rim is kept)."""
 
     enabled: bool = True
     radius: float = 0.008
@@ -46,6 +52,7 @@ class EdgeSplitParams:
     max_angle: float = 0.436                 # 25°
     min_linearity: float = 0.9
     min_points: int = 6
+    min_blob_points: int = 24
 
     def __post_init__(self):
         for name in ("radius", "link"):
@@ -55,8 +62,9 @@ class EdgeSplitParams:
             raise ValueError(f"split.max_angle must be in (0, π/2) rad, got {self.max_angle}")
         if not 0 < self.min_linearity <= 1:
             raise ValueError(f"split.min_linearity must be in (0, 1], got {self.min_linearity}")
-        if self.min_points < 1:
-            raise ValueError(f"split.min_points must be ≥ 1, got {self.min_points}")
+        if self.min_points < 1 or self.min_blob_points < 1:
+            raise ValueError(f"split.min_points and split.min_blob_points must be ≥ 1, got "
+                             f"{self.min_points}, {self.min_blob_points}")
 
 
 def local_directions(points: jax.Array, label: jax.Array, radius: float, n_iter: int = 12):
@@ -112,8 +120,11 @@ def split_at_corners(points: jax.Array, label: jax.Array, params: EdgeSplitParam
         d2 = jnp.sum((points[:, None] - points[None]) ** 2, -1)
         linear = ok & (lin >= params.min_linearity)
         aligned = jnp.abs(v @ v.T) >= math.cos(params.max_angle)
-        adj = same & (d2 < params.link ** 2) & linear[:, None] & linear[None] & aligned
-        active = linear
+        near = same & (d2 < params.link ** 2)
+        # lines join along their direction; points that are not line-like (a corner, or an edge
+        # that a curved rim smears into a band) join each other, never a line
+        adj = near & ((linear[:, None] & linear[None] & aligned) | (~linear[:, None] & ~linear[None]))
+        active = ok
     else:
         adj, active = same, ok
     lab0 = jnp.where(active, idx, C)
@@ -130,5 +141,11 @@ def split_at_corners(points: jax.Array, label: jax.Array, params: EdgeSplitParam
 
     lab, _ = jax.lax.while_loop(cond, body, (lab0, jnp.array(True)))
     counts = jax.ops.segment_sum(active.astype(jnp.int32), lab, num_segments=C + 1)
-    keep = active & (counts[jnp.clip(lab, 0, C)] >= params.min_points)
+    n = counts[jnp.clip(lab, 0, C)]
+    if params.enabled:
+        # a segment is a line or a blob (its root's kind: a component has one kind)
+        blob = ~linear[jnp.clip(lab, 0, C - 1)]
+        keep = active & (n >= jnp.where(blob, params.min_blob_points, params.min_points))
+    else:
+        keep = active & (n >= params.min_points)
     return jnp.where(keep, lab, -1).astype(jnp.int32)

@@ -60,12 +60,15 @@ def _oracle(points, label, p: EdgeSplitParams):
         w, vec = np.linalg.eigh(np.cov(q.T, bias=True))
         v[i], lin[i] = vec[:, -1], w[-1] / max(w.sum(), 1e-300)
     linear = ok & (lin >= p.min_linearity)
-    adj = same & (d2 < p.link ** 2) & linear[:, None] & linear[None] & (np.abs(v @ v.T) >= math.cos(p.max_angle))
+    lines = linear[:, None] & linear[None] & (np.abs(v @ v.T) >= math.cos(p.max_angle))
+    blobs = ~linear[:, None] & ~linear[None]
+    adj = same & (d2 < p.link ** 2) & (lines | blobs)
     _, comp = connected_components(csr_matrix(adj), directed=False)
     out = np.full(n, -1)
-    for c in np.unique(comp[linear]):
-        members = np.nonzero(linear & (comp == c))[0]
-        if len(members) >= p.min_points:
+    for c in np.unique(comp[ok]):
+        members = np.nonzero(ok & (comp == c))[0]
+        need = p.min_points if linear[members[0]] else p.min_blob_points
+        if len(members) >= need:
             out[members] = members.min()
     return out, lin
 
@@ -84,7 +87,7 @@ def test_cube_splits_into_its_twelve_edges_and_a_circle_stays_whole():
         q = pts[seg == s]
         spread = np.sort(q.max(0) - q.min(0))
         assert spread[-1] > 0.05 and spread[1] < 0.005, spread
-    # the corner points are dropped, nothing else: at most ~1 cm around each of the 8 corners
+    # the few points around each corner are dropped, nothing else: at most ~1 cm per corner
     assert (cube_seg < 0).sum() < 8 * 3 * 8
     ring_seg = seg[lab == 1]
     assert len(np.unique(ring_seg[ring_seg >= 0])) == 1 and (ring_seg >= 0).all()
@@ -118,6 +121,21 @@ def test_split_matches_the_scipy_oracle(seed):
         want_groups.setdefault(a, set()).add(i)
     matched = sum(1 for g in want_groups.values() if any(len(g ^ h) <= 2 for h in got_groups.values()))
     assert matched >= len(want_groups) - 1, (len(want_groups), len(got_groups))
+
+
+def test_a_band_of_edge_points_stays_one_blob():
+    """Edge points smeared over a 1.5 cm band (no line anywhere) stay one segment, as edge
+    following merged them; a short line beside them is cut off the band."""
+    rng = np.random.default_rng(4)
+    band = rng.uniform(0, 1, (300, 3)) * np.array([0.06, 0.015, 0.001])
+    line = np.stack([np.arange(0.0, 0.04, 0.0015), np.zeros(27), np.zeros(27)], 1) + np.array([0.062, 0.0075, 0])
+    pts, lab = _pack(rng, [np.concatenate([band, line])])
+    seg = np.asarray(split_at_corners(jnp.asarray(pts), jnp.asarray(lab)))
+    n = len(band)
+    want, _ = _oracle(pts, lab, P)
+    np.testing.assert_array_equal(seg, want)
+    ids, counts = np.unique(seg[seg >= 0], return_counts=True)
+    assert len(ids) == 2 and counts.max() > 0.9 * n, counts
 
 
 def test_vmap_equals_single_calls_and_disabled_split_keeps_labels():
