@@ -53,8 +53,10 @@ def test_triplets_respect_spacing_and_mask(rng):
 
 
 def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
-    """≥ 30 % of the surface, noise free: the best hypothesis is the right object at ADD-S < 5 mm
-    (a CPU-sized version of the acceptance: 15 objects, case b)."""
+    """≥ 30 % of the surface, noise free: the best hypothesis is the right object at ADD < 5 mm,
+    or ADD-S < 5 mm for an object with a rotational symmetry (a CPU-sized version of the
+    acceptance: 15 objects, case b)."""
+    from tactile_jax.metrics import symmetry_of_points
     fine, fmask = np.asarray(db45.fine_points), np.asarray(db45.fine_mask)
     M = 2048
     params = RansacParams(n_triplets=50, n_registrations=200)
@@ -72,8 +74,11 @@ def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
         P = fine[o][fmask[o]]
         a = P @ T_true[i][:3, :3].T + T_true[i][:3, 3]
         b = P @ T_est[i][:3, :3].T + T_est[i][:3, 3]
-        adds = cKDTree(b).query(a)[0].mean()
-        hits.append(o_est[i] == o and adds < 5e-3)
+        if symmetry_of_points(P)[0]:
+            err = cKDTree(b).query(a)[0].mean()
+        else:
+            err = np.linalg.norm(a - b, axis=1).mean()
+        hits.append(o_est[i] == o and err < 5e-3)
     print(f"\nBatch RANSAC (N=50, R=200) on {len(objs)} noise-free partial clouds: {np.mean(hits):.2f}")
     assert np.mean(hits) >= 0.8
 
