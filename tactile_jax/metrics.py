@@ -70,12 +70,6 @@ def pose_error_symmetric(db, obj_true: jax.Array, T_true: jax.Array, obj_est: ja
     return jnp.where(valid, jnp.minimum(e, cap), 0.0), valid
 
 
-def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    a = axis / np.linalg.norm(axis)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
-
-
 def symmetry_of_points(points: np.ndarray, tol: float = 0.0015, min_shift: float = 0.005):
     """The largest-shift rotation that maps a point cloud onto itself, if any (NumPy, cKDTree).
 
@@ -91,6 +85,7 @@ def symmetry_of_points(points: np.ndarray, tol: float = 0.0015, min_shift: float
     Returns ``(symmetric, R)``: whether one was found, and that (3, 3) rotation (identity if not).
     """
     from scipy.spatial import cKDTree
+    from scipy.spatial.transform import Rotation
     p = np.asarray(points, np.float64)
     c = p.mean(0)
     q = p - c
@@ -101,7 +96,7 @@ def symmetry_of_points(points: np.ndarray, tol: float = 0.0015, min_shift: float
     best, R_best = 0.0, np.eye(3)
     for a in axes:
         for th in angles:
-            R = _rotation(a, th)
+            R = Rotation.from_rotvec(th * a / np.linalg.norm(a)).as_matrix()
             r = q @ R.T
             shift = np.linalg.norm(r - q, axis=1).mean()
             if shift < min_shift or shift <= best:

@@ -67,14 +67,22 @@ class EdgeSplitParams:
                              f"{self.min_points}, {self.min_blob_points}")
 
 
-def local_directions(points: jax.Array, label: jax.Array, radius: float, n_iter: int = 12):
-    """Principal direction (C, 3) and linearity (C,) of each point's same-label neighbourhood.
-
-    points: (C, 3); label: (C,) int32, -1 for an empty slot (its outputs are zeros).
-    """
+def _pairs(points: jax.Array, label: jax.Array):
+    """Squared distances (C, C) and the same-label mask (C, C) of valid slots."""
     ok = label >= 0
     d2 = jnp.sum((points[:, None] - points[None]) ** 2, -1)
-    nb = ((d2 < radius ** 2) & (label[:, None] == label[None]) & ok[:, None] & ok[None]).astype(points.dtype)
+    return d2, (label[:, None] == label[None]) & ok[:, None] & ok[None]
+
+
+def local_directions(points: jax.Array, label: jax.Array, radius: float, n_iter: int = 12, pairs=None):
+    """Principal direction (C, 3) and linearity (C,) of each point's same-label neighbourhood.
+
+    points: (C, 3); label: (C,) int32, -1 for an empty slot (its outputs are zeros). pairs: the
+    ``(d2, same)`` of :func:`_pairs` if the caller has them already.
+    """
+    ok = label >= 0
+    d2, same = _pairs(points, label) if pairs is None else pairs
+    nb = ((d2 < radius ** 2) & same).astype(points.dtype)
     n = jnp.maximum(nb.sum(1), 1.0)
     # raw second moments, taken about the centroid of all points so that float32 keeps ~1e-10 m²
     c = jnp.sum(jnp.where(ok[:, None], points, 0.0), 0) / jnp.maximum(ok.sum(), 1)
@@ -113,11 +121,10 @@ def split_at_corners(points: jax.Array, label: jax.Array, params: EdgeSplitParam
     """
     C = points.shape[0]
     ok = label >= 0
-    same = (label[:, None] == label[None]) & ok[:, None] & ok[None]
+    d2, same = _pairs(points, label)
     idx = jnp.arange(C, dtype=jnp.int32)
     if params.enabled:
-        v, lin = local_directions(points, label, params.radius)
-        d2 = jnp.sum((points[:, None] - points[None]) ** 2, -1)
+        v, lin = local_directions(points, label, params.radius, pairs=(d2, same))
         linear = ok & (lin >= params.min_linearity)
         aligned = jnp.abs(v @ v.T) >= math.cos(params.max_angle)
         near = same & (d2 < params.link ** 2)

@@ -4,9 +4,10 @@ region against the part database, part match evaluation, part fitting.
 Regions. The cumulative edges of edge following (:class:`~tactile_jax.edges.EdgeState`), split
 at their corners into segments (:func:`~tactile_jax.edges.segments.split_at_corners`, as the part
 database's edges are), define the regions: region g holds the contact points within
-``region_radius`` of the edge points of one segment (``edge_label`` below holds segment ids). G fixed region slots follow the G labels with the most edge points; a slot keeps its
-BRICPPF particles while its label stays, and restarts from the dead state when a new label takes
-it (labels that merge during exploration fuse their regions, as in the paper).
+``region_radius`` of the edge points of one segment (``edge_label`` below holds segment ids).
+G fixed region slots follow the G labels with the most edge points; a slot keeps its BRICPPF
+particles while its label stays, and restarts from the dead state when a new label takes it
+(labels that merge during exploration fuse their regions, as in the paper).
 
 Free space. The single pad of edge following sweeps no links, so PC_free is empty here and eq. 10
 contributes nothing; eq. 7 reduces to the contact term.
