@@ -25,14 +25,15 @@ def test_runs_are_finite_grow_their_cloud_and_compile_once(db45, true45, rng, es
     T[:, :3, 3] = rng.normal(size=(2, 3)) * 0.05
     chex.clear_trace_counter()
 
+    # the database and geometry are arguments, not constants folded into the program
     @jax.jit
-    @jax.vmap
     @chex.assert_max_traces(n=1)
-    def runs(run_id, obj, T_world_obj):
-        key = jax.random.fold_in(jax.random.key(0), run_id)
-        return simulate_run(key, db45, true45, g, GROUND, obj, T_world_obj, cfg)
+    def runs(db, geom, run_id, obj, T_world_obj):
+        def one(i, o, T_):
+            return simulate_run(jax.random.fold_in(jax.random.key(0), i), db, geom, g, GROUND, o, T_, cfg)
+        return jax.vmap(one)(run_id, obj, T_world_obj)
 
-    r = runs(jnp.arange(2), objs, jnp.asarray(T, jnp.float32))
+    r = runs(db45, true45, jnp.arange(2), objs, jnp.asarray(T, jnp.float32))
     assert r.obj.shape == (2, 3) and r.T_world_obj.shape == (2, 3, 4, 4)
     assert np.isfinite(np.asarray(r.T_world_obj)).all()
     assert np.asarray(r.contact).all()
@@ -41,7 +42,7 @@ def test_runs_are_finite_grow_their_cloud_and_compile_once(db45, true45, rng, es
     assert ((np.asarray(r.obj) >= -1) & (np.asarray(r.obj) < db45.n_objects)).all()
     ok = np.asarray(r.obj) >= 0                              # a hypothesis exists: finite score
     assert np.isfinite(np.asarray(r.score)[ok]).all()
-    r2 = runs(jnp.arange(2), objs, jnp.asarray(T, jnp.float32))            # no new trace
+    r2 = runs(db45, true45, jnp.arange(2), objs, jnp.asarray(T, jnp.float32))   # no new trace
     np.testing.assert_array_equal(np.asarray(r2.obj), np.asarray(r.obj))
 
 

@@ -128,8 +128,13 @@ def _leaf(a: jax.Array, obj):
     return a if obj is None else a[obj]
 
 
+_CORNERS = np.array([[dx, dy, dz] for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)], np.int32)   # (8, 3)
+
+
 def trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
-    """Trilinear interpolation at continuous node coordinates u in [0, G-1] (8 scalar gathers).
+    """Trilinear interpolation at continuous node coordinates u in [0, G-1] (one gather of the
+    8 corner nodes: one gather keeps the program small, which matters because runs evaluate
+    fields at dozens of call sites).
 
     With ``cell`` also returns the Lipschitz lower bound max_c (d(c) − |x − c|) over the 8
     corners c, which holds for any distance function with exact node values.
@@ -137,18 +142,15 @@ def trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
     g = grid.shape[-1]
     i0 = jnp.clip(jnp.floor(u), 0, g - 2).astype(jnp.int32)
     f = u - i0
-    val, lower = 0.0, -jnp.inf
-    for dx in (0, 1):
-        for dy in (0, 1):
-            for dz in (0, 1):
-                w = ((f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1])
-                     * (f[2] if dz else 1 - f[2]))
-                node = _at(grid, obj, i0[0] + dx, i0[1] + dy, i0[2] + dz)
-                val = val + w * node
-                if cell is not None:
-                    off = (f - jnp.array([dx, dy, dz], f.dtype)) * cell
-                    lower = jnp.maximum(lower, node - _safe_sqrt(jnp.sum(off * off)))
-    return val if cell is None else (val, jnp.maximum(lower, 0.0))
+    c = i0 + _CORNERS                                                    # (8, 3)
+    node = _at(grid, obj, c[:, 0], c[:, 1], c[:, 2])                     # (8,)
+    w = jnp.prod(jnp.where(_CORNERS == 1, f, 1.0 - f), axis=-1)          # (8,)
+    val = jnp.sum(w * node)
+    if cell is None:
+        return val
+    off = (f - _CORNERS) * cell                                          # (8, 3)
+    lower = jnp.max(node - _safe_sqrt(jnp.sum(off * off, axis=-1)))
+    return val, jnp.maximum(lower, 0.0)
 
 
 def _project(p, origin, cell, g):
@@ -203,8 +205,7 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
     g = field.dist.shape[-1]
     uq, _ = _project(p, _leaf(field.origin, obj), _leaf(field.cell, obj), g)
     i0 = jnp.clip(jnp.floor(uq), 0, g - 2).astype(jnp.int32)
-    corners = jnp.array([[dx, dy, dz] for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)])
-    c = i0 + corners                                                   # (8, 3)
+    c = i0 + _CORNERS                                                  # (8, 3)
     cand = _at(field.closest, obj, c[:, 0], c[:, 1], c[:, 2]).reshape(-1).astype(jnp.int32)
     pts = cloud[cand] if obj is None else cloud[obj, cand]
     d = _safe_sqrt(jnp.sum((pts - p) ** 2, axis=-1))

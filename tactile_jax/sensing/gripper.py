@@ -2,9 +2,15 @@
 
 The model (``gripper.xml``) is expressed in the wrist (EEF) frame: the arm is abstracted away and
 the wrist pose ``T_world_eef`` is an input of every sensing function (eq. 3's ``T_EEF(Θ_arm)``).
-MJX provides the finger kinematics ``T_eef_pad(Θ_finger)``; contacts and tactile images are
-computed in JAX against the objects' true geometry (MJX collides meshes only as convex hulls and
-its tactile sensors return zeros).
+MJX holds the model and provides the reference finger kinematics ``T_eef_pad(Θ_finger)``
+(:meth:`Gripper.kinematics_mjx`). The simulation uses :meth:`Gripper.kinematics`, the same forward
+kinematics as a product of the model's fixed body transforms and hinge rotations (read from the
+compiled model, so it is exact for any hinge-only tree, and tested equal to ``mjx.kinematics``).
+Why: ``mjx.kinematics`` is generic tree code of about 3,700 HLO operations per call, and one run
+step calls kinematics about a dozen times (approach, closing, swept volume, planning), which made
+it 40 % of a run's program and of its compile time; the chain is about 20 times smaller.
+Contacts and tactile images are computed in JAX against the objects' true geometry (MJX collides
+meshes only as convex hulls and its tactile sensors return zeros).
 
 Joint order (qpos): middle proximal, middle distal, left proximal, left distal, right proximal,
 right distal. Pad order follows the joints. Pad frame: x along the link, y across, z the pad
@@ -87,13 +93,43 @@ class Gripper:
 
         # put on the device now, outside any trace (a lazy put inside jit would leak tracers)
         self.mjx_model = _import_mjx().put_model(self.mj_model)
+        self._chain = _Chain.from_model(m, mjcf)
 
     def kinematics(self, q: jax.Array):
         """Forward kinematics of one configuration q (6,) in the EEF frame.
 
         Returns ``(pad_R, pad_t, link_R, link_t)``: rotations (6, 3, 3) and positions (6, 3) of the
         pad frames and of the link boxes (centre and axes; half sizes in ``link_half_size``).
+        Equal to :meth:`kinematics_mjx` (to float rounding) at a fraction of its program size.
         """
+        c = self._chain
+        q = jnp.asarray(q, jnp.float32)
+        # all hinge rotations at once (Rodrigues about each fixed joint axis)
+        ang = (q[np.asarray(c.jnt_qadr)] - c.qpos0[np.asarray(c.jnt_qadr)])[:, None, None]
+        R_jnt = np.eye(3, dtype=np.float32) + jnp.sin(ang) * c.jnt_K + (1.0 - jnp.cos(ang)) * c.jnt_K2
+        R_w, t_w = [jnp.eye(3)], [jnp.zeros(3)]                 # body 0 is MuJoCo's world (EEF)
+        for b in range(1, len(c.parent)):
+            Rp, tp = R_w[c.parent[b]], t_w[c.parent[b]]
+            R, t = Rp @ c.body_R[b], tp + Rp @ c.body_t[b]
+            j = c.body_joint[b]
+            if j >= 0:                                           # hinge about its anchor
+                a = R @ c.jnt_pos[j]
+                R = R @ R_jnt[j]
+                t = t + a - R @ c.jnt_pos[j]
+            R_w.append(R)
+            t_w.append(t)
+
+        def place(bodies, R_loc, t_loc):
+            Rb = jnp.stack([R_w[b] for b in bodies])
+            tb = jnp.stack([t_w[b] for b in bodies])
+            return Rb @ R_loc, tb + jnp.einsum("kij,kj->ki", Rb, t_loc)
+
+        pad_R, pad_t = place(c.site_body, c.site_R, c.site_t)
+        link_R, link_t = place(c.geom_body, c.geom_R, c.geom_t)
+        return pad_R, pad_t, link_R, link_t
+
+    def kinematics_mjx(self, q: jax.Array):
+        """:meth:`kinematics` through ``mjx.kinematics`` (the reference; same returns)."""
         mjx = _import_mjx()
         d = mjx.make_data(self.mjx_model).replace(qpos=jnp.asarray(q, jnp.float32))
         d = mjx.kinematics(self.mjx_model, d)
@@ -121,3 +157,63 @@ class Gripper:
                  np.c_[a * hx, np.full_like(a, hy), b * hz],          # sides
                  np.c_[a * hx, np.full_like(a, -hy), b * hz]]
         return np.concatenate(faces)
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]], np.float32)
+
+
+def _quat_R(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@dataclass(frozen=True, eq=False)
+class _Chain:
+    """The compiled model's kinematic tree as numpy constants: per body its parent, fixed
+    transform in the parent frame and hinge (or −1); the pad sites' and link geoms' bodies and
+    local transforms (pad order). A hinge rotates by I + sin θ K + (1 − cos θ) K² (Rodrigues)."""
+
+    parent: tuple
+    body_R: np.ndarray
+    body_t: np.ndarray
+    body_joint: tuple
+    jnt_K: np.ndarray
+    jnt_K2: np.ndarray
+    jnt_pos: np.ndarray
+    jnt_qadr: tuple
+    qpos0: np.ndarray
+    site_body: tuple
+    site_R: np.ndarray
+    site_t: np.ndarray
+    geom_body: tuple
+    geom_R: np.ndarray
+    geom_t: np.ndarray
+
+    @classmethod
+    def from_model(cls, m, mjcf) -> "_Chain":
+        body_joint = [-1] * m.nbody
+        for j in range(m.njnt):
+            if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ValueError(f"{mjcf}: joint {j} is not a hinge; the gripper model has hinges only")
+            b = int(m.jnt_bodyid[j])
+            if body_joint[b] >= 0:
+                raise ValueError(f"{mjcf}: body {b} has several joints; one hinge per body is supported")
+            body_joint[b] = j
+        sites = [int(i) for i in _pad_ids(m, mujoco.mjtObj.mjOBJ_SITE, "pad")]
+        geoms = [int(i) for i in _pad_ids(m, mujoco.mjtObj.mjOBJ_GEOM, "link")]
+        f32 = lambda a: np.asarray(a, np.float32)
+        K = f32([_skew(a / np.linalg.norm(a)) for a in m.jnt_axis])           # (J, 3, 3) axis cross matrices
+        return cls(tuple(int(p) for p in m.body_parentid), f32([_quat_R(q) for q in m.body_quat]),
+                   f32(m.body_pos), tuple(body_joint), K, K @ K, f32(m.jnt_pos),
+                   tuple(int(a) for a in m.jnt_qposadr), f32(m.qpos0),
+                   tuple(int(m.site_bodyid[i]) for i in sites), f32([_quat_R(m.site_quat[i]) for i in sites]),
+                   f32(m.site_pos[sites]),
+                   tuple(int(m.geom_bodyid[i]) for i in geoms), f32([_quat_R(m.geom_quat[i]) for i in geoms]),
+                   f32(m.geom_pos[geoms]))
+
+
+def _pad_ids(m, kind, suffix: str) -> np.ndarray:
+    return np.array([mujoco.mj_name2id(m, kind, f"{l}_{suffix}") for l in LINKS])
