@@ -73,7 +73,8 @@ from .edges.parts import (Part, PartDatabase, PartScanParams, assemble_part_data
                           build_part_database, parts_from_scan, scan_object)
 from .estimation.part_fitting import (PartFittingParams, PartHypotheses, PartMatches,
                                       best_hypothesis as best_part_hypothesis, check_part_placement,
-                                      overlap_fraction, part_fitting, region_recognised, top_matches)
+                                      overlap_fraction, part_fitting, region_recognised, top_distinct_parts,
+                                      top_matches)
 
 from .estimation.part_recognition import (PartRecognitionParams, PartStepInfo, RegionSlots, init_slots,
                                           parts_step, segment_regions)

@@ -103,6 +103,30 @@ def top_matches(part: jax.Array, T_world_part: jax.Array, score: jax.Array, t: i
     return jnp.where(ok, part[i], -1), T_world_part[i], w
 
 
+def top_distinct_parts(part: jax.Array, T_world_part: jax.Array, score: jax.Array, k: int):
+    """The k best *distinct* parts among one region's particles, ranked by each part's best
+    particle: part ids (k,) (−1 where fewer than k distinct live parts exist) and the pose of
+    that best particle (k, 4, 4).
+
+    After resampling a region's particles cluster on a few parts, so the top particles are mostly
+    copies of one part; the paper's "correct part ranked in the top five" (§6.2.2, Fig. 19)
+    ranks parts. part, score: (n_p,); T_world_part: (n_p, 4, 4).
+    """
+    n = score.shape[0]
+    live = jnp.isfinite(score) & (part >= 0)
+    s = jnp.where(live, score, -jnp.inf)
+    i = jnp.arange(n)
+    # particle j is its part's representative when no particle of the same part beats it
+    # (ties go to the lower index)
+    beats = (part[None, :] == part[:, None]) & live[None, :] & (
+        (s[None, :] > s[:, None]) | ((s[None, :] == s[:, None]) & (i[None, :] < i[:, None])))
+    rep = live & ~jnp.any(beats, axis=1)
+    k = min(k, n)
+    top_s, j = jax.lax.top_k(jnp.where(rep, s, -jnp.inf), k)
+    ok = jnp.isfinite(top_s)
+    return jnp.where(ok, part[j], -1), T_world_part[j]
+
+
 def placement_delta(T_world_obj: jax.Array, T_obj_part: jax.Array, T_world_part: jax.Array) -> jax.Array:
     """(6,) |δ_dof|: the matched part pose against the expected one, T_world_obj · T_obj_part,
     as translation (3) and rotation vector (3) in the expected part frame."""

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 from .bricppf import BRICPPFParams, Observation, ParticleState, dead_state, step as bricppf_step
 from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, best_hypothesis,
-                           overlap_fraction, part_fitting, region_recognised, top_matches)
+                           overlap_fraction, part_fitting, region_recognised, top_distinct_parts, top_matches)
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,9 @@ class RegionSlots(NamedTuple):
 
 class PartStepInfo(NamedTuple):
     """obj: () recognised object (-1: none); T_world_obj: (4, 4); weight: () eq. 11 weight;
-    region_valid: (G,); region_points: (G,) pts_r; top_parts: (G, top_k) part indices ranked,
-    top_T_world_part: (G, top_k, 4, 4) their poses;
+    region_valid: (G,); region_points: (G,) pts_r; top_parts: (G, top_k) distinct part indices
+    ranked by their best particle (−1: fewer live parts), top_T_world_part: (G, top_k, 4, 4)
+    their poses;
     overlap: (G,) n_overlap / N of the best match; recognised: (G,) both criteria hold;
     member: (G,) regions in the best hypothesis; region_mask: (G, M) each region's contact points."""
 
@@ -136,7 +137,9 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
         return ov, region_recognised(ov, per_point, params.fitting) & valid[g] & (part[g, 0] >= 0)
 
     ov, rec = jax.vmap(evaluate)(jnp.arange(G))
-    k = min(params.top_k, part.shape[1])
-    info = PartStepInfo(obj, T, weight, valid, n_pts, part[:, :k], T_wp[:, :k], jnp.where(valid, ov, 0.0), rec,
+    # the reported ranking (Fig. 19): distinct parts, each at its best particle
+    top_p, top_T = jax.vmap(lambda p: top_distinct_parts(p.obj, p.T_world_obj, p.score, params.top_k))(new_p)
+    top_p = jnp.where(valid[:, None], top_p, -1)
+    info = PartStepInfo(obj, T, weight, valid, n_pts, top_p, top_T, jnp.where(valid, ov, 0.0), rec,
                         member, masks)
     return RegionSlots(lab, new_p), info

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from tactile_jax.estimation.part_fitting import (PartFittingParams, PartMatches, best_hypothesis,
                                                  calculate_weight, check_part_placement, overlap_fraction,
-                                                 part_fitting, top_matches)
+                                                 part_fitting, top_distinct_parts, top_matches)
 
 SMALL = PartFittingParams(n_init=20, t_matches=6, n_rounds=8, q_tries=10, k_tries=20)
 
@@ -122,6 +122,36 @@ def test_no_valid_region_gives_no_hypothesis():
     h = part_fitting(jax.random.key(0), m, po, Top, SMALL)
     obj, T, w, member = best_hypothesis(h)
     assert int(obj) == -1 and not bool(member.any()) and np.isfinite(np.asarray(T)).all()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_top_distinct_parts_rank_parts_not_particles(seed):
+    """Particles cluster on few parts: the ranking keeps each part once, at its best particle,
+    against a NumPy oracle; fewer live parts than k leave −1; vmap equals single calls."""
+    rng = np.random.default_rng(seed)
+    n, k = 40, 5
+    part = rng.integers(0, 4 + seed, n).astype(np.int32)
+    score = rng.normal(size=n).astype(np.float32)
+    score[rng.random(n) < 0.2] = -np.inf                          # dead particles
+    T = np.tile(np.eye(4, dtype=np.float32), (n, 1, 1))
+    T[:, 0, 3] = np.arange(n)                                     # tells the particles apart
+    f = jax.jit(lambda p_, T_, s_: top_distinct_parts(p_, T_, s_, k))
+    got_p, got_T = map(np.asarray, f(jnp.asarray(part), jnp.asarray(T), jnp.asarray(score)))
+    best = {}
+    for j in np.argsort(-score, kind="stable"):
+        if np.isfinite(score[j]) and part[j] not in best:
+            best[part[j]] = j
+    want = sorted(best.items(), key=lambda kv: -score[kv[1]])[:k]
+    assert got_p.tolist() == [p_ for p_, _ in want] + [-1] * (k - len(want))
+    np.testing.assert_array_equal(got_T[:len(want), 0, 3], [j for _, j in want])
+    assert len(set(got_p[got_p >= 0].tolist())) == (got_p >= 0).sum()
+    # batched over regions
+    P = jnp.asarray(np.stack([part, part[::-1]]))
+    S = jnp.asarray(np.stack([score, score[::-1]]))
+    TT = jnp.asarray(np.stack([T, T[::-1]]))
+    bp, _ = jax.vmap(lambda p_, T_, s_: top_distinct_parts(p_, T_, s_, k))(P, TT, S)
+    np.testing.assert_array_equal(np.asarray(bp[0]), got_p)
+    np.testing.assert_array_equal(np.asarray(bp[1]), np.asarray(f(P[1], TT[1], S[1])[0]))
 
 
 def test_top_matches_and_overlap_fraction():
