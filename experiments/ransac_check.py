@@ -20,7 +20,6 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.spatial import cKDTree
 
 import tactile_jax as tj
 from benchlib import emit_table
@@ -37,7 +36,6 @@ def main() -> None:
     db = tj.load_database("paper45", progress=False)
     N, R = tj.PAPER_CASES[a.case]
     params = dataclasses.replace(tj.RansacParams(), n_triplets=N, n_registrations=R)
-    fine, fmask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
     rng = np.random.default_rng(a.seed)
     M = 2048
     clouds, masks, T_true, objs = [], [], [], []
@@ -56,14 +54,11 @@ def main() -> None:
           + ", ".join(n for n, k in zip(db.names, sym) if not k), flush=True)
     hit, hit_s, hit_a, missed = [], [], [], []
     for i, o in enumerate(objs):
-        P = fine[o][fmask[o]]
-        a_ = P @ T_true[i][:3, :3].T + T_true[i][:3, 3]
-        b_ = P @ T_est[i][:3, :3].T + T_est[i][:3, 3]
-        ok = o_est[i] == o
-        hit_s.append(ok and cKDTree(b_).query(a_)[0].mean() < 5e-3)
-        hit_a.append(ok and np.linalg.norm(a_ - b_, axis=1).mean() < 5e-3)
-        hit.append(hit_s[-1] if sym[o] else hit_a[-1])
-        if not hit[-1]:
+        h = tj.pose_hit(db, o, T_true[i], int(o_est[i]), T_est[i], bool(sym[o]))
+        hit_s.append(o_est[i] == o and h.adds < 5e-3)
+        hit_a.append(o_est[i] == o and h.add < 5e-3)
+        hit.append(h.hit)
+        if not h.hit:
             why = "" if o_est[i] != o else (" (ADD ≥ 5 mm)" if hit_s[-1] else " (pose)")
             missed.append(f"{db.names[o]}→{db.names[o_est[i]] if o_est[i] >= 0 else 'none'}{why}")
     rows = [[f"{a.case} (N={N}, R={R})", str(len(objs)), f"{a.keep:.0%}", f"{np.mean(hit):.3f}",

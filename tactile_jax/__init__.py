@@ -51,7 +51,7 @@ from .estimation import dead_state as bricppf_dead_state
 from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
 from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pose_error_symmetric,
-                      symmetric_objects, symmetry_of_points,
+                      pose_hit, symmetric_objects, symmetry_of_points,
                       rate_ci)
 from .descriptiveness import descriptiveness, run_descriptiveness
 from .config import ConfigError, from_dict, to_dict

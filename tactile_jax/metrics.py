@@ -8,6 +8,8 @@
   nothing. JAX, brute-force nearest neighbours (Nf² distances per call).
 * :func:`symmetric_objects` — which objects a nontrivial rotation maps onto themselves (NumPy,
   cKDTree), so that a hit can use ADD for the others and ADD-S for these.
+* :func:`pose_hit` — the estimator acceptance's hit of one estimate (NumPy): the right object
+  with ADD below a threshold, or ADD-S for an object with a rotational symmetry.
 * :func:`rate_ci` — a recognition rate with its 95 % Wilson score interval (NumPy).
 * :func:`mean_ci` — a mean with its 95 % Student-t interval over the valid entries (NumPy).
 * :func:`confusion_matrix` — counts of (true object, recognised object), with a last column for
@@ -112,6 +114,30 @@ def symmetric_objects(db, tol: float = 0.0015, min_shift: float = 0.005) -> np.n
     with ADD."""
     fine, mask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
     return np.array([symmetry_of_points(fine[o][mask[o]], tol, min_shift)[0] for o in range(len(fine))])
+
+
+class PoseHit(NamedTuple):
+    """hit: the acceptance's verdict; add, adds: ADD and ADD-S (m, inf when the object is wrong)."""
+
+    hit: bool
+    add: float
+    adds: float
+
+
+def pose_hit(db, obj_true: int, T_true: np.ndarray, obj_est: int, T_est: np.ndarray, symmetric: bool,
+             thresh: float = 0.005) -> PoseHit:
+    """Whether one estimate is a hit: ``obj_est == obj_true`` and ADD < ``thresh``, or ADD-S <
+    ``thresh`` when the object is ``symmetric`` (see :func:`symmetric_objects`). NumPy (cKDTree),
+    over the true object's fine points; T_true, T_est: (4, 4) T_world_obj."""
+    from scipy.spatial import cKDTree
+    if obj_est != obj_true:
+        return PoseHit(False, float("inf"), float("inf"))
+    P = np.asarray(db.fine_points[obj_true])[np.asarray(db.fine_mask[obj_true])].astype(np.float64)
+    a = P @ np.asarray(T_true)[:3, :3].T + np.asarray(T_true)[:3, 3]
+    b = P @ np.asarray(T_est)[:3, :3].T + np.asarray(T_est)[:3, 3]
+    add = float(np.linalg.norm(a - b, axis=1).mean())
+    adds = float(cKDTree(b).query(a)[0].mean())
+    return PoseHit((adds if symmetric else add) < thresh, add, adds)
 
 
 class Interval(NamedTuple):

@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from tactile_jax.metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error,
-                                 pose_error_symmetric, rate_ci)
+                                 pose_error_symmetric, pose_hit, rate_ci)
 
 
 def _poses(rng, n, scale):
@@ -136,3 +136,24 @@ def test_symmetric_objects_of_the_database(db45):
                        ("mug", False), ("hammer", False), ("teapot", False)):
         o = db45.index(name)
         assert symmetry_of_points(fine[o][mask[o]])[0] == want, name
+
+
+def test_pose_hit_uses_add_or_adds_by_symmetry(db45, rng):
+    """A sphere turned about its centre: ADD is large, ADD-S about 0, so it is a hit only when
+    the sphere counts as symmetric; a wrong object is never a hit; a 1 mm shift passes both."""
+    o = db45.index("sphere")
+    T = np.eye(4)
+    T_rot = T.copy()
+    T_rot[:3, :3] = Rotation.from_rotvec([0, 0, 1.0]).as_matrix()
+    sym = pose_hit(db45, o, T, o, T_rot, symmetric=True)
+    asym = pose_hit(db45, o, T, o, T_rot, symmetric=False)
+    assert sym.hit and not asym.hit and sym.add == asym.add > 0.01 and sym.adds < 0.002
+    P = np.asarray(db45.fine_points[o])[np.asarray(db45.fine_mask[o])]
+    R = T_rot[:3, :3]
+    assert sym.add == pytest.approx(np.linalg.norm(P - P @ R.T, axis=1).mean(), rel=1e-6)
+    assert sym.adds == pytest.approx(cKDTree(P @ R.T).query(P)[0].mean(), rel=1e-6)
+    T_shift = T.copy()
+    T_shift[0, 3] = 0.001
+    assert pose_hit(db45, o, T, o, T_shift, symmetric=False).hit
+    wrong = pose_hit(db45, o, T, (o + 1) % db45.n_objects, T, symmetric=True)
+    assert not wrong.hit and wrong.add == np.inf

@@ -3,7 +3,6 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.spatial import cKDTree
 
 from scipy.stats import chisquare
 
@@ -56,8 +55,7 @@ def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
     """≥ 30 % of the surface, noise free: the best hypothesis is the right object at ADD < 5 mm,
     or ADD-S < 5 mm for an object with a rotational symmetry (a CPU-sized version of the
     acceptance: 15 objects, case b)."""
-    from tactile_jax.metrics import symmetry_of_points
-    fine, fmask = np.asarray(db45.fine_points), np.asarray(db45.fine_mask)
+    from tactile_jax.metrics import pose_hit, symmetry_of_points
     M = 2048
     params = RansacParams(n_triplets=50, n_registrations=200)
     objs = list(range(0, db45.n_objects, 3))
@@ -69,16 +67,9 @@ def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
                                                  (ks, cs, ms)))
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(2), i))(jnp.arange(len(objs)))
     o_est, T_est, _ = map(np.asarray, run(keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
-    hits = []
-    for i, o in enumerate(objs):
-        P = fine[o][fmask[o]]
-        a = P @ T_true[i][:3, :3].T + T_true[i][:3, 3]
-        b = P @ T_est[i][:3, :3].T + T_est[i][:3, 3]
-        if symmetry_of_points(P)[0]:
-            err = cKDTree(b).query(a)[0].mean()
-        else:
-            err = np.linalg.norm(a - b, axis=1).mean()
-        hits.append(o_est[i] == o and err < 5e-3)
+    fine, fmask = np.asarray(db45.fine_points), np.asarray(db45.fine_mask)
+    hits = [pose_hit(db45, o, T_true[i], int(o_est[i]), T_est[i], symmetry_of_points(fine[o][fmask[o]])[0]).hit
+            for i, o in enumerate(objs)]
     print(f"\nBatch RANSAC (N=50, R=200) on {len(objs)} noise-free partial clouds: {np.mean(hits):.2f}")
     assert np.mean(hits) >= 0.8
 
