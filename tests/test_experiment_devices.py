@@ -40,10 +40,16 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
     assert [[r[k] for k in exact] for r in ta] == [[r[k] for k in exact] for r in tb]
     # the same runs on 1 device (a batch of 4) and on 4 (batches of 1): XLA may vectorise the two
     # batch shapes differently, so poses agree to float rounding amplified by near-tied
-    # hypotheses, not bit for bit; the recognition table is identical
+    # hypotheses, not bit for bit; the recognition table is identical. For an object with a
+    # rotational symmetry (both here) a near tie may turn the pose about its axis, which moves
+    # §6.1.3's pose error but not ADD-S
+    from tactile_jax.metrics import symmetry_of_points
+    sym = {o: symmetry_of_points(np.asarray(db45.fine_points[db45.index(o)])[np.asarray(db45.fine_mask[db45.index(o)])])[0]
+           for o in {r["object"] for r in ta}}
     for k in ("pose_error_mm", "adds_mm"):
-        va = np.array([float(r[k]) if r[k] else np.nan for r in ta])
-        vb = np.array([float(r[k]) if r[k] else np.nan for r in tb])
+        rows = [(ra, rb) for ra, rb in zip(ta, tb) if k == "adds_mm" or not sym[ra["object"]]]
+        va = np.array([float(ra[k]) if ra[k] else np.nan for ra, _ in rows])
+        vb = np.array([float(rb[k]) if rb[k] else np.nan for _, rb in rows])
         np.testing.assert_allclose(va, vb, atol=0.1, equal_nan=True)
     sa = json.loads((a / "summary.json").read_text())
     sb = json.loads((b / "summary.json").read_text())
