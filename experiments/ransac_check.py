@@ -55,8 +55,8 @@ def main() -> None:
     hit, hit_s, hit_a, missed = [], [], [], []
     for i, o in enumerate(objs):
         h = tj.pose_hit(db, o, T_true[i], int(o_est[i]), T_est[i], bool(sym[o]))
-        hit_s.append(o_est[i] == o and h.adds < 5e-3)
-        hit_a.append(o_est[i] == o and h.add < 5e-3)
+        hit_s.append(h.adds < 5e-3)                  # inf when the object is wrong
+        hit_a.append(h.add < 5e-3)
         hit.append(h.hit)
         if not h.hit:
             why = "" if o_est[i] != o else (" (ADD ≥ 5 mm)" if hit_s[-1] else " (pose)")

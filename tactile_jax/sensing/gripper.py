@@ -93,7 +93,7 @@ class Gripper:
 
         # put on the device now, outside any trace (a lazy put inside jit would leak tracers)
         self.mjx_model = _import_mjx().put_model(self.mj_model)
-        self._chain = _Chain.from_model(m, mjcf)
+        self._chain = _Chain.from_model(m, mjcf, self.pad_site_ids, self.link_geom_ids)
 
     def kinematics(self, q: jax.Array):
         """Forward kinematics of one configuration q (6,) in the EEF frame.
@@ -105,7 +105,7 @@ class Gripper:
         c = self._chain
         q = jnp.asarray(q, jnp.float32)
         # all hinge rotations at once (Rodrigues about each fixed joint axis)
-        ang = (q[np.asarray(c.jnt_qadr)] - c.qpos0[np.asarray(c.jnt_qadr)])[:, None, None]
+        ang = (q[c.jnt_qadr] - c.qpos0[c.jnt_qadr])[:, None, None]
         R_jnt = np.eye(3, dtype=np.float32) + jnp.sin(ang) * c.jnt_K + (1.0 - jnp.cos(ang)) * c.jnt_K2
         R_w, t_w = [jnp.eye(3)], [jnp.zeros(3)]                 # body 0 is MuJoCo's world (EEF)
         for b in range(1, len(c.parent)):
@@ -164,10 +164,10 @@ def _skew(a: np.ndarray) -> np.ndarray:
 
 
 def _quat_R(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """(3, 3) rotation of a MuJoCo quaternion (w, x, y, z), by MuJoCo's own conversion."""
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(q, np.float64))
+    return R.reshape(3, 3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,7 +183,7 @@ class _Chain:
     jnt_K: np.ndarray
     jnt_K2: np.ndarray
     jnt_pos: np.ndarray
-    jnt_qadr: tuple
+    jnt_qadr: np.ndarray
     qpos0: np.ndarray
     site_body: tuple
     site_R: np.ndarray
@@ -193,7 +193,8 @@ class _Chain:
     geom_t: np.ndarray
 
     @classmethod
-    def from_model(cls, m, mjcf) -> "_Chain":
+    def from_model(cls, m, mjcf, sites: np.ndarray, geoms: np.ndarray) -> "_Chain":
+        """From the compiled model ``m`` (of file ``mjcf``) with the pad site and link geom ids."""
         body_joint = [-1] * m.nbody
         for j in range(m.njnt):
             if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
@@ -202,18 +203,13 @@ class _Chain:
             if body_joint[b] >= 0:
                 raise ValueError(f"{mjcf}: body {b} has several joints; one hinge per body is supported")
             body_joint[b] = j
-        sites = [int(i) for i in _pad_ids(m, mujoco.mjtObj.mjOBJ_SITE, "pad")]
-        geoms = [int(i) for i in _pad_ids(m, mujoco.mjtObj.mjOBJ_GEOM, "link")]
         f32 = lambda a: np.asarray(a, np.float32)
         K = f32([_skew(a / np.linalg.norm(a)) for a in m.jnt_axis])           # (J, 3, 3) axis cross matrices
         return cls(tuple(int(p) for p in m.body_parentid), f32([_quat_R(q) for q in m.body_quat]),
                    f32(m.body_pos), tuple(body_joint), K, K @ K, f32(m.jnt_pos),
-                   tuple(int(a) for a in m.jnt_qposadr), f32(m.qpos0),
+                   np.asarray(m.jnt_qposadr, np.int32), f32(m.qpos0),
                    tuple(int(m.site_bodyid[i]) for i in sites), f32([_quat_R(m.site_quat[i]) for i in sites]),
                    f32(m.site_pos[sites]),
                    tuple(int(m.geom_bodyid[i]) for i in geoms), f32([_quat_R(m.geom_quat[i]) for i in geoms]),
                    f32(m.geom_pos[geoms]))
 
-
-def _pad_ids(m, kind, suffix: str) -> np.ndarray:
-    return np.array([mujoco.mj_name2id(m, kind, f"{l}_{suffix}") for l in LINKS])
