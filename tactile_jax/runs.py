@@ -195,7 +195,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     # the first press: from a random direction towards the workspace centre (the object's place)
     R, t = _jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
     st0 = command_jump(st0, jnp.array(True), R, t, sp.s_obj_max)
-    carry0 = (ScanState(st0, cloud0, jnp.int32(0)), init_slots(rp))
+    carry0 = (ScanState(st0, cloud0, jnp.int32(0)), init_slots(rp, P))
 
     def body(carry, k):
         s, slots = carry

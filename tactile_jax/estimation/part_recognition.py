@@ -9,6 +9,15 @@ G fixed region slots follow the G labels with the most edge points; a slot keeps
 particles while its label stays, and restarts from the dead state when a new label takes it
 (labels that merge during exploration fuse their regions, as in the paper).
 
+Part memory (an addition to the paper). After resampling, a region's particles sit on one or two
+parts, so its "top five parts" (Fig. 19) and the t matches given to part fitting would be copies of
+those few. Each slot therefore also keeps, for every part of the database, the best pose any of
+its particles has had (``part_T``, ``part_seen``). Every step those poses are re-scored by eq. 6
+on the region's current points, next to this step's best particle of each part, and the better
+of the two is kept. The parts are ranked, and part fitting takes its t matches, from this memory
+(``part_memory=True``; ``False`` ranks the particles, as before). It costs 2·P eq. 6 evaluations
+per region and step, no ICP.
+
 Free space. The single pad of edge following sweeps no links, so PC_free is empty here and eq. 10
 contributes nothing; eq. 7 reduces to the contact term.
 """
@@ -21,7 +30,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .batch_ransac import random_valid_subset
 from .bricppf import BRICPPFParams, Observation, ParticleState, dead_state, step as bricppf_step
+from .likelihood import log_contact_likelihood
 from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, best_hypothesis,
                            overlap_fraction, part_fitting, region_recognised, top_distinct_parts, top_matches)
 
@@ -36,16 +47,21 @@ class PartRecognitionParams:
     region_radius: float = 0.015
     min_region_points: int = 10
     top_k: int = 5
+    part_memory: bool = True
     bricppf: BRICPPFParams = field(default_factory=BRICPPFParams)
     fitting: PartFittingParams = field(default_factory=PartFittingParams)
 
 
 class RegionSlots(NamedTuple):
     """label: (G,) int32 edge label of each slot (-1: empty); particles: ParticleState with a
-    leading G axis (part index as ``obj``, ``T_world_obj`` = T_world_part)."""
+    leading G axis (part index as ``obj``, ``T_world_obj`` = T_world_part); part_T: (G, P, 4, 4)
+    the best T_world_part found so far for each of the P parts; part_seen: (G, P) bool, whether
+    that part has had a particle in the slot."""
 
     label: jax.Array
     particles: ParticleState
+    part_T: jax.Array
+    part_seen: jax.Array
 
 
 class PartStepInfo(NamedTuple):
@@ -69,10 +85,38 @@ class PartStepInfo(NamedTuple):
     region_mask: jax.Array
 
 
-def init_slots(params: PartRecognitionParams) -> RegionSlots:
+def init_slots(params: PartRecognitionParams, n_parts: int) -> RegionSlots:
+    """Empty slots for a part database of ``n_parts`` parts."""
     G = params.n_regions
     d = dead_state(params.bricppf.n_particles)
-    return RegionSlots(jnp.full(G, -1, jnp.int32), jax.tree.map(lambda a: jnp.stack([a] * G), d))
+    return RegionSlots(jnp.full(G, -1, jnp.int32), jax.tree.map(lambda a: jnp.stack([a] * G), d),
+                       jnp.tile(jnp.eye(4), (G, n_parts, 1, 1)), jnp.zeros((G, n_parts), bool))
+
+
+def update_part_memory(key: jax.Array, part_T: jax.Array, part_seen: jax.Array, particles: ParticleState,
+                       contacts: jax.Array, region_mask: jax.Array, part_db, params: PartRecognitionParams):
+    """One slot's best pose per part (module docstring), for P parts.
+
+    part_T (P, 4, 4), part_seen (P,): the memory; particles: the slot's particles after this
+    step's BRICPPF (n_p); contacts (M, 3) world, region_mask (M,). Each part's stored pose and
+    this step's best particle of that part are scored by eq. 6 on the same random subset of the
+    region's points, and the better is kept. Returns (part_T, part_seen, score (P,)); the score is
+    −inf for a part that has never had a particle.
+    """
+    P = part_T.shape[0]
+    pc, mc = random_valid_subset(key, contacts, region_mask, params.bricppf.eval_contacts)
+    live = jnp.isfinite(particles.score) & (particles.obj >= 0)
+    of_part = (particles.obj[None, :] == jnp.arange(P)[:, None]) & live[None, :]            # (P, n_p)
+    best_j = jnp.argmax(jnp.where(of_part, particles.score[None, :], -jnp.inf), axis=1)
+    has = jnp.any(of_part, axis=1)
+    T_new = particles.T_world_obj[best_j]
+    d_out = params.bricppf.d_outlier
+    score = jax.vmap(lambda o, T_: log_contact_likelihood(part_db.field, o, T_, pc, mc, d_out))
+    parts = jnp.arange(P)
+    s_old = jnp.where(part_seen, score(parts, part_T), -jnp.inf)
+    s_new = jnp.where(has, score(parts, T_new), -jnp.inf)
+    take = s_new > s_old
+    return (jnp.where(take[:, None, None], T_new, part_T), part_seen | has, jnp.maximum(s_old, s_new))
 
 
 def segment_regions(edge_points, edge_label, contacts, contact_mask, params: PartRecognitionParams,
@@ -104,7 +148,8 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     """One recognition-by-parts step. ``part_db`` is the parts' ObjectDatabase; part_object (P,)
     and T_obj_part (P, 4, 4) place the parts on their objects. Returns (slots, PartStepInfo)."""
     G = params.n_regions
-    k_pf, k_fit = jax.random.split(key)
+    P = part_object.shape[0]
+    k_pf, k_fit, k_mem = jax.random.split(key, 3)
     lab, masks = segment_regions(edge_points, edge_label, contacts, contact_mask, params, max_labels)
     # slots: keep particles where the label stays, restart where a new label arrives
     dead = dead_state(params.bricppf.n_particles)
@@ -121,7 +166,20 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     valid = lab >= 0
     new_p = jax.tree.map(lambda a, d: jnp.where(valid.reshape((G,) + (1,) * (a.ndim - 1)), a, d[None]),
                          new_p, dead)
-    part, T_wp, w = jax.vmap(lambda p: top_matches(p.obj, p.T_world_obj, p.score, params.fitting.t_matches))(new_p)
+    # the part memory restarts with its slot, and stays empty in an empty slot
+    keep = (same & valid)[:, None]
+    mem_T, mem_seen, mem_s = jax.vmap(
+        lambda k, T_, sn, p_, m_: update_part_memory(k, T_, sn, p_, contacts, m_, part_db, params))(
+        jax.random.split(k_mem, G), slots.part_T, slots.part_seen & keep, new_p, masks)
+    mem_seen = mem_seen & valid[:, None]
+    mem_s = jnp.where(mem_seen, mem_s, -jnp.inf)
+    ids = jnp.broadcast_to(jnp.arange(P, dtype=jnp.int32), (G, P))
+    if params.part_memory:
+        # distinct parts, each at its best pose so far
+        source = (ids, mem_T, mem_s)
+    else:
+        source = (new_p.obj, new_p.T_world_obj, new_p.score)
+    part, T_wp, w = jax.vmap(lambda o, T_, s_: top_matches(o, T_, s_, params.fitting.t_matches))(*source)
     n_pts = jnp.sum(masks, 1)
     m = PartMatches(part, T_wp, w, n_pts, valid)
     hyp = part_fitting(k_fit, m, part_object, T_obj_part, params.fitting)
@@ -132,14 +190,14 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
         bp = jnp.maximum(part[g, 0], 0)
         ov = overlap_fraction(part_db.fine_points[bp], part_db.fine_mask[bp], T_wp[g, 0], contacts,
                               masks[g], params.fitting.overlap_dist)
-        best_score = jnp.max(new_p.score[g])
+        best_score = jnp.max(source[2][g])
         per_point = best_score / jnp.maximum(n_pts[g], 1)
         return ov, region_recognised(ov, per_point, params.fitting) & valid[g] & (part[g, 0] >= 0)
 
     ov, rec = jax.vmap(evaluate)(jnp.arange(G))
-    # the reported ranking (Fig. 19): distinct parts, each at its best particle
-    top_p, top_T = jax.vmap(lambda p: top_distinct_parts(p.obj, p.T_world_obj, p.score, params.top_k))(new_p)
+    # the reported ranking (Fig. 19): distinct parts, each at its best pose (memory or particle)
+    top_p, top_T = jax.vmap(lambda o, T_, s_: top_distinct_parts(o, T_, s_, params.top_k))(*source)
     top_p = jnp.where(valid[:, None], top_p, -1)
     info = PartStepInfo(obj, T, weight, valid, n_pts, top_p, top_T, jnp.where(valid, ov, 0.0), rec,
                         member, masks)
-    return RegionSlots(lab, new_p), info
+    return RegionSlots(lab, new_p, mem_T, mem_seen), info

@@ -158,7 +158,7 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     args = (st.edges.points[b], st.edges.label[b], st.cloud.points[b], st.cloud.mask[b])
     f = jax.jit(lambda k, s, *a: parts_step(k, s, *a, part_db.parts, part_db.part_object, part_db.T_obj_part,
                                             SMALL_REC, PARAMS.follow.max_labels))
-    slots, info = f(jax.random.key(0), init_slots(SMALL_REC), *args)
+    slots, info = f(jax.random.key(0), init_slots(SMALL_REC, part_db.part_object.shape[0]), *args)
     slots2, info2 = f(jax.random.key(1), slots, *args)
     for x in (info, info2):
         assert all(np.isfinite(np.asarray(v, float)).all() for v in (x.T_world_obj, x.weight, x.overlap))
@@ -190,3 +190,75 @@ def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     np.testing.assert_array_equal(np.asarray(rb.obj[1]), np.asarray(r1.obj))
     np.testing.assert_array_equal(np.asarray(rb.part_top5[1]), np.asarray(r1.part_top5))
     np.testing.assert_allclose(np.asarray(rb.explored[1]), np.asarray(r1.explored), atol=1e-6)
+
+
+def _eq6_numpy(part_fine: np.ndarray, T_world_part: np.ndarray, pts: np.ndarray, d_outlier: float) -> float:
+    """Eq. 5-6 by cKDTree: −mean((d / d_outlier)², capped at 1) of world points against a part."""
+    p_part = (pts - T_world_part[:3, 3]) @ T_world_part[:3, :3]
+    d, _ = cKDTree(part_fine).query(p_part)
+    return -float(np.mean(np.where(d < d_outlier, (d / d_outlier) ** 2, 1.0)))
+
+
+def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
+    """update_part_memory against a NumPy/cKDTree oracle: for every part it keeps the better of
+    its stored pose and its best particle (picked by the particles' own scores), by eq. 6 on the
+    region's points; a part never seen stays unseen at −inf; vmap over slots equals single calls."""
+    import dataclasses
+    from tactile_jax.estimation.part_recognition import update_part_memory
+    _, st, _ = scanned
+    b = 1                                                     # the L-bracket, scanned at the origin
+    contacts, cmask = st.cloud.points[b], st.cloud.mask[b]
+    P = int(part_db.part_object.shape[0])
+    params = dataclasses.replace(SMALL_REC, bricppf=dataclasses.replace(SMALL_REC.bricppf,
+                                                                         eval_contacts=contacts.shape[0]))
+    rng = np.random.default_rng(0)
+    T_true = np.asarray(part_db.T_obj_part)                   # the object sits at the origin
+
+    def moved(T, dx):
+        T = T.copy()
+        T[:3, 3] += dx
+        return T
+
+    off = np.array([0.03, 0.0, 0.0])
+    # memory: even parts stored at their true pose, odd parts 3 cm off; the last part never seen
+    mem_T = np.stack([T_true[p] if p % 2 == 0 else moved(T_true[p], off) for p in range(P)])
+    mem_seen = np.ones(P, bool)
+    mem_seen[-1] = False
+    # particles: for each of the first parts two particles, one true and one 3 cm off, with
+    # random own scores (those pick the part's representative); one dead particle
+    obj, Ts, sc = [], [], []
+    for p in range(min(P, 4)):
+        for T in (T_true[p], moved(T_true[p], -off)):
+            obj.append(p), Ts.append(T), sc.append(rng.uniform(-1, 0))
+    obj.append(0), Ts.append(T_true[0]), sc.append(-np.inf)
+    particles = tj.ParticleState(jnp.asarray(obj, jnp.int32), jnp.asarray(np.stack(Ts), jnp.float32),
+                                 jnp.full(len(obj), -np.log(len(obj))), jnp.asarray(sc, jnp.float32))
+    f = jax.jit(lambda k, T_, s_, p_: update_part_memory(k, T_, s_, p_, contacts, cmask, part_db.parts, params))
+    T_out, seen_out, s_out = f(jax.random.key(0), jnp.asarray(mem_T, jnp.float32), jnp.asarray(mem_seen), particles)
+
+    pts = np.asarray(contacts)[np.asarray(cmask)]
+    d_out = params.bricppf.d_outlier
+    fine = [np.asarray(part_db.parts.fine_points[p])[np.asarray(part_db.parts.fine_mask[p])] for p in range(P)]
+    for p in range(P):
+        cands = [mem_T[p]] if mem_seen[p] else []
+        idx = [j for j in range(len(obj)) if obj[j] == p and np.isfinite(sc[j])]
+        if idx:
+            cands.append(Ts[max(idx, key=lambda j: sc[j])])
+        if not cands:
+            assert not bool(seen_out[p]) and np.isneginf(float(s_out[p]))
+            continue
+        s = [_eq6_numpy(fine[p], T, pts, d_out) for T in cands]
+        assert bool(seen_out[p])
+        np.testing.assert_allclose(float(s_out[p]), max(s), atol=2e-4)
+        np.testing.assert_allclose(np.asarray(T_out[p]), cands[int(np.argmax(s))], atol=1e-6)
+    # an odd part with a true particle takes the particle's pose; an even one keeps its memory
+    np.testing.assert_allclose(np.asarray(T_out[1])[:3, 3], T_true[1][:3, 3], atol=1e-6)
+    # vmap over slots equals single calls
+    two = lambda a: jnp.stack([a, a])
+    keys = jnp.stack([jax.random.key(0), jax.random.key(0)])
+    Tb, seenb, sb = jax.jit(jax.vmap(lambda k, T_, s_, p_: update_part_memory(
+        k, T_, s_, p_, contacts, cmask, part_db.parts, params)))(
+        keys, two(jnp.asarray(mem_T, jnp.float32)), two(jnp.asarray(mem_seen)), jax.tree.map(two, particles))
+    np.testing.assert_allclose(np.asarray(sb[1]), np.asarray(s_out), rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(seenb[0]), np.asarray(seen_out))
+    np.testing.assert_allclose(np.asarray(Tb[1]), np.asarray(T_out), atol=1e-6)
