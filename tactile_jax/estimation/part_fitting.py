@@ -38,8 +38,9 @@ class PartFittingParams:
       and per rotation axis (rad) in the expected part frame (the paper gives no values).
     overlap_frac, overlap_dist: part match evaluation, a region is satisfactorily matched when at
       least ``overlap_frac`` (0.3, §5.3) of the part's points have a region point within
-      ``overlap_dist``; quality_index: and the best match's eq. 7 log weight per contact point is
-      above it.
+      ``overlap_dist``; quality_index: and the best match's eq. 7 log weight (a mean over the
+      region's points, eq. 6/8) is above it. The paper gives no value; −(5 mm / 20 cm)² is the
+      weight of a fit whose points lie 5 mm from the part on average (root mean square).
     """
 
     n_init: int = 100
@@ -51,7 +52,7 @@ class PartFittingParams:
     thresh_rot: float = float(np.radians(15.0))
     overlap_frac: float = 0.3
     overlap_dist: float = 0.005
-    quality_index: float = -3.0
+    quality_index: float = -(0.005 / 0.2) ** 2
 
     @property
     def capacity(self) -> int:
@@ -265,6 +266,7 @@ def overlap_fraction(part_points: jax.Array, part_mask: jax.Array, T_world_part:
     return jnp.sum(near) / jnp.maximum(jnp.sum(part_mask), 1)
 
 
-def region_recognised(overlap: jax.Array, log_w_per_point: jax.Array, params: PartFittingParams) -> jax.Array:
-    """Part match evaluation (§5.3): both criteria hold, so exploration may leave the region."""
-    return (overlap >= params.overlap_frac) & (log_w_per_point >= params.quality_index)
+def region_recognised(overlap: jax.Array, log_w: jax.Array, params: PartFittingParams) -> jax.Array:
+    """Part match evaluation (§5.3): both criteria hold, so exploration may leave the region.
+    log_w: the best match's eq. 7 log weight, already a mean over the region's points."""
+    return (overlap >= params.overlap_frac) & (log_w >= params.quality_index)

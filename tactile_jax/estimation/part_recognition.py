@@ -190,9 +190,9 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
         bp = jnp.maximum(part[g, 0], 0)
         ov = overlap_fraction(part_db.fine_points[bp], part_db.fine_mask[bp], T_wp[g, 0], contacts,
                               masks[g], params.fitting.overlap_dist)
+        # eq. 7 of the best match; eq. 6 is already a mean over points, so no division by pts_r
         best_score = jnp.max(source[2][g])
-        per_point = best_score / jnp.maximum(n_pts[g], 1)
-        return ov, region_recognised(ov, per_point, params.fitting) & valid[g] & (part[g, 0] >= 0)
+        return ov, region_recognised(ov, best_score, params.fitting) & valid[g] & (part[g, 0] >= 0)
 
     ov, rec = jax.vmap(evaluate)(jnp.arange(G))
     # the reported ranking (Fig. 19): distinct parts, each at its best pose (memory or particle)

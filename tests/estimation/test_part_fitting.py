@@ -173,3 +173,17 @@ def test_top_matches_and_overlap_fraction():
                            jnp.asarray(region_w, jnp.float32), jnp.ones(120, bool), 0.005)
     d, _ = cKDTree(region).query(pts)
     np.testing.assert_allclose(float(got), np.mean(d < 0.005), atol=1 / 300)
+
+
+def test_region_recognised_needs_overlap_and_fit_quality():
+    """Part match evaluation (§5.3): overlap ≥ 0.3 and eq. 7 (a mean over points) above the quality
+    index; the default index is the weight of points 5 mm from the part (eq. 5, d_outlier 20 cm)."""
+    from tactile_jax.estimation.likelihood import contact_error
+    from tactile_jax.estimation.part_fitting import PartFittingParams, region_recognised
+    p = PartFittingParams()
+    np.testing.assert_allclose(-float(contact_error(jnp.float32(0.005), 0.2)), p.quality_index, rtol=1e-5)
+    good, poor = -float(contact_error(jnp.float32(0.002), 0.2)), -float(contact_error(jnp.float32(0.01), 0.2))
+    ov = jnp.array([0.5, 0.5, 0.2, 0.2])
+    lw = jnp.array([good, poor, good, poor])
+    got = jax.jit(lambda o, w: region_recognised(o, w, p))(ov, lw)
+    np.testing.assert_array_equal(np.asarray(got), [True, False, False, False])
