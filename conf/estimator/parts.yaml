@@ -4,6 +4,7 @@ name: parts
 n_regions: 4              # region slots (the largest cumulative edges)
 region_radius: 0.015      # contact points this close to an edge form its region (m)
 top_k: 5                  # Fig. 19 counts a correct part among the top five
+part_memory: true         # rank parts (and give part fitting its matches) by each part's best pose so far
 bricppf:                  # BRICPPF per region, paper parameters
   n_particles: 100
   psi: 0.8
@@ -14,3 +15,4 @@ fitting:                  # §6.2.3: N = 100, t = 50, R = 100, Q = 50; K = 100
   q_tries: 50
   k_tries: 100
   overlap_frac: 0.3       # part match evaluation (§5.3)
+  quality_index: -0.000625  # and eq. 7 above this: points 5 mm from the part on average
