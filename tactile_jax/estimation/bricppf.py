@@ -170,6 +170,15 @@ def init(key: jax.Array, db, obs: Observation, params: BRICPPFParams = BRICPPFPa
 def step(key: jax.Array, state: ParticleState, obs: Observation, db,
          params: BRICPPFParams = BRICPPFParams()) -> tuple[ParticleState, StepInfo]:
     """One BRICPPF step (Algorithm 1) with the clouds of the current exploration step."""
+    new, info, _ = step_with_hypotheses(key, state, obs, db, params)
+    return new, info
+
+
+def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation, db,
+                         params: BRICPPFParams = BRICPPFParams()):
+    """:func:`step`, also returning the step's Batch RANSAC hypotheses (lines 11-14), all N·R of
+    them with their weights: (state, info, Hypotheses). Recognition by parts keeps each part's
+    best pose from them (:mod:`.part_recognition`)."""
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = jax.random.split(key, 5)
     pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
@@ -231,4 +240,4 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
     # lines 15-16: uniform weights
     new = ParticleState(obj_k.astype(jnp.int32), T_k, jnp.full(n, -jnp.log(n)), s_k)
     o, T_best, s_best = answer(new)
-    return new, StepInfo(o, T_best, s_best, ess, jnp.mean(iters.astype(jnp.float32)))
+    return new, StepInfo(o, T_best, s_best, ess, jnp.mean(iters.astype(jnp.float32))), h

@@ -12,10 +12,10 @@ particles while its label stays, and restarts from the dead state when a new lab
 Part memory (an addition to the paper). After resampling, a region's particles sit on one or two
 parts, so its "top five parts" (Fig. 19) and the t matches given to part fitting would be copies of
 those few. Each slot therefore also keeps, for every part of the database, the best pose any of
-its particles has had (``part_T``, ``part_seen``). Every step those poses are re-scored by eq. 6
-on the region's current points, next to this step's best particle of each part, and the better
-of the two is kept. The parts are ranked, and part fitting takes its t matches, from this memory
-(``part_memory=True``; ``False`` ranks the particles, as before). It costs 2·P eq. 6 evaluations
+its particles or its Batch RANSAC hypotheses has had (``part_T``, ``part_seen``). Every step
+those poses are re-scored by eq. 6 on the region's current points, next to this step's best
+particle and best hypothesis of each part, and the best of the three is kept. The parts are ranked, and part fitting takes its t matches, from this memory
+(``part_memory=True``; ``False`` ranks the particles, as before). It costs 3·P eq. 6 evaluations
 per region and step, no ICP.
 
 Free space. The single pad of edge following sweeps no links, so PC_free is empty here and eq. 10
@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .batch_ransac import random_valid_subset
-from .bricppf import BRICPPFParams, Observation, ParticleState, dead_state, step as bricppf_step
+from .bricppf import BRICPPFParams, Observation, ParticleState, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood
 from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, best_hypothesis,
                            overlap_fraction, part_fitting, region_recognised, top_distinct_parts, top_matches)
@@ -93,30 +93,39 @@ def init_slots(params: PartRecognitionParams, n_parts: int) -> RegionSlots:
                        jnp.tile(jnp.eye(4), (G, n_parts, 1, 1)), jnp.zeros((G, n_parts), bool))
 
 
+def _best_of_each_part(part: jax.Array, T: jax.Array, score: jax.Array, P: int):
+    """Per part p < P, the highest-scoring entry with part == p: T (P, 4, 4), has (P,) bool."""
+    live = jnp.isfinite(score) & (part >= 0)
+    of_part = (part[None, :] == jnp.arange(P)[:, None]) & live[None, :]                    # (P, n)
+    j = jnp.argmax(jnp.where(of_part, score[None, :], -jnp.inf), axis=1)
+    return T[j], jnp.any(of_part, axis=1)
+
+
 def update_part_memory(key: jax.Array, part_T: jax.Array, part_seen: jax.Array, particles: ParticleState,
-                       contacts: jax.Array, region_mask: jax.Array, part_db, params: PartRecognitionParams):
+                       hypotheses, contacts: jax.Array, region_mask: jax.Array, part_db,
+                       params: PartRecognitionParams):
     """One slot's best pose per part (module docstring), for P parts.
 
     part_T (P, 4, 4), part_seen (P,): the memory; particles: the slot's particles after this
-    step's BRICPPF (n_p); contacts (M, 3) world, region_mask (M,). Each part's stored pose and
-    this step's best particle of that part are scored by eq. 6 on the same random subset of the
-    region's points, and the better is kept. Returns (part_T, part_seen, score (P,)); the score is
-    −inf for a part that has never had a particle.
+    step's BRICPPF (n_p); hypotheses: that step's Batch RANSAC hypotheses (H) or None;
+    contacts (M, 3) world, region_mask (M,). For each part, three candidates are scored by eq. 6
+    on the same random subset of the region's points: its stored pose, this step's best particle
+    of that part and its best hypothesis (each picked by its own score), and the best is kept.
+    Returns (part_T, part_seen, score (P,)); the score is −inf for a part never proposed.
     """
     P = part_T.shape[0]
     pc, mc = random_valid_subset(key, contacts, region_mask, params.bricppf.eval_contacts)
-    live = jnp.isfinite(particles.score) & (particles.obj >= 0)
-    of_part = (particles.obj[None, :] == jnp.arange(P)[:, None]) & live[None, :]            # (P, n_p)
-    best_j = jnp.argmax(jnp.where(of_part, particles.score[None, :], -jnp.inf), axis=1)
-    has = jnp.any(of_part, axis=1)
-    T_new = particles.T_world_obj[best_j]
     d_out = params.bricppf.d_outlier
     score = jax.vmap(lambda o, T_: log_contact_likelihood(part_db.field, o, T_, pc, mc, d_out))
     parts = jnp.arange(P)
-    s_old = jnp.where(part_seen, score(parts, part_T), -jnp.inf)
-    s_new = jnp.where(has, score(parts, T_new), -jnp.inf)
-    take = s_new > s_old
-    return (jnp.where(take[:, None, None], T_new, part_T), part_seen | has, jnp.maximum(s_old, s_new))
+    cands = [(part_T, part_seen), _best_of_each_part(particles.obj, particles.T_world_obj, particles.score, P)]
+    if hypotheses is not None:
+        cands.append(_best_of_each_part(hypotheses.obj, hypotheses.T_world_obj, hypotheses.log_w, P))
+    T_c = jnp.stack([c[0] for c in cands])                                                # (C, P, 4, 4)
+    has = jnp.stack([c[1] for c in cands])                                                # (C, P)
+    s_c = jnp.where(has, jax.vmap(lambda T_: score(parts, T_))(T_c), -jnp.inf)
+    c = jnp.argmax(s_c, axis=0)                                    # ties keep the stored pose
+    return (T_c[c, parts], jnp.any(has, axis=0), jnp.max(s_c, axis=0))
 
 
 def segment_regions(edge_points, edge_label, contacts, contact_mask, params: PartRecognitionParams,
@@ -160,17 +169,17 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
 
     def one(k, st, mask):
         obs = Observation(contacts, mask, no_free, jnp.zeros(1, bool))
-        return bricppf_step(k, st, obs, part_db, params.bricppf)
+        return step_with_hypotheses(k, st, obs, part_db, params.bricppf)
 
-    new_p, _ = jax.vmap(one)(jax.random.split(k_pf, G), particles, masks)
+    new_p, _, hyp_r = jax.vmap(one)(jax.random.split(k_pf, G), particles, masks)
     valid = lab >= 0
     new_p = jax.tree.map(lambda a, d: jnp.where(valid.reshape((G,) + (1,) * (a.ndim - 1)), a, d[None]),
                          new_p, dead)
     # the part memory restarts with its slot, and stays empty in an empty slot
     keep = (same & valid)[:, None]
     mem_T, mem_seen, mem_s = jax.vmap(
-        lambda k, T_, sn, p_, m_: update_part_memory(k, T_, sn, p_, contacts, m_, part_db, params))(
-        jax.random.split(k_mem, G), slots.part_T, slots.part_seen & keep, new_p, masks)
+        lambda k, T_, sn, p_, h_, m_: update_part_memory(k, T_, sn, p_, h_, contacts, m_, part_db, params))(
+        jax.random.split(k_mem, G), slots.part_T, slots.part_seen & keep, new_p, hyp_r, masks)
     mem_seen = mem_seen & valid[:, None]
     mem_s = jnp.where(mem_seen, mem_s, -jnp.inf)
     ids = jnp.broadcast_to(jnp.arange(P, dtype=jnp.int32), (G, P))

@@ -200,10 +200,12 @@ def _eq6_numpy(part_fine: np.ndarray, T_world_part: np.ndarray, pts: np.ndarray,
 
 
 def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
-    """update_part_memory against a NumPy/cKDTree oracle: for every part it keeps the better of
-    its stored pose and its best particle (picked by the particles' own scores), by eq. 6 on the
-    region's points; a part never seen stays unseen at −inf; vmap over slots equals single calls."""
+    """update_part_memory against a NumPy/cKDTree oracle: for every part it keeps the best of its
+    stored pose, its best particle and its best Batch RANSAC hypothesis (each picked by its own
+    score), by eq. 6 on the region's points; a part never proposed stays unseen at −inf; vmap
+    over slots equals single calls."""
     import dataclasses
+    from tactile_jax.estimation.batch_ransac import Hypotheses
     from tactile_jax.estimation.part_recognition import update_part_memory
     _, st, _ = scanned
     b = 1                                                     # the L-bracket, scanned at the origin
@@ -220,21 +222,28 @@ def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
         return T
 
     off = np.array([0.03, 0.0, 0.0])
-    # memory: even parts stored at their true pose, odd parts 3 cm off; the last part never seen
-    mem_T = np.stack([T_true[p] if p % 2 == 0 else moved(T_true[p], off) for p in range(P)])
-    mem_seen = np.ones(P, bool)
-    mem_seen[-1] = False
-    # particles: for each of the first parts two particles, one true and one 3 cm off, with
-    # random own scores (those pick the part's representative); one dead particle
-    obj, Ts, sc = [], [], []
-    for p in range(min(P, 4)):
-        for T in (T_true[p], moved(T_true[p], -off)):
-            obj.append(p), Ts.append(T), sc.append(rng.uniform(-1, 0))
-    obj.append(0), Ts.append(T_true[0]), sc.append(-np.inf)
+    assert P >= 2
+    # memory: every part stored 3 cm off its true pose, the last part never seen
+    mem_T = np.stack([moved(T_true[p], off) for p in range(P)])
+    mem_seen = np.arange(P) < P - 1
+    # particles of part 0: the true pose with a low own score, 3 cm the other way with a higher
+    # one (so that one is the part's representative); one dead particle
+    obj = [0, 0, 0]
+    Ts = [T_true[0], moved(T_true[0], -off), T_true[0]]
+    sc = [-0.5, -0.2, -np.inf]
     particles = tj.ParticleState(jnp.asarray(obj, jnp.int32), jnp.asarray(np.stack(Ts), jnp.float32),
                                  jnp.full(len(obj), -np.log(len(obj))), jnp.asarray(sc, jnp.float32))
-    f = jax.jit(lambda k, T_, s_, p_: update_part_memory(k, T_, s_, p_, contacts, cmask, part_db.parts, params))
-    T_out, seen_out, s_out = f(jax.random.key(0), jnp.asarray(mem_T, jnp.float32), jnp.asarray(mem_seen), particles)
+    # hypotheses: part 0 at its true pose (the higher log_w) and 3 cm off; the last part 1 cm off;
+    # one invalid
+    h_obj = [0, 0, P - 1, P - 1]
+    h_T = [T_true[0], moved(T_true[0], off), moved(T_true[P - 1], off / 3), T_true[P - 1]]
+    h_w = [-0.3, -0.8, -0.5, -np.inf]
+    hyps = Hypotheses(jnp.asarray(h_obj, jnp.int32), jnp.asarray(np.stack(h_T), jnp.float32),
+                      jnp.asarray(h_w, jnp.float32))
+    f = jax.jit(lambda k, T_, s_, p_, h_: update_part_memory(k, T_, s_, p_, h_, contacts, cmask, part_db.parts,
+                                                             params))
+    T_out, seen_out, s_out = f(jax.random.key(0), jnp.asarray(mem_T, jnp.float32), jnp.asarray(mem_seen),
+                               particles, hyps)
 
     pts = np.asarray(contacts)[np.asarray(cmask)]
     d_out = params.bricppf.d_outlier
@@ -244,6 +253,9 @@ def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
         idx = [j for j in range(len(obj)) if obj[j] == p and np.isfinite(sc[j])]
         if idx:
             cands.append(Ts[max(idx, key=lambda j: sc[j])])
+        hidx = [j for j in range(len(h_obj)) if h_obj[j] == p and np.isfinite(h_w[j])]
+        if hidx:
+            cands.append(h_T[max(hidx, key=lambda j: h_w[j])])
         if not cands:
             assert not bool(seen_out[p]) and np.isneginf(float(s_out[p]))
             continue
@@ -251,14 +263,18 @@ def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
         assert bool(seen_out[p])
         np.testing.assert_allclose(float(s_out[p]), max(s), atol=2e-4)
         np.testing.assert_allclose(np.asarray(T_out[p]), cands[int(np.argmax(s))], atol=1e-6)
-    # an odd part with a true particle takes the particle's pose; an even one keeps its memory
-    np.testing.assert_allclose(np.asarray(T_out[1])[:3, 3], T_true[1][:3, 3], atol=1e-6)
+    # part 0 takes its true hypothesis over the stored and the particle's 3 cm errors; the unseen
+    # part takes its only (valid) hypothesis
+    np.testing.assert_allclose(np.asarray(T_out[0]), T_true[0], atol=1e-6)
+    assert bool(seen_out[P - 1])
+    np.testing.assert_allclose(np.asarray(T_out[P - 1]), h_T[2], atol=1e-6)
     # vmap over slots equals single calls
     two = lambda a: jnp.stack([a, a])
     keys = jnp.stack([jax.random.key(0), jax.random.key(0)])
-    Tb, seenb, sb = jax.jit(jax.vmap(lambda k, T_, s_, p_: update_part_memory(
-        k, T_, s_, p_, contacts, cmask, part_db.parts, params)))(
-        keys, two(jnp.asarray(mem_T, jnp.float32)), two(jnp.asarray(mem_seen)), jax.tree.map(two, particles))
+    Tb, seenb, sb = jax.jit(jax.vmap(lambda k, T_, s_, p_, h_: update_part_memory(
+        k, T_, s_, p_, h_, contacts, cmask, part_db.parts, params)))(
+        keys, two(jnp.asarray(mem_T, jnp.float32)), two(jnp.asarray(mem_seen)), jax.tree.map(two, particles),
+        jax.tree.map(two, hyps))
     np.testing.assert_allclose(np.asarray(sb[1]), np.asarray(s_out), rtol=1e-6)
     np.testing.assert_array_equal(np.asarray(seenb[0]), np.asarray(seen_out))
     np.testing.assert_allclose(np.asarray(Tb[1]), np.asarray(T_out), atol=1e-6)
