@@ -14,9 +14,10 @@ parts, so its "top five parts" (Fig. 19) and the t matches given to part fitting
 those few. Each slot therefore also keeps, for every part of the database, the best pose any of
 its particles or its Batch RANSAC hypotheses has had (``part_T``, ``part_seen``). Every step
 those poses are re-scored by eq. 6 on the region's current points, next to this step's best
-particle and best hypothesis of each part, and the best of the three is kept. The parts are ranked, and part fitting takes its t matches, from this memory
-(``part_memory=True``; ``False`` ranks the particles, as before). It costs 3·P eq. 6 evaluations
-per region and step, no ICP.
+particle and best hypothesis of each part, and the best of the three is kept. The parts are
+ranked, and part fitting takes its t matches, from this memory (``part_memory=True``; ``False``
+ranks the particles, as before, and keeps no memory). It costs 3·P eq. 6 evaluations per region
+and step, no ICP.
 
 Free space. The single pad of edge following sweeps no links, so PC_free is empty here and eq. 10
 contributes nothing; eq. 7 reduces to the contact term.
@@ -56,7 +57,8 @@ class RegionSlots(NamedTuple):
     """label: (G,) int32 edge label of each slot (-1: empty); particles: ParticleState with a
     leading G axis (part index as ``obj``, ``T_world_obj`` = T_world_part); part_T: (G, P, 4, 4)
     the best T_world_part found so far for each of the P parts; part_seen: (G, P) bool, whether
-    that part has had a particle in the slot."""
+    that part has had a particle or a Batch RANSAC hypothesis in the slot (both stay empty when
+    ``part_memory`` is off)."""
 
     label: jax.Array
     particles: ParticleState
@@ -107,7 +109,7 @@ def update_part_memory(key: jax.Array, part_T: jax.Array, part_seen: jax.Array, 
     """One slot's best pose per part (module docstring), for P parts.
 
     part_T (P, 4, 4), part_seen (P,): the memory; particles: the slot's particles after this
-    step's BRICPPF (n_p); hypotheses: that step's Batch RANSAC hypotheses (H) or None;
+    step's BRICPPF (n_p); hypotheses: that step's Batch RANSAC hypotheses (H);
     contacts (M, 3) world, region_mask (M,). For each part, three candidates are scored by eq. 6
     on the same random subset of the region's points: its stored pose, this step's best particle
     of that part and its best hypothesis (each picked by its own score), and the best is kept.
@@ -118,9 +120,8 @@ def update_part_memory(key: jax.Array, part_T: jax.Array, part_seen: jax.Array, 
     d_out = params.bricppf.d_outlier
     score = jax.vmap(lambda o, T_: log_contact_likelihood(part_db.field, o, T_, pc, mc, d_out))
     parts = jnp.arange(P)
-    cands = [(part_T, part_seen), _best_of_each_part(particles.obj, particles.T_world_obj, particles.score, P)]
-    if hypotheses is not None:
-        cands.append(_best_of_each_part(hypotheses.obj, hypotheses.T_world_obj, hypotheses.log_w, P))
+    cands = [(part_T, part_seen), _best_of_each_part(particles.obj, particles.T_world_obj, particles.score, P),
+             _best_of_each_part(hypotheses.obj, hypotheses.T_world_obj, hypotheses.log_w, P)]
     T_c = jnp.stack([c[0] for c in cands])                                                # (C, P, 4, 4)
     has = jnp.stack([c[1] for c in cands])                                                # (C, P)
     s_c = jnp.where(has, jax.vmap(lambda T_: score(parts, T_))(T_c), -jnp.inf)
@@ -175,18 +176,18 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     valid = lab >= 0
     new_p = jax.tree.map(lambda a, d: jnp.where(valid.reshape((G,) + (1,) * (a.ndim - 1)), a, d[None]),
                          new_p, dead)
-    # the part memory restarts with its slot, and stays empty in an empty slot
-    keep = (same & valid)[:, None]
-    mem_T, mem_seen, mem_s = jax.vmap(
-        lambda k, T_, sn, p_, h_, m_: update_part_memory(k, T_, sn, p_, h_, contacts, m_, part_db, params))(
-        jax.random.split(k_mem, G), slots.part_T, slots.part_seen & keep, new_p, hyp_r, masks)
-    mem_seen = mem_seen & valid[:, None]
-    mem_s = jnp.where(mem_seen, mem_s, -jnp.inf)
-    ids = jnp.broadcast_to(jnp.arange(P, dtype=jnp.int32), (G, P))
     if params.part_memory:
+        # the part memory restarts with its slot, and stays empty in an empty slot
+        keep = (same & valid)[:, None]
+        mem_T, mem_seen, mem_s = jax.vmap(
+            lambda k, T_, sn, p_, h_, m_: update_part_memory(k, T_, sn, p_, h_, contacts, m_, part_db, params))(
+            jax.random.split(k_mem, G), slots.part_T, slots.part_seen & keep, new_p, hyp_r, masks)
+        mem_seen = mem_seen & valid[:, None]
+        mem_s = jnp.where(mem_seen, mem_s, -jnp.inf)
         # distinct parts, each at its best pose so far
-        source = (ids, mem_T, mem_s)
+        source = (jnp.broadcast_to(jnp.arange(P, dtype=jnp.int32), (G, P)), mem_T, mem_s)
     else:
+        mem_T, mem_seen = slots.part_T, slots.part_seen          # unused: stays as initialised
         source = (new_p.obj, new_p.T_world_obj, new_p.score)
     part, T_wp, w = jax.vmap(lambda o, T_, s_: top_matches(o, T_, s_, params.fitting.t_matches))(*source)
     n_pts = jnp.sum(masks, 1)

@@ -167,6 +167,17 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     assert int(info2.obj) == int(ids[b]), (int(info2.obj), np.asarray(info2.top_parts))
     # the recognised object's pose is the origin, where it was scanned
     assert np.linalg.norm(np.asarray(info2.T_world_obj)[:3, 3]) < 0.01
+    # without the part memory the particles are ranked and the memory stays empty
+    import dataclasses
+    no_mem = dataclasses.replace(SMALL_REC, part_memory=False)
+    s0 = init_slots(no_mem, part_db.part_object.shape[0])
+    slots_n, info_n = jax.jit(lambda k, s, *a: parts_step(k, s, *a, part_db.parts, part_db.part_object,
+                                                          part_db.T_obj_part, no_mem, PARAMS.follow.max_labels))(
+        jax.random.key(0), s0, *args)
+    assert not bool(slots_n.part_seen.any())
+    assert np.isfinite(np.asarray(info_n.T_world_obj)).all()
+    live = np.asarray(info_n.top_parts[0])
+    assert set(live[live >= 0]) <= set(np.asarray(slots_n.particles.obj[0]).tolist())
 
 
 def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
@@ -213,7 +224,6 @@ def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
     P = int(part_db.part_object.shape[0])
     params = dataclasses.replace(SMALL_REC, bricppf=dataclasses.replace(SMALL_REC.bricppf,
                                                                          eval_contacts=contacts.shape[0]))
-    rng = np.random.default_rng(0)
     T_true = np.asarray(part_db.T_obj_part)                   # the object sits at the origin
 
     def moved(T, dx):
