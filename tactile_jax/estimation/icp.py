@@ -38,6 +38,9 @@ def _point_to_plane_step(p, q, n, w):
     b = jnp.sum((q - p) * n, -1)                                          # (C,)
     A = jnp.einsum("c,ci,cj->ij", w, a, a) + 1e-9 * jnp.eye(6, dtype=p.dtype)
     x = jnp.linalg.solve(A, jnp.einsum("c,ci,c->i", w, a, b))
+    # fewer than 6 pairs leave A rank-deficient: no step rather than an arbitrary (or inf) one
+    ok = (jnp.sum(w > 0) >= 6) & jnp.all(jnp.isfinite(x))
+    x = jnp.where(ok, x, 0.0)
     return make_pose(so3_exp(x[:3]), x[3:])
 
 

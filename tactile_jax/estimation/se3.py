@@ -101,14 +101,28 @@ def so3_exp(w: jax.Array) -> jax.Array:
 
 
 def so3_log(R: jax.Array) -> jax.Array:
-    """Rotation vector (3,) of R, for angles in [0, π) (double-where safe at 0)."""
+    """Rotation vector (3,) of R, for angles in [0, π] (double-where safe at 0 and at π).
+
+    Near π the antisymmetric part of R vanishes and carries no axis, so the axis is read from the
+    symmetric part instead: (R + Rᵀ)/2 − cos θ · I = (1 − cos θ) a aᵀ, taking the column with the
+    largest diagonal entry, and its sign from the antisymmetric part where that still has one.
+    """
     c = jnp.clip((jnp.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    th = jnp.arccos(c)
-    v = jnp.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    v = jnp.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])      # 2 sin θ · a
+    v2 = jnp.sum(v * v)
+    nv = jnp.sqrt(jnp.where(v2 > 1e-30, v2, 1.0)) * (v2 > 1e-30)
+    th = jnp.arctan2(0.5 * nv, c)              # better conditioned than arccos near 0 and π
     small = th < 1e-4
-    s = jnp.sin(jnp.where(small, 1.0, th))
+    near_pi = th > jnp.pi - 1e-2
+    s = jnp.sin(jnp.where(small | near_pi, 1.0, th))
     scale = jnp.where(small, 0.5 + th * th / 12.0, th / (2.0 * s))
-    return scale * v
+    # near π: the axis from the symmetric part
+    M = 0.5 * (R + R.T) - c * jnp.eye(3, dtype=R.dtype)
+    k = jnp.argmax(jnp.diagonal(M))
+    col = M[:, k]
+    a = col / jnp.sqrt(jnp.maximum(jnp.sum(col * col), 1e-30))
+    a = a * jnp.where(jnp.dot(a, v) < 0, -1.0, 1.0)
+    return jnp.where(near_pi, th * a, scale * v)
 
 
 def rotation_angle(R: jax.Array) -> jax.Array:

@@ -62,3 +62,22 @@ def test_so3_and_clamp(rng):
     small = T_ref @ jnp.asarray(np.block([[Rotation.from_rotvec([0.01, 0, 0]).as_matrix(), np.array([[0.001], [0], [0]])],
                                           [np.zeros((1, 3)), np.ones((1, 1))]]), jnp.float32)
     np.testing.assert_allclose(clamp_change(small, T_ref, 0.02, 0.1), small, atol=1e-5)
+
+
+def test_so3_log_near_pi_against_scipy(rng):
+    """so3_log is exact up to π, where the antisymmetric part vanishes (a 180° flip of a part's
+    principal frame is common in part fitting); its result is compared as a rotation, because at
+    π the vectors w and −w are the same rotation."""
+    f = jax.jit(so3_log)
+    for th in (0.0, 1e-6, 1e-3, 1.0, 3.0, np.pi - 0.02, np.pi - 1e-2, np.pi - 1e-3, np.pi - 1e-6, np.pi):
+        for _ in range(20):
+            a = rng.normal(size=3)
+            a /= np.linalg.norm(a)
+            R = Rotation.from_rotvec(th * a).as_matrix()
+            w = np.asarray(f(jnp.asarray(R, jnp.float32)), np.float64)
+            assert np.isfinite(w).all()
+            np.testing.assert_allclose(Rotation.from_rotvec(w).as_matrix(), R, atol=5e-5, err_msg=f"θ = {th}")
+            assert abs(np.linalg.norm(w) - th) < 5e-4
+    for flip in ([1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]):
+        w = np.asarray(f(jnp.diag(jnp.asarray(flip))))
+        np.testing.assert_allclose(np.abs(w), np.pi * (np.asarray(flip) > 0), atol=1e-6)
