@@ -29,6 +29,8 @@ Edges and parts (§5): canny / sobel / pad_edges on tactile images, follow_edges
     region segmentation, BRICPPF per region against the parts, evaluation and part fitting;
     simulate_parts_run(key, part_db, world, profile, obj, T_world_obj, PartsRunConfig(...)): one
     edge-following run with recognition by parts and the feedback of Fig. 10 (vmap over runs).
+    load_part_database (built once, cached); part_fit_matrix / part_ambiguity / tie_chance: which
+    parts a region of another part also fits, and the top-5 rate a tie among them allows.
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
     (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 """
@@ -56,7 +58,7 @@ from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pos
 from .descriptiveness import descriptiveness, run_descriptiveness
 from .config import ConfigError, from_dict, to_dict
 from .experiment import (ExperimentConfig, Variant, combine_summaries, experiment_from_config,
-                         read_records, run_experiment, summarise, true_poses)
+                         load_experiment_database, read_records, run_experiment, summarise, true_poses)
 from .runs import (ESTIMATORS, STRATEGIES, PartsRunConfig, PartsRunResult, RunConfig, RunResult,
                    simulate_parts_run, simulate_run)
 from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
@@ -70,7 +72,9 @@ from .sensing.measure import FusionConfig, Fused, Measurement, fuse, init_fused,
 from .edges import (EdgeParams, EdgeSplitParams, EdgeState, FollowParams, PadEdges, canny, follow_edges,
                     follow_step, init_follow, pad_edges, press_aligned, sobel, split_at_corners)
 from .edges.parts import (Part, PartDatabase, PartScanParams, assemble_part_database,
-                          build_part_database, parts_from_scan, scan_object)
+                          build_part_database, load_part_database, parts_from_scan, scan_object)
+from .edges.congruence import (part_ambiguity, part_fit_matrix, part_fit_residual, part_surface_subsets,
+                               tie_chance)
 from .estimation.part_fitting import (PartFittingParams, PartHypotheses, PartMatches,
                                       best_hypothesis as best_part_hypothesis, check_part_placement,
                                       overlap_fraction, part_fitting, region_recognised, top_distinct_parts,
