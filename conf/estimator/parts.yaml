@@ -16,3 +16,4 @@ fitting:                  # §6.2.3: N = 100, t = 50, R = 100, Q = 50; K = 100
   k_tries: 100
   overlap_frac: 0.3       # part match evaluation (§5.3)
   quality_index: -0.000625  # and eq. 7 above this: points 5 mm from the part on average
+  match_temperature: 1.0    # match weights ∝ exp(eq. 7 / τ); 1 is eq. 7 as printed, 2e-4 a Gaussian of σ = 2 mm

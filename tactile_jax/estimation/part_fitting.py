@@ -41,6 +41,11 @@ class PartFittingParams:
       ``overlap_dist``; quality_index: and the best match's eq. 7 log weight (a mean over the
       region's points, eq. 6/8) is above it. The paper gives no value; −(5 mm / 20 cm)² is the
       weight of a fit whose points lie 5 mm from the part on average (root mean square).
+    match_temperature: the match weights W ∝ exp(eq. 7 / τ) (an addition; τ = 1 is eq. 7 as
+      it is). Eq. 7 is a mean with d_outlier = 20 cm, −d_rms² / d_outlier², so its weights barely
+      differ (fits 1 mm and 5 mm off: by 0.06 %), Algorithm 2's CDF draws are nearly uniform over
+      the t matches, and objects with many parts win by count. τ = 2σ² / d_outlier² makes W a
+      Gaussian exp(−d_rms² / 2σ²) of the RMS residual, e.g. 2e-4 for σ = 2 mm.
     """
 
     n_init: int = 100
@@ -53,6 +58,11 @@ class PartFittingParams:
     overlap_frac: float = 0.3
     overlap_dist: float = 0.005
     quality_index: float = -(0.005 / 0.2) ** 2
+    match_temperature: float = 1.0
+
+    def __post_init__(self):
+        if not self.match_temperature > 0:
+            raise ValueError(f"match_temperature: must be > 0, got {self.match_temperature}")
 
     @property
     def capacity(self) -> int:
@@ -90,17 +100,21 @@ class PartHypotheses(NamedTuple):
     weight: jax.Array
 
 
-def top_matches(part: jax.Array, T_world_part: jax.Array, score: jax.Array, t: int):
+def top_matches(part: jax.Array, T_world_part: jax.Array, score: jax.Array, t: int,
+                temperature: float = 1.0):
     """The t highest-scoring particles of one region's BRICPPF state as weighted matches.
 
-    part, score: (n_p,); T_world_part: (n_p, 4, 4). Weights ∝ exp(score), normalised over the
-    kept ones (dead particles, score −inf, get 0 and part −1).
+    part, score: (n_p,); T_world_part: (n_p, 4, 4). Weights ∝ exp(score / temperature),
+    normalised over the kept ones (dead particles, score −inf, get 0 and part −1).
     """
+    if not temperature > 0:
+        raise ValueError(f"fitting.match_temperature: must be > 0, got {temperature}")
     t = min(t, score.shape[0])
     s, i = jax.lax.top_k(jnp.where(jnp.isfinite(score), score, -1e30), t)
     ok = s > -1e29
-    lse = jax.nn.logsumexp(jnp.where(ok, s, -jnp.inf))
-    w = jnp.where(ok & jnp.isfinite(lse), jnp.exp(s - jnp.where(jnp.isfinite(lse), lse, 0.0)), 0.0)
+    ls = jnp.where(ok, s / temperature, -jnp.inf)
+    lse = jax.nn.logsumexp(ls)
+    w = jnp.where(ok & jnp.isfinite(lse), jnp.exp(ls - jnp.where(jnp.isfinite(lse), lse, 0.0)), 0.0)
     return jnp.where(ok, part[i], -1), T_world_part[i], w
 
 

@@ -189,7 +189,8 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     else:
         mem_T, mem_seen = slots.part_T, slots.part_seen          # unused: stays as initialised
         source = (new_p.obj, new_p.T_world_obj, new_p.score)
-    part, T_wp, w = jax.vmap(lambda o, T_, s_: top_matches(o, T_, s_, params.fitting.t_matches))(*source)
+    part, T_wp, w = jax.vmap(lambda o, T_, s_: top_matches(o, T_, s_, params.fitting.t_matches,
+                                                                 params.fitting.match_temperature))(*source)
     n_pts = jnp.sum(masks, 1)
     m = PartMatches(part, T_wp, w, n_pts, valid)
     hyp = part_fitting(k_fit, m, part_object, T_obj_part, params.fitting)

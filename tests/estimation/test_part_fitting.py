@@ -164,6 +164,14 @@ def test_top_matches_and_overlap_fraction():
     np.testing.assert_array_equal(np.asarray(p), order)
     e = np.exp(np.asarray(score)[order] - np.asarray(score)[order].max())
     np.testing.assert_allclose(np.asarray(w), e / e.sum(), rtol=1e-5)
+    # a temperature: weights ∝ exp(score / τ), same order; a sharp one puts the weight on the best
+    for tau in (0.5, 1e-3):
+        p2, _, w2 = jax.jit(lambda s_: top_matches(part, T, s_, 4, tau))(score)
+        np.testing.assert_array_equal(np.asarray(p2), order)
+        e2 = np.exp((np.asarray(score, np.float64)[order] - np.asarray(score)[order].max()) / tau)
+        np.testing.assert_allclose(np.asarray(w2), e2 / e2.sum(), rtol=1e-4, atol=1e-7)
+    with pytest.raises(ValueError, match="match_temperature"):
+        top_matches(part, T, score, 4, 0.0)
     # overlap: part points with a region point within 5 mm, against a cKDTree count
     pts = rng.uniform(-0.05, 0.05, size=(300, 3))
     region = pts[:120] + rng.normal(size=(120, 3)) * 0.002
