@@ -29,8 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..estimation.icp import icp
-from ..estimation.se3 import inverse, make_pose, transform
-from ..geometry.distance_field import field_distance
+from ..estimation.likelihood import log_contact_likelihood
+from ..estimation.se3 import make_pose
 
 _FLIPS = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], np.float32)
 _QUARTER_X = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float32)      # 90° about x
@@ -42,17 +42,15 @@ INITIAL_ROTATIONS = np.concatenate([np.stack([np.diag(f) for f in _FLIPS]),
 def part_fit_residual(fields, fine_points, fine_normals, p_i: jax.Array, m_i: jax.Array,
                       j: jax.Array, d_clamp: float = 0.01, max_iter: int = 20) -> jax.Array:
     """RMS distance (m) of points ``p_i`` (n, 3, part i's frame; mask ``m_i`` (n,)) to part ``j``'s
-    surface after the best registration (module docstring), each distance clamped at ``d_clamp``
-    (as eq. 6 clamps at d_outlier, so that a few far points do not dominate). ``fields``,
-    ``fine_points`` (P, Nf, 3), ``fine_normals``: the part database's stacked clouds. ()."""
-    n = jnp.maximum(jnp.sum(m_i), 1)
+    surface after the best registration (module docstring), each distance clamped at ``d_clamp``.
+    That is eq. 6 with d_outlier = ``d_clamp``, the score recognition ranks parts by:
+    d_clamp · √(−log p_cont). ``fields``, ``fine_points`` (P, Nf, 3), ``fine_normals``: the part
+    database's stacked clouds. ()."""
 
     def one(R0):
         T, _ = icp(fields, fine_points, j, make_pose(jnp.asarray(R0), jnp.zeros(3)), p_i, m_i, fine_normals,
                    max_iter=max_iter, d_max=0.03, max_translation=0.1, max_rotation=float(np.pi))
-        d = jax.vmap(lambda p: field_distance(fields, p, j))(transform(inverse(T), p_i))
-        d = jnp.minimum(d, d_clamp)
-        return jnp.sqrt(jnp.sum(jnp.where(m_i, d * d, 0.0)) / n)
+        return d_clamp * jnp.sqrt(-log_contact_likelihood(fields, j, T, p_i, m_i, d_clamp))
 
     return jnp.min(jax.vmap(one)(jnp.asarray(INITIAL_ROTATIONS)))
 
