@@ -15,12 +15,14 @@ SCALE  ?= paper
 WORKERS ?= 2
 FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 fig19 fig20 figA1
 
-.PHONY: install demo test figures bench clean
+.PHONY: install demo test figures bench clean lock
 
-$(STAMP): pyproject.toml
+# constraints.txt holds the exact versions the suite was last run with, so that a new upstream
+# release (mujoco 4.1 broke mujoco-mjx 3.17 this way) cannot change a fresh install under CI.
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -c constraints.txt -e ".[test]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -39,6 +41,14 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) experiments/bench_db.py
+
+# re-resolve the newest versions pyproject.toml allows, then record them in constraints.txt
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/python -m pip install -q --upgrade pip
+	.venv-lock/bin/python -m pip install -q -e ".[test]"
+	{ sed -n '1,2p' constraints.txt; .venv-lock/bin/python -m pip freeze --exclude-editable | grep -v -i '^tactile'; } > constraints.new
+	mv constraints.new constraints.txt && rm -rf .venv-lock
 
 clean:
 	rm -rf $(VENV) outputs .pytest_cache

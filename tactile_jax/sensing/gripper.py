@@ -42,6 +42,25 @@ def _import_mjx():
     return mjx
 
 
+def _put_mjx_model(mj_model):
+    """``mjx.put_model`` with a clear error when mujoco and mujoco-mjx come from different releases."""
+    mjx = _import_mjx()
+    try:
+        return mjx.put_model(mj_model)
+    except AttributeError as e:
+        from importlib.metadata import PackageNotFoundError, version
+
+        def _v(name):
+            try:
+                return version(name)
+            except PackageNotFoundError:
+                return "not installed"
+
+        raise RuntimeError(
+            f"mujoco {_v('mujoco')} and mujoco-mjx {_v('mujoco-mjx')} do not fit together ({e}); "
+            "install the pair that pyproject.toml pins: pip install -e . (or make install)") from e
+
+
 @dataclass(frozen=True)
 class PadSpec:
     """Tactile pad geometry. Sensels on a regular grid over the pad base.
@@ -92,7 +111,7 @@ class Gripper:
         self.names = [name(mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(m.njnt)]
 
         # put on the device now, outside any trace (a lazy put inside jit would leak tracers)
-        self.mjx_model = _import_mjx().put_model(self.mj_model)
+        self.mjx_model = _put_mjx_model(self.mj_model)
         self._chain = _Chain.from_model(m, mjcf, self.pad_site_ids, self.link_geom_ids)
 
     def kinematics(self, q: jax.Array):
