@@ -67,3 +67,22 @@ def test_a_model_with_a_slide_joint_is_refused(tmp_path):
                                                        'name="middle_distal" type="slide"'))
     with pytest.raises(ValueError, match=r"slide\.xml: joint 1 is not a hinge"):
         Gripper(mjcf=xml)
+
+
+def test_a_mismatched_mujoco_mjx_pair_is_named(monkeypatch):
+    """mujoco-mjx reads MjModel fields by name: a newer mujoco without one of them (mujoco 4.1
+    under mujoco-mjx 3.17 lacks ``geom_solmix``) stops with both versions named."""
+    from importlib.metadata import version
+
+    from tactile_jax.sensing import gripper as g
+
+    class _Mjx:
+        @staticmethod
+        def put_model(m):
+            raise AttributeError("'mujoco._structs.MjModel' object has no attribute 'geom_solmix'")
+
+    monkeypatch.setattr(g, "_import_mjx", lambda: _Mjx)
+    with pytest.raises(RuntimeError, match=r"mujoco .* and mujoco-mjx .* do not fit together") as e:
+        Gripper(PAD_72)
+    assert version("mujoco") in str(e.value) and version("mujoco-mjx") in str(e.value)
+    assert "geom_solmix" in str(e.value)
