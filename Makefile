@@ -2,7 +2,8 @@
 #   make demo      creates .venv, installs, builds the paper45 database, runs a short BRICPPF
 #                  experiment (4 objects x 8 runs x 10 steps, ~15 min on 2 CPU cores), prints the
 #                  recognition table and writes the figure to outputs/demo
-#   make test      creates .venv, installs, runs the whole test suite
+#   make test      creates .venv, installs, runs the test suite (the tiny configuration, minutes)
+#   make test-slow the expensive acceptance checks (45 objects, figure commands at scale=small)
 #   make figures   every paper figure (13-20, A1); SCALE=small for minutes on a CPU, SCALE=medium
 #                  for a CPU comparison with the paper (5 runs x 10 steps)
 PYTHON ?= python3
@@ -15,7 +16,7 @@ SCALE  ?= paper
 WORKERS ?= 2
 FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 fig19 fig20 figA1
 
-.PHONY: install demo test figures bench clean lock
+.PHONY: install demo test test-slow figures bench clean lock
 
 # constraints.txt holds the exact versions the suite was last run with, so that a new upstream
 # release (mujoco 4.1 broke mujoco-mjx 3.17 this way) cannot change a fresh install under CI.
@@ -35,9 +36,16 @@ demo: $(STAMP)
 figures: $(STAMP)
 	for f in $(FIGURES); do $(PY) -m experiments.run experiment=$$f scale=$(SCALE) || exit 1; done
 
+# make test: every kernel against its oracle and each estimator, the hydra entry point, resume,
+# sharding and the notebooks on the shared tiny configuration. make test-slow: the expensive
+# acceptance checks (all 45 objects, the paper figure commands at scale=small), marked slow.
 # pytest exits 5 when it collects no test: that is not a failure of the suite itself.
+PYTEST = $(PY) -m pytest -q -n $(WORKERS) --dist loadfile
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(WORKERS) --dist loadfile; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
+	$(PYTEST) -m "not slow"; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
+
+test-slow: $(STAMP)
+	$(PYTEST) -m slow; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
 
 bench: $(STAMP)
 	$(PY) experiments/bench_db.py

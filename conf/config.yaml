@@ -29,6 +29,9 @@ hydra:
   job_logging:
     root:
       level: WARNING     # MJX logs its device at INFO on every model upload
+    loggers:
+      tactile_jax.run:   # one line per job: run programs compiled (see <job>/run.log)
+        level: INFO
   callbacks:
     sweep_table:
       _target_: tactile_jax.experiment.SweepTable

@@ -14,6 +14,7 @@ writes ``multirun/<experiment>/sweep.md``, one table over its jobs.
 from __future__ import annotations
 
 import hashlib
+import logging
 import sys
 
 import hydra
@@ -31,6 +32,7 @@ def _dirname(overrides: str) -> str:
 
 
 OmegaConf.register_new_resolver("tj_dirname", _dirname, replace=True)
+log = logging.getLogger("tactile_jax.run")
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
@@ -50,7 +52,13 @@ def main(cfg: DictConfig) -> None:
     except tj.ConfigError as e:
         print(f"config error: {e}", file=sys.stderr)
         raise SystemExit(2)
+    before = tj.run_program_stats()
     tj.run_experiment(exp, out)
+    after = tj.run_program_stats()
+    # one line per job in <job>/run.log: a sweep over real values, seeds or profiles at fixed
+    # shapes compiles its run program in the first job only (the jobs share this process)
+    log.info("run programs: %d new in this job, %d in this process (compiled programs persist in %s)",
+             after["programs"] - before["programs"], after["programs"], tj.compilation_cache_dir())
     print(open(f"{out}/summary.md").read())
     print(f"results, summary and figure in {out}")
 

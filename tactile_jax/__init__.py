@@ -56,9 +56,11 @@ from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pos
                       pose_hit, symmetric_objects, symmetry_of_points,
                       rate_ci)
 from .descriptiveness import descriptiveness, run_descriptiveness
-from .config import ConfigError, from_dict, to_dict
+from .config import ConfigError, from_dict, static_part, to_dict, traced
+from .compile_cache import compilation_cache_dir, enable_compilation_cache
 from .experiment import (ExperimentConfig, Variant, combine_summaries, experiment_from_config,
-                         load_experiment_database, read_records, run_experiment, summarise, true_poses)
+                         load_experiment_database, read_records, run_experiment, run_program_stats,
+                         summarise, true_poses)
 from .runs import (ESTIMATORS, STRATEGIES, PartsRunConfig, PartsRunResult, RunConfig, RunResult,
                    simulate_parts_run, simulate_run)
 from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
@@ -84,5 +86,7 @@ from .estimation.part_recognition import (PartRecognitionParams, PartStepInfo, R
                                           parts_step, segment_regions)
 
 __version__ = "0.1.0"
+
+enable_compilation_cache()          # on by default; TACTILE_JAX_COMPILE_CACHE=off turns it off
 
 __all__ = [name for name in dir() if not name.startswith("_")]

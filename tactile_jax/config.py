@@ -1,9 +1,12 @@
 """Validated construction of the library's frozen parameter objects from plain mappings.
 
 Hydra composes YAML into a DictConfig; the entry points turn it into plain containers
-(``OmegaConf.to_container``) and then into frozen, hashable dataclasses with :func:`from_dict`,
-so nothing mutable or traced reaches ``jax.jit``. A wrong key or value fails at start with a
-:class:`ConfigError` that names the field (``estimator.ransac.n_triplet: unknown field ...``).
+(``OmegaConf.to_container``) and then into frozen dataclasses with :func:`from_dict`, so nothing
+mutable reaches ``jax.jit``. A wrong key or value fails at start with a :class:`ConfigError` that
+names the field (``estimator.ransac.n_triplet: unknown field ...``).
+
+The parameter classes are also pytrees (:func:`param_tree`): their real values are traced jit
+arguments and only shapes and loop counts are static, so one compiled program serves a sweep.
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ import dataclasses
 import types
 import typing
 from typing import Any, Mapping
+
+import numpy as np
 
 
 class ConfigError(ValueError):
@@ -99,3 +104,144 @@ def to_dict(obj) -> dict:
             return [conv(x) for x in v]
         return v
     return conv(obj)
+
+
+# --------------------------------------------------------------------------- traced parameters
+#
+# Parameter objects are frozen dataclasses that are also pytrees (as dynamax's and optax's
+# parameter containers): their real values are *leaves*, traced under jit, and only what sets a
+# shape or a loop count (counts, capacities, grid sizes, kinds) is *static* auxiliary data. One
+# compiled program therefore serves every value of λ, σ, d_outlier, noise, ... at fixed shapes;
+# the tree structure (the static part) is what keys jit's cache.
+#
+# The class is the one source of truth for names, defaults and validation: ``float`` fields are
+# traced unless declared ``static_field``; ``int``/``bool``/``str``/tuple fields are static unless
+# declared ``traced_field`` (e.g. a pad index that two sensor profiles set differently); nested
+# parameter objects are sub-trees. Validation (``__post_init__``) runs on construction from
+# plain values only: unflattening with tracers bypasses ``__init__``.
+
+_STATIC, _TRACED, _LABEL = "tj_static", "tj_traced", "tj_label"
+
+
+def static_field(default=dataclasses.MISSING, **kw):
+    """A dataclass field kept static under jit even though it is a real number (it sets a shape
+    or a loop count: a grid's cell side, a kept fraction that becomes a count, ...)."""
+    return dataclasses.field(default=default, metadata={_STATIC: True}, **kw)
+
+
+def traced_field(default=dataclasses.MISSING, **kw):
+    """A non-float dataclass field that is nevertheless a traced leaf (an index or a mask that
+    differs between settings of the same shape)."""
+    return dataclasses.field(default=default, metadata={_TRACED: True}, **kw)
+
+
+def label_field(default=dataclasses.MISSING, **kw):
+    """A descriptive string (a profile's name) carried through jit without keying its cache: two
+    objects that differ only in labels share one compiled program."""
+    return dataclasses.field(default=default, metadata={_LABEL: True}, **kw)
+
+
+class _Label:
+    """Auxiliary data that compares equal to every other label (so it never splits jit's cache)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+    def __eq__(self, other):
+        return isinstance(other, _Label)
+
+    def __hash__(self):
+        return 0
+
+    def __repr__(self):
+        return repr(self.value)
+
+
+def _is_params(tp) -> bool:
+    return isinstance(tp, type) and getattr(tp, "__tj_params__", False)
+
+
+def param_tree(cls):
+    """Class decorator: register a frozen dataclass of parameters as a pytree (see above)."""
+    import jax
+
+    cls.__tj_params__ = True
+    # resolved lazily: forward references (``"FollowParams"``) name classes defined later
+    layout: list = []
+
+    def split():
+        if layout:
+            return layout
+        try:
+            hints = typing.get_type_hints(cls)
+        except NameError:            # a forward reference not importable here: read the strings
+            hints = {n: (float if a in ("float", float) else a) for n, a in cls.__annotations__.items()}
+        data, meta = [], []
+        for f in dataclasses.fields(cls):
+            tp = hints.get(f.name)
+            if f.metadata.get(_LABEL):
+                meta.append((f.name, True))
+            elif f.metadata.get(_STATIC):
+                meta.append((f.name, False))
+            elif f.metadata.get(_TRACED) or tp is float or _is_params(_unoptional(tp)):
+                data.append(f.name)
+            else:
+                meta.append((f.name, False))
+        layout.extend([tuple(data), tuple(meta)])
+        return layout
+
+    def flatten(obj):
+        data, meta = split()
+        aux = tuple(_Label(getattr(obj, n)) if lab else getattr(obj, n) for n, lab in meta)
+        return [getattr(obj, n) for n in data], aux
+
+    def flatten_with_keys(obj):
+        data, meta = split()
+        children, aux = flatten(obj)
+        return [(jax.tree_util.GetAttrKey(n), c) for n, c in zip(data, children)], aux
+
+    def unflatten(aux, children):
+        data, meta = split()
+        obj = object.__new__(cls)
+        for n, c in zip(data, children):
+            object.__setattr__(obj, n, c)
+        for (n, lab), a in zip(meta, aux):
+            object.__setattr__(obj, n, a.value if lab else a)
+        return obj
+
+    jax.tree_util.register_pytree_with_keys(cls, flatten_with_keys, unflatten, flatten)
+    return cls
+
+
+def _unoptional(tp):
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return args[0] if len(args) == 1 else tp
+    return tp
+
+
+def traced(p):
+    """``p`` with every leaf as a NumPy scalar of a fixed dtype (float32, int32 or bool), so that
+    a Python float, a NumPy float64 and a float32 give jit the same abstract value: sweeping a
+    parameter never recompiles because of how its value was written."""
+    import jax
+
+    def conv(x):
+        if isinstance(x, (bool, np.bool_)):
+            return np.bool_(x)
+        if isinstance(x, (int, np.integer)):
+            return np.int32(x)
+        if isinstance(x, (float, np.floating)):
+            return np.float32(x)
+        return x
+
+    return jax.tree.map(conv, p)
+
+
+def static_part(p):
+    """The hashable static part of a parameter object (its tree structure): equal for two objects
+    that one compiled program serves."""
+    import jax
+    return jax.tree.structure(p)

@@ -314,40 +314,60 @@ def _check_out_dir(out: Path, exp: ExperimentConfig) -> None:
 
 
 _RUNNERS: dict = {}
+_TRACES = [0]
+
+
+def run_program_stats() -> dict:
+    """``{"programs": distinct whole-run programs this process holds, "traces": how often they
+    were traced}``. A program is traced (and compiled, or read from the persistent cache) once per
+    static shape; the two numbers stay equal unless something forced a retrace, and a sweep over
+    real-valued parameters, seeds or sensor profiles adds at most one program."""
+    return {"programs": len(_RUNNERS), "traces": _TRACES[0]}
 
 
 def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     """jit(vmap(simulate_run)) over a chunk, with the chunk sharded along the mesh's runs axis.
 
-    The database and geometry are arguments (replicated), not constants, so one compiled runner
-    serves every experiment with the same static settings; runners are kept per
-    (run config, seed, profile, pads, devices) for the life of the process.
+    Only shapes and loop counts are static: the run configuration's and the sensor profile's real
+    values (λ, σ, d_outlier, gains, noise, EEF error, which pads report, ...) and the seed's key are
+    traced arguments, and so are the database and the geometry. One compiled program therefore
+    serves both sensor profiles, every seed and every value of a real-valued parameter at the same
+    shapes; programs are kept per (static part of the run config, pad, devices, part count) for the
+    life of the process, and compiled ones also persist on disk (:func:`enable_compilation_cache`).
     """
     from jax.sharding import NamedSharding, PartitionSpec as P
+    from .config import static_part, traced
     parts = isinstance(cfg, PartsRunConfig)
-    cache_key = (cfg, seed, profile, gripper.pad, tuple(mesh.devices.flat), parts and part_db.n_parts)
+    cache_key = (static_part(cfg), static_part(profile), gripper.pad, tuple(mesh.devices.flat),
+                 parts and part_db.n_parts)
     if cache_key not in _RUNNERS:
-        base = jax.random.key(seed)
-
-        def one(db_, world_, pdb_, obj, run, T_true):
+        def one(db_, world_, pdb_, cfg_, profile_, base, obj, run, T_true):
             key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
             if parts:
-                r = simulate_parts_run(key, pdb_, world_, profile, obj, T_true, cfg)
+                r = simulate_parts_run(key, pdb_, world_, profile_, obj, T_true, cfg_)
             else:
-                r = simulate_run(key, db_, world_, gripper, profile, obj, T_true, cfg)
+                r = simulate_run(key, db_, world_, gripper, profile_, obj, T_true, cfg_)
             err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
             adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
             return r, err, adds, ok
 
-        batched = jax.vmap(one, in_axes=(None, None, None, 0, 0, 0))
-        _RUNNERS[cache_key] = jax.jit(batched, out_shardings=NamedSharding(mesh, P("runs")))
+        batched = jax.vmap(one, in_axes=(None,) * 6 + (0, 0, 0))
+
+        def counted(*a):
+            _TRACES[0] += 1                      # Python runs here once per trace
+            return batched(*a)
+
+        _RUNNERS[cache_key] = jax.jit(counted, out_shardings=NamedSharding(mesh, P("runs")))
     f = _RUNNERS[cache_key]
     runs_axis, replicated = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
     pdb_r = jax.device_put(part_db, replicated) if parts else None
+    cfg_r, prof_r = jax.device_put(traced(cfg), replicated), jax.device_put(traced(profile), replicated)
+    base = jax.device_put(jax.random.key(seed), replicated)
 
     def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray):
-        return f(db_r, world_r, pdb_r, *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
+        return f(db_r, world_r, pdb_r, cfg_r, prof_r, base,
+                 *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
 
     return call
 

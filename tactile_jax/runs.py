@@ -18,6 +18,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .config import param_tree, traced_field
 from .estimation.batch_ransac import batch_ransac, best
 from .estimation.bricppf import BRICPPFParams, Observation, dead_state, step
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
@@ -28,9 +29,12 @@ STRATEGIES = ("random", "cone")
 ESTIMATORS = ("bricppf", "batch_ransac")
 
 
+@param_tree
 @dataclass(frozen=True)
 class RunConfig:
-    """Static description of a run (hashable: safe as a jit static argument).
+    """Description of a run: a parameter pytree (:func:`~tactile_jax.config.param_tree`) whose
+    real values (s_obj_max and everything nested) are traced under jit; n_steps, strategy, tries
+    and estimator are static.
 
     n_steps: exploration steps (the paper: 40). strategy: ``random`` (the data-collection grasps
     of §6.1.1-6.1.2) or ``cone`` (§4.1.3). tries: grasp retries until an active pad reports
@@ -121,9 +125,11 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
 
 
 # ----------------------------------------------------------------------------- recognition by parts
+@param_tree
 @dataclass(frozen=True)
 class PartsRunConfig:
-    """Static description of an edge-following run with recognition by parts (§5, §6.2).
+    """Description of an edge-following run with recognition by parts (§5, §6.2): a parameter
+    pytree, real values traced, counts and switches static.
 
     n_steps: exploration steps. follow: edge following; scan: the cone jumps and the run's contact
     cloud (the same settings as the part database's scan); recognition: regions, BRICPPF per
@@ -132,9 +138,9 @@ class PartsRunConfig:
     """
 
     n_steps: int = 20
-    follow: "FollowParams" = None
-    scan: "PartScanParams" = None
-    recognition: "PartRecognitionParams" = None
+    follow: "FollowParams" = traced_field(None)            # sub-trees: their real values are traced
+    scan: "PartScanParams" = traced_field(None)
+    recognition: "PartRecognitionParams" = traced_field(None)
     explore_recognised: bool = True
 
     def __post_init__(self):

@@ -1,37 +1,50 @@
-"""Shared fixtures. The paper45 database is built once per test session into a temporary cache."""
+"""Shared fixtures. The paper45 database is built once into the shared test cache (a file lock
+makes the pytest workers wait for the first one's build instead of building it twice), and the
+persistent XLA compilation cache lets every worker and every CLI subprocess a test starts reuse
+what another one compiled."""
 
+import fcntl
 import os
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# Persistent XLA compilation cache, shared by the pytest workers and the CLI subprocesses the tests
-# start (they inherit the environment): most of the suite's time is compilation, and several
-# modules compile the same run function at the same shapes. Keyed by the HLO, so it never changes
-# a result; a stale entry is only a miss.
-os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
-                      os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), ".cache", "jax"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+# one cache folder for the databases and (under xla/) the compiled programs; subprocesses inherit it
+os.environ.setdefault("TACTILE_JAX_CACHE", str(ROOT / ".cache" / "tactile_jax"))
 
-import jax  # noqa: E402
+import tactile_jax as tj  # noqa: E402  (turns the compilation cache on, under TACTILE_JAX_CACHE)
 
-import tactile_jax as tj  # noqa: E402
 
-jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-jax.config.update("jax_persistent_cache_min_compile_time_secs",
-                  float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+@contextmanager
+def file_lock(path: Path):
+    """An exclusive lock on ``path`` across processes (pytest-xdist workers)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="session")
-def cache_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("db_cache")
+def cache_dir() -> Path:
+    """The shared test cache folder (``$TACTILE_JAX_CACHE``, else ``.cache/tactile_jax``)."""
+    d = Path(os.environ["TACTILE_JAX_CACHE"])
+    d.mkdir(parents=True, exist_ok=True)
+    return d
 
 
 @pytest.fixture(scope="session")
 def db45(cache_dir) -> "tj.ObjectDatabase":
-    """The full built-in database, built with default parameters (about a minute on 2 cores)."""
-    return tj.load_database("paper45", out=cache_dir, progress=False)
+    """The full built-in database, built with default parameters (about a minute on 2 cores, once
+    for all workers)."""
+    with file_lock(cache_dir / "paper45.lock"):
+        return tj.load_database("paper45", out=cache_dir, progress=False)
 
 
 @pytest.fixture

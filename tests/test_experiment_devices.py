@@ -63,12 +63,13 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
 
 @pytest.mark.slow
 def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):
-    """``-m estimator.psi=0.5,0.8`` through the hydra CLI with the basic launcher: killed once the
-    first chunk of the first job is on disk, then rerun: nothing finished is redone."""
+    """``-m estimator.lam=0.01,0.05`` through the hydra CLI with the basic launcher: killed once the
+    first chunk of the first job is on disk, then rerun: nothing finished is redone, and the run
+    log shows the second job reusing the first job's run program (λ is traced, not static)."""
     sweep = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "experiments.run", "-m", "experiment=demo", "scale=small", *TINY,
            "experiment.objects=[sphere]", "experiment.n_runs=2", "experiment.chunk=1",
-           "estimator.psi=0.5,0.8", f"hydra.sweep.dir={sweep}"]
+           "estimator.lam=0.01,0.05", f"hydra.sweep.dir={sweep}"]
     env = {**os.environ, "TACTILE_JAX_CACHE": str(cache_dir), "JAX_PLATFORMS": "cpu"}
     p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                          start_new_session=True)
@@ -88,4 +89,9 @@ def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):
     assert all(q.stat().st_mtime_ns == t for q, t in first.items())
     assert len([d for d in sweep.iterdir() if d.is_dir()]) == 2
     table = (sweep / "sweep.md").read_text()
-    assert "estimator.psi=0.5" in table and "estimator.psi=0.8" in table
+    assert "estimator.lam=0.01" in table and "estimator.lam=0.05" in table
+    # the rerun finished job 0 (one chunk left) and ran job 1 in one process: one program for both
+    jobs = sorted((d for d in sweep.iterdir() if d.is_dir()), key=lambda d: "lam=0.05" in d.name)
+    logs = [(d / "run.log").read_text() for d in jobs]
+    assert "run programs: 1 new in this job, 1 in this process" in logs[0], logs[0]
+    assert "run programs: 0 new in this job, 1 in this process" in logs[1], logs[1]

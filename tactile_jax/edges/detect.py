@@ -27,7 +27,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..config import param_tree
 
+
+@param_tree
 @dataclass(frozen=True)
 class EdgeParams:
     """Canny settings (hashable, static under jit); magnitudes are in units of e_max per pixel.

@@ -34,6 +34,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..config import param_tree
 from ..geometry.raycast import Triangles, ray_cast
 from ..sensing.gripper import PAD_324, PadSpec
 from ..sensing.tactile import SensorProfile, contact_points_pad, signal
@@ -41,6 +42,7 @@ from ..sensing.world import TrueGeometry
 from .detect import EdgeParams, PadEdges, pad_edges, pad_pitch
 
 
+@param_tree
 @dataclass(frozen=True)
 class FollowParams:
     """Edge-following settings (hashable, static under jit). Lengths in metres.

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..config import param_tree
 from ..exploration.cone import cone_directions, widest_cone
 from ..geometry import build_distance_field
 from ..sensing.fusion import ContactCloud, add_points, empty_cloud
@@ -38,6 +39,7 @@ from .follow import EdgeState, FollowParams, _frame, follow_step, init_follow
 from .segments import EdgeSplitParams, split_at_corners
 
 
+@param_tree
 @dataclass(frozen=True)
 class PartScanParams:
     """Settings of the autonomous part-database scan (static). Lengths in metres.

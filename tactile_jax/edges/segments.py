@@ -35,7 +35,10 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
+from ..config import param_tree
 
+
+@param_tree
 @dataclass(frozen=True)
 class EdgeSplitParams:
     """enabled: split at corners (False: a segment is a whole label, as edge following merged it).
@@ -126,7 +129,7 @@ def split_at_corners(points: jax.Array, label: jax.Array, params: EdgeSplitParam
     if params.enabled:
         v, lin = local_directions(points, label, params.radius, pairs=(d2, same))
         linear = ok & (lin >= params.min_linearity)
-        aligned = jnp.abs(v @ v.T) >= math.cos(params.max_angle)
+        aligned = jnp.abs(v @ v.T) >= jnp.cos(params.max_angle)
         near = same & (d2 < params.link ** 2)
         # lines join along their direction; points that are not line-like (a corner, or an edge
         # that a curved rim smears into a band) join each other, never a line

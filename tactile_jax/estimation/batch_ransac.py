@@ -28,6 +28,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..config import param_tree
 from ..geometry.fpfh import fpfh
 from ..geometry.neighbors import radius_neighbors
 from ..geometry.normals import estimate_normals, orient_normals
@@ -36,6 +37,7 @@ from .likelihood import log_contact_likelihood
 from .se3 import kabsch
 
 
+@param_tree
 @dataclass(frozen=True)
 class RansacParams:
     """Static parameters of Batch RANSAC (the paper's names where it has them).

@@ -29,15 +29,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..config import param_tree, static_field
 from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
 from .icp import icp
 from .likelihood import log_contact_likelihood, log_free_likelihood
 from .se3 import make_pose, so3_exp
 
 
+@param_tree
 @dataclass(frozen=True)
 class BRICPPFParams:
-    """Static parameters (paper defaults, §6.1.5).
+    """Parameters (paper defaults, §6.1.5): a pytree whose real values are traced under jit;
+    n_particles, Ψ, res_free, icp_iter, eval_contacts and Batch RANSAC's counts are static.
 
     n_particles: n_p (100); psi: Ψ (0.8); lam: λ of eq. 10 (0.02); res_free: 4 cm, d_thresh is
     res_free / 2; d_outlier: eq. 5 (20 cm); sigma_pos, sigma_rot: motion noise per axis (1 cm,
@@ -54,9 +57,9 @@ class BRICPPFParams:
     """
 
     n_particles: int = 100
-    psi: float = 0.8
+    psi: float = static_field(0.8)             # static: Ψ·n_p is a count
     lam: float = 0.02
-    res_free: float = 0.04
+    res_free: float = static_field(0.04)       # static: the free-space cube count
     d_outlier: float = 0.2
     sigma_pos: float = 0.01
     sigma_rot: float = float(np.radians(5.0))
@@ -123,9 +126,8 @@ def _score(db, params, obj, T, pc, mc, obs):
 def temper(log_w: jax.Array, n_draws: int, ess_frac: float, n_bisect: int = 40) -> jax.Array:
     """β · log_w with the smallest β ≥ 1 at which ESS(w^β) ≤ ``ess_frac`` · n_draws (bisection
     on log β up to β = 1e12); unchanged where ESS(w) is already below it or ``ess_frac`` is 0.
-    −inf entries stay −inf. (n,) → (n,)."""
-    if ess_frac <= 0.0:
-        return log_w
+    −inf entries stay −inf. (n,) → (n,). ``ess_frac`` may be traced (0 is then a select, not
+    a branch, so one program serves tempering on and off)."""
     ok = jnp.isfinite(log_w)
     x = jnp.where(ok, log_w - jnp.max(jnp.where(ok, log_w, -jnp.inf)), 0.0)     # ≤ 0, finite
     target = ess_frac * n_draws
@@ -143,7 +145,7 @@ def temper(log_w: jax.Array, n_draws: int, ess_frac: float, n_bisect: int = 40) 
 
     lo, hi = jax.lax.fori_loop(0, n_bisect, body, (jnp.float32(0.0), jnp.float32(np.log(1e12))))
     log_beta = jnp.where(ess(0.0) > target, hi, 0.0)
-    return jnp.where(ok, jnp.exp(log_beta) * x, -jnp.inf)
+    return jnp.where(ess_frac > 0.0, jnp.where(ok, jnp.exp(log_beta) * x, -jnp.inf), log_w)
 
 
 def answer(state: ParticleState):

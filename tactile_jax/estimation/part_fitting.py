@@ -27,9 +27,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..config import param_tree
 from .se3 import inverse, so3_log
 
 
+@param_tree
 @dataclass(frozen=True)
 class PartFittingParams:
     """Algorithm 2-3 settings (paper §6.2.3: N = 100, t = 50, R = 100, Q = 50, K = 100).
@@ -107,7 +109,7 @@ def top_matches(part: jax.Array, T_world_part: jax.Array, score: jax.Array, t: i
     part, score: (n_p,); T_world_part: (n_p, 4, 4). Weights ∝ exp(score / temperature),
     normalised over the kept ones (dead particles, score −inf, get 0 and part −1).
     """
-    if not temperature > 0:
+    if isinstance(temperature, (int, float)) and not temperature > 0:   # traced: checked by PartFittingParams
         raise ValueError(f"fitting.match_temperature: must be > 0, got {temperature}")
     t = min(t, score.shape[0])
     s, i = jax.lax.top_k(jnp.where(jnp.isfinite(score), score, -1e30), t)

@@ -31,6 +31,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..config import param_tree
 from .batch_ransac import random_valid_subset
 from .bricppf import BRICPPFParams, Observation, ParticleState, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood
@@ -38,6 +39,7 @@ from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, best_
                            overlap_fraction, part_fitting, region_recognised, top_distinct_parts, top_matches)
 
 
+@param_tree
 @dataclass(frozen=True)
 class PartRecognitionParams:
     """n_regions: G region slots; region_radius: contact points this close to an edge's points

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..config import param_tree, static_field
 from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples, empty_cloud,
                      empty_occupancy, mark, mark_swept_links)
 from .gripper import Gripper
@@ -23,6 +24,7 @@ from .tactile import (Grasp, SensorProfile, approach, close_fingers, contact_poi
 from .world import TrueGeometry
 
 
+@param_tree
 @dataclass(frozen=True)
 class FusionConfig:
     """Fixed sizes and resolutions of the fused representation (static).
@@ -36,8 +38,8 @@ class FusionConfig:
     cloud_capacity: int = 4096
     cloud_res: float = 0.003
     occ_size: int = 64
-    occ_res: float = 0.01
-    swept_spacing: float = 0.006
+    occ_res: float = static_field(0.01)        # static: with res_free, sets the free-space cubes
+    swept_spacing: float = static_field(0.006)  # static: sets the number of box samples
     travel: float = 0.45
 
 
@@ -100,7 +102,7 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     T_true, touched = approach(gripper, geom, obj, T_world_obj, T_true, travel, axis_eef=axis_eef)
     # no sensel may end beyond the signal peak of Fig. 5: eq. 1 would misread it
     g = close_fingers(gripper, geom, obj, T_world_obj, T_true, profile.stop_compression,
-                      max_compression=min(2.0 * profile.stop_compression, profile.peak_frac * gripper.pad.foam))
+                      max_compression=jnp.minimum(2.0 * profile.stop_compression, profile.peak_frac * gripper.pad.foam))
     T_meas = T_true @ jnp.linalg.inv(delta)
     # pad frames as the robot computes them: believed wrist pose and measured joint angles
     to_meas = T_meas @ jnp.linalg.inv(T_true)

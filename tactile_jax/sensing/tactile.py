@@ -30,17 +30,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..config import param_tree, traced_field, label_field
 from ..geometry.raycast import Triangles, ray_cast
 from .gripper import Gripper
 from .world import TrueGeometry, sdf
 
 
+@param_tree
 @dataclass(frozen=True)
 class SensorProfile:
-    """A sensing environment (hashable, static under jit).
+    """A sensing environment: a pytree whose values are all traced under jit, so that the ground
+    and the underwater profile (and any noise setting) share one compiled program.
 
-    active_pads: indices of the pads that report contact (all six on the ground; only the middle
-      finger's distal pad underwater, §6.1.1). Free space always uses all fingers.
+    active: which of the six pads report contact, a mask (all six on the ground; only the middle
+      finger's distal pad underwater, §6.1.1); ``active_pads`` gives their indices. Free space
+      always uses all fingers. name: a label only (it does not key jit's cache).
     gain: signal at the peak compression (the calibrated e_max), arbitrary units.
     signal_noise: σ of the additive signal noise, in units of e_max.
     sigma_sensel: σ_sensel of eq. 2, metres.
@@ -55,8 +59,8 @@ class SensorProfile:
       finger's proximal pad, 0; underwater the only sensing pad is the middle distal one, 1).
     """
 
-    name: str
-    active_pads: tuple[int, ...]
+    name: str = label_field()
+    active: tuple[bool, ...] = traced_field()
     gain: float
     signal_noise: float
     sigma_sensel: float
@@ -66,7 +70,20 @@ class SensorProfile:
     peak_frac: float = 0.8
     drop: float = 0.6
     stop_compression: float = 0.0025
-    lead_pad: int = 0
+    lead_pad: int = traced_field(0)
+
+    def __post_init__(self):
+        if len(self.active) != 6 or not all(isinstance(a, (bool, np.bool_)) for a in self.active):
+            raise ValueError(f"sensor.active: a mask of the six pads (true or false each), got {self.active!r}")
+        if not any(self.active):
+            raise ValueError("sensor.active: no pad reports contact; set at least one true")
+        if not 0 <= self.lead_pad < 6:
+            raise ValueError(f"sensor.lead_pad: a pad index in 0-5, got {self.lead_pad}")
+
+    @property
+    def active_pads(self) -> tuple[int, ...]:
+        """Indices of the pads that report contact (concrete profiles only)."""
+        return tuple(i for i, a in enumerate(self.active) if a)
 
     def noiseless(self) -> "SensorProfile":
         """The same profile with every noise source off (for tests and ground truth)."""
@@ -75,12 +92,12 @@ class SensorProfile:
 
 #: In air with the light gripper on a Mitsubishi PA10 (§6.1.2): all six pads, air-filled foam,
 #: a repeatable arm (0.5 mm, 0.1°).
-GROUND = SensorProfile("ground", active_pads=(0, 1, 2, 3, 4, 5), gain=1.0, signal_noise=0.01,
+GROUND = SensorProfile("ground", active=(True,) * 6, gain=1.0, signal_noise=0.01,
                        sigma_sensel=0.0002, eef_sigma_pos=0.0005, eef_sigma_rot=np.radians(0.1))
 #: Underwater on the hydraulic Orion7P (§6.1.1): only the middle finger's distal pad, silicone-oil
 #: foam (weaker, noisier light: half the gain, three times the noise; a 0.5 mm change is still
 #: above the detection threshold), a less precise arm (5 mm, 1°).
-UNDERWATER = SensorProfile("underwater", active_pads=(1,), gain=0.5, signal_noise=0.03,
+UNDERWATER = SensorProfile("underwater", active=(False, True, False, False, False, False), gain=0.5, signal_noise=0.03,
                            sigma_sensel=0.0005, eef_sigma_pos=0.005, eef_sigma_rot=np.radians(1.0),
                            lead_pad=1)
 PROFILES = {"ground": GROUND, "underwater": UNDERWATER}
@@ -463,7 +480,7 @@ def read_pads(key: jax.Array, compression: jax.Array, profile: SensorProfile, fo
     """Tactile images: signal plus Gaussian noise, (6, n). Inactive pads read zero."""
     e = signal(compression, profile, foam)
     e = e + profile.signal_noise * profile.gain * jax.random.normal(key, e.shape)
-    active = jnp.zeros(e.shape[0], bool).at[jnp.asarray(profile.active_pads)].set(True)
+    active = jnp.asarray(profile.active, bool)
     return jnp.where(active[:, None], jnp.maximum(e, 0.0), 0.0)
 
 

@@ -12,6 +12,7 @@ Estimators only know the database clouds. The simulator touches the *true* meshe
 
 from __future__ import annotations
 
+import contextlib
 from typing import NamedTuple
 
 import jax
@@ -88,9 +89,98 @@ def build_true_geometry(meshes: list[trimesh.Trimesh], resolution: int = 64, mar
                         stack([p for p, _ in surf]), stack([n for _, n in surf]))
 
 
-def true_geometry_from_database(db, resolution: int = 64, margin: float = 0.03) -> TrueGeometry:
-    """The true geometry of every object of an :class:`~tactile_jax.ObjectDatabase`."""
-    return build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin)
+WORLD_FORMAT = 1
+_WORLDS: dict = {}
+
+
+def _world_key(db, resolution: int, margin: float, n_surface: int) -> str:
+    """Hash of the true meshes (their stored vertex and face arrays) and the geometry settings."""
+    import hashlib
+    h = hashlib.sha256(f"tactile_jax-world-v{WORLD_FORMAT}-{resolution}-{margin!r}-{n_surface}".encode())
+    for a in (db.mesh_vertices, db.mesh_faces, db.mesh_n_vertices, db.mesh_n_faces):
+        h.update(np.ascontiguousarray(np.asarray(a)).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _read_world(path, n_objects: int, resolution: int) -> TrueGeometry | None:
+    """A cached TrueGeometry, or None (with a warning) when the file is not a complete one."""
+    import warnings
+    try:
+        with np.load(path) as z:
+            a = {k: z[k] for k in z.files}
+        g = TrueGeometry(a["sdf"], a["origin"], a["cell"],
+                         Triangles(*(a["tris_" + f] for f in Triangles._fields)),
+                         a["surface_points"], a["surface_normals"])
+        ok = (int(a["format"]) == WORLD_FORMAT and g.sdf.shape == (n_objects,) + (resolution,) * 3
+              and g.origin.shape == (n_objects, 3) and np.isfinite(g.sdf).all())
+    except Exception as e:                      # truncated, foreign or older file
+        warnings.warn(f"true geometry cache {path} unreadable ({e}); rebuilding it", stacklevel=3)
+        return None
+    if not ok:
+        warnings.warn(f"true geometry cache {path} does not match the database; rebuilding it", stacklevel=3)
+        return None
+    return jax.tree.map(jnp.asarray, g)
+
+
+def true_geometry_from_database(db, resolution: int = 64, margin: float = 0.03, n_surface: int = 4096,
+                                cache: bool = True) -> TrueGeometry:
+    """The true geometry of every object of an :class:`~tactile_jax.ObjectDatabase`.
+
+    Building it takes about 45 s for the 45 objects on two CPU cores (300k-point distance fields),
+    so it is kept: in memory for the process, and on disk under the cache folder
+    (``<cache>/world/world-<hash>.npz``, keyed by a hash of the true meshes and the settings,
+    written atomically and checked on read; a bad file is rebuilt). ``cache=False`` always builds.
+    """
+    if not cache:
+        return build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin,
+                                   n_surface=n_surface)
+    key = _world_key(db, resolution, margin, n_surface)
+    if key in _WORLDS:
+        return _WORLDS[key]
+    from ..objects.database import default_cache_dir
+    path = default_cache_dir() / "world" / f"world-{key}.npz"
+    with _build_lock(path):                  # parallel processes wait for one build
+        g = _build_or_read(db, path, resolution, margin, n_surface)
+    _WORLDS[key] = g
+    return g
+
+
+@contextlib.contextmanager
+def _build_lock(path):
+    """An exclusive lock next to ``path`` across processes (POSIX; elsewhere no lock)."""
+    try:
+        import fcntl
+        path.parent.mkdir(parents=True, exist_ok=True)
+        f = open(path.with_suffix(".lock"), "w")
+    except (ImportError, OSError):
+        yield
+        return
+    with f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _build_or_read(db, path, resolution, margin, n_surface) -> TrueGeometry:
+    import os
+    g = _read_world(path, db.n_objects, resolution) if path.exists() else None
+    if g is None:
+        g = build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin,
+                                n_surface=n_surface)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")   # per process: parallel builds don't mix
+            arrays = {"format": np.int32(WORLD_FORMAT), "sdf": g.sdf, "origin": g.origin, "cell": g.cell,
+                      "surface_points": g.surface_points, "surface_normals": g.surface_normals,
+                      **{"tris_" + f: getattr(g.tris, f) for f in Triangles._fields}}
+            np.savez(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
+            os.replace(tmp, path)                               # atomic: no half file after a kill
+        except OSError as e:                                    # a read-only cache: keep going
+            import warnings
+            warnings.warn(f"true geometry not cached ({e})", stacklevel=2)
+    return g
 
 
 def sdf(geom: TrueGeometry, obj: jax.Array, p_obj: jax.Array) -> jax.Array:
