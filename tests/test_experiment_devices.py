@@ -61,14 +61,13 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
         np.testing.assert_allclose(za["T_world_obj"][..., :3, 3], zb["T_world_obj"][..., :3, 3], atol=1e-3)
 
 
-@pytest.mark.slow
 def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):
     """``-m estimator.lam=0.01,0.05`` through the hydra CLI with the basic launcher: killed once the
     first chunk of the first job is on disk, then rerun: nothing finished is redone, and the run
     log shows the second job reusing the first job's run program (λ is traced, not static)."""
     sweep = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "experiments.run", "-m", "experiment=demo", "scale=small", *TINY,
-           "experiment.objects=[sphere]", "experiment.n_runs=2", "experiment.chunk=1",
+           "experiment.objects=[sphere]", "experiment.n_runs=4", "experiment.chunk=2",
            "estimator.lam=0.01,0.05", f"hydra.sweep.dir={sweep}"]
     env = {**os.environ, "TACTILE_JAX_CACHE": str(cache_dir), "JAX_PLATFORMS": "cpu"}
     p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -85,7 +84,7 @@ def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, r.stderr[-3000:]
     recs = list(sweep.glob("*/records/*.csv"))
-    assert len(recs) == 2 * 2                                  # 2 jobs × 2 one-run chunks
+    assert len(recs) == 2 * 2                                  # 2 jobs × 2 chunks of 2 runs
     assert all(q.stat().st_mtime_ns == t for q, t in first.items())
     assert len([d for d in sweep.iterdir() if d.is_dir()]) == 2
     table = (sweep / "sweep.md").read_text()

@@ -1,4 +1,6 @@
-"""The ablation notebooks execute end to end (nbclient) with tiny settings."""
+"""The ablation notebooks execute end to end (nbclient) with tiny settings: the suite's shared tiny
+configuration (tests/test_experiment.py TINY: 8 particles, Ψ 0.8, 3 steps, chunks of 2), so one
+of each notebook's programs is the tiny experiment's, read from the compilation cache."""
 
 from pathlib import Path
 
@@ -7,16 +9,15 @@ import pytest
 from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = {"ablation_psi.ipynb": "PSI = [0.5, 0.8]", "ablation_particles.ipynb": "N_PARTICLES = [8, 12]"}
+TINY = {"ablation_psi.ipynb": "PSI = [0.8, 0.5]", "ablation_particles.ipynb": "N_PARTICLES = [8, 12]"}
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(TINY))
 def test_notebook_runs_with_tiny_settings(name, db45, cache_dir, tmp_path, monkeypatch):
     nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
     params = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
     assert len(params) == 1, "one cell tagged 'parameters'"
-    params[0].source = "\n".join([TINY[name], 'OBJECTS = ["sphere"]', "N_RUNS = 2", "N_STEPS = 2",
+    params[0].source = "\n".join([TINY[name], 'OBJECTS = ["sphere"]', "N_RUNS = 2", "N_STEPS = 3",
                                   'PROFILE = "ground"', "TINY = True", f'OUT = "{tmp_path / "out"}"'])
     monkeypatch.setenv("TACTILE_JAX_CACHE", str(cache_dir))
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")

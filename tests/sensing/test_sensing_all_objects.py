@@ -1,15 +1,19 @@
-"""Acceptance over the whole built-in database (noise off)."""
+"""Acceptance over the whole built-in database (noise off): make test-slow. The sensing kernels
+themselves are checked against trimesh on a few objects in test_tactile.py and test_fusion.py."""
 
 import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 import trimesh
 
 from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
 from tactile_jax.sensing import GROUND, UNDERWATER, Gripper
 from tactile_jax.sensing.fusion import FREE, free_space_cloud
 from tactile_jax.sensing.measure import fuse, init_fused, measure
+
+pytestmark = pytest.mark.slow
 
 
 def test_batched_grasps_one_compile_contacts_on_surface(db45, true45):
