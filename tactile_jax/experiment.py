@@ -379,14 +379,14 @@ def _write_atomic(path: Path, write) -> None:
 
 
 def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, progress: bool = True,
-                   devices=None, max_chunks: int | None = None) -> Path:
+                   devices=None, max_chunks: int | None = None, plot: bool = True) -> Path:
     """Run (or resume) an experiment into ``out_dir``; returns the directory.
 
     Runs already recorded in ``out_dir/records`` are skipped, so a killed experiment restarts
     where it stopped; nothing finished is redone. ``db``: the database, if already loaded (it must
     be the experiment's). ``devices``: the devices to shard runs over (default: all local
     devices). ``max_chunks``: stop after computing this many chunks (a time-boxed session; the
-    next call goes on). Ends with :func:`summarise`.
+    next call goes on). Ends with :func:`summarise` (``plot=False``: tables only, no figure).
     """
     from jax.sharding import Mesh
     from .sensing import PROFILES, Gripper, PAD_72, PAD_324, true_geometry_from_database
@@ -477,7 +477,7 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
             bar.update(n)
     if bar is not None:
         bar.close()
-    summarise(out)
+    summarise(out, plot=plot)
     return out
 
 

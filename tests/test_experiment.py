@@ -227,26 +227,30 @@ def test_another_configuration_is_refused_in_the_same_directory(tiny_run, db45):
 def test_a_sweep_over_values_seeds_and_profiles_compiles_one_run_program(tiny_run, db45, tmp_path):
     """3 λ × 2 sensor profiles × 2 seeds × 2 objects at the tiny experiment's shapes: the real
     values, the seed's key and the profile are traced arguments, so the whole sweep runs on the
-    one program the tiny experiment compiled (none new, none traced again)."""
+    one program the tiny experiment compiled (none new, none traced again). Each setting computes
+    one chunk (``max_chunks=1``) of its first object: pitcher for λ = 0.01 and 0.05, sphere for 0.02."""
     exp, *_ = tiny_run
     import dataclasses
     v = exp.variants[0]
     before = tj.run_program_stats()
     answers = {}
-    for lam in (0.01, 0.02, 0.05):
+    for i, lam in enumerate((0.01, 0.02, 0.05)):
         for profile in ("ground", "underwater"):
             for seed in (0, 1):
                 run = dataclasses.replace(v.run, bricppf=dataclasses.replace(v.run.bricppf, lam=lam))
+                objects = exp.objects if i != 1 else exp.objects[::-1]
                 e = dataclasses.replace(exp, variants=(dataclasses.replace(v, run=run),), n_runs=2,
-                                        profile=profile, seed=seed)
-                out = tj.run_experiment(e, tmp_path / f"{lam}_{profile}_{seed}", db=db45, progress=False)
+                                        profile=profile, seed=seed, objects=objects)
+                out = tj.run_experiment(e, tmp_path / f"{lam}_{profile}_{seed}", db=db45, progress=False,
+                                        max_chunks=1, plot=False)
                 rows = tj.read_records(out)
-                assert len(rows) == 2 * 2 * exp.n_steps
-                answers[lam, profile, seed] = [(r["object"], r["run"], r["step"], r["answer"], r["cloud_size"])
-                                               for r in sorted(rows, key=lambda r: (r["object"], r["run"], r["step"]))]
+                assert len(rows) == 2 * exp.n_steps and {r["object"] for r in rows} == {objects[0]}
+                answers[lam, profile, seed] = [(r["run"], r["step"], r["answer"], r["cloud_size"])
+                                               for r in sorted(rows, key=lambda r: (r["run"], r["step"]))]
     after = tj.run_program_stats()
     assert after["programs"] - before["programs"] <= 1          # 0 when tiny_run's program is reused
     assert after["traces"] - before["traces"] == after["programs"] - before["programs"]
-    # the traced values do reach the program: the profiles and the seeds change what is sensed
-    assert answers[0.02, "ground", 0] != answers[0.02, "underwater", 0]
-    assert answers[0.02, "ground", 0] != answers[0.02, "ground", 1]
+    # the traced values do reach the program: the profile alone, and the seed alone, change what
+    # is sensed (the same object, the pitcher, in each pair)
+    assert answers[0.01, "ground", 0] != answers[0.01, "underwater", 0]
+    assert answers[0.01, "ground", 0] != answers[0.01, "ground", 1]

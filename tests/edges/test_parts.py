@@ -27,8 +27,9 @@ def _sharp_edge_points(mesh, angle=np.radians(30), step=0.001):
 @pytest.fixture(scope="module")
 def scanned(db45, true45):
     ids = jnp.asarray([db45.index(n) for n in NAMES], jnp.int32)
-    run = jax.jit(jax.vmap(lambda k, o: scan_object(k, true45, o, tj.GROUND, PARAMS)))
-    st, info = run(jax.vmap(lambda i: jax.random.fold_in(jax.random.key(0), i))(ids), ids)
+    # the geometry is an argument, not a constant folded into the program
+    run = jax.jit(jax.vmap(lambda w, k, o: scan_object(k, w, o, tj.GROUND, PARAMS), in_axes=(None, 0, 0)))
+    st, info = run(true45, jax.vmap(lambda i: jax.random.fold_in(jax.random.key(0), i))(ids), ids)
     return ids, st, info
 
 
@@ -156,10 +157,10 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     ids, st, _ = scanned
     b = 1
     args = (st.edges.points[b], st.edges.label[b], st.cloud.points[b], st.cloud.mask[b])
-    f = jax.jit(lambda k, s, *a: parts_step(k, s, *a, part_db.parts, part_db.part_object, part_db.T_obj_part,
-                                            SMALL_REC, PARAMS.follow.max_labels))
-    slots, info = f(jax.random.key(0), init_slots(SMALL_REC, part_db.part_object.shape[0]), *args)
-    slots2, info2 = f(jax.random.key(1), slots, *args)
+    f = jax.jit(lambda pdb, rec, k, s, *a: parts_step(k, s, *a, pdb.parts, pdb.part_object, pdb.T_obj_part,
+                                                      rec, PARAMS.follow.max_labels))
+    slots, info = f(part_db, SMALL_REC, jax.random.key(0), init_slots(SMALL_REC, part_db.part_object.shape[0]), *args)
+    slots2, info2 = f(part_db, SMALL_REC, jax.random.key(1), slots, *args)
     for x in (info, info2):
         assert all(np.isfinite(np.asarray(v, float)).all() for v in (x.T_world_obj, x.weight, x.overlap))
     assert bool(info.region_valid.any())
@@ -171,9 +172,7 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     import dataclasses
     no_mem = dataclasses.replace(SMALL_REC, part_memory=False)
     s0 = init_slots(no_mem, part_db.part_object.shape[0])
-    slots_n, info_n = jax.jit(lambda k, s, *a: parts_step(k, s, *a, part_db.parts, part_db.part_object,
-                                                          part_db.T_obj_part, no_mem, PARAMS.follow.max_labels))(
-        jax.random.key(0), s0, *args)
+    slots_n, info_n = f(part_db, no_mem, jax.random.key(0), s0, *args)    # part_memory is static: a new program
     assert not bool(slots_n.part_seen.any())
     assert np.isfinite(np.asarray(info_n.T_world_obj)).all()
     live = np.asarray(info_n.top_parts[0])
@@ -187,9 +186,9 @@ def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     o = jnp.int32(db45.index("l_bracket"))
     T = jnp.asarray(tj.true_poses(0, int(o), 2, 0.05))
     keys = jnp.stack([jax.random.key(3), jax.random.key(4)])
-    run = lambda k, T_: tj.simulate_parts_run(k, part_db, true45, tj.GROUND, o, T_, cfg)
-    rb = jax.jit(jax.vmap(run))(keys, T)
-    r1 = jax.jit(run)(keys[1], T[1])
+    run = lambda pdb, w, k, T_: tj.simulate_parts_run(k, pdb, w, tj.GROUND, o, T_, cfg)
+    rb = jax.jit(jax.vmap(run, in_axes=(None, None, 0, 0)))(part_db, true45, keys, T)
+    r1 = jax.jit(run)(part_db, true45, keys[1], T[1])
     for name in ("T_world_obj", "score", "explored"):
         assert np.isfinite(np.asarray(getattr(rb, name), float)).all(), name
     assert set(np.asarray(rb.obj).ravel()) <= {-1} | set(np.asarray(part_db.part_object).tolist())

@@ -63,10 +63,10 @@ def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
     for o in objs:
         c, m, T, _, _ = partial_view(db45, o, rng, 0.6, M)                 # 40 % of the points
         clouds.append(c), masks.append(m), T_true.append(T)
-    run = jax.jit(lambda ks, cs, ms: jax.lax.map(lambda a: best(batch_ransac(a[0], db45, a[1], a[2], params)),
-                                                 (ks, cs, ms)))
+    run = jax.jit(lambda db, ks, cs, ms: jax.lax.map(lambda a: best(batch_ransac(a[0], db, a[1], a[2], params)),
+                                                     (ks, cs, ms)))
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(2), i))(jnp.arange(len(objs)))
-    o_est, T_est, _ = map(np.asarray, run(keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
+    o_est, T_est, _ = map(np.asarray, run(db45, keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
     fine, fmask = np.asarray(db45.fine_points), np.asarray(db45.fine_mask)
     hits = [pose_hit(db45, o, T_true[i], int(o_est[i]), T_est[i], symmetry_of_points(fine[o][fmask[o]])[0]).hit
             for i, o in enumerate(objs)]

@@ -40,12 +40,12 @@ def test_bricppf_recognises_and_never_recompiles(db45, rng):
 
     @jax.jit
     @chex.assert_max_traces(n=1)
-    def one_step(key, state, obs):
-        return step(key, state, obs, db45, PARAMS)
+    def one_step(db, key, state, obs):                 # the database is an argument, not a constant
+        return step(key, state, obs, db, PARAMS)
 
-    state = jax.jit(lambda k, ob: init(k, db45, ob, PARAMS))(jax.random.key(0), obs)
+    state = jax.jit(lambda db, k, ob: init(k, db, ob, PARAMS))(db45, jax.random.key(0), obs)
     for t in range(3):
-        state, info = one_step(jax.random.fold_in(jax.random.key(1), t), state, obs)
+        state, info = one_step(db45, jax.random.fold_in(jax.random.key(1), t), state, obs)
     for leaf in jax.tree.leaves(state):
         assert np.isfinite(np.asarray(leaf)[np.isfinite(np.asarray(leaf))]).all()
     assert np.isfinite(np.asarray(state.log_w)).all()
@@ -62,19 +62,19 @@ def test_runs_do_not_depend_on_their_batch(db45, rng):
     obs_c, _ = _observation(db45, db45.index("cuboid"), rng)
     base = jax.random.key(7)
 
-    def run(run_id, obs):
+    def run(db, run_id, obs):
         k_init, k_step = jax.random.split(jax.random.fold_in(base, run_id))
-        s = init(k_init, db45, obs, PARAMS)
-        s, info = step(k_step, s, obs, db45, PARAMS)
+        s = init(k_init, db, obs, PARAMS)
+        s, info = step(k_step, s, obs, db, PARAMS)
         return info.obj, info.T_world_obj, s.obj
 
-    f = jax.jit(jax.vmap(run))
+    f = jax.jit(jax.vmap(run, in_axes=(None, 0, 0)))
     stack = lambda x, y: jax.tree.map(lambda a, b: jnp.stack([a, b]), x, y)
-    with_a = f(jnp.arange(2), stack(obs_a, obs_b))
-    with_c = f(jnp.arange(2), stack(obs_c, obs_b))
+    with_a = f(db45, jnp.arange(2), stack(obs_a, obs_b))
+    with_c = f(db45, jnp.arange(2), stack(obs_c, obs_b))
     for x, y in zip(with_a, with_c):
         np.testing.assert_array_equal(np.asarray(x)[1], np.asarray(y)[1])
-    alone = jax.jit(run)(1, obs_b)                  # unbatched: same object, pose up to round-off
+    alone = jax.jit(run)(db45, 1, obs_b)                  # unbatched: same object, pose up to round-off
     assert int(alone[0]) == int(with_a[0][1]) == db45.index("sphere")
     assert _adds(db45, db45.index("sphere"), np.asarray(alone[1]), np.asarray(with_a[1][1])) < 1e-3
 

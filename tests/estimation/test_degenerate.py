@@ -35,18 +35,19 @@ def _finite_or_masked(log_w):
 
 
 def test_estimators_stay_finite_on_degenerate_clouds(db45, rng):
-    ransac = jax.jit(lambda k, p, m: batch_ransac(k, db45, p, m, PARAMS.ransac))
-    f = jax.jit(lambda k, s, ob: step(k, s, ob, db45, PARAMS))
+    # the database is an argument, not a constant folded into the program (half the compile time)
+    ransac = jax.jit(lambda db, k, p, m: batch_ransac(k, db, p, m, PARAMS.ransac))
+    f = jax.jit(lambda db, k, s, ob: step(k, s, ob, db, PARAMS))
     free = jnp.asarray(rng.normal(size=(Q, 3)) * 0.1, jnp.float32)
     for case, (pts, mask) in _clouds(rng).items():
         obs = Observation(jnp.asarray(pts), jnp.asarray(mask), free, jnp.arange(Q) < (0 if case == "empty" else Q))
-        h = ransac(jax.random.key(0), obs.contacts, obs.contact_mask)
+        h = ransac(db45, jax.random.key(0), obs.contacts, obs.contact_mask)
         assert np.isfinite(np.asarray(h.T_world_obj)).all() and _finite_or_masked(h.log_w), case
         o, T, _ = best(h)
         assert -1 <= int(o) < db45.n_objects and np.isfinite(np.asarray(T)).all(), case
         state = dead_state(PARAMS.n_particles)
         for t in range(2):                                 # from dead, then from whatever it became
-            state, info = f(jax.random.key(t), state, obs)
+            state, info = f(db45, jax.random.key(t), state, obs)
             for leaf in (state.T_world_obj, state.log_w, info.T_world_obj, info.ess, info.icp_iterations):
                 assert np.isfinite(np.asarray(leaf)).all(), case
             assert _finite_or_masked(state.score) and _finite_or_masked(info.score), case
@@ -59,8 +60,9 @@ def test_estimators_stay_finite_on_degenerate_clouds(db45, rng):
 def test_a_run_with_1cm_sensel_noise_stays_finite(db45, true45, rng):
     noisy = dataclasses.replace(GROUND, sigma_sensel=0.01)
     cfg = RunConfig(n_steps=3, tries=2, bricppf=PARAMS)
-    r = jax.jit(lambda k: simulate_run(k, db45, true45, Gripper(), noisy, jnp.int32(db45.index("mug")),
-                                       jnp.eye(4), cfg))(jax.random.key(4))
+    # the profile is traced: σ_sensel = 1 cm is a value, not a new program shape
+    r = jax.jit(lambda db, w, prof, k: simulate_run(k, db, w, Gripper(), prof, jnp.int32(db45.index("mug")),
+                                                    jnp.eye(4), cfg))(db45, true45, noisy, jax.random.key(4))
     assert np.isfinite(np.asarray(r.T_world_obj)).all()
     assert _finite_or_masked(r.score)
     assert ((np.asarray(r.obj) >= -1) & (np.asarray(r.obj) < db45.n_objects)).all()

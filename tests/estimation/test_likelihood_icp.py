@@ -88,9 +88,9 @@ def test_icp_converges_from_1cm_10deg_on_all_objects(db45, rng):
             delta = _pose(Rotation.from_rotvec(np.radians(10) * axis).as_matrix(), 0.01 * tdir / np.linalg.norm(tdir))
             objs.append(o), T_true.append(T), T_init.append(T @ delta)
             clouds.append(part @ T[:3, :3].T + T[:3, 3])
-    run = jax.jit(jax.vmap(lambda o, T, c: icp(db45.field, db45.fine_points, o, T, c, jnp.ones(C, bool),
-                                               db45.fine_normals)))
-    T_est, info = run(jnp.asarray(objs), jnp.asarray(np.stack(T_init), jnp.float32),
+    run = jax.jit(jax.vmap(lambda db, o, T, c: icp(db.field, db.fine_points, o, T, c, jnp.ones(C, bool),
+                                                   db.fine_normals), in_axes=(None, 0, 0, 0)))
+    T_est, info = run(db45, jnp.asarray(objs), jnp.asarray(np.stack(T_init), jnp.float32),
                       jnp.asarray(np.stack(clouds), jnp.float32))
     T_est = np.asarray(T_est)
     res = np.array([_add(fine[o][fmask[o]], T_true[i], T_est[i]) for i, o in enumerate(objs)])
@@ -100,7 +100,7 @@ def test_icp_converges_from_1cm_10deg_on_all_objects(db45, rng):
     assert np.isfinite(T_est).all()
     assert hit.mean() >= 0.95
     # vmap equals single calls
-    single = np.asarray(jax.jit(lambda o, T, c: icp(db45.field, db45.fine_points, o, T, c, jnp.ones(C, bool),
-                                                    db45.fine_normals)[0])(
-        objs[5], jnp.asarray(T_init[5], jnp.float32), jnp.asarray(clouds[5], jnp.float32)))
+    single = np.asarray(jax.jit(lambda db, o, T, c: icp(db.field, db.fine_points, o, T, c, jnp.ones(C, bool),
+                                                        db.fine_normals)[0])(
+        db45, objs[5], jnp.asarray(T_init[5], jnp.float32), jnp.asarray(clouds[5], jnp.float32)))
     np.testing.assert_allclose(single, T_est[5], atol=1e-5)

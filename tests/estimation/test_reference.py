@@ -80,7 +80,7 @@ def test_kabsch_equals_svd_reference(rng):
 
 def test_icp_agrees_with_the_ckdtree_reference(db45, ref45, rng):
     """Both ICPs from the same 1 cm / 10° perturbation land within 1 mm of each other."""
-    f = jax.jit(lambda o, T, c, m: icp(db45.field, db45.fine_points, o, T, c, m, db45.fine_normals)[0])
+    f = jax.jit(lambda db, o, T, c, m: icp(db.field, db.fine_points, o, T, c, m, db.fine_normals)[0])
     for name in ("pitcher", "cuboid", "nut", "mug"):
         o = db45.index(name)
         c, m, T, P, _ = partial_view(db45, o, rng, 0.5, 512)
@@ -88,7 +88,7 @@ def test_icp_agrees_with_the_ckdtree_reference(db45, ref45, rng):
         D = _pose(Rotation.from_rotvec(np.radians(10) * d / np.linalg.norm(d)).as_matrix(),
                   0.01 * rng.normal(size=3) / np.sqrt(3))
         T0 = T @ D
-        T_jax = np.asarray(f(o, jnp.asarray(T0, jnp.float32), jnp.asarray(c), jnp.asarray(m)))
+        T_jax = np.asarray(f(db45, o, jnp.asarray(T0, jnp.float32), jnp.asarray(c), jnp.asarray(m)))
         T_np, _ = icp_np(ref45, o, T0, c, m)
         assert _add(P, T_jax, T_np) < 1e-3, name
         assert _add(P, T_np, T) < 1e-3, name
@@ -97,11 +97,11 @@ def test_icp_agrees_with_the_ckdtree_reference(db45, ref45, rng):
 def test_batch_ransac_reference_and_jax_find_the_same_answer(db45, ref45, rng):
     # the ICP polish of the best triplet poses is what makes 4.5 mm coarse matches precise
     params = RansacParams(n_triplets=10, n_registrations=100, refine_top=16)
-    f = jax.jit(lambda k, c, m: best(batch_ransac(k, db45, c, m, params)))
+    f = jax.jit(lambda db, k, c, m: best(batch_ransac(k, db, c, m, params)))
     for i, name in enumerate(("pitcher", "cuboid", "nut")):
         o = db45.index(name)
         c, m, T, P, _ = partial_view(db45, o, rng, 0.5, 2048)
-        o_jax, T_jax, _ = f(jax.random.key(i), jnp.asarray(c), jnp.asarray(m))
+        o_jax, T_jax, _ = f(db45, jax.random.key(i), jnp.asarray(c), jnp.asarray(m))
         ho, hT, hw = batch_ransac_np(np.random.default_rng(i), ref45, c, m, params)
         b = int(np.argmax(hw))
         assert int(o_jax) == o and ho[b] == o, name
@@ -124,7 +124,7 @@ def test_bricppf_step_reference_and_jax_agree(db45, ref45, rng):
     state = ParticleState(jnp.asarray(objs, jnp.int32), jnp.asarray(Ts, jnp.float32), jnp.full(n, -np.log(n)),
                           jnp.asarray(score, jnp.float32))
     obs = Observation(jnp.asarray(c), jnp.asarray(m), jnp.asarray(q, jnp.float32), jnp.ones(len(q), bool))
-    _, info = jax.jit(lambda k, s, ob: step(k, s, ob, db45, params))(jax.random.key(3), state, obs)
+    _, info = jax.jit(lambda db, k, s, ob: step(k, s, ob, db, params))(db45, jax.random.key(3), state, obs)
     _, (o_np, T_np) = bricppf_step_np(np.random.default_rng(3), objs, Ts, score, c, m, q, np.ones(len(q), bool),
                                       ref45, params)
     assert int(info.obj) == o and o_np == o
