@@ -43,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .config import ConfigError, from_dict, to_dict
+from .config import ConfigError, from_dict, static_part, to_dict, traced
 from .estimation.batch_ransac import PAPER_CASES
 from .estimation.bricppf import BRICPPFParams
 from .objects.database import DatabaseParams
@@ -336,7 +336,6 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     life of the process, and compiled ones also persist on disk (:func:`enable_compilation_cache`).
     """
     from jax.sharding import NamedSharding, PartitionSpec as P
-    from .config import static_part, traced
     parts = isinstance(cfg, PartsRunConfig)
     cache_key = (static_part(cfg), static_part(profile), gripper.pad, tuple(mesh.devices.flat),
                  parts and part_db.n_parts)

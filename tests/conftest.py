@@ -1,11 +1,9 @@
-"""Shared fixtures. The paper45 database is built once into the shared test cache (a file lock
-makes the pytest workers wait for the first one's build instead of building it twice), and the
-persistent XLA compilation cache lets every worker and every CLI subprocess a test starts reuse
-what another one compiled."""
+"""Shared fixtures. The paper45 database is built once into the shared test cache (the cache's
+lock makes the second pytest worker wait for the first one's build instead of building it
+again), and the persistent XLA compilation cache lets every worker and every CLI subprocess a
+test starts reuse what another one compiled."""
 
-import fcntl
 import os
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -17,18 +15,6 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("TACTILE_JAX_CACHE", str(ROOT / ".cache" / "tactile_jax"))
 
 import tactile_jax as tj  # noqa: E402  (turns the compilation cache on, under TACTILE_JAX_CACHE)
-
-
-@contextmanager
-def file_lock(path: Path):
-    """An exclusive lock on ``path`` across processes (pytest-xdist workers)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="session")
@@ -43,8 +29,7 @@ def cache_dir() -> Path:
 def db45(cache_dir) -> "tj.ObjectDatabase":
     """The full built-in database, built with default parameters (about a minute on 2 cores, once
     for all workers)."""
-    with file_lock(cache_dir / "paper45.lock"):
-        return tj.load_database("paper45", out=cache_dir, progress=False)
+    return tj.load_database("paper45", out=cache_dir, progress=False)
 
 
 @pytest.fixture

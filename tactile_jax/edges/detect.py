@@ -33,7 +33,7 @@ from ..config import param_tree
 @param_tree
 @dataclass(frozen=True)
 class EdgeParams:
-    """Canny settings (hashable, static under jit); magnitudes are in units of e_max per pixel.
+    """Canny settings (a parameter pytree: thresholds traced under jit, ``smooth`` static); magnitudes are in units of e_max per pixel.
 
     smooth: apply the 3 × 3 binomial (Gaussian) filter first (Canny's first stage). Off by default:
       the signal noise (1 % of e_max) is far below the thresholds, and smoothing spreads a step.

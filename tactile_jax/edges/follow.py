@@ -45,7 +45,8 @@ from .detect import EdgeParams, PadEdges, pad_edges, pad_pitch
 @param_tree
 @dataclass(frozen=True)
 class FollowParams:
-    """Edge-following settings (hashable, static under jit). Lengths in metres.
+    """Edge-following settings (a parameter pytree: reals traced under jit, counts and capacities
+    static). Lengths in metres.
 
     step: the preset displacement per step. merge_dist: a new edge point this close to a
     cumulative edge joins it. dedupe: a new edge point this close to a stored one is not stored

@@ -42,7 +42,8 @@ from .segments import EdgeSplitParams, split_at_corners
 @param_tree
 @dataclass(frozen=True)
 class PartScanParams:
-    """Settings of the autonomous part-database scan (static). Lengths in metres.
+    """Settings of the autonomous part-database scan (a parameter pytree: reals traced, counts
+    static). Lengths in metres.
 
     n_steps: scan steps per object (edge-following steps and cone jumps together; the paper scans
       "a few hundred iterations"). surface_radius: surface points this close to an edge belong to

@@ -40,7 +40,8 @@ from .se3 import kabsch
 @param_tree
 @dataclass(frozen=True)
 class RansacParams:
-    """Static parameters of Batch RANSAC (the paper's names where it has them).
+    """Parameters of Batch RANSAC (the paper's names where it has them): a pytree, the counts
+    static and the distances traced under jit.
 
     n_triplets: N; n_registrations: R; w_prune: W (3000); d_outlier: eq. 5 (20 cm).
     min_spacing: least distance between triplet points; dist_tol: tolerance on the database

@@ -24,6 +24,7 @@ the parameters, so that a second load skips the build.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -284,6 +285,26 @@ def default_cache_dir() -> Path:
     return Path(base) / "tactile_jax"
 
 
+@contextlib.contextmanager
+def cache_lock(path: str | os.PathLike):
+    """An exclusive lock on ``<path>.lock`` across processes (POSIX; elsewhere no lock), held
+    while one process builds a cache file that others would otherwise build too."""
+    path = Path(path)
+    try:
+        import fcntl
+        path.parent.mkdir(parents=True, exist_ok=True)
+        f = open(path.with_suffix(".lock"), "w")
+    except (ImportError, OSError):
+        yield
+        return
+    with f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def database_key(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams) -> str:
     """Hash of the meshes (names, vertices, faces) and the parameters: the cache key."""
     h = hashlib.sha256()
@@ -316,8 +337,16 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
     out = Path(out) if out is not None else default_cache_dir()
     key = database_key(meshes, params)
     npz, js = _cache_paths(out, label, key)
-    if use_cache and npz.is_file():
-        return load_cached(npz)
+    if not use_cache:
+        return _build(meshes, params, label, key, None, None, progress)
+    with cache_lock(npz):                      # parallel processes (pytest workers) wait for one build
+        if npz.is_file():
+            return load_cached(npz)
+        return _build(meshes, params, label, key, npz, js, progress)
+
+
+def _build(meshes, params, label, key, npz, js, progress) -> ObjectDatabase:
+    """Build the database; write it to ``npz``/``js`` unless they are None."""
     names = list(meshes)
     t0 = time.perf_counter()
     built = []
@@ -329,8 +358,8 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
     info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
                 scans={n: b["n_scans"] for n, b in zip(names, built)})
     arrays = _assemble(names, meshes, built)
-    if use_cache:
-        out.mkdir(parents=True, exist_ok=True)
+    if npz is not None:
+        npz.parent.mkdir(parents=True, exist_ok=True)
         info["cache_file"] = str(npz)
         meta = dict(format=FORMAT_VERSION, names=names, params=params.to_json(), info=info)
         tmp = npz.with_suffix(f".{os.getpid()}.tmp.npz")     # per process: parallel builds don't mix
@@ -389,4 +418,4 @@ def load_database(objects: str = "paper45", folder: str | os.PathLike | None = N
 
 
 __all__ = ["DatabaseParams", "ObjectDatabase", "build_database", "load_database", "load_cached",
-           "default_cache_dir", "database_key", "compute_features", "FPFH_DIM", "LoadReport"]
+           "default_cache_dir", "cache_lock", "database_key", "compute_features", "FPFH_DIM", "LoadReport"]

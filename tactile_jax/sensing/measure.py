@@ -27,7 +27,8 @@ from .world import TrueGeometry
 @param_tree
 @dataclass(frozen=True)
 class FusionConfig:
-    """Fixed sizes and resolutions of the fused representation (static).
+    """Fixed sizes and resolutions of the fused representation (a parameter pytree: sizes, occ_res
+    and swept_spacing static, cloud_res and travel traced).
 
     cloud_capacity: slots of the cumulative contact cloud; cloud_res: its voxel side (m).
     occ_size, occ_res: occupancy grid cells per axis and cell side (m).

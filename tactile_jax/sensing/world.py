@@ -12,7 +12,6 @@ Estimators only know the database clouds. The simulator touches the *true* meshe
 
 from __future__ import annotations
 
-import contextlib
 from typing import NamedTuple
 
 import jax
@@ -137,30 +136,12 @@ def true_geometry_from_database(db, resolution: int = 64, margin: float = 0.03, 
     key = _world_key(db, resolution, margin, n_surface)
     if key in _WORLDS:
         return _WORLDS[key]
-    from ..objects.database import default_cache_dir
+    from ..objects.database import cache_lock, default_cache_dir
     path = default_cache_dir() / "world" / f"world-{key}.npz"
-    with _build_lock(path):                  # parallel processes wait for one build
+    with cache_lock(path):                   # parallel processes wait for one build
         g = _build_or_read(db, path, resolution, margin, n_surface)
     _WORLDS[key] = g
     return g
-
-
-@contextlib.contextmanager
-def _build_lock(path):
-    """An exclusive lock next to ``path`` across processes (POSIX; elsewhere no lock)."""
-    try:
-        import fcntl
-        path.parent.mkdir(parents=True, exist_ok=True)
-        f = open(path.with_suffix(".lock"), "w")
-    except (ImportError, OSError):
-        yield
-        return
-    with f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def _build_or_read(db, path, resolution, margin, n_surface) -> TrueGeometry:
