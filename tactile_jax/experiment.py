@@ -48,7 +48,7 @@ from .estimation.batch_ransac import PAPER_CASES
 from .estimation.bricppf import BRICPPFParams
 from .objects.database import DatabaseParams
 from .objects.meshio import LoadOptions
-from .metrics import POSE_ERROR_CAP, pose_error, pose_error_symmetric, mean_ci, rate_ci
+from .metrics import ADDS_QUERY_POINTS, POSE_ERROR_CAP, pose_error, pose_error_symmetric, mean_ci, rate_ci
 from .runs import PartsRunConfig, RunConfig, simulate_parts_run, simulate_run
 from .sensing.measure import FusionConfig
 
@@ -347,7 +347,8 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
             else:
                 r = simulate_run(key, db_, world_, gripper, profile_, obj, T_true, cfg_)
             err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
-            adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
+            adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T,
+                                                                 n_query=ADDS_QUERY_POINTS))(r.obj, r.T_world_obj)
             return r, err, adds, ok
 
         batched = jax.vmap(one, in_axes=(None,) * 6 + (0, 0, 0))

@@ -5,7 +5,7 @@
   object is the true one, and capped at 4 cm. JAX, one run; ``jax.vmap`` it over runs and steps.
 * :func:`pose_error_symmetric` — ADD-S: the mean distance from each point at the true pose to
   the *nearest* point at the estimated pose, so that a pose off by a symmetry of the object costs
-  nothing. JAX, brute-force nearest neighbours (Nf² distances per call).
+  nothing. JAX, brute-force nearest neighbours (Nf² distances per call, or n_query · Nf).
 * :func:`symmetric_objects` — which objects a nontrivial rotation maps onto themselves (NumPy,
   cKDTree), so that a hit can use ADD for the others and ADD-S for these.
 * :func:`pose_hit` — the estimator acceptance's hit of one estimate (NumPy): the right object
@@ -29,6 +29,9 @@ import numpy as np
 
 #: The paper's cap on the pose error (§6.1.3).
 POSE_ERROR_CAP = 0.04
+
+#: Query points of the experiments' ADD-S (:func:`pose_error_symmetric`'s ``n_query``).
+ADDS_QUERY_POINTS = 1024
 
 
 def _clouds(db, obj_true, T_true, T_est):
@@ -58,16 +61,34 @@ def pose_error(db, obj_true: jax.Array, T_true: jax.Array, obj_est: jax.Array, T
 
 
 def pose_error_symmetric(db, obj_true: jax.Array, T_true: jax.Array, obj_est: jax.Array,
-                         T_est: jax.Array, cap: float = POSE_ERROR_CAP) -> tuple[jax.Array, jax.Array]:
-    """ADD-S of one estimate: like :func:`pose_error`, with nearest-point distances."""
+                         T_est: jax.Array, cap: float = POSE_ERROR_CAP,
+                         n_query: int | None = None) -> tuple[jax.Array, jax.Array]:
+    """ADD-S of one estimate: like :func:`pose_error`, with nearest-point distances.
+
+    ``n_query``: average over at most this many of the true cloud's points, evenly strided
+    through its (spatially ordered) fine points, each still matched against *every* point of the
+    estimated cloud (static; None: all points, exact). The brute force costs Nf² distances per
+    call; the paper45 database has up to 20,786 fine points, so exact ADD-S of one run-step is
+    0.43 G distances, 1.5 s on two CPU cores, more than the run-step itself. The experiments use
+    1,024 query points (:data:`ADDS_QUERY_POINTS`, 20× cheaper); an object with fewer fine points
+    than ``n_query`` is exact, and for a larger one this is a systematic sample of the mean
+    (measured on the 45 objects a few mm off: within 2.7 % of the exact value, 0.1 mm at 4 mm;
+    tests/test_metrics.py).
+    """
     a, b, m = _clouds(db, obj_true, T_true, T_est)
+    qm = m
+    if n_query is not None and n_query < a.shape[0]:
+        n = jnp.sum(m)                                  # the mask is a prefix (valid points first)
+        k = jnp.arange(n_query)
+        idx = jnp.where(n <= n_query, k, (k * n) // n_query)
+        a, qm = a[idx], k < n
 
     def nearest(p):
         d2 = jnp.sum((b - p) ** 2, -1)
         return jnp.sqrt(jnp.min(jnp.where(m, d2, jnp.inf)) + 1e-30)
 
     d = jax.lax.map(nearest, a, batch_size=256)
-    e = jnp.sum(jnp.where(m, d, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+    e = jnp.sum(jnp.where(qm, d, 0.0)) / jnp.maximum(jnp.sum(qm), 1)
     valid = obj_est == obj_true
     return jnp.where(valid, jnp.minimum(e, cap), 0.0), valid
 

@@ -157,3 +157,30 @@ def test_pose_hit_uses_add_or_adds_by_symmetry(db45, rng):
     assert pose_hit(db45, o, T, o, T_shift, symmetric=False).hit
     wrong = pose_hit(db45, o, T, (o + 1) % db45.n_objects, T, symmetric=True)
     assert not wrong.hit and wrong.add == np.inf
+
+
+def test_strided_adds_is_exact_on_its_sample_and_close_to_the_full_mean(db45, rng):
+    """The experiments' ADD-S (1,024 query points, ``n_query``) on all 45 objects at poses a few
+    mm and degrees off: equal to cKDTree over the same strided sample, and within 3 % (or 0.02 mm)
+    of the exact mean over every fine point."""
+    from tactile_jax.metrics import ADDS_QUERY_POINTS as Q
+    n = db45.n_objects
+    objs = np.arange(n, dtype=np.int32)
+    T_true = _poses(rng, n, 1.0)
+    T_est = T_true @ _poses(rng, n, 0.05)
+    g = jax.jit(jax.vmap(lambda *a: pose_error_symmetric(db45, *a, n_query=Q)))
+    es, vs = map(np.asarray, g(*map(jnp.asarray, (objs, T_true, objs, T_est))))
+    fine, fm = np.asarray(db45.fine_points, np.float64), np.asarray(db45.fine_mask)
+    rel = []
+    for i in range(n):
+        P = fine[i][fm[i]]
+        a = P @ T_true[i, :3, :3].T + T_true[i, :3, 3]
+        b = P @ T_est[i, :3, :3].T + T_est[i, :3, 3]
+        d = cKDTree(b).query(a)[0]
+        k = np.arange(Q)
+        sample = d[k] if len(P) <= Q else d[(k * len(P)) // Q]
+        assert vs[i] and es[i] == pytest.approx(min(sample.mean(), POSE_ERROR_CAP), abs=2e-6)
+        exact = min(d.mean(), POSE_ERROR_CAP)
+        assert abs(es[i] - exact) <= max(0.03 * exact, 2e-5), (db45.names[i], es[i], exact)
+        rel.append(abs(es[i] - exact) / exact)
+    assert max(rel) > 0                                   # the sample is a sample for the large ones
