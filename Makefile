@@ -12,7 +12,8 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= outputs/demo
 SCALE  ?= paper
-# pytest workers (pytest-xdist; one test module per worker, so module fixtures are built once)
+# pytest workers (pytest-xdist): one work unit per test file, or per group of files that share
+# compiled programs (tests/conftest.py), so module fixtures are built once
 WORKERS ?= 2
 FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 fig19 fig20 figA1
 
@@ -40,7 +41,7 @@ figures: $(STAMP)
 # sharding and the notebooks on the shared tiny configuration. make test-slow: the expensive
 # acceptance checks (all 45 objects, the paper figure commands at scale=small), marked slow.
 # pytest exits 5 when it collects no test: that is not a failure of the suite itself.
-PYTEST = $(PY) -m pytest -q -n $(WORKERS) --dist loadfile
+PYTEST = $(PY) -m pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder
 test: $(STAMP)
 	$(PYTEST) -m "not slow"; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
 

@@ -42,3 +42,37 @@ def true45(db45):
     """The simulator's true geometry (SDFs and triangles) of the 45 objects."""
     from tactile_jax.sensing import true_geometry_from_database
     return true_geometry_from_database(db45)
+
+
+# ----------------------------------------------------------------------------- scheduling
+# `make test` runs two pytest-xdist workers with `--dist loadgroup --no-loadscope-reorder`: every
+# test file is one work unit (as with --dist loadfile, so module fixtures are built once), except
+# that files sharing compiled programs form one unit, so that they run in one worker, one after
+# another, and the later ones reuse the programs in memory (and, in the subprocesses they start,
+# from the compilation cache) instead of compiling them at the same time in both workers.
+GROUPS = {
+    # the tiny experiment's two run programs (BRICPPF, Batch RANSAC at chunks of 2 x 3 steps)
+    "tests/test_experiment.py": "tiny-experiment",
+    "tests/test_experiment_devices.py": "tiny-experiment",
+    "tests/test_notebooks.py": "tiny-experiment",
+    # tests/estimation/clouds.py: Batch RANSAC, init and step of the estimator tests' BRICPPF
+    "tests/estimation/test_bricppf.py": "estimator-programs",
+    "tests/estimation/test_degenerate.py": "estimator-programs",
+}
+# measured seconds of the heaviest units on the 2-core machine: the longest are handed out first
+# (longest-processing-time order), so the two workers finish close together
+WEIGHTS = {"tiny-experiment": 500, "tests/edges/test_parts.py": 216, "tests/estimation/test_reference.py": 127,
+           "estimator-programs": 120, "tests/test_runs.py": 70, "tests/estimation/test_batch_ransac.py": 57,
+           "tests/geometry/test_distance_field.py": 50, "tests/test_experiment_figures.py": 46,
+           "tests/sensing/test_tactile.py": 42, "tests/test_metrics.py": 36, "tests/test_sense_cli.py": 34}
+
+
+def pytest_collection_modifyitems(config, items):
+    def unit(item):
+        path = item.nodeid.split("::")[0]
+        return GROUPS.get(path, path)
+
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(unit(item)))
+    # a stable sort: tests keep their order within a unit
+    items.sort(key=lambda item: -WEIGHTS.get(unit(item), 0))

@@ -207,6 +207,25 @@ def test_outputs_summary_and_figure(tiny_run, db45):
         assert ans == [r["answer"] for r in c]
 
 
+def test_recorded_runs_are_finite_and_grow_their_cloud(tiny_run, db45):
+    """Both estimators (BRICPPF, Batch RANSAC) with random grasps, end to end: every grasp touched,
+    the contact cloud never shrinks and grows over the run, poses are finite, answers are database
+    objects or −1, and a hypothesis has a finite score."""
+    exp, out, _, _ = tiny_run
+    seen = set()
+    for p in (out / "records").glob("*.npz"):
+        z = np.load(p)
+        seen.add(p.name.split("__")[0])
+        obj, size = z["obj"], z["cloud_size"]
+        assert obj.shape == size.shape == (len(z["runs"]), exp.n_steps)
+        assert z["T_world_obj"].shape == obj.shape + (4, 4) and np.isfinite(z["T_world_obj"]).all()
+        assert z["contact"].all()
+        assert (np.diff(size, axis=1) >= 0).all() and (size[:, -1] > size[:, 0]).all()
+        assert ((obj >= -1) & (obj < db45.n_objects)).all()
+        assert np.isfinite(z["score"][obj >= 0]).all()
+    assert seen == {"BRICPPF", "Batch-RANSAC"}
+
+
 def test_a_recomputed_chunk_is_identical(tiny_run, db45):
     """Same seed, same device: deleting a record and rerunning gives the same rows."""
     exp, out, _, _ = tiny_run

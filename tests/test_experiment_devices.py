@@ -18,10 +18,12 @@ SHARD_SCRIPT = textwrap.dedent("""
     import jax
     import tactile_jax as tj
     assert len(jax.devices()) == 4, jax.devices()
+    # the shapes of the tiny experiment's Batch RANSAC variant (tests/test_experiment.py): on one
+    # device its program (chunks of 2), read from the compilation cache; on four, chunks of 4
     cfg = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 72},
-           "exploration": {"strategy": "random", "tries": 2}, "seed": 3,
+           "exploration": {"strategy": "random", "tries": 3}, "seed": 3,
            "estimator": {"name": "batch_ransac", "ransac": {"n_triplets": 4, "n_registrations": 32}},
-           "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 2, "chunk": 4}}
+           "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 3, "chunk": 2}}
     exp = tj.experiment_from_config(cfg)
     db = tj.load_database("paper45", out=sys.argv[1], progress=False)
     for n, d in ((1, sys.argv[2]), (4, sys.argv[3])):
@@ -35,10 +37,11 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
     subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(a), str(b)], env=env,
                    check=True, cwd=ROOT, timeout=1800)
     ta, tb = _table(a / "runs.csv"), _table(b / "runs.csv")
-    assert len(ta) == len(tb) == 2 * 4 * 2
+    assert len(ta) == len(tb) == 2 * 4 * 3
     exact = ("variant", "object", "run", "step", "answer", "correct", "cloud_size", "contact")
     assert [[r[k] for k in exact] for r in ta] == [[r[k] for k in exact] for r in tb]
-    # the same runs on 1 device (a batch of 4) and on 4 (batches of 1): XLA may vectorise the two
+    # the same runs on 1 device (chunks of 2) and on 4 (one chunk of 4, one run per device): so
+    # neither the device count nor the chunk size changes a run's outcome. XLA may vectorise the two
     # batch shapes differently, so poses agree to float rounding amplified by near-tied
     # hypotheses, not bit for bit; the recognition table is identical. For an object with a
     # rotational symmetry (both here) a near tie may turn the pose about its axis, which moves
@@ -54,11 +57,23 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
     sa = json.loads((a / "summary.json").read_text())
     sb = json.loads((b / "summary.json").read_text())
     assert [g["rate"] for g in sa["groups"]] == [g["rate"] for g in sb["groups"]]
-    for p in (a / "records").glob("*.npz"):
-        za, zb = np.load(p), np.load(b / "records" / p.name)
-        np.testing.assert_array_equal(za["obj"], zb["obj"])
-        # positions (a sphere's rotation is arbitrary, so a near tie may rotate it)
-        np.testing.assert_allclose(za["T_world_obj"][..., :3, 3], zb["T_world_obj"][..., :3, 3], atol=1e-3)
+    def by_run(d):                      # the chunks differ (2 and 4 runs): index by object and run
+        out = {}
+        for p in (d / "records").glob("*.npz"):
+            z = np.load(p)
+            for i, run in enumerate(z["runs"]):
+                out[int(z["obj_true"][i]), int(run)] = (z["obj"][i], z["T_world_obj"][i])
+        return out
+
+    ra, rb = by_run(a), by_run(b)
+    assert sorted(ra) == sorted(rb) and len(ra) == 2 * 4
+    for (o, _), (obj_a, T_a) in ra.items():
+        obj_b, T_b = rb[o, _]
+        np.testing.assert_array_equal(obj_a, obj_b)
+        # positions where the object is right (a sphere's rotation is arbitrary, so a near tie
+        # may rotate it; a wrong object's pose is one of several near-tied wrong hypotheses)
+        right = obj_a == o
+        np.testing.assert_allclose(T_a[right][:, :3, 3], T_b[right][:, :3, 3], atol=1e-3)
 
 
 def test_a_killed_sweep_resumes_and_writes_one_table(db45, cache_dir, tmp_path):

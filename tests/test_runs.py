@@ -15,8 +15,11 @@ SMALL = BRICPPFParams(n_particles=12, ransac=RansacParams(n_triplets=8, n_regist
                       eval_contacts=256, icp_iter=6)
 
 
-@pytest.mark.parametrize("estimator,strategy", [("bricppf", "cone"), ("batch_ransac", "random")])
+@pytest.mark.parametrize("estimator,strategy", [("bricppf", "cone")])
 def test_runs_are_finite_grow_their_cloud_and_compile_once(db45, true45, rng, estimator, strategy):
+    """The widest-cone strategy end to end (no experiment uses it). Random grasps with both
+    estimators are checked the same way on the shared tiny experiment's records
+    (tests/test_experiment.py::test_recorded_runs_are_finite_and_grow_their_cloud)."""
     g = Gripper()
     cfg = RunConfig(n_steps=3, strategy=strategy, tries=2, estimator=estimator, bricppf=SMALL)
     objs = jnp.array([db45.index("pitcher"), db45.index("nut")])

@@ -1,23 +1,18 @@
 """BRICPPF (Algorithm 1): recognition on a fixed noise-free observation, no recompiles, batch
 independence of runs, and clear errors for bad parameters."""
 
-import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from tactile_jax.estimation.batch_ransac import RansacParams
 from tactile_jax.estimation.bricppf import BRICPPFParams, Observation, init, step
 
-from .clouds import partial_view
-
-PARAMS = BRICPPFParams(n_particles=20, psi=0.8, ransac=RansacParams(n_triplets=10, n_registrations=100),
-                       eval_contacts=256)
+from .clouds import M, PARAMS, Q, STEP_TRACES, init_program, partial_view, step_program
 
 
-def _observation(db, o, rng, M=1024, Q=64):
+def _observation(db, o, rng):
     c, m, T, P, d = partial_view(db, o, rng, 0.55, M)
     # free space: points well away from the object, in front of the explored side
     q = (T[:3, :3] @ (P.mean(0) + 0.15 * d) + T[:3, 3])[None] + rng.normal(size=(Q, 3)) * 0.02
@@ -36,16 +31,11 @@ def _adds(db, o, T_a, T_b):
 def test_bricppf_recognises_and_never_recompiles(db45, rng):
     o = db45.index("pitcher")
     obs, T = _observation(db45, o, rng)
-    chex.clear_trace_counter()
-
-    @jax.jit
-    @chex.assert_max_traces(n=1)
-    def one_step(db, key, state, obs):                 # the database is an argument, not a constant
-        return step(key, state, obs, db, PARAMS)
-
-    state = jax.jit(lambda db, k, ob: init(k, db, ob, PARAMS))(db45, jax.random.key(0), obs)
+    state = init_program(db45, jax.random.key(0), obs)
+    traces = STEP_TRACES[0]
     for t in range(3):
-        state, info = one_step(db45, jax.random.fold_in(jax.random.key(1), t), state, obs)
+        state, info = step_program(db45, jax.random.fold_in(jax.random.key(1), t), state, obs)
+    assert STEP_TRACES[0] <= traces + 1                     # one program for every step (none if shared)
     for leaf in jax.tree.leaves(state):
         assert np.isfinite(np.asarray(leaf)[np.isfinite(np.asarray(leaf))]).all()
     assert np.isfinite(np.asarray(state.log_w)).all()

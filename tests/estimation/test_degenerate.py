@@ -8,13 +8,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tactile_jax.estimation import BRICPPFParams, Observation, RansacParams, batch_ransac, best, dead_state, step
+from tactile_jax.estimation import BRICPPFParams, Observation, RansacParams, best, dead_state
 from tactile_jax.runs import RunConfig, simulate_run
 from tactile_jax.sensing import GROUND, Gripper
 
-PARAMS = BRICPPFParams(n_particles=12, ransac=RansacParams(n_triplets=6, n_registrations=50, refine_top=3),
-                       eval_contacts=128)
-M, Q = 256, 64
+from .clouds import M, PARAMS, Q, ransac_program, step_program
+
+# the whole run's estimator (a run program of its own)
+RUN_PARAMS = BRICPPFParams(n_particles=12, ransac=RansacParams(n_triplets=6, n_registrations=50, refine_top=3),
+                           eval_contacts=128)
 
 
 def _clouds(rng):
@@ -35,9 +37,8 @@ def _finite_or_masked(log_w):
 
 
 def test_estimators_stay_finite_on_degenerate_clouds(db45, rng):
-    # the database is an argument, not a constant folded into the program (half the compile time)
-    ransac = jax.jit(lambda db, k, p, m: batch_ransac(k, db, p, m, PARAMS.ransac))
-    f = jax.jit(lambda db, k, s, ob: step(k, s, ob, db, PARAMS))
+    # the estimator tests' shared programs (tests/estimation/clouds.py): compiled once
+    ransac, f = ransac_program, step_program
     free = jnp.asarray(rng.normal(size=(Q, 3)) * 0.1, jnp.float32)
     for case, (pts, mask) in _clouds(rng).items():
         obs = Observation(jnp.asarray(pts), jnp.asarray(mask), free, jnp.arange(Q) < (0 if case == "empty" else Q))
@@ -59,7 +60,7 @@ def test_estimators_stay_finite_on_degenerate_clouds(db45, rng):
 
 def test_a_run_with_1cm_sensel_noise_stays_finite(db45, true45, rng):
     noisy = dataclasses.replace(GROUND, sigma_sensel=0.01)
-    cfg = RunConfig(n_steps=3, tries=2, bricppf=PARAMS)
+    cfg = RunConfig(n_steps=3, tries=2, bricppf=RUN_PARAMS)
     # the profile is traced: σ_sensel = 1 cm is a value, not a new program shape
     r = jax.jit(lambda db, w, prof, k: simulate_run(k, db, w, Gripper(), prof, jnp.int32(db45.index("mug")),
                                                     jnp.eye(4), cfg))(db45, true45, noisy, jax.random.key(4))
