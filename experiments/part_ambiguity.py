@@ -44,7 +44,7 @@ def main() -> None:
     if exp.parts_scan is None:
         raise SystemExit(f"{' '.join(a.overrides)}: not a recognition-by-parts experiment (exploration=edges)")
     db = tj.load_experiment_database(exp)
-    pdb, report = tj.load_part_database(db, None, tj.PROFILES[exp.profile], exp.parts_scan, exp.seed)
+    pdb, report = tj.load_part_database(db, None, exp.sensor_profile(), exp.parts_scan, exp.seed)
     P = pdb.n_parts
     out = Path(a.out)
     cache = out.with_suffix(f".{P}parts.{a.points}pts.npy")

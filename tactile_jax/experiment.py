@@ -72,7 +72,10 @@ class ExperimentConfig:
 
     name: the experiment (``fig14``); title: the figure's title. db: a catalog subset
     (``paper45``, ``paper5``, ``edges20``) unless ``db_folder`` names a folder of meshes.
-    profile: ``ground`` or ``underwater``; pads: 72 or 324 sensels. objects: the explored objects.
+    profile: ``ground`` or ``underwater``; pads: 72 or 324 sensels; sensor: ``(field, value)``
+    pairs that replace real values of that profile (``sensor.sigma_sensel=0.01``: σ_sensel of eq. 2,
+    ``sensor.eef_sigma_pos``, ``sensor.gain``, ... any real field of :class:`SensorProfile`). They
+    are traced, so a sweep over them runs on one compiled program. objects: the explored objects.
     n_runs: runs per object and variant; chunk: runs vmapped at once (per device count);
     pose_offset: the true pose's translation, uniform in ± this (m), its rotation uniform.
     paper: the paper's reported results, one line each, for ``summary.md``.
@@ -85,6 +88,7 @@ class ExperimentConfig:
     db_folder: str | None = None
     profile: str = "ground"
     pads: int = 72
+    sensor: tuple[tuple[str, float], ...] = ()
     n_runs: int = 20
     chunk: int = 20
     seed: int = 0
@@ -114,6 +118,14 @@ class ExperimentConfig:
             raise ConfigError(f"sensor.profile: {self.profile!r} is not one of {sorted(PROFILES)}")
         if self.pads not in PAD_CHOICES:
             raise ConfigError(f"sensor.pads: {self.pads} is not one of {PAD_CHOICES}")
+        real = sensor_fields()
+        for k, v in self.sensor:
+            if k not in real:
+                raise ConfigError(f"sensor.{k}: unknown key; known: {sorted(('pads', 'profile') + real)}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ConfigError(f"sensor.{k}: expected a finite number ≥ 0, got {v!r}")
+        if dict(self.sensor).get("gain", 1.0) <= 0:
+            raise ConfigError("sensor.gain: must be positive")
         if self.n_runs < 1 or self.chunk < 1:
             raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
         if len({v.run.n_steps for v in self.variants}) != 1:
@@ -129,6 +141,17 @@ class ExperimentConfig:
     @property
     def n_steps(self) -> int:
         return self.variants[0].run.n_steps
+
+    def sensor_profile(self):
+        """The :class:`SensorProfile` the runs use: ``profile`` with the ``sensor`` overrides."""
+        from .sensing import PROFILES
+        return dataclasses.replace(PROFILES[self.profile], **{k: float(v) for k, v in self.sensor})
+
+
+def sensor_fields() -> tuple[str, ...]:
+    """The real-valued fields of :class:`SensorProfile` an experiment may override (``sensor.*``)."""
+    from .sensing import SensorProfile
+    return tuple(f.name for f in dataclasses.fields(SensorProfile) if f.type in (float, "float"))
 
 
 # --------------------------------------------------------------------------- configuration
@@ -193,9 +216,10 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
         if k not in allowed:
             raise ConfigError(f"experiment.{k}: unknown key; known: {sorted(allowed)}")
     sensor = dict(cfg.get("sensor") or {})
+    real = sensor_fields()
     for k in sensor:
-        if k not in ("profile", "pads"):
-            raise ConfigError(f"sensor.{k}: unknown key; known: ['pads', 'profile']")
+        if k not in ("profile", "pads") + real:
+            raise ConfigError(f"sensor.{k}: unknown key; known: {sorted(('pads', 'profile') + real)}")
     explo = dict(cfg.get("exploration") or {})
     for k in explo:
         if k not in ("strategy", "tries", "follow"):
@@ -245,6 +269,7 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     kw = dict(name=str(exp.get("name", "experiment")), objects=tuple(objects), variants=tuple(vs),
               db=db.get("objects") or "folder", db_folder=db.get("folder"),
               profile=sensor.get("profile", "ground"), pads=sensor.get("pads", 72),
+              sensor=tuple(sorted((k, v) for k, v in sensor.items() if k in real)),
               n_runs=exp.get("n_runs", 20), chunk=exp.get("chunk", 20), seed=cfg.get("seed", 0),
               pose_offset=exp.get("pose_offset", 0.05), title=exp.get("title", ""),
               paper=tuple(exp.get("paper") or ()), db_params=db_params, db_load=db_load,
@@ -293,7 +318,10 @@ def _slug(s: str) -> str:
 
 
 def _manifest(exp: ExperimentConfig) -> dict:
-    return {"format": 1, "experiment": to_dict(exp)}
+    d = to_dict(exp)
+    if not d.get("sensor"):
+        d.pop("sensor", None)          # as written before sensor overrides existed: those resume
+    return {"format": 1, "experiment": d}
 
 
 def _check_out_dir(out: Path, exp: ExperimentConfig) -> None:
@@ -402,7 +430,7 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
                               f"(it has {', '.join(db.names[:8])}{', ...' if db.n_objects > 8 else ''})")
     world = true_geometry_from_database(db)
     gripper = Gripper(PAD_324 if exp.pads == 324 else PAD_72)
-    profile = PROFILES[exp.profile]
+    profile = exp.sensor_profile()
     part_db = None
     if exp.by_parts:
         from .edges.parts import load_part_database

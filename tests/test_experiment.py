@@ -97,6 +97,8 @@ def test_estimator_group_carries_the_paper_defaults():
     ("+estimator.ransac.w=3", r"estimator\.ransac\.w: unknown field of RansacParams"),
     ("sensor.pads=100", r"sensor\.pads: 100 is not one of"),
     ("sensor.profile=mars", r"sensor\.profile: 'mars'"),
+    ("+sensor.sigma_sensl=0.01", r"sensor\.sigma_sensl: unknown key"),
+    ("+sensor.sigma_sensel=-1", r"sensor\.sigma_sensel: expected a finite number ≥ 0"),
     ("exploration.strategy=spiral", r"strategy"),
     ("experiment.objects=[teapott]", r"experiment\.objects: 'teapott' is not in the 'paper45' database"),
     ("experiment.n_steps=0", r"experiment\.n_steps"),
@@ -224,6 +226,26 @@ def test_recorded_runs_are_finite_and_grow_their_cloud(tiny_run, db45):
         assert ((obj >= -1) & (obj < db45.n_objects)).all()
         assert np.isfinite(z["score"][obj >= 0]).all()
     assert seen == {"BRICPPF", "Batch-RANSAC"}
+
+
+def test_a_run_with_1cm_sensel_noise_stays_finite(tiny_run, db45, tmp_path):
+    """σ_sensel = 1 cm (``sensor.sigma_sensel=0.01``, 50 times the ground profile's) on the mug:
+    no NaN or inf anywhere, answers in range; the override is a traced value, so the run uses the
+    tiny experiment's BRICPPF program (no new one)."""
+    import dataclasses
+    exp, *_ = tiny_run
+    noisy = dataclasses.replace(exp, sensor=(("sigma_sensel", 0.01),), objects=("mug",),
+                                variants=exp.variants[:1], n_runs=2)
+    assert noisy.sensor_profile().sigma_sensel == 0.01
+    before = tj.run_program_stats()
+    out = tj.run_experiment(noisy, tmp_path, db=db45, progress=False, max_chunks=1, plot=False)
+    assert tj.run_program_stats()["programs"] == before["programs"]
+    (p,) = (out / "records").glob("*.npz")
+    z = np.load(p)
+    assert np.isfinite(z["T_world_obj"]).all()
+    assert not np.isnan(z["score"]).any() and not (z["score"] == np.inf).any()
+    assert ((z["obj"] >= -1) & (z["obj"] < db45.n_objects)).all()
+    assert np.isfinite(z["pose_error"]).all() and np.isfinite(z["adds"]).all()
 
 
 def test_a_recomputed_chunk_is_identical(tiny_run, db45):

@@ -1,22 +1,15 @@
-"""No NaN or inf in any estimator output for an empty cloud, one point, collinear points, a
-cloud of pure noise, or a whole run with σ_sensel = 1 cm."""
+"""No NaN or inf in any estimator output for an empty cloud, one point, collinear points or a
+cloud of pure noise. (A whole run with σ_sensel = 1 cm: tests/test_experiment.py, on the tiny
+experiment's program.)"""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
-from tactile_jax.estimation import BRICPPFParams, Observation, RansacParams, best, dead_state
-from tactile_jax.runs import RunConfig, simulate_run
-from tactile_jax.sensing import GROUND, Gripper
+from tactile_jax.estimation import Observation, best, dead_state
 
 from .clouds import M, PARAMS, Q, ransac_program, step_program
-
-# the whole run's estimator (a run program of its own)
-RUN_PARAMS = BRICPPFParams(n_particles=12, ransac=RansacParams(n_triplets=6, n_registrations=50, refine_top=3),
-                           eval_contacts=128)
 
 
 def _clouds(rng):
@@ -56,14 +49,3 @@ def test_estimators_stay_finite_on_degenerate_clouds(db45, rng):
         if case != "noise":
             # no non-collinear triplet of interior points: no hypothesis, answered as "unknown"
             assert int(info.obj) == -1 and int(o) == -1, case
-
-
-def test_a_run_with_1cm_sensel_noise_stays_finite(db45, true45, rng):
-    noisy = dataclasses.replace(GROUND, sigma_sensel=0.01)
-    cfg = RunConfig(n_steps=3, tries=2, bricppf=RUN_PARAMS)
-    # the profile is traced: σ_sensel = 1 cm is a value, not a new program shape
-    r = jax.jit(lambda db, w, prof, k: simulate_run(k, db, w, Gripper(), prof, jnp.int32(db45.index("mug")),
-                                                    jnp.eye(4), cfg))(db45, true45, noisy, jax.random.key(4))
-    assert np.isfinite(np.asarray(r.T_world_obj)).all()
-    assert _finite_or_masked(r.score)
-    assert ((np.asarray(r.obj) >= -1) & (np.asarray(r.obj) < db45.n_objects)).all()
