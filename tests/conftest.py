@@ -61,7 +61,7 @@ GROUPS = {
 }
 # measured seconds of the heaviest units on the 2-core machine: the longest are handed out first
 # (longest-processing-time order), so the two workers finish close together
-WEIGHTS = {"tiny-experiment": 500, "tests/edges/test_parts.py": 216, "tests/estimation/test_reference.py": 127,
+WEIGHTS = {"tiny-experiment": 650, "tests/edges/test_parts.py": 216, "tests/estimation/test_reference.py": 127,
            "estimator-programs": 120, "tests/test_runs.py": 70, "tests/estimation/test_batch_ransac.py": 57,
            "tests/geometry/test_distance_field.py": 50, "tests/test_experiment_figures.py": 46,
            "tests/sensing/test_tactile.py": 42, "tests/test_metrics.py": 36, "tests/test_sense_cli.py": 34}

@@ -13,28 +13,32 @@ import pytest
 
 from .test_experiment import ROOT, TINY, _table
 
+# the shapes of the tiny experiment's Batch RANSAC variant (tests/test_experiment.py)
+SHARD = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 72},
+         "exploration": {"strategy": "random", "tries": 3}, "seed": 3,
+         "estimator": {"name": "batch_ransac", "ransac": {"n_triplets": 4, "n_registrations": 32}},
+         "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 3, "chunk": 2}}
 SHARD_SCRIPT = textwrap.dedent("""
-    import csv, sys
+    import json, sys
     import jax
     import tactile_jax as tj
     assert len(jax.devices()) == 4, jax.devices()
-    # the shapes of the tiny experiment's Batch RANSAC variant (tests/test_experiment.py): on one
-    # device its program (chunks of 2), read from the compilation cache; on four, chunks of 4
-    cfg = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 72},
-           "exploration": {"strategy": "random", "tries": 3}, "seed": 3,
-           "estimator": {"name": "batch_ransac", "ransac": {"n_triplets": 4, "n_registrations": 32}},
-           "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 3, "chunk": 2}}
-    exp = tj.experiment_from_config(cfg)
+    exp = tj.experiment_from_config(json.loads(sys.argv[3]))
     db = tj.load_database("paper45", out=sys.argv[1], progress=False)
-    for n, d in ((1, sys.argv[2]), (4, sys.argv[3])):
-        tj.run_experiment(exp, d, db=db, progress=False, devices=jax.devices()[:n])
+    tj.run_experiment(exp, sys.argv[2], db=db, progress=False, devices=jax.devices())
 """)
 
 
 def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    """The same runs on one device, in this process (chunks of 2: the tiny experiment's Batch
+    RANSAC program, already compiled here), and on four forced CPU devices in a subprocess (one
+    chunk of 4, one run per device)."""
+    import tactile_jax as tj
     a, b = tmp_path / "one", tmp_path / "four"
-    subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(a), str(b)], env=env,
+    import jax
+    tj.run_experiment(tj.experiment_from_config(SHARD), a, db=db45, progress=False, devices=jax.devices()[:1])
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(b), json.dumps(SHARD)], env=env,
                    check=True, cwd=ROOT, timeout=1800)
     ta, tb = _table(a / "runs.csv"), _table(b / "runs.csv")
     assert len(ta) == len(tb) == 2 * 4 * 3
