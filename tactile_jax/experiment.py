@@ -122,10 +122,12 @@ class ExperimentConfig:
         for k, v in self.sensor:
             if k not in real:
                 raise ConfigError(f"sensor.{k}: unknown key; known: {sorted(('pads', 'profile') + real)}")
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ConfigError(f"sensor.{k}: expected a finite number ≥ 0, got {v!r}")
-        if dict(self.sensor).get("gain", 1.0) <= 0:
-            raise ConfigError("sensor.gain: must be positive")
+        try:
+            self.sensor_profile()                     # SensorProfile checks the values themselves
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         if self.n_runs < 1 or self.chunk < 1:
             raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
         if len({v.run.n_steps for v in self.variants}) != 1:
@@ -215,11 +217,7 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     for k in exp:
         if k not in allowed:
             raise ConfigError(f"experiment.{k}: unknown key; known: {sorted(allowed)}")
-    sensor = dict(cfg.get("sensor") or {})
-    real = sensor_fields()
-    for k in sensor:
-        if k not in ("profile", "pads") + real:
-            raise ConfigError(f"sensor.{k}: unknown key; known: {sorted(('pads', 'profile') + real)}")
+    sensor = dict(cfg.get("sensor") or {})      # keys besides profile and pads: checked by ExperimentConfig
     explo = dict(cfg.get("exploration") or {})
     for k in explo:
         if k not in ("strategy", "tries", "follow"):
@@ -269,7 +267,7 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     kw = dict(name=str(exp.get("name", "experiment")), objects=tuple(objects), variants=tuple(vs),
               db=db.get("objects") or "folder", db_folder=db.get("folder"),
               profile=sensor.get("profile", "ground"), pads=sensor.get("pads", 72),
-              sensor=tuple(sorted((k, v) for k, v in sensor.items() if k in real)),
+              sensor=tuple(sorted((k, v) for k, v in sensor.items() if k not in ("profile", "pads"))),
               n_runs=exp.get("n_runs", 20), chunk=exp.get("chunk", 20), seed=cfg.get("seed", 0),
               pose_offset=exp.get("pose_offset", 0.05), title=exp.get("title", ""),
               paper=tuple(exp.get("paper") or ()), db_params=db_params, db_load=db_load,

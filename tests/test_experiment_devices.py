@@ -8,8 +8,11 @@ import sys
 import textwrap
 import time
 
+import jax
 import numpy as np
 import pytest
+
+import tactile_jax as tj
 
 from .test_experiment import ROOT, TINY, _table
 
@@ -33,9 +36,7 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
     """The same runs on one device, in this process (chunks of 2: the tiny experiment's Batch
     RANSAC program, already compiled here), and on four forced CPU devices in a subprocess (one
     chunk of 4, one run per device)."""
-    import tactile_jax as tj
     a, b = tmp_path / "one", tmp_path / "four"
-    import jax
     tj.run_experiment(tj.experiment_from_config(SHARD), a, db=db45, progress=False, devices=jax.devices()[:1])
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
     subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(b), json.dumps(SHARD)], env=env,
@@ -71,8 +72,8 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
 
     ra, rb = by_run(a), by_run(b)
     assert sorted(ra) == sorted(rb) and len(ra) == 2 * 4
-    for (o, _), (obj_a, T_a) in ra.items():
-        obj_b, T_b = rb[o, _]
+    for (o, run), (obj_a, T_a) in ra.items():
+        obj_b, T_b = rb[o, run]
         np.testing.assert_array_equal(obj_a, obj_b)
         # positions where the object is right (a sphere's rotation is arbitrary, so a near tie
         # may rotate it; a wrong object's pose is one of several near-tied wrong hypotheses)

@@ -66,6 +66,12 @@ def test_profile_fields_are_validated_by_name():
         dataclasses.replace(tj.GROUND, active=(False,) * 6)
     with pytest.raises(ValueError, match=r"sensor\.lead_pad"):
         dataclasses.replace(tj.GROUND, lead_pad=6)
+    with pytest.raises(ValueError, match=r"sensor\.sigma_sensel: expected a finite number ≥ 0"):
+        dataclasses.replace(tj.GROUND, sigma_sensel=-0.001)
+    with pytest.raises(ValueError, match=r"sensor\.eef_sigma_pos: expected a finite number ≥ 0"):
+        dataclasses.replace(tj.GROUND, eef_sigma_pos=float("nan"))
+    with pytest.raises(ValueError, match=r"sensor\.gain: must be positive"):
+        dataclasses.replace(tj.GROUND, gain=0.0)
 
 
 def test_validation_still_names_the_field():

@@ -23,7 +23,7 @@ measured wrist pose and joint angles.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import jax
@@ -79,6 +79,12 @@ class SensorProfile:
             raise ValueError("sensor.active: no pad reports contact; set at least one true")
         if not 0 <= self.lead_pad < 6:
             raise ValueError(f"sensor.lead_pad: a pad index in 0-5, got {self.lead_pad}")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type in (float, "float") and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"sensor.{f.name}: expected a finite number ≥ 0, got {v!r}")
+        if not self.gain > 0:
+            raise ValueError("sensor.gain: must be positive")
 
     @property
     def active_pads(self) -> tuple[int, ...]:
