@@ -91,13 +91,13 @@ def main() -> None:
     for i, r in enumerate(res, 1):
         comp = r["first_s"] - r["second_s"]
         rows.append([f"process {i}", f"{r['first_s']:.1f}", f"{r['second_s']:.1f}", f"{comp:.1f}",
-                     f"{r['programs']} / {r['traces']}", f"{r['process_s']:.1f}"])
+                     f"{r['programs']} / {r['traces']} / {r['loaded']}", f"{r['process_s']:.1f}"])
     ratio = (res[1]["first_s"] - res[1]["second_s"]) / max(res[0]["first_s"] - res[0]["second_s"], 1e-9)
     rows.append(["second / first compile", "", "", f"{100 * ratio:.0f} %", "", ""])
     emit_table(f"Run program, first and second process ({a.setting} estimator, {a.db}, BRICPPF, chunk of "
                f"{a.chunk} runs × {a.steps} steps)",
                ["", "first call (s)", "second call (s): other λ, profile, seed", "compile ≈ first − second (s)",
-                "programs / traces", "process wall (s)"], rows, a.out)
+                "programs / traced / read back traced", "process wall (s)"], rows, a.out)
 
 
 if __name__ == "__main__":

@@ -345,10 +345,12 @@ _TRACES = [0]
 
 def run_program_stats() -> dict:
     """``{"programs": distinct whole-run programs this process holds, "traces": how often they
-    were traced}``. A program is traced (and compiled, or read from the persistent cache) once per
-    static shape; the two numbers stay equal unless something forced a retrace, and a sweep over
-    real-valued parameters, seeds or sensor profiles adds at most one program."""
-    return {"programs": len(_RUNNERS), "traces": _TRACES[0]}
+    were traced, "loaded": how many were read back traced from the exported-program cache}``. A
+    program is traced (or read back) once per static shape, so ``traces + loaded == programs``
+    unless something forced a retrace, and a sweep over real-valued parameters, seeds or sensor
+    profiles adds at most one program."""
+    loaded = sum(getattr(f, "loaded", 0) for f in _RUNNERS.values())
+    return {"programs": len(_RUNNERS), "traces": _TRACES[0], "loaded": loaded}
 
 
 def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
@@ -360,13 +362,18 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     serves both sensor profiles, every seed and every value of a real-valued parameter at the same
     shapes; programs are kept per (static part of the run config, pad, devices, part count) for the
     life of the process, and compiled ones also persist on disk (:func:`enable_compilation_cache`).
+    On one device the traced program persists too (:class:`~tactile_jax.compile_cache.ExportedProgram`),
+    so a second process neither traces nor compiles it; a program sharded over several devices is
+    traced in every process (an exported program fixes its device assignment).
     """
     from jax.sharding import NamedSharding, PartitionSpec as P
+    from .compile_cache import ExportedProgram
     parts = isinstance(cfg, PartsRunConfig)
-    cache_key = (static_part(cfg), static_part(profile), gripper.pad, tuple(mesh.devices.flat),
-                 parts and part_db.n_parts)
+    static = (static_part(cfg), static_part(profile), gripper.pad, parts and part_db.n_parts)
+    cache_key = static + (tuple(mesh.devices.flat),)
     if cache_key not in _RUNNERS:
-        def one(db_, world_, pdb_, cfg_, profile_, base, obj, run, T_true):
+        def one(db_, world_, pdb_, cfg_, profile_, base_data, obj, run, T_true):
+            base = jax.random.wrap_key_data(base_data)    # key data: an exported program takes no typed key
             key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
             if parts:
                 r = simulate_parts_run(key, pdb_, world_, profile_, obj, T_true, cfg_)
@@ -383,13 +390,16 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
             _TRACES[0] += 1                      # Python runs here once per trace
             return batched(*a)
 
-        _RUNNERS[cache_key] = jax.jit(counted, out_shardings=NamedSharding(mesh, P("runs")))
+        if mesh.devices.size == 1:
+            _RUNNERS[cache_key] = ExportedProgram("run", counted, static)
+        else:
+            _RUNNERS[cache_key] = jax.jit(counted, out_shardings=NamedSharding(mesh, P("runs")))
     f = _RUNNERS[cache_key]
     runs_axis, replicated = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
     pdb_r = jax.device_put(part_db, replicated) if parts else None
     cfg_r, prof_r = jax.device_put(traced(cfg), replicated), jax.device_put(traced(profile), replicated)
-    base = jax.device_put(jax.random.key(seed), replicated)
+    base = jax.device_put(jax.random.key_data(jax.random.key(seed)), replicated)
 
     def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray):
         return f(db_r, world_r, pdb_r, cfg_r, prof_r, base,

@@ -290,7 +290,9 @@ def test_a_sweep_over_values_seeds_and_profiles_compiles_one_run_program(tiny_ru
                                                for r in sorted(rows, key=lambda r: (r["run"], r["step"]))]
     after = tj.run_program_stats()
     assert after["programs"] - before["programs"] <= 1          # 0 when tiny_run's program is reused
-    assert after["traces"] - before["traces"] == after["programs"] - before["programs"]
+    # each new program was traced once, or read back traced from the exported-program cache
+    assert (after["traces"] + after["loaded"]) - (before["traces"] + before["loaded"]) \
+        == after["programs"] - before["programs"]
     # the traced values do reach the program: the profile alone, and the seed alone, change what
     # is sensed (the same object, the pitcher, in each pair)
     assert answers[0.01, "ground", 0] != answers[0.01, "underwater", 0]
