@@ -34,7 +34,7 @@ ref_np = tj.estimation_reference
 GROUND = tj.GROUND
 
 
-def _peak_bytes() -> float:
+def peak_bytes() -> float:
     dev = jax.devices()[0]
     stats = dev.memory_stats() if hasattr(dev, "memory_stats") else None
     if stats and "peak_bytes_in_use" in stats:
@@ -42,7 +42,7 @@ def _peak_bytes() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024.0
 
 
-def _poses(n: int, seed: int = 0) -> np.ndarray:
+def random_poses(n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
@@ -94,7 +94,7 @@ def main() -> None:
             c = min(n, chunk)
             ids = jnp.arange(n)
             objs = ids % db.n_objects
-            T = jnp.asarray(_poses(n))
+            T = jnp.asarray(random_poses(n))
             t0 = time.perf_counter()
             if c not in compiled:
                 jax.block_until_ready(runs(ids[:c], objs[:c], T[:c]))
@@ -109,7 +109,7 @@ def main() -> None:
                 m = min(c, n - s)
                 correct += int((np.asarray(r.obj)[:m, -1] == np.asarray(objs[s:s + m])).sum())
             dt = time.perf_counter() - t0
-            rows.append((est, n, a.steps, n * a.steps / dt, t_first, _peak_bytes() / 2**30, correct / n))
+            rows.append((est, n, a.steps, n * a.steps / dt, t_first, peak_bytes() / 2**30, correct / n))
             print(rows[-1], flush=True)
     if rows:
         emit_table("estimator benchmark", ["estimator", "runs", "steps", "run-steps/s",

@@ -25,7 +25,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 import tactile_jax as tj
-from bench_estimator import _peak_bytes, _poses
+from bench_estimator import peak_bytes, random_poses
 from benchlib import emit_table, with_triplet_batch
 
 
@@ -42,7 +42,7 @@ def _peak_per_device(devs) -> float:
     """The largest peak bytes in use over ``devs`` (GPU), else the process's maximum RSS."""
     stats = [d.memory_stats() if hasattr(d, "memory_stats") else None for d in devs]
     peaks = [st.get("peak_bytes_in_use", 0) for st in stats if st]
-    return float(max(peaks)) if peaks else _peak_bytes()
+    return float(max(peaks)) if peaks else peak_bytes()
 
 
 def main() -> None:
@@ -70,7 +70,7 @@ def main() -> None:
                                                          o, t, cfg).obj)(ids, objs, T)
 
     # run i's true pose is row i, drawn once for the largest run count (the same on every mesh)
-    T_all = _poses(max(max(int(x) for x in a.runs.split(",")), a.per_device * max(counts)))
+    T_all = random_poses(max(max(int(x) for x in a.runs.split(",")), a.per_device * max(counts)))
     rows, reference, rate_one = [], None, {}
     for k in counts:
         devs = all_devs[:k]

@@ -30,6 +30,8 @@ import pickle
 from pathlib import Path
 from typing import Any, Callable
 
+from .files import write_atomic
+
 OFF = ("off", "0", "false", "no", "none")
 _IN_USE: list = [None]         # the folder enable_compilation_cache set (None: off)
 
@@ -159,7 +161,7 @@ class ExportedProgram:
             return ys
 
         try:
-            from jax._src.export import serialization  # noqa: F401  (needs flatbuffers)
+            import flatbuffers  # noqa: F401  (jax.export's serializer needs it)
         except ImportError:
             folder = None
         if folder is None:
@@ -173,9 +175,7 @@ class ExportedProgram:
             payload = pickle.dumps({"exported": exported.serialize(), "out_tree": out_tree[0]})
             try:
                 folder.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-                tmp.write_bytes(hashlib.sha256(payload).digest() + payload)
-                os.replace(tmp, path)
+                write_atomic(path, lambda f: f.write(hashlib.sha256(payload).digest() + payload))
             except OSError:                  # a read-only cache: the program still runs
                 pass
         else:

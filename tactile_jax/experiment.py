@@ -45,6 +45,7 @@ import numpy as np
 
 from .config import ConfigError, from_dict, static_part, to_dict, traced
 from .estimation.batch_ransac import PAPER_CASES
+from .files import write_atomic, write_json_atomic, write_text_atomic
 from .estimation.bricppf import BRICPPFParams
 from .objects.database import DatabaseParams
 from .objects.meshio import LoadOptions
@@ -334,9 +335,7 @@ def _check_out_dir(out: Path, exp: ExperimentConfig) -> None:
                               "use another output directory (hydra.run.dir=...)")
         return
     out.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(want, indent=1))
-    os.replace(tmp, path)
+    write_json_atomic(path, want)
 
 
 _RUNNERS: dict = {}
@@ -408,12 +407,6 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     return call
 
 
-def _write_atomic(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
-
-
 def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, progress: bool = True,
                    devices=None, max_chunks: int | None = None, plot: bool = True) -> Path:
     """Run (or resume) an experiment into ``out_dir``; returns the directory.
@@ -443,7 +436,7 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
     if exp.by_parts:
         from .edges.parts import load_part_database
         part_db, report = load_part_database(db, world, profile, exp.parts_scan, exp.seed, progress=progress)
-        (out / "part_database.json").write_text(json.dumps(report, indent=1))
+        write_json_atomic(out / "part_database.json", report)
     devs = list(devices) if devices is not None else jax.local_devices()
     mesh = Mesh(np.array(devs), ("runs",))
     n_dev = len(devs)
@@ -496,19 +489,18 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
                              int(r.part_top5[i, s]) if exp.by_parts else "",
                              f"{r.explored[i, s]:.4f}" if exp.by_parts else ""])
 
-        def write_csv(p):
-            with open(p, "w", newline="") as f:
-                w = csv.writer(f)
-                w.writerow(RECORD_COLUMNS)
-                w.writerows(rows)
+        def write_csv(f):
+            w = csv.writer(f)
+            w.writerow(RECORD_COLUMNS)
+            w.writerows(rows)
 
-        _write_atomic(rec_dir / f"{stem}.npz", lambda p: np.savez_compressed(
-            open(p, "wb"), runs=runs, obj_true=np.full(n, o), T_true=T_true[:n], obj=r.obj,
+        write_atomic(rec_dir / f"{stem}.npz", lambda f: np.savez_compressed(
+            f, runs=runs, obj_true=np.full(n, o), T_true=T_true[:n], obj=r.obj,
             T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
             pose_error=err, adds=adds, valid=ok, seconds=dt,
             **({"part_top5": r.part_top5, "part_top5_placed": r.part_top5_placed, "explored": r.explored}
                if exp.by_parts else {})))
-        _write_atomic(rec_dir / f"{stem}.csv", write_csv)          # the csv marks the chunk done
+        write_atomic(rec_dir / f"{stem}.csv", write_csv, mode="w")   # the csv marks the chunk done
         if bar is not None:
             bar.update(n)
     if bar is not None:
@@ -538,11 +530,12 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
     out = Path(out_dir)
     exp = json.loads((out / "experiment.json").read_text())["experiment"]
     rows = read_records(out)
-    with open(out / "runs.csv.tmp", "w", newline="") as f:
+    def write_runs(f):
         w = csv.DictWriter(f, RECORD_COLUMNS)
         w.writeheader()
         w.writerows(rows)
-    os.replace(out / "runs.csv.tmp", out / "runs.csv")
+
+    write_atomic(out / "runs.csv", write_runs, mode="w")
     n_steps = exp["variants"][0]["run"]["n_steps"]
     groups: dict = {}
     for r in rows:
@@ -591,8 +584,8 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 "sec_per_run_step": float(np.median(sec)) if sec else None,
                 "sec_per_run_step_incl_compile": float(np.median(sec_compile)) if sec_compile else None,
                 **part})
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    (out / "summary.md").write_text(_summary_md(summary, exp))
+    write_json_atomic(out / "summary.json", summary)
+    write_text_atomic(out / "summary.md", _summary_md(summary, exp))
     if plot and summary["groups"]:
         from .viz import experiment_figure
         experiment_figure(summary, out / "figure.png")
@@ -675,7 +668,7 @@ def combine_summaries(sweep_dir: str | os.PathLike, out: str | os.PathLike | Non
         md.append(f"| {r['overrides'] or '(defaults)'} | {r['variant']} | {r['object']} | {r['runs']} | "
                   f"{r['rate_last']:.2f} [{r['rate_lo']:.2f}, {r['rate_hi']:.2f}] | {pe} |")
     text = "\n".join(md) + "\n"
-    (Path(out) if out else sweep / "sweep.md").write_text(text)
+    write_text_atomic(Path(out) if out else sweep / "sweep.md", text)
     return text
 
 

@@ -23,7 +23,9 @@ from .estimation.batch_ransac import batch_ransac, best
 from .estimation.bricppf import BRICPPFParams, Observation, dead_state, step
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .sensing.fusion import free_space_cloud
+from .geometry.se3 import check_pose
 from .sensing.measure import FusionConfig, fuse, init_fused, measure
+from .sensing.world import check_object_index
 
 STRATEGIES = ("random", "cone")
 ESTIMATORS = ("bricppf", "batch_ransac")
@@ -78,7 +80,16 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
       key: the run's key (use ``fold_in(base_key, run_id)``).
       db: the database the estimator matches against; geom: the simulator's true geometry (the
         same object order); gripper, profile: the simulated hand and sensing profile.
+
+    Refused before any work: a database and a geometry of different object counts, a concrete
+    ``obj`` out of range, a concrete ``T_world_obj`` that is not rigid and finite.
     """
+    if db.fine_points.shape[0] != geom.sdf.shape[0]:
+        raise ValueError(f"simulate_run: the database has {db.fine_points.shape[0]} objects and the true "
+                         f"geometry {geom.sdf.shape[0]}; build geom from the same database "
+                         "(true_geometry_from_database(db))")
+    check_object_index(obj, geom.sdf.shape[0])
+    check_pose(T_world_obj, "T_world_obj")
     dirs = cone_directions()
     centre = T_world_obj[:3, 3]
     p = config.bricppf
@@ -181,9 +192,13 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
 
     ``part_db`` is a :class:`~tactile_jax.edges.parts.PartDatabase` whose parts come from the
     objects of the simulator's ``geom`` (same object order). The sensor is the 324-sensel pad.
+    A concrete ``obj`` out of range or a non-rigid ``T_world_obj`` is refused before any work.
     """
-    from .edges.follow import _frame, follow_step, init_follow
-    from .edges.parts import ScanState, _jump_pose, command_jump, needs_jump
+    check_object_index(obj, geom.sdf.shape[0])
+    check_pose(T_world_obj, "T_world_obj")
+    from .edges.follow import follow_step, init_follow
+    from .geometry.se3 import frame_from_z
+    from .edges.parts import ScanState, jump_pose, command_jump, needs_jump
     from .edges.segments import split_at_corners
     from .estimation.part_fitting import check_part_placement, overlap_fraction
     from .estimation.part_recognition import init_slots, parts_step
@@ -199,7 +214,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     st0 = init_follow(jnp.eye(3), jnp.zeros(3), fp)
     cloud0 = empty_cloud(sp.cloud_capacity)
     # the first press: from a random direction towards the workspace centre (the object's place)
-    R, t = _jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
+    R, t = jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
     st0 = command_jump(st0, jnp.array(True), R, t, sp.s_obj_max)
     carry0 = (ScanState(st0, cloud0, jnp.int32(0)), init_slots(rp, P))
 
@@ -229,8 +244,8 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         centre_obj = pi.T_world_obj[:3, 3]
         out = centres[q] - centre_obj
         out = out / jnp.maximum(jnp.linalg.norm(out), 1e-6)
-        R_c, t_c = _jump_pose(k_j, st, cloud, T_world_obj, dirs, sp)
-        R_p, t_p = _frame(-out, st.R[:, 0]), centres[q] + 0.5 * sp.s_obj_max * out
+        R_c, t_c = jump_pose(k_j, st, cloud, T_world_obj, dirs, sp)
+        R_p, t_p = frame_from_z(-out, st.R[:, 0]), centres[q] + 0.5 * sp.s_obj_max * out
         R_j, t_j = jnp.where(use_part, R_p, R_c), jnp.where(use_part, t_p, t_c)
         st = command_jump(st, jump, R_j, t_j, sp.s_obj_max)
 

@@ -145,7 +145,7 @@ def _tiny_experiment():
     return tj.experiment_from_config(cfg)
 
 
-def _table(path):
+def records_table(path):
     with open(path, newline="") as f:
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
 
@@ -157,7 +157,7 @@ def tiny_run(db45, tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny")
     tj.run_experiment(exp, out, db=db45, progress=False, max_chunks=3)
     first = {p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.csv")}
-    first_rows = _table(out / "runs.csv")
+    first_rows = records_table(out / "runs.csv")
     tj.run_experiment(exp, out, db=db45, progress=False)
     return exp, out, first, first_rows
 
@@ -168,7 +168,7 @@ def test_a_stopped_experiment_resumes_without_redoing_runs(tiny_run):
     recs = {p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.csv")}
     assert len(recs) == 2 * 2 * 2                              # variants × objects × chunks (2 + 1 runs)
     assert all(recs[k] == v for k, v in first.items())         # nothing finished was rewritten
-    rows = _table(out / "runs.csv")
+    rows = records_table(out / "runs.csv")
     keys = [(r["variant"], r["object"], r["run"], r["step"]) for r in rows]
     assert len(keys) == len(set(keys)) == 2 * 2 * 3 * exp.n_steps
     old = {(r["variant"], r["object"], r["run"], r["step"]): r for r in first_rows}
@@ -181,7 +181,7 @@ def test_outputs_summary_and_figure(tiny_run, db45):
     for name in ("experiment.json", "runs.csv", "summary.json", "summary.md", "figure.png", "figure.pdf"):
         assert (out / name).stat().st_size > 0, name
     s = json.loads((out / "summary.json").read_text())
-    rows = _table(out / "runs.csv")
+    rows = records_table(out / "runs.csv")
     for g in s["groups"]:
         sel = [r for r in rows if r["variant"] == g["variant"] and g["object"] in ("all", r["object"])]
         for step in range(1, exp.n_steps + 1):
@@ -251,11 +251,11 @@ def test_a_run_with_1cm_sensel_noise_stays_finite(tiny_run, db45, tmp_path):
 def test_a_recomputed_chunk_is_identical(tiny_run, db45):
     """Same seed, same device: deleting a record and rerunning gives the same rows."""
     exp, out, _, _ = tiny_run
-    before = _table(out / "runs.csv")
+    before = records_table(out / "runs.csv")
     victim = sorted((out / "records").glob("Batch-RANSAC__sphere__*.csv"))[0]
     victim.unlink()
     tj.run_experiment(exp, out, db=db45, progress=False)
-    assert _table(out / "runs.csv") == before
+    assert records_table(out / "runs.csv") == before
 
 
 def test_another_configuration_is_refused_in_the_same_directory(tiny_run, db45):

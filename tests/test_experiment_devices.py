@@ -14,7 +14,7 @@ import pytest
 
 import tactile_jax as tj
 
-from .test_experiment import ROOT, TINY, _table
+from .test_experiment import ROOT, TINY, records_table
 
 # the shapes of the tiny experiment's Batch RANSAC variant (tests/test_experiment.py)
 SHARD = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 72},
@@ -41,7 +41,7 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
     subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(b), json.dumps(SHARD)], env=env,
                    check=True, cwd=ROOT, timeout=1800)
-    ta, tb = _table(a / "runs.csv"), _table(b / "runs.csv")
+    ta, tb = records_table(a / "runs.csv"), records_table(b / "runs.csv")
     assert len(ta) == len(tb) == 2 * 4 * 3
     exact = ("variant", "object", "run", "step", "answer", "correct", "cloud_size", "contact")
     assert [[r[k] for k in exact] for r in ta] == [[r[k] for k in exact] for r in tb]

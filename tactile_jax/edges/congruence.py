@@ -30,7 +30,7 @@ import numpy as np
 
 from ..estimation.icp import icp
 from ..estimation.likelihood import log_contact_likelihood
-from ..estimation.se3 import make_pose
+from ..geometry.se3 import make_pose
 
 _FLIPS = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], np.float32)
 _QUARTER_X = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float32)      # 90° about x

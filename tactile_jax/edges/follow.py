@@ -36,6 +36,7 @@ import jax.numpy as jnp
 
 from ..config import param_tree
 from ..geometry.raycast import Triangles, ray_cast
+from ..geometry.se3 import frame_from_z
 from ..sensing.gripper import PAD_324, PadSpec
 from ..sensing.tactile import SensorProfile, contact_points_pad, signal
 from ..sensing.world import TrueGeometry
@@ -138,17 +139,6 @@ def _rotate_onto(R: jax.Array, n: jax.Array) -> jax.Array:
     Rot = jnp.eye(3) + K + K @ K * (1.0 / (1.0 + jnp.where(c > -0.999, c, 1.0)))
     Rot = jnp.where((c > -0.999) & (s2 > 1e-14), Rot, jnp.eye(3))
     return Rot @ R
-
-
-def _frame(z: jax.Array, x_hint: jax.Array) -> jax.Array:
-    """Right-handed frame with z axis ``z`` and x as close to ``x_hint`` as possible."""
-    z = z / jnp.maximum(jnp.linalg.norm(z), 1e-12)
-    x = x_hint - jnp.dot(x_hint, z) * z
-    alt = jnp.where(jnp.abs(z[0]) < 0.9, jnp.array([1.0, 0, 0]), jnp.array([0, 1.0, 0]))
-    alt = alt - jnp.dot(alt, z) * z
-    nx = jnp.linalg.norm(x)
-    x = jnp.where(nx > 1e-6, x / jnp.where(nx > 1e-6, nx, 1.0), alt / jnp.linalg.norm(alt))
-    return jnp.stack([x, jnp.cross(z, x), z], 1)
 
 
 def _plane_normal(p: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -363,7 +353,7 @@ def follow_step(key: jax.Array, state: EdgeState, geom: TrueGeometry, obj: jax.A
     lateral = rel - jnp.dot(rel, d) * d
     lateral = lateral - jnp.dot(lateral, pr.R[:, 2]) * pr.R[:, 2]
     t_next = pr.t + lateral + params.step * d
-    R_next = _frame(pr.R[:, 2], d)
+    R_next = frame_from_z(pr.R[:, 2], d)
     move = found
     R_next, t_next = jnp.where(move, R_next, pr.R), jnp.where(move, t_next, pr.t)
     # contact lost: the next press backs off from the cloud's centroid along the line through it,
@@ -373,7 +363,7 @@ def follow_step(key: jax.Array, state: EdgeState, geom: TrueGeometry, obj: jax.A
     dist_c = jnp.linalg.norm(to_c)
     z_re = to_c / jnp.maximum(dist_c, 1e-9)
     lost = ~pr.contact & (state.n_contacts > 0)
-    R_next = jnp.where(lost, _frame(z_re, state.R[:, 0]), R_next)
+    R_next = jnp.where(lost, frame_from_z(z_re, state.R[:, 0]), R_next)
     t_next = jnp.where(lost, state.t + state.heading * params.step, t_next)
     standoff = jnp.where(lost, params.regain_back, params.standoff)
     travel = jnp.where(lost, params.regain_back + dist_c, params.travel)

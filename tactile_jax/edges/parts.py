@@ -30,12 +30,14 @@ from scipy.spatial import cKDTree
 
 from ..config import param_tree
 from ..exploration.cone import cone_directions, widest_cone
+from ..files import write_atomic, write_json_atomic
 from ..geometry import build_distance_field
+from ..geometry.se3 import frame_from_z
 from ..sensing.fusion import ContactCloud, add_points, empty_cloud
 from ..sensing.gripper import PAD_324, PadSpec
 from ..sensing.tactile import SensorProfile
 from ..sensing.world import TrueGeometry
-from .follow import EdgeState, FollowParams, _frame, follow_step, init_follow
+from .follow import EdgeState, FollowParams, follow_step, init_follow
 from .segments import EdgeSplitParams, split_at_corners
 
 
@@ -77,7 +79,7 @@ class ScanInfo(NamedTuple):
     n_edge_points: jax.Array
 
 
-def _jump_pose(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, params: PartScanParams):
+def jump_pose(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, params: PartScanParams):
     """The pad pose of a widest-unexplored-cone jump: ``s_obj_max`` out along the cone's axis,
     facing the cloud's centroid (the next press travels up to ``2 s_obj_max``). With an empty
     cloud the axis is random."""
@@ -86,7 +88,7 @@ def _jump_pose(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions,
     rnd = jax.random.normal(key, (3,))
     axis = jnp.where(empty, rnd / jnp.linalg.norm(rnd), axis)
     vertex = jnp.where(empty, T_world_obj[:3, 3], vertex)
-    return _frame(-axis, st.R[:, 0]), vertex + params.s_obj_max * axis
+    return frame_from_z(-axis, st.R[:, 0]), vertex + params.s_obj_max * axis
 
 
 def needs_jump(prev: EdgeState, st: EdgeState, contact: jax.Array) -> jax.Array:
@@ -115,7 +117,7 @@ def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, pa
     st, info = follow_step(k_follow, s.edges, geom, obj, T_world_obj, profile, params.follow, pad)
     cloud = add_points(s.cloud, info.contacts, info.contact_mask, params.cloud_res)
     jump = needs_jump(s.edges, st, info.contact)
-    R, t = _jump_pose(k_jump, st, cloud, T_world_obj, directions, params)
+    R, t = jump_pose(k_jump, st, cloud, T_world_obj, directions, params)
     st = command_jump(st, jump, R, t, params.s_obj_max)
     n_pts = jnp.sum(st.label >= 0)
     return ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), ScanInfo(info.contact, jump, n_pts)
@@ -133,7 +135,7 @@ def scan_object(key: jax.Array, geom: TrueGeometry, obj: jax.Array, profile: Sen
     k0, k_steps = jax.random.split(key)
     st0 = init_follow(jnp.eye(3), jnp.zeros(3), params.follow)
     cloud0 = empty_cloud(params.cloud_capacity)
-    R, t = _jump_pose(k0, st0, cloud0, T, directions, params)
+    R, t = jump_pose(k0, st0, cloud0, T, directions, params)
     st0 = command_jump(st0, jnp.array(True), R, t, params.s_obj_max)
     s0 = ScanState(st0, cloud0, jnp.int32(0))
     keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(params.n_steps))
@@ -216,7 +218,7 @@ class PartDatabase:
 
 def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
     """An :class:`PartDatabase` from the parts of objects of ``db`` (same database parameters)."""
-    from ..objects.database import _assemble, _from_arrays  # the database's own assembly
+    from ..objects.database import assemble_arrays, database_from_arrays
     if not parts:
         raise ValueError("no parts: the scan found no cumulative edge with enough points "
                          "(PartScanParams.min_edge_points)")
@@ -237,8 +239,8 @@ def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
                           field=fld))
     names = [f"{db.names[q.obj]}/{k}" for k, q in enumerate(parts)]
     # each part carries its object's mesh (the true geometry, for pictures; sensing uses ``db``'s)
-    arrays = _assemble(names, {n: db.mesh(q.obj) for n, q in zip(names, parts)}, built)
-    pdb = _from_arrays(arrays, names, p, {"kind": "parts"})
+    arrays = assemble_arrays(names, {n: db.mesh(q.obj) for n, q in zip(names, parts)}, built)
+    pdb = database_from_arrays(arrays, names, p, {"kind": "parts"})
     return PartDatabase(pdb, jnp.asarray([q.obj for q in parts], jnp.int32),
                         jnp.asarray(np.stack([q.T_obj_part for q in parts]), jnp.float32),
                         tuple(db.names), jnp.asarray([len(q.fine_idx) for q in parts], jnp.int32))
@@ -246,7 +248,7 @@ def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
 
 def _database_arrays(d) -> dict[str, np.ndarray]:
     """The arrays of an ObjectDatabase under the names of its cache file (the inverse of
-    ``_from_arrays``)."""
+    ``database_from_arrays``)."""
     import dataclasses
     out = {f.name: np.asarray(getattr(d, f.name)) for f in dataclasses.fields(d)
            if not f.metadata.get("static") and f.name != "field"}
@@ -304,9 +306,8 @@ def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, pa
     ``parts-<key>.npz`` + ``.json`` (the report) in the database cache directory. ``geom``: the
     true geometry of ``db``'s objects; None builds it only if the part database must be built."""
     import json
-    import os
     from pathlib import Path
-    from ..objects.database import _from_arrays, default_cache_dir
+    from ..objects.database import database_from_arrays, default_cache_dir
     out = Path(out) if out is not None else default_cache_dir()
     key = part_database_key(db, profile, params, seed)
     npz, js = out / f"parts-{key}.npz", out / f"parts-{key}.json"
@@ -315,7 +316,7 @@ def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, pa
         with np.load(npz) as z:
             a = {k: z[k] for k in z.files}
         extra = {k: a.pop(k) for k in ("part_object", "T_obj_part", "n_points")}
-        pdb = _from_arrays(a, meta["names"], db.params, {"kind": "parts"})
+        pdb = database_from_arrays(a, meta["names"], db.params, {"kind": "parts"})
         return PartDatabase(pdb, jnp.asarray(extra["part_object"]), jnp.asarray(extra["T_obj_part"]),
                             tuple(db.names), jnp.asarray(extra["n_points"])), meta["report"]
     if progress:
@@ -330,12 +331,7 @@ def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, pa
     arrays = _database_arrays(p)
     arrays.update(part_object=np.asarray(part_db.part_object), T_obj_part=np.asarray(part_db.T_obj_part),
                   n_points=np.asarray(part_db.n_points))
-    tmp = npz.with_name(npz.name + f".{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
-    os.replace(tmp, npz)
+    write_atomic(npz, lambda f: np.savez_compressed(f, **arrays))
     report = dict(report, n_parts=part_db.n_parts)
-    tmpj = js.with_name(js.name + f".{os.getpid()}.tmp")
-    tmpj.write_text(json.dumps({"names": list(p.names), "report": report}, indent=1))
-    os.replace(tmpj, js)
+    write_json_atomic(js, {"names": list(p.names), "report": report})
     return part_db, report

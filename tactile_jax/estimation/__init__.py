@@ -6,4 +6,4 @@ from .bricppf import BRICPPFParams, Observation, ParticleState, StepInfo, dead_s
 from .icp import ICPInfo, icp
 from .likelihood import (contact_error, free_error, log_contact_likelihood, log_free_likelihood,
                          log_likelihood)
-from .se3 import clamp_change, inverse, kabsch, so3_exp, so3_log, transform
+from ..geometry.se3 import clamp_change, inverse, kabsch, so3_exp, so3_log, transform

@@ -34,7 +34,7 @@ from ..geometry.neighbors import radius_neighbors
 from ..geometry.normals import estimate_normals, orient_normals
 from .icp import icp
 from .likelihood import log_contact_likelihood
-from .se3 import kabsch
+from ..geometry.se3 import kabsch
 
 
 @param_tree

@@ -33,7 +33,7 @@ from ..config import param_tree, static_field
 from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
 from .icp import icp
 from .likelihood import log_contact_likelihood, log_free_likelihood
-from .se3 import make_pose, so3_exp
+from ..geometry.se3 import make_pose, so3_exp
 
 
 @param_tree

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from ..geometry.distance_field import DistanceField, field_nearest
-from .se3 import clamp_change, inverse, kabsch, make_pose, rotation_angle, so3_exp, transform
+from ..geometry.se3 import clamp_change, inverse, kabsch, make_pose, rotation_angle, so3_exp, transform
 
 
 class ICPInfo(NamedTuple):

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from ..geometry.distance_field import DistanceField, field_distance
-from .se3 import inverse, transform
+from ..geometry.se3 import inverse, transform
 
 
 def contact_error(d: jax.Array, d_outlier: float) -> jax.Array:

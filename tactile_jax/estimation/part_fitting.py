@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..config import param_tree
-from .se3 import inverse, so3_log
+from ..geometry.se3 import inverse, so3_log
 
 
 @param_tree

@@ -41,6 +41,7 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
+from ..files import write_atomic, write_json_atomic
 from ..geometry.distance_field import DistanceField, build_distance_field
 from ..geometry.fpfh import FPFH_DIM, fpfh
 from ..geometry.neighbors import radius_neighbors_kdtree
@@ -246,8 +247,9 @@ def _pad_stack(arrays: list[np.ndarray], dtype) -> tuple[np.ndarray, np.ndarray]
     return out, mask
 
 
-def _assemble(names, meshes, built) -> dict[str, np.ndarray]:
-    """Pad and stack the per-object build results into the arrays of the cache file."""
+def assemble_arrays(names, meshes, built) -> dict[str, np.ndarray]:
+    """Pad and stack the per-object build results into the arrays of the cache file (also the
+    part database's assembly: each part is one entry, with its object's mesh)."""
     fp, fm = _pad_stack([b["fine"] for b in built], np.float32)
     fn, _ = _pad_stack([b["fine_n"] for b in built], np.float32)
     cp, cmask = _pad_stack([b["coarse"] for b in built], np.float32)
@@ -269,7 +271,8 @@ def _assemble(names, meshes, built) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _from_arrays(arrays, names, params, info) -> ObjectDatabase:
+def database_from_arrays(arrays, names, params, info) -> ObjectDatabase:
+    """An :class:`ObjectDatabase` from the arrays of :func:`assemble_arrays` (or a cache file)."""
     a = {k: jnp.asarray(v) for k, v in arrays.items()}
     field = DistanceField(*(a.pop("field_" + k) for k in DistanceField._fields))
     return ObjectDatabase(field=field, names=tuple(names), params=params,
@@ -357,20 +360,17 @@ def _build(meshes, params, label, key, npz, js, progress) -> ObjectDatabase:
             raise RuntimeError(f"building object {name!r} failed: {e}") from e
     info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
                 scans={n: b["n_scans"] for n, b in zip(names, built)})
-    arrays = _assemble(names, meshes, built)
+    arrays = assemble_arrays(names, meshes, built)
     if npz is not None:
         npz.parent.mkdir(parents=True, exist_ok=True)
         info["cache_file"] = str(npz)
         meta = dict(format=FORMAT_VERSION, names=names, params=params.to_json(), info=info)
-        tmp = npz.with_suffix(f".{os.getpid()}.tmp.npz")     # per process: parallel builds don't mix
-        np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
-        os.replace(tmp, npz)                       # atomic: a killed build leaves no half file
-        db = _from_arrays(arrays, names, params, info)
-        tmp_js = js.with_suffix(f".{os.getpid()}.tmp")
-        tmp_js.write_text(json.dumps(db.summary(), indent=1))
-        os.replace(tmp_js, js)
+        # atomic, per process: a killed build leaves no half file, parallel builds don't mix
+        write_atomic(npz, lambda f: np.savez(f, __meta__=np.array(json.dumps(meta)), **arrays))
+        db = database_from_arrays(arrays, names, params, info)
+        write_json_atomic(js, db.summary())
         return db
-    return _from_arrays(arrays, names, params, info)
+    return database_from_arrays(arrays, names, params, info)
 
 
 def _params_from_json(d: dict) -> DatabaseParams:
@@ -392,7 +392,7 @@ def load_cached(path: str | os.PathLike) -> ObjectDatabase:
         raise ValueError(f"{path}: cache format {meta.get('format')} != {FORMAT_VERSION}; rebuild it")
     info = dict(meta["info"])
     info["cache_file"] = str(path)
-    return _from_arrays(arrays, meta["names"], _params_from_json(meta["params"]), info)
+    return database_from_arrays(arrays, meta["names"], _params_from_json(meta["params"]), info)
 
 
 def load_database(objects: str = "paper45", folder: str | os.PathLike | None = None,

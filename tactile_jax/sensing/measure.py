@@ -21,7 +21,8 @@ from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples,
 from .gripper import Gripper
 from .tactile import (Grasp, SensorProfile, approach, close_fingers, contact_points_pad,
                       contact_points_world, read_pads)
-from .world import TrueGeometry
+from ..geometry.se3 import check_pose
+from .world import TrueGeometry, check_object_index
 
 
 @param_tree
@@ -74,7 +75,11 @@ def init_fused(centre: jax.Array, config: FusionConfig = FusionConfig()) -> Fuse
 
 
 def _se3_exp(w: jax.Array, v: jax.Array) -> jax.Array:
-    """(4, 4) pose from a rotation vector w and a translation v (small-error model)."""
+    """(4, 4) pose from a rotation vector w and a translation v (small-error model).
+
+    Not ``geometry.se3.so3_exp``: the two agree to float32 rounding, but every simulated grasp's
+    end-effector error is drawn through this one, so replacing it would change the bits of every
+    recorded run (experiments/results) without changing what is simulated."""
     th = jnp.sqrt(jnp.sum(w * w) + 1e-30)
     k = w / th
     K = jnp.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
@@ -91,7 +96,12 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
       plan: a :class:`~tactile_jax.exploration.GraspPlan` (start pose, approach axis in the
         wrist frame, travel), or a (4, 4) commanded wrist pose that approaches palm first along
         its z axis for ``config.travel``.
+
+    A concrete ``obj`` outside the geometry's objects, or a ``T_world_obj`` that is not rigid
+    and finite, is refused (IndexError / ValueError); traced ones are the caller's to check.
     """
+    check_object_index(obj, geom.sdf.shape[0])
+    check_pose(T_world_obj, "T_world_obj")
     if hasattr(plan, "axis_eef"):
         T_cmd_eef, axis_eef, travel = plan.T_eef, plan.axis_eef, plan.travel
     else:

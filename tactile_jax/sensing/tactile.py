@@ -32,6 +32,7 @@ import numpy as np
 
 from ..config import param_tree, traced_field, label_field
 from ..geometry.raycast import Triangles, ray_cast
+from ..geometry.se3 import inverse, transform
 from .gripper import Gripper
 from .world import TrueGeometry, sdf
 
@@ -139,19 +140,10 @@ class Grasp(NamedTuple):
     link_cull_overflow: jax.Array
 
 
-def _transform(T: jax.Array, p: jax.Array) -> jax.Array:
-    return p @ T[:3, :3].T + T[:3, 3]
-
-
-def _inverse(T: jax.Array) -> jax.Array:
-    R, t = T[:3, :3], T[:3, 3]
-    return jnp.eye(4, dtype=T.dtype).at[:3, :3].set(R.T).at[:3, 3].set(-R.T @ t)
-
-
 def _pads_world(gripper: Gripper, T_world_eef: jax.Array, q: jax.Array):
     """Pad frames in the world at joint angles q: rotations (6, 3, 3) and origins (6, 3)."""
     pad_R, pad_t, _, _ = gripper.kinematics(q)
-    return jnp.einsum("ij,ljk->lik", T_world_eef[:3, :3], pad_R), _transform(T_world_eef, pad_t)
+    return jnp.einsum("ij,ljk->lik", T_world_eef[:3, :3], pad_R), transform(T_world_eef, pad_t)
 
 
 def closing_q(gripper: Gripper, s: jax.Array) -> jax.Array:
@@ -170,7 +162,7 @@ def finger_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) 
     probes = jnp.asarray(gripper.probes_link(), jnp.float32)
     lp = jnp.einsum("lij,lnj->lni", link_R, probes[None] * half[:, None]) + link_t[:, None]
     allp = jnp.concatenate([pts, lp], 1)                                          # (6, n+P, 3)
-    p_obj = _transform(T_obj_eef, allp.reshape(-1, 3))
+    p_obj = transform(T_obj_eef, allp.reshape(-1, 3))
     d = jax.vmap(lambda p: sdf(geom, obj, p))(p_obj).reshape(6, -1)
     pen = jnp.max(jnp.maximum(-d, 0.0), axis=1)                                   # (6,)
     return jnp.maximum(pen[0::2], pen[1::2])
@@ -204,7 +196,7 @@ def _palm_probes(gripper: Gripper) -> np.ndarray:
 
 def hand_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) -> jax.Array:
     """() deepest penetration of the open hand (pads' foam, links, palm) into the object."""
-    palm = _transform(T_obj_eef, jnp.asarray(_palm_probes(gripper), jnp.float32))
+    palm = transform(T_obj_eef, jnp.asarray(_palm_probes(gripper), jnp.float32))
     d_palm = jax.vmap(lambda p: sdf(geom, obj, p))(palm)
     return jnp.maximum(jnp.max(finger_penetration(gripper, geom, obj, T_obj_eef, q)),
                        jnp.max(jnp.maximum(-d_palm, 0.0)))
@@ -228,7 +220,7 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
       T_world_eef at contact (or after the full travel), (4, 4); and whether contact happened.
     """
     axis_eef = jnp.array([0.0, 0.0, 1.0]) if axis_eef is None else axis_eef
-    T_obj_eef0 = _inverse(T_world_obj) @ T_world_eef
+    T_obj_eef0 = inverse(T_world_obj) @ T_world_eef
     axis = T_obj_eef0[:3, :3] @ axis_eef
     axis_w = T_world_eef[:3, :3] @ axis_eef
     q_open = jnp.asarray(gripper.q_open, jnp.float32)
@@ -380,7 +372,7 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     Args:
       obj: () int object id into ``geom``; T_world_obj, T_world_eef: (4, 4) true poses.
     """
-    T_obj_eef = _inverse(T_world_obj) @ T_world_eef
+    T_obj_eef = inverse(T_world_obj) @ T_world_eef
     pen_at = lambda s: finger_penetration(gripper, geom, obj, T_obj_eef, closing_q(gripper, s))
     grid = jnp.linspace(0.0, 1.0, n_steps)
     pen = jax.vmap(lambda s: pen_at(jnp.full(3, s)))(grid)                       # (S, 3)
@@ -442,7 +434,7 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
     The test suite checks the images against trimesh ray casting.
     """
     foam = gripper.pad.foam
-    T_obj_world = _inverse(T_world_obj)
+    T_obj_world = inverse(T_world_obj)
     tris = Triangles(*(a[obj] for a in geom.tris))
     k = min(k_triangles, tris.v0.shape[0])
     centroid, radius = _triangle_spheres(tris)
@@ -453,7 +445,7 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
     def one_pad(R_w, t_w):
         # rank triangles by a lower bound of their distance to the pad's foam box (pad frame)
         R_o = T_obj_world[:3, :3] @ R_w
-        centre = _transform(T_obj_world, t_w[None])[0] + R_o[:, 2] * (foam / 2)
+        centre = transform(T_obj_world, t_w[None])[0] + R_o[:, 2] * (foam / 2)
         c_pad = (centroid - centre) @ R_o                                       # (F, 3)
         sphere_gap = jnp.linalg.norm(c_pad - jnp.clip(c_pad, -half, half), axis=-1) - radius
         # the plane of a long sliver triangle can stay far from the box even when its bounding
@@ -463,7 +455,7 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
         gap = jnp.maximum(sphere_gap, plane_gap)
         _, near = jax.lax.top_k(jnp.where(tris.mask, -gap, -jnp.inf), k)
         sub = Triangles(*(a[near] for a in tris))
-        base = _transform(T_obj_world, sensels @ R_w.T + t_w)
+        base = transform(T_obj_world, sensels @ R_w.T + t_w)
         normal = T_obj_world[:3, :3] @ R_w[:, 2]
         t, _ = jax.vmap(lambda o: ray_cast(sub, o, normal))(base)
         inside = jax.vmap(lambda p: sdf(geom, obj, p))(base) < -0.5 * foam

@@ -20,6 +20,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from ..files import write_atomic
 from ..geometry.distance_field import trilinear
 from ..geometry.raycast import Triangles, triangles_from_mesh
 
@@ -40,6 +41,23 @@ class TrueGeometry(NamedTuple):
     tris: Triangles
     surface_points: jax.Array
     surface_normals: jax.Array
+
+
+def check_object_index(obj, n_objects: int, name: str = "obj") -> None:
+    """Refuse a concrete object index outside ``0 .. n_objects - 1``, naming ``name``. Without
+    this a gather clamps it: object 99 of a 5-object database silently becomes the last object,
+    is sensed as that one and recognised as that one. A traced index (inside jit or vmap) passes:
+    check it where it is made (``experiment.run_experiment`` takes names, not indices)."""
+    if isinstance(obj, jax.core.Tracer):
+        return
+    a = np.asarray(obj)
+    if not np.issubdtype(a.dtype, np.integer):
+        raise TypeError(f"{name}: an object index must be an integer, got {a.dtype} ({a.tolist()})")
+    bad = a[(a < 0) | (a >= n_objects)]
+    if bad.size:
+        raise IndexError(f"{name}: object index {bad.ravel()[0]} is out of range: this geometry has "
+                         f"{n_objects} objects (indices 0-{n_objects - 1}); use db.index(name) to "
+                         "look an object up by name")
 
 
 def signed_distance_grid(mesh: trimesh.Trimesh, resolution: int = 64, margin: float = 0.03,
@@ -145,19 +163,17 @@ def true_geometry_from_database(db, resolution: int = 64, margin: float = 0.03, 
 
 
 def _build_or_read(db, path, resolution, margin, n_surface) -> TrueGeometry:
-    import os
     g = _read_world(path, db.n_objects, resolution) if path.exists() else None
     if g is None:
         g = build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin,
                                 n_surface=n_surface)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")   # per process: parallel builds don't mix
             arrays = {"format": np.int32(WORLD_FORMAT), "sdf": g.sdf, "origin": g.origin, "cell": g.cell,
                       "surface_points": g.surface_points, "surface_normals": g.surface_normals,
                       **{"tris_" + f: getattr(g.tris, f) for f in Triangles._fields}}
-            np.savez(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
-            os.replace(tmp, path)                               # atomic: no half file after a kill
+            # atomic, per process: no half file after a kill, parallel builds don't mix
+            write_atomic(path, lambda f: np.savez(f, **{k: np.asarray(v) for k, v in arrays.items()}))
         except OSError as e:                                    # a read-only cache: keep going
             import warnings
             warnings.warn(f"true geometry not cached ({e})", stacklevel=2)

@@ -13,7 +13,7 @@ from tactile_jax.estimation.icp import icp
 from tactile_jax.estimation.likelihood import log_contact_likelihood, log_free_likelihood
 from tactile_jax.estimation.reference import (ReferenceDB, batch_ransac_np, bricppf_step_np, icp_np,
                                               kabsch_np, log_likelihood_np, temper_np)
-from tactile_jax.estimation.se3 import kabsch
+from tactile_jax.geometry.se3 import kabsch
 
 from .clouds import partial_view
 

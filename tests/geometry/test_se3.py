@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tactile_jax.estimation.se3 import (clamp_change, inverse, kabsch, rotation_angle, so3_exp,
+from tactile_jax.geometry.se3 import (clamp_change, inverse, kabsch, rotation_angle, so3_exp,
                                         so3_log)
 
 

@@ -1,5 +1,6 @@
-"""Rigid transforms for the estimators: closed-form weighted Kabsch (Horn's quaternion method),
-SE(3) exponential, pose composition and the clamping of pose changes.
+"""Rigid transforms, once for the whole library (sensing, exploration, estimation): closed-form
+weighted Kabsch (Horn's quaternion method), the SO(3) exponential and logarithm, pose
+composition, inverse and application, and the clamping of pose changes.
 
 Poses are (4, 4) homogeneous matrices; ``T_a_b`` maps points of frame b into frame a.
 
@@ -85,6 +86,17 @@ def transform(T: jax.Array, p: jax.Array) -> jax.Array:
     return p @ T[:3, :3].T + T[:3, 3]
 
 
+def frame_from_z(z: jax.Array, x_hint: jax.Array) -> jax.Array:
+    """Right-handed frame with z axis ``z`` and x as close to ``x_hint`` as possible."""
+    z = z / jnp.maximum(jnp.linalg.norm(z), 1e-12)
+    x = x_hint - jnp.dot(x_hint, z) * z
+    alt = jnp.where(jnp.abs(z[0]) < 0.9, jnp.array([1.0, 0, 0]), jnp.array([0, 1.0, 0]))
+    alt = alt - jnp.dot(alt, z) * z
+    nx = jnp.linalg.norm(x)
+    x = jnp.where(nx > 1e-6, x / jnp.where(nx > 1e-6, nx, 1.0), alt / jnp.linalg.norm(alt))
+    return jnp.stack([x, jnp.cross(z, x), z], 1)
+
+
 def hat(w: jax.Array) -> jax.Array:
     return jnp.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]], dtype=w.dtype)
 
@@ -142,3 +154,27 @@ def clamp_change(T_new: jax.Array, T_ref: jax.Array, max_translation: float,
     n = jnp.sqrt(jnp.sum(t * t) + 1e-30)
     t = t * jnp.minimum(1.0, max_translation / n)
     return T_ref @ make_pose(so3_exp(w), t)
+
+
+def check_pose(T, name: str = "T", tol: float = 1e-3) -> None:
+    """Refuse a concrete pose that is not a rigid transform, naming ``name``: a (4, 4) matrix
+    with finite entries, an orthonormal rotation block of determinant +1 (within ``tol``) and
+    the last row (0, 0, 0, 1). A scaled, sheared or reflected matrix would change the geometry
+    the simulator senses without a word; NaN entries read as "no contact". A traced pose
+    (inside jit or vmap) cannot be checked here and passes: check it where it is made."""
+    import numpy as np
+    if isinstance(T, jax.core.Tracer):
+        return
+    a = np.asarray(T, np.float64)
+    if a.shape != (4, 4):
+        raise ValueError(f"{name}: a pose must be a (4, 4) matrix, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name}: the pose has non-finite entries (NaN or inf): {a.tolist()}")
+    R = a[:3, :3]
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    if err > tol or np.linalg.det(R) < 0:
+        raise ValueError(f"{name}: the rotation block is not a rotation (|RᵀR − I| = {err:.3g}, "
+                         f"det = {np.linalg.det(R):.3g}); a pose must be rigid: no scale, shear or "
+                         "reflection (scale the mesh instead, e.g. LoadOptions(scale=...))")
+    if np.abs(a[3] - np.array([0, 0, 0, 1])).max() > tol:
+        raise ValueError(f"{name}: the last row of a pose must be (0, 0, 0, 1), got {a[3].tolist()}")

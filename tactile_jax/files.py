@@ -1,0 +1,46 @@
+"""Atomic file writes: every record, cache entry and summary of the project goes through here.
+
+A file is written to a temporary name in its own folder, named per process (two processes
+writing the same file do not mix), and renamed over the target (``os.replace`` is atomic on one
+file system). So a reader sees the old file or the new one, never half of one, and a write that
+fails or is interrupted removes its temporary file. Only a hard kill (SIGKILL, power loss) can
+leave one: ``.<name>.<pid>.tmp``, hidden, which no reader's glob matches.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import IO, Any, Callable
+
+__all__ = ["write_atomic", "write_text_atomic", "write_json_atomic"]
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[IO], Any], mode: str = "wb") -> Path:
+    """Call ``write(f)`` on a temporary file opened with ``mode`` ("wb" or "w"), then rename it
+    to ``path``. Text mode writes UTF-8 with no newline translation (as ``csv`` wants)."""
+    if mode not in ("wb", "w"):
+        raise ValueError(f"write_atomic: mode must be 'wb' or 'w', not {mode!r}")
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        if mode == "wb":
+            with open(tmp, "wb") as f:
+                write(f)
+        else:
+            with open(tmp, "w", encoding="utf-8", newline="") as f:
+                write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    return write_atomic(path, lambda f: f.write(text), mode="w")
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = 1) -> Path:
+    return write_text_atomic(path, json.dumps(obj, indent=indent))
