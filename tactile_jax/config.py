@@ -23,6 +23,36 @@ class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the field."""
 
 
+def _named(where: str, msg: str) -> str:
+    """``msg`` of a class's own check ("ransac.d_outlier: ...") under the path of the mapping it
+    came from ("estimator.ransac"): the field's full name once, not twice."""
+    head = msg.split(":", 1)[0]
+    if " " not in head and (head == where or head.startswith(where + ".")):
+        return msg
+    parent, _, last = where.rpartition(".")
+    if " " not in head and head.split(".")[0] == last:
+        return f"{parent}.{msg}" if parent else msg
+    return f"{where}: {msg}"
+
+
+def check_number(where: str, v: Any, lo: float | None = None, lo_open: bool = False,
+                 hi: float | None = None, why: str = "") -> None:
+    """Refuse a concrete number that is not finite or lies outside [lo, hi] (``lo_open``: > lo),
+    naming ``where`` (``estimator.d_outlier``) and saying why the bound is there. Arrays inside
+    jit (the traced copies of a parameter object) are not checked: they were, when it was made."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        if hasattr(v, "shape"):             # an array leaf of a traced parameter pytree
+            return
+        raise ValueError(f"{where}: expected a number, got {v!r}")
+    if not np.isfinite(v):
+        raise ValueError(f"{where}: expected a finite number, got {v!r}")
+    below = lo is not None and (v <= lo if lo_open else v < lo)
+    if below or (hi is not None and v > hi):
+        rng = (f"{'>' if lo_open else '≥'} {lo}" if hi is None else
+               f"in {'(' if lo_open else '['}{lo}, {hi}]")
+        raise ValueError(f"{where}: must be {rng}, got {v!r}" + (f" ({why})" if why else ""))
+
+
 def _coerce(tp: Any, v: Any, where: str) -> Any:
     origin, args = typing.get_origin(tp), typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
@@ -92,7 +122,7 @@ def from_dict(cls: type, d: Mapping | None, where: str):
     except ConfigError:
         raise
     except (ValueError, TypeError) as e:
-        raise ConfigError(f"{where}: {e}") from None
+        raise ConfigError(_named(where, str(e))) from None
 
 
 def to_dict(obj) -> dict:

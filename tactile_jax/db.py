@@ -36,6 +36,8 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("--scale", type=float, default=1.0, help="user meshes: coordinate scale (mm: 0.001)")
     common.add_argument("--max-extent", type=float, default=None,
                         help="user meshes: scale so the longest side is this many metres")
+    common.add_argument("--max-size", type=float, default=LoadOptions.max_size,
+                        help="user meshes: refuse a longest side over this many metres (default: %(default)s)")
     common.add_argument("--no-center", action="store_true", help="user meshes: keep their origin")
     common.add_argument("--skip-bad", action="store_true",
                         help="user meshes: skip files that cannot be used and report them")
@@ -56,7 +58,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _load(a) -> ObjectDatabase:
-    opts = LoadOptions(scale=a.scale, max_extent=a.max_extent, center=not a.no_center)
+    opts = LoadOptions(scale=a.scale, max_extent=a.max_extent, center=not a.no_center, max_size=a.max_size)
     return load_database(a.objects, folder=a.folder, params=DatabaseParams(seed=a.seed), out=a.out,
                          load_options=opts, skip_bad=a.skip_bad, progress=not a.quiet,
                          use_cache=not a.rebuild)

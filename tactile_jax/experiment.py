@@ -129,6 +129,10 @@ class ExperimentConfig:
             self.sensor_profile()                     # SensorProfile checks the values themselves
         except ValueError as e:
             raise ConfigError(str(e)) from None
+        if isinstance(self.pose_offset, bool) or not isinstance(self.pose_offset, (int, float)) \
+                or not np.isfinite(self.pose_offset) or self.pose_offset < 0:
+            raise ConfigError(f"experiment.pose_offset: the true pose's translation range in metres, "
+                              f"a finite number ≥ 0, got {self.pose_offset!r}")
         if self.n_runs < 1 or self.chunk < 1:
             raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
         if len({v.run.n_steps for v in self.variants}) != 1:
@@ -227,16 +231,18 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
         raise ConfigError("exploration.follow: edge-following settings need exploration.strategy: edges")
     db = dict(cfg.get("db") or {})
     for k in db:
-        if k not in ("objects", "folder", "params", "scale", "max_extent", "center", "skip_bad", "parts"):
-            raise ConfigError(f"db.{k}: unknown key; known: ['center', 'folder', 'max_extent', "
+        if k not in ("objects", "folder", "params", "scale", "max_extent", "max_size", "center", "skip_bad", "parts"):
+            raise ConfigError(f"db.{k}: unknown key; known: ['center', 'folder', 'max_extent', 'max_size', "
                               "'objects', 'params', 'parts', 'scale', 'skip_bad']")
+    if db.get("folder") == "???":           # hydra's mark of a value nobody gave (conf/db/folder.yaml)
+        raise ConfigError("db.folder: db=folder needs the folder of meshes: add db.folder=/path/to/meshes")
     if not db.get("objects") and not db.get("folder"):
         raise ConfigError("db: set db.objects (a catalog subset) or db.folder (a folder of meshes)")
     try:
         db_params = DatabaseParams.from_dict(db.get("params") or {}, "db.params")
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    db_load = from_dict(LoadOptions, {k: db[k] for k in ("scale", "max_extent", "center") if k in db}, "db")
+    db_load = from_dict(LoadOptions, {k: db[k] for k in ("scale", "max_extent", "max_size", "center") if k in db}, "db")
     n_steps = exp.get("n_steps", 40)
     if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
         raise ConfigError(f"experiment.n_steps: expected an integer ≥ 1, got {n_steps!r}")
@@ -320,20 +326,45 @@ def _manifest(exp: ExperimentConfig) -> dict:
     d = to_dict(exp)
     if not d.get("sensor"):
         d.pop("sensor", None)          # as written before sensor overrides existed: those resume
+    for k in ("min_size", "max_size"):  # likewise for the size limits of user meshes, at their defaults
+        if d.get("db_load", {}).get(k) == getattr(LoadOptions, k):
+            d["db_load"].pop(k)
     return {"format": 1, "experiment": d}
 
 
+class RecordError(RuntimeError):
+    """A damaged file of an experiment directory; the message names it and says what to do."""
+
+
+def _read_manifest(path: Path) -> dict:
+    """experiment.json, checked: a damaged one is a RecordError naming it (not a raw traceback)."""
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        d["experiment"]["variants"][0]["run"]["n_steps"]
+        return d
+    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, IndexError, TypeError) as e:
+        raise RecordError(f"{path}: damaged ({type(e).__name__}: {e}); it records the configuration "
+                          "of this folder's results: restore it, or use another output directory "
+                          "(hydra.run.dir=...)") from None
+
+
 def _check_out_dir(out: Path, exp: ExperimentConfig) -> None:
+    """Claim ``out`` for ``exp``, or refuse it when it holds results of another configuration. A
+    folder whose experiment.json names another configuration but that holds no finished chunk
+    (a run that failed before its first one) is claimed anew: there is nothing to protect."""
     path = out / "experiment.json"
     want = _manifest(exp)
     if path.exists():
-        have = json.loads(path.read_text())
-        if have != json.loads(json.dumps(want)):
-            a, b = have.get("experiment", {}), want["experiment"]
-            diff = sorted(k for k in set(a) | set(b) if a.get(k) != json.loads(json.dumps(b.get(k))))
-            raise ConfigError(f"{out}: holds results of another configuration (differs in {diff}); "
-                              "use another output directory (hydra.run.dir=...)")
-        return
+        has_results = any((out / "records").glob("*.csv"))
+        have = _read_manifest(path) if has_results else None
+        if have is None or have == json.loads(json.dumps(want)):
+            if have is None:
+                write_json_atomic(path, want)
+            return
+        a, b = have.get("experiment", {}), want["experiment"]
+        diff = sorted(k for k in set(a) | set(b) if a.get(k) != json.loads(json.dumps(b.get(k))))
+        raise ConfigError(f"{out}: holds results of another configuration (differs in {diff}); "
+                          "use another output directory (hydra.run.dir=...)")
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, want)
 
@@ -442,6 +473,9 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
     n_dev = len(devs)
     chunk = -(-min(exp.chunk, exp.n_runs) // n_dev) * n_dev          # a multiple of the devices
 
+    for msg in _set_aside_damaged(out, exp.n_steps):
+        import warnings
+        warnings.warn(msg, stacklevel=2)
     done = {(r["variant"], r["object"], int(r["run"])) for r in read_records(out)}
     todo = []        # chunks of the runs not yet recorded (whatever chunking wrote the others)
     for vi, v in enumerate(exp.variants):
@@ -511,13 +545,85 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
 
 # --------------------------------------------------------------------------- summaries
 
-def read_records(out_dir: str | os.PathLike) -> list[dict]:
-    """All finished records of an experiment directory (rows of ``RECORD_COLUMNS``)."""
-    rows = []
-    for p in sorted((Path(out_dir) / "records").glob("*.csv")):
-        with open(p, newline="") as f:
-            rows.extend(csv.DictReader(f))
+def read_chunk(csv_path: str | os.PathLike, n_steps: int | None = None) -> list[dict]:
+    """The rows of one finished chunk (``records/<stem>.csv``), checked against its arrays
+    (``<stem>.npz``): UTF-8 text with the header ``RECORD_COLUMNS``, every row complete, the
+    runs of the two files the same, and each run's steps 1..n_steps once each; the npz must load
+    in full (zip's CRC catches damaged bytes). Anything else is a :class:`RecordError` naming the
+    file."""
+    p = Path(csv_path)
+    npz = p.with_suffix(".npz")
+    try:
+        with open(p, encoding="utf-8", newline="") as f:
+            reader = csv.DictReader(f)
+            rows = list(reader)
+            header = tuple(reader.fieldnames or ())
+    except UnicodeDecodeError as e:
+        raise RecordError(f"{p}: damaged: not a records file (not UTF-8 text: {e.reason})") from None
+    except csv.Error as e:
+        raise RecordError(f"{p}: damaged: {e}") from None
+    if header != RECORD_COLUMNS:
+        raise RecordError(f"{p}: damaged: its header is not the records' columns")
+    for i, r in enumerate(rows):
+        if None in r or any(v is None for v in r.values()):
+            raise RecordError(f"{p}: damaged: row {i + 2} has {len(r) - (None in r)} fields, not "
+                              f"{len(RECORD_COLUMNS)} (a cut or overwritten file)")
+    try:
+        with np.load(npz) as z:
+            arrays = {k: z[k] for k in z.files}
+        runs = {int(x) for x in arrays["runs"]}
+    except FileNotFoundError:
+        raise RecordError(f"{p}: its arrays {npz.name} are missing") from None
+    except Exception as e:                    # zipfile.BadZipFile, a CRC error, a missing key, ...
+        raise RecordError(f"{npz}: damaged ({type(e).__name__}: {e})") from None
+    try:
+        steps: dict[int, list[int]] = {}
+        for r in rows:
+            steps.setdefault(int(r["run"]), []).append(int(r["step"]))
+    except ValueError as e:
+        raise RecordError(f"{p}: damaged: {e}") from None
+    if set(steps) != runs:
+        raise RecordError(f"{p}: damaged: its runs {sorted(steps)} are not those of {npz.name} {sorted(runs)}")
+    want = list(range(1, (n_steps or max(max(s) for s in steps.values())) + 1)) if steps else []
+    bad = [r for r, s in steps.items() if sorted(s) != want]
+    if bad:
+        raise RecordError(f"{p}: damaged: run {bad[0]} does not have steps 1-{len(want)} once each")
     return rows
+
+
+def _n_steps(out: Path) -> int | None:
+    path = out / "experiment.json"
+    return _read_manifest(path)["experiment"]["variants"][0]["run"]["n_steps"] if path.exists() else None
+
+
+def read_records(out_dir: str | os.PathLike) -> list[dict]:
+    """All finished records of an experiment directory (rows of ``RECORD_COLUMNS``), each chunk
+    checked by :func:`read_chunk`: a damaged one is a :class:`RecordError` naming it
+    (``run_experiment`` moves damaged chunks aside and computes them again)."""
+    out = Path(out_dir)
+    n_steps = _n_steps(out)
+    rows = []
+    for p in sorted((out / "records").glob("*.csv")):
+        rows.extend(read_chunk(p, n_steps))
+    return rows
+
+
+def _set_aside_damaged(out: Path, n_steps: int) -> list[str]:
+    """Move every damaged chunk (csv and npz) to ``records/damaged/``, so that its runs are
+    computed again and nothing is deleted; returns the messages, one per chunk."""
+    said = []
+    for p in sorted((out / "records").glob("*.csv")):
+        try:
+            read_chunk(p, n_steps)
+        except RecordError as e:
+            aside = out / "records" / "damaged"
+            aside.mkdir(exist_ok=True)
+            stamp = time.strftime("%Y%m%dT%H%M%S")
+            for q in (p, p.with_suffix(".npz")):
+                if q.exists():
+                    os.replace(q, aside / f"{q.name}.{stamp}")
+            said.append(f"{e}; moved to {aside.relative_to(out)}/, its runs are computed again")
+    return said
 
 
 def _steps_shown(n_steps: int) -> list[int]:
@@ -528,8 +634,8 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
     """Write ``runs.csv``, ``summary.json``, ``summary.md`` and the figure of an experiment
     directory from its finished records; returns the summary."""
     out = Path(out_dir)
-    exp = json.loads((out / "experiment.json").read_text())["experiment"]
-    rows = read_records(out)
+    exp = _read_manifest(out / "experiment.json")["experiment"]
+    rows = read_records(out)                   # every chunk read and checked before anything is written
     def write_runs(f):
         w = csv.DictWriter(f, RECORD_COLUMNS)
         w.writeheader()

@@ -258,6 +258,23 @@ def test_a_recomputed_chunk_is_identical(tiny_run, db45):
     assert records_table(out / "runs.csv") == before
 
 
+def test_damaged_chunks_are_set_aside_and_computed_again(tiny_run, db45):
+    """Issue 22, case 3: one records CSV cut to 200 bytes and another chunk's npz overwritten
+    with random bytes. The rerun names both, moves them to records/damaged/ (nothing deleted),
+    computes those runs again and writes the same runs.csv as before."""
+    exp, out, _, _ = tiny_run
+    before = records_table(out / "runs.csv")
+    a, b = sorted((out / "records").glob("BRICPPF__*.csv"))[:2]
+    a.write_bytes(a.read_bytes()[:200])
+    b.with_suffix(".npz").write_bytes(np.random.default_rng(0).bytes(2000))
+    with pytest.warns(UserWarning) as said:
+        tj.run_experiment(exp, out, db=db45, progress=False, plot=False)
+    text = " ".join(str(w.message) for w in said)
+    assert a.name in text and b.with_suffix(".npz").name in text and "computed again" in text
+    assert records_table(out / "runs.csv") == before
+    assert len(list((out / "records" / "damaged").iterdir())) == 4
+
+
 def test_another_configuration_is_refused_in_the_same_directory(tiny_run, db45):
     exp, out, _, _ = tiny_run
     import dataclasses

@@ -3,6 +3,7 @@ objects: null
 folder: ???
 scale: 1.0            # coordinate scale, e.g. 0.001 for millimetres
 max_extent: null      # or normalise the longest side to this many metres
+max_size: 1.0         # a longest side over this many metres is refused (the unit is likely wrong)
 center: true
 skip_bad: false
 params:

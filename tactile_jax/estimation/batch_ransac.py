@@ -28,7 +28,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..config import param_tree
+from ..config import check_number, param_tree
 from ..geometry.fpfh import fpfh
 from ..geometry.neighbors import radius_neighbors
 from ..geometry.normals import estimate_normals, orient_normals
@@ -90,6 +90,11 @@ class RansacParams:
                 raise ValueError(f"ransac.{name}: must be ≥ 1, got {getattr(self, name)}")
         if self.screen_keep < 0 or self.refine_top < 0 or self.triplet_batch < 0:
             raise ValueError("ransac.screen_keep, ransac.refine_top and ransac.triplet_batch must be ≥ 0")
+        check_number("ransac.d_outlier", self.d_outlier, lo=0, lo_open=True,
+                     why="eq. 5 divides by it: 0 makes every distance an outlier")
+        for name in ("dist_tol", "normal_radius", "feature_radius"):
+            check_number(f"ransac.{name}", getattr(self, name), lo=0, lo_open=True)
+        check_number("ransac.min_spacing", self.min_spacing, lo=0)
 
 
 #: The paper's cases a-d of Fig. 13: (N, R).

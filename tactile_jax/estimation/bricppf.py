@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..config import param_tree, static_field
+from ..config import check_number, param_tree, static_field
 from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
 from .icp import icp
 from .likelihood import log_contact_likelihood, log_free_likelihood
@@ -86,6 +86,15 @@ class BRICPPFParams:
             raise ValueError(f"estimator.ess_frac: must lie in [0, 1], got {self.ess_frac}")
         if self.n_particles < 1:
             raise ValueError(f"estimator.n_particles: need at least one particle, got {self.n_particles}")
+        check_number("estimator.lam", self.lam, lo=0, why="λ weighs free-space violations, eq. 7")
+        check_number("estimator.res_free", self.res_free, lo=0, lo_open=True, why="the free-space cube size")
+        check_number("estimator.d_outlier", self.d_outlier, lo=0, lo_open=True,
+                     why="eq. 5 divides by it: 0 makes every distance an outlier")
+        for name in ("sigma_pos", "sigma_rot", "icp_max_translation", "icp_max_rotation"):
+            check_number(f"estimator.{name}", getattr(self, name), lo=0)
+        check_number("estimator.icp_iter", self.icp_iter, lo=0)
+        check_number("estimator.eval_contacts", self.eval_contacts, lo=1,
+                     why="0 contact points score every pose perfectly")
 
 
 class ParticleState(NamedTuple):

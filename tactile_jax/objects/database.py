@@ -107,6 +107,9 @@ class DatabaseParams:
                 raise ValueError(f"{prefix}.{f.name}: expected {want.__name__}, got {v!r}")
             if f.name != "seed" and v <= 0:
                 raise ValueError(f"{prefix}.{f.name}: must be positive, got {v!r}")
+            if f.name in ("field_resolution", "far_resolution") and v < 8:
+                raise ValueError(f"{prefix}.{f.name}: a distance field needs at least 8 nodes per axis "
+                                 f"(its cells would be wider than the objects' features), got {v!r}")
             return want(v)
 
         d = {k: check(where, fields[k], v) for k, v in d.items()}

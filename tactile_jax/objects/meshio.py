@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from .catalog import S_OBJ_MAX
+
 log = logging.getLogger(__name__)
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
@@ -40,6 +42,11 @@ class LoadOptions:
     center: move the bounding-box centre to the origin.
     max_file_bytes: larger files are refused ("over the size limit").
     max_faces: meshes with more faces are refused ("over the size limit").
+    min_size, max_size: the longest side (m, after scaling) must lie in [min_size, max_size]. A
+      mesh outside is refused, and the error names the likely unit ("looks like millimetres:
+      scale=0.001"), so a file in millimetres never builds a 150 m object. Between the paper's
+      s_obj_max (0.20 m) and max_size a mesh is accepted with a note. Raise max_size for a
+      really large object.
     """
 
     scale: float = 1.0
@@ -47,12 +54,36 @@ class LoadOptions:
     center: bool = True
     max_file_bytes: int = 200 * 2**20
     max_faces: int = 500_000
+    min_size: float = 0.01
+    max_size: float = 1.0
 
     def __post_init__(self):
         if not (np.isfinite(self.scale) and self.scale > 0):
             raise ValueError(f"LoadOptions.scale must be a positive number, got {self.scale!r}")
         if self.max_extent is not None and not (np.isfinite(self.max_extent) and self.max_extent > 0):
             raise ValueError(f"LoadOptions.max_extent must be positive, got {self.max_extent!r}")
+        if not (np.isfinite(self.min_size) and np.isfinite(self.max_size) and 0 < self.min_size < self.max_size):
+            raise ValueError(f"LoadOptions.min_size and max_size: need 0 < min_size < max_size, got "
+                             f"{self.min_size!r} and {self.max_size!r}")
+
+
+def _size_problem(L: float, options: LoadOptions) -> str | None:
+    """Why a longest side L (m, scaled) is refused, naming the likely unit; None if it is fine."""
+    if options.min_size <= L <= options.max_size:
+        return None
+    given = options.scale != 1.0 or options.max_extent is not None
+    hint = ""
+    if not given:
+        for factor, unit in ((0.001, "millimetres"), (0.01, "centimetres")):
+            if 0.03 <= L * factor <= 0.5:
+                hint = (f"; the file looks like {unit}: scale={factor:g} makes it {L * factor * 100:.3g} cm "
+                        f"(db.scale=... or --scale ...)")
+                break
+    if L > options.max_size:
+        return (f"too large: the longest side is {L:.3g} m, over max_size = {options.max_size:g} m{hint}; or "
+                "give max_extent (the longest side in metres), or raise max_size for a really large object")
+    return (f"too small: the longest side is {L * 1000:.3g} mm, under min_size = {options.min_size * 1000:g} mm "
+            f"(a pad is about 3 cm wide){hint}; or give max_extent (the longest side in metres)")
 
 
 @dataclass
@@ -109,9 +140,13 @@ def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> 
         mesh.apply_scale(options.max_extent / mesh.extents.max())
     if options.center:
         mesh.apply_translation(-mesh.bounds.mean(axis=0))
-    if mesh.extents.max() > 2.0:
-        log.warning("%s: longest side is %.1f m; is it in millimetres? Use scale=0.001 or max_extent.",
-                    path, mesh.extents.max())
+    L = float(mesh.extents.max())
+    problem = _size_problem(L, options)
+    if problem:
+        raise MeshLoadError(path, problem)
+    if L > S_OBJ_MAX:
+        log.warning("%s: the longest side is %.2f m, over the paper's largest object (s_obj_max = %.2f m); "
+                    "accepted", path, L, S_OBJ_MAX)
     if not mesh.is_watertight:
         log.info("%s: mesh is not watertight; accepted (normals are taken towards the scanner)", path)
     mesh.metadata["name"] = path.stem

@@ -73,8 +73,10 @@ def test_user_folder_database(tmp_path):
     tri.update_faces(np.arange(len(tri.faces)) % 9 != 0)                             # open mesh
     tri.export(d / "ring.obj")
     (d / "broken.off").write_text("OFF\n3 1 0\n0 0 0\n0 0 0\n0 0 0\n3 0 1 2\n")
+    with pytest.raises(tj.MeshLoadError, match="block.stl: too large.*looks like millimetres: scale=0.001"):
+        tj.load_database(folder=d, out=tmp_path / "c", progress=False)              # no scale given
     with pytest.raises(tj.MeshLoadError, match="broken.off"):
-        tj.load_database(folder=d, out=tmp_path / "c", progress=False)
+        tj.load_database(folder=d, out=tmp_path / "c", progress=False, load_options=tj.LoadOptions(scale=0.001))
     db = tj.load_database(folder=d, out=tmp_path / "c", progress=False, skip_bad=True,
                           load_options=tj.LoadOptions(scale=0.001))
     assert db.names == ("block", "ring")

@@ -93,3 +93,61 @@ def test_random_bytes_are_a_mesh_load_error_naming_the_file(tmp_path):
     p.write_bytes(np.random.default_rng(0).bytes(3000))
     with pytest.raises(tj.MeshLoadError, match="noise.stl"):
         tj.load_mesh(p)
+
+
+VALUES = [  # (case, the config's overrides, message): issue 22, case 4; each passed validation before
+    ("pose_offset=abc", {"experiment": {"pose_offset": "abc"}}, r"experiment\.pose_offset: .*got 'abc'"),
+    ("pose_offset=nan", {"experiment": {"pose_offset": float("nan")}}, r"experiment\.pose_offset"),
+    ("pose_offset=-1", {"experiment": {"pose_offset": -1}}, r"experiment\.pose_offset"),
+    ("d_outlier=0", {"estimator": {"d_outlier": 0}}, r"^estimator\.d_outlier: must be > 0"),
+    ("eval_contacts=0 (was: a perfect score at 23 mm)", {"estimator": {"eval_contacts": 0}},
+     r"^estimator\.eval_contacts: must be ≥ 1"),
+    ("icp_iter=-3", {"estimator": {"icp_iter": -3}}, r"^estimator\.icp_iter: must be ≥ 0"),
+    ("sigma_pos<0", {"estimator": {"sigma_pos": -0.01}}, r"^estimator\.sigma_pos"),
+    ("lam<0", {"estimator": {"lam": -1}}, r"^estimator\.lam: must be ≥ 0"),
+    ("res_free=0", {"estimator": {"res_free": 0}}, r"^estimator\.res_free: must be > 0"),
+    ("ransac.d_outlier=0", {"estimator": {"ransac": {"d_outlier": 0}}}, r"^estimator\.ransac\.d_outlier"),
+    ("db.params.field_resolution=3", {"db": {"params": {"field_resolution": 3}}},
+     r"db\.params\.field_resolution: .*at least 8"),
+]
+
+
+@pytest.mark.parametrize("case,override,message", VALUES, ids=[v[0] for v in VALUES])
+def test_unusable_values_are_config_errors_naming_the_field(case, override, message):
+    cfg = {"db": {"objects": "paper45"}, "estimator": {"name": "bricppf"},
+           "experiment": {"name": "x", "objects": ["mug"]}}
+    for group, values in override.items():
+        for k, v in values.items():
+            cfg.setdefault(group, {})
+            if isinstance(v, dict):
+                cfg[group].setdefault(k, {}).update(v)
+            else:
+                cfg[group][k] = v
+    with pytest.raises(tj.ConfigError, match=message):
+        tj.experiment_from_config(cfg)
+
+
+SIZES = [  # (case, box sides as written in the file, LoadOptions, message or None: accepted); case 2
+    ("a 15 cm box written in millimetres (was: a 150 m object, exit 0)", (150.0, 80.0, 40.0), {},
+     r"too large: the longest side is 150 m.*looks like millimetres: scale=0\.001 makes it 15 cm"),
+    ("a 2 m box (was: 137,979 feature points)", (2.0, 1.0, 1.0), {}, r"too large: .*2 m, over max_size = 1 m"),
+    ("a 1 mm cube (was: accepted with 8 points)", (0.001,) * 3, {}, r"too small: the longest side is 1 mm"),
+    ("a 15 cm box in millimetres with scale=0.001", (150.0, 80.0, 40.0), {"scale": 0.001}, None),
+    ("a 21 cm box, over s_obj_max: accepted with a note", (0.21, 0.1, 0.1), {}, None),
+    ("a 2 m box with max_size raised", (2.0, 1.0, 1.0), {"max_size": 3.0}, None),
+]
+
+
+@pytest.mark.parametrize("case,sides,options,message", SIZES, ids=[s[0] for s in SIZES])
+def test_mesh_sizes(tmp_path, caplog, case, sides, options, message):
+    import trimesh
+    p = tmp_path / "box.stl"
+    trimesh.creation.box(sides).export(p)
+    if message:
+        with pytest.raises(tj.MeshLoadError, match=message) as e:
+            tj.load_mesh(p, tj.LoadOptions(**options))
+        assert "box.stl" in str(e.value)
+    else:
+        m = tj.load_mesh(p, tj.LoadOptions(**options))
+        assert m.extents.max() == pytest.approx(max(sides) * options.get("scale", 1.0), rel=1e-6)
+        assert ("s_obj_max" in caplog.text) == (m.extents.max() > 0.2)

@@ -1,0 +1,121 @@
+"""Records are self-checking (issue 22, case 3): a damaged chunk is a RecordError naming the file,
+read_records never returns its rows, and experiment.json damaged is an error naming it. The
+recompute-after-damage path on a real experiment is in tests/test_experiment.py (it needs the
+tiny experiment's program); these build record files by hand, with no compiled program."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import tactile_jax as tj
+from tactile_jax.experiment import RECORD_COLUMNS
+
+N_STEPS = 2
+
+
+def _chunk(folder, stem, runs):
+    rec = folder / "records"
+    rec.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(rec / f"{stem}.npz", runs=np.asarray(runs), obj=np.zeros((len(runs), N_STEPS), int))
+    with open(rec / f"{stem}.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(RECORD_COLUMNS)
+        for r in runs:
+            for s in range(1, N_STEPS + 1):
+                w.writerow(["v", "mug", r, s, "mug", 1, "1.0", "0.5", 10, 1, "0.1", 0, "", ""])
+    return rec / f"{stem}.csv"
+
+
+@pytest.fixture
+def folder(tmp_path):
+    (tmp_path / "experiment.json").write_text(json.dumps(
+        {"format": 1, "experiment": {"variants": [{"run": {"n_steps": N_STEPS}}]}}))
+    _chunk(tmp_path, "v__mug__00000-00001", [0, 1])
+    return tmp_path
+
+
+def _cut(p):
+    p.write_bytes(p.read_bytes()[:60])
+
+
+def _random(p):
+    p.write_bytes(np.random.default_rng(0).bytes(400))
+
+
+def _drop_row(p):
+    p.write_text("".join(p.read_text().splitlines(keepends=True)[:-1]))
+
+
+def _other_runs(p):
+    np.savez_compressed(p.with_suffix(".npz"), runs=np.asarray([0, 7]))
+
+
+def _npz_random(p):
+    _random(p.with_suffix(".npz"))
+
+
+def _npz_missing(p):
+    p.with_suffix(".npz").unlink()
+
+
+DAMAGE = [  # (case, damage, message)
+    ("a records CSV cut short (was: counted as done, then a TypeError in summarise)", _cut, "damaged"),
+    ("a records CSV of random bytes (was: a raw UnicodeDecodeError)", _random, "not UTF-8|damaged"),
+    ("a run's last step missing", _drop_row, "steps 1-2"),
+    ("the npz of other runs", _other_runs, "not those of"),
+    ("a records npz of random bytes (was: never detected)", _npz_random, r"npz: damaged"),
+    ("the npz missing", _npz_missing, "missing"),
+]
+
+
+@pytest.mark.parametrize("case,damage,message", DAMAGE, ids=[d[0] for d in DAMAGE])
+def test_a_damaged_chunk_is_an_error_naming_it(folder, case, damage, message):
+    assert len(tj.read_records(folder)) == 2 * N_STEPS
+    p = next((folder / "records").glob("*.csv"))
+    damage(p)
+    with pytest.raises(tj.RecordError, match=message) as e:
+        tj.read_records(folder)
+    assert "v__mug__00000-00001" in str(e.value)
+
+
+def test_summarise_writes_nothing_when_a_chunk_is_damaged(folder):
+    (folder / "runs.csv").write_text("good rows\n")
+    _cut(next((folder / "records").glob("*.csv")))
+    with pytest.raises(tj.RecordError):
+        tj.summarise(folder, plot=False)
+    assert (folder / "runs.csv").read_text() == "good rows\n"          # not overwritten
+
+
+@pytest.mark.parametrize("text", ['{"format": 1, "experi', "\xff\xfe garbage", '{"format": 1}'])
+def test_a_damaged_experiment_json_is_an_error_naming_it(folder, text):
+    (folder / "experiment.json").write_bytes(text.encode("latin-1"))
+    with pytest.raises(tj.RecordError, match="experiment.json: damaged"):
+        tj.read_records(folder)
+
+
+def test_db_folder_left_unset_is_a_config_error():
+    """Issue 22, case 6: ``db=folder`` without ``db.folder`` loaded a folder named ``???``."""
+    cfg = {"db": {"objects": None, "folder": "???"}, "experiment": {"name": "x", "objects": ["a"]}}
+    with pytest.raises(tj.ConfigError, match="db.folder=/path/to/meshes"):
+        tj.experiment_from_config(cfg)
+
+
+def test_a_failed_run_does_not_claim_its_folder(tmp_path):
+    """Issue 22, case 6: after a run that failed before its first chunk (here: a db.folder that
+    does not exist), a rerun with another configuration on the same folder was refused as
+    "results of another configuration". Now it gets the real error again; only finished chunks
+    protect a folder."""
+    def exp(name):
+        return tj.experiment_from_config({"db": {"folder": str(tmp_path / "no-such-meshes")},
+                                          "experiment": {"name": name, "objects": ["mug"]}})
+    out = tmp_path / "out"
+    for name in ("first", "corrected"):
+        with pytest.raises(Exception) as e:
+            tj.run_experiment(exp(name), out, progress=False)
+        assert "another configuration" not in str(e.value) and "no-such-meshes" in str(e.value)
+    assert json.loads((out / "experiment.json").read_text())["experiment"]["name"] == "corrected"
+    _chunk(out, "v__mug__00000-00001", [0, 1])
+    with pytest.raises(tj.ConfigError, match="another configuration"):
+        tj.run_experiment(exp("third"), out, progress=False)
