@@ -72,7 +72,19 @@ def pytest_collection_modifyitems(config, items):
         path = item.nodeid.split("::")[0]
         return GROUPS.get(path, path)
 
+    needs_db: dict[str, bool] = {}
     for item in items:
         item.add_marker(pytest.mark.xdist_group(unit(item)))
-    # a stable sort: tests keep their order within a unit
-    items.sort(key=lambda item: -WEIGHTS.get(unit(item), 0))
+        u = unit(item)
+        needs_db[u] = needs_db.get(u, False) or "db45" in item.fixturenames   # the closure: true45, ...
+    first = max(needs_db, key=lambda u: WEIGHTS.get(u, 0)) if needs_db else None
+
+    # The heaviest unit first (its worker builds db45 and its true geometry, about 110 s, under a
+    # file lock); then the units that need no db45, so that the other worker has work instead
+    # of waiting on that lock; then the rest, longest first. A stable sort: tests keep their
+    # order within a unit.
+    def rank(item):
+        u = unit(item)
+        return (0 if u == first else 1 if not needs_db[u] else 2, -WEIGHTS.get(u, 0))
+
+    items.sort(key=rank)
