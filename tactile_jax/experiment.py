@@ -43,10 +43,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .config import ConfigError, from_dict, static_part, to_dict, traced
+from .config import ConfigError, check_number, from_dict, static_part, to_dict, traced
 from .estimation.batch_ransac import PAPER_CASES
-from .files import write_atomic, write_json_atomic, write_text_atomic
 from .estimation.bricppf import BRICPPFParams
+from .files import write_atomic, write_json_atomic, write_text_atomic
 from .objects.database import DatabaseParams
 from .objects.meshio import LoadOptions
 from .metrics import ADDS_QUERY_POINTS, POSE_ERROR_CAP, pose_error, pose_error_symmetric, mean_ci, rate_ci
@@ -129,10 +129,11 @@ class ExperimentConfig:
             self.sensor_profile()                     # SensorProfile checks the values themselves
         except ValueError as e:
             raise ConfigError(str(e)) from None
-        if isinstance(self.pose_offset, bool) or not isinstance(self.pose_offset, (int, float)) \
-                or not np.isfinite(self.pose_offset) or self.pose_offset < 0:
-            raise ConfigError(f"experiment.pose_offset: the true pose's translation range in metres, "
-                              f"a finite number ≥ 0, got {self.pose_offset!r}")
+        try:
+            check_number("experiment.pose_offset", self.pose_offset, lo=0,
+                         why="the true pose's translation range in metres")
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         if self.n_runs < 1 or self.chunk < 1:
             raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
         if len({v.run.n_steps for v in self.variants}) != 1:
@@ -354,17 +355,14 @@ def _check_out_dir(out: Path, exp: ExperimentConfig) -> None:
     (a run that failed before its first one) is claimed anew: there is nothing to protect."""
     path = out / "experiment.json"
     want = _manifest(exp)
-    if path.exists():
-        has_results = any((out / "records").glob("*.csv"))
-        have = _read_manifest(path) if has_results else None
-        if have is None or have == json.loads(json.dumps(want)):
-            if have is None:
-                write_json_atomic(path, want)
-            return
-        a, b = have.get("experiment", {}), want["experiment"]
-        diff = sorted(k for k in set(a) | set(b) if a.get(k) != json.loads(json.dumps(b.get(k))))
-        raise ConfigError(f"{out}: holds results of another configuration (differs in {diff}); "
-                          "use another output directory (hydra.run.dir=...)")
+    if path.exists() and any((out / "records").glob("*.csv")):
+        have, b = _read_manifest(path), json.loads(json.dumps(want))
+        if have != b:
+            a, b = have.get("experiment", {}), b["experiment"]
+            diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+            raise ConfigError(f"{out}: holds results of another configuration (differs in {diff}); "
+                              "use another output directory (hydra.run.dir=...)")
+        return
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, want)
 
@@ -473,10 +471,11 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
     n_dev = len(devs)
     chunk = -(-min(exp.chunk, exp.n_runs) // n_dev) * n_dev          # a multiple of the devices
 
-    for msg in _set_aside_damaged(out, exp.n_steps):
+    rows_done, damaged = _read_setting_aside_damaged(out, exp.n_steps)
+    for msg in damaged:
         import warnings
         warnings.warn(msg, stacklevel=2)
-    done = {(r["variant"], r["object"], int(r["run"])) for r in read_records(out)}
+    done = {(r["variant"], r["object"], int(r["run"])) for r in rows_done}
     todo = []        # chunks of the runs not yet recorded (whatever chunking wrote the others)
     for vi, v in enumerate(exp.variants):
         for name in exp.objects:
@@ -608,13 +607,14 @@ def read_records(out_dir: str | os.PathLike) -> list[dict]:
     return rows
 
 
-def _set_aside_damaged(out: Path, n_steps: int) -> list[str]:
-    """Move every damaged chunk (csv and npz) to ``records/damaged/``, so that its runs are
-    computed again and nothing is deleted; returns the messages, one per chunk."""
-    said = []
+def _read_setting_aside_damaged(out: Path, n_steps: int) -> tuple[list[dict], list[str]]:
+    """The rows of every sound chunk, as :func:`read_records`, in one pass; every damaged chunk
+    (csv and npz) is moved to ``records/damaged/`` instead, so that its runs are computed again
+    and nothing is deleted. Returns the rows and the messages, one per damaged chunk."""
+    rows, said = [], []
     for p in sorted((out / "records").glob("*.csv")):
         try:
-            read_chunk(p, n_steps)
+            rows.extend(read_chunk(p, n_steps))
         except RecordError as e:
             aside = out / "records" / "damaged"
             aside.mkdir(exist_ok=True)
@@ -623,7 +623,7 @@ def _set_aside_damaged(out: Path, n_steps: int) -> list[str]:
                 if q.exists():
                     os.replace(q, aside / f"{q.name}.{stamp}")
             said.append(f"{e}; moved to {aside.relative_to(out)}/, its runs are computed again")
-    return said
+    return rows, said
 
 
 def _steps_shown(n_steps: int) -> list[int]:

@@ -22,8 +22,8 @@ from .config import param_tree, traced_field
 from .estimation.batch_ransac import batch_ransac, best
 from .estimation.bricppf import BRICPPFParams, Observation, dead_state, step
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
-from .sensing.fusion import free_space_cloud
 from .geometry.se3 import check_pose
+from .sensing.fusion import free_space_cloud
 from .sensing.measure import FusionConfig, fuse, init_fused, measure
 from .sensing.world import check_object_index
 
