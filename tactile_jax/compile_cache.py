@@ -68,7 +68,8 @@ def enable_compilation_cache(path: str | os.PathLike | None = None, min_compile_
     except OSError as e:                 # a read-only home: run without the cache, and say so
         import warnings
         warnings.warn(f"tactile_jax: compilation cache off, cannot create {folder} ({e}); "
-                      "set TACTILE_JAX_COMPILE_CACHE to a writable folder", stacklevel=2)
+                      "point TACTILE_JAX_CACHE at a writable folder (or set TACTILE_JAX_COMPILE_CACHE=off)",
+                      stacklevel=2)
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_secs))

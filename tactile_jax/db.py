@@ -41,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("--no-center", action="store_true", help="user meshes: keep their origin")
     common.add_argument("--skip-bad", action="store_true",
                         help="user meshes: skip files that cannot be used and report them")
-    common.add_argument("--rebuild", action="store_true", help="ignore an existing cache entry")
+    common.add_argument("--rebuild", action="store_true", help="build again and replace the cache entry")
     common.add_argument("--seed", type=int, default=0, help="laser-scanner seed")
     common.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     sub.add_parser("build", parents=[common], help="build (or load) and cache the database")
@@ -61,7 +61,7 @@ def _load(a) -> ObjectDatabase:
     opts = LoadOptions(scale=a.scale, max_extent=a.max_extent, center=not a.no_center, max_size=a.max_size)
     return load_database(a.objects, folder=a.folder, params=DatabaseParams(seed=a.seed), out=a.out,
                          load_options=opts, skip_bad=a.skip_bad, progress=not a.quiet,
-                         use_cache=not a.rebuild)
+                         rebuild=a.rebuild)
 
 
 def _table(db: ObjectDatabase) -> str:
@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
             db = _load(a)
             path = gallery(db, a.png, clouds=a.clouds)
             print(f"wrote {path}")
-    except (MeshLoadError, KeyError, ValueError) as e:
+    except (MeshLoadError, KeyError, ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0

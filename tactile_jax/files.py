@@ -4,7 +4,8 @@ A file is written to a temporary name in its own folder, named per process (two 
 writing the same file do not mix), and renamed over the target (``os.replace`` is atomic on one
 file system). So a reader sees the old file or the new one, never half of one, and a write that
 fails or is interrupted removes its temporary file. Only a hard kill (SIGKILL, power loss) can
-leave one: ``.<name>.<pid>.tmp``, hidden, which no reader's glob matches.
+leave one: ``.<name>.<pid>.tmp``, hidden, which no reader's glob matches; the next write of the
+same file removes the ones whose process is gone.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import os
 from pathlib import Path
 from typing import IO, Any, Callable
 
-__all__ = ["write_atomic", "write_text_atomic", "write_json_atomic"]
+__all__ = ["write_atomic", "write_text_atomic", "write_json_atomic", "check_writable_dir"]
 
 
 def write_atomic(path: str | os.PathLike, write: Callable[[IO], Any], mode: str = "wb") -> Path:
@@ -24,6 +25,7 @@ def write_atomic(path: str | os.PathLike, write: Callable[[IO], Any], mode: str 
         raise ValueError(f"write_atomic: mode must be 'wb' or 'w', not {mode!r}")
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    _remove_orphans(path)
     try:
         if mode == "wb":
             with open(tmp, "wb") as f:
@@ -44,3 +46,39 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = 1) -> Path:
     return write_text_atomic(path, json.dumps(obj, indent=indent))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):    # another user's process, or no way to tell: keep its file
+        return True
+    return True
+
+
+def _remove_orphans(path: Path) -> None:
+    """Remove the temporary files of ``path`` left by processes that were killed mid-write."""
+    for t in path.parent.glob(f".{path.name}.*.tmp"):
+        pid = t.name[len(path.name) + 2:-4]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            t.unlink(missing_ok=True)
+
+
+def check_writable_dir(path: str | os.PathLike, what: str) -> Path:
+    """Create the folder ``path`` if needed and check that files can be written in it, before
+    any work whose result would go there. ``what`` names it in the error ("the database cache
+    folder (TACTILE_JAX_CACHE or --out)"), which says how to fix it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise NotADirectoryError(f"{what} {path} is a file, not a folder: point it at a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-test.{os.getpid()}.tmp"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise PermissionError(f"{what} {path} cannot be written ({e.strerror or e}): make it writable, "
+                              f"or choose another folder") from e
+    return path

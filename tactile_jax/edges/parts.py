@@ -20,6 +20,8 @@ against parts unchanged.
 
 from __future__ import annotations
 
+import logging
+import os
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -30,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from ..config import param_tree
 from ..exploration.cone import cone_directions, widest_cone
-from ..files import write_atomic, write_json_atomic
+from ..files import check_writable_dir, write_atomic, write_json_atomic
 from ..geometry import build_distance_field
 from ..geometry.se3 import frame_from_z
 from ..sensing.fusion import ContactCloud, add_points, empty_cloud
@@ -39,6 +41,8 @@ from ..sensing.tactile import SensorProfile
 from ..sensing.world import TrueGeometry
 from .follow import EdgeState, FollowParams, follow_step, init_follow
 from .segments import EdgeSplitParams, split_at_corners
+
+log = logging.getLogger(__name__)
 
 
 @param_tree
@@ -312,13 +316,20 @@ def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, pa
     key = part_database_key(db, profile, params, seed)
     npz, js = out / f"parts-{key}.npz", out / f"parts-{key}.json"
     if npz.exists() and js.exists():
-        meta = json.loads(js.read_text())
-        with np.load(npz) as z:
-            a = {k: z[k] for k in z.files}
-        extra = {k: a.pop(k) for k in ("part_object", "T_obj_part", "n_points")}
-        pdb = database_from_arrays(a, meta["names"], db.params, {"kind": "parts"})
-        return PartDatabase(pdb, jnp.asarray(extra["part_object"]), jnp.asarray(extra["T_obj_part"]),
-                            tuple(db.names), jnp.asarray(extra["n_points"])), meta["report"]
+        try:
+            meta = json.loads(js.read_text())
+            with np.load(npz) as z:
+                a = {k: z[k] for k in z.files}
+            extra = {k: a.pop(k) for k in ("part_object", "T_obj_part", "n_points")}
+            pdb = database_from_arrays(a, meta["names"], db.params, {"kind": "parts"})
+            return PartDatabase(pdb, jnp.asarray(extra["part_object"]), jnp.asarray(extra["T_obj_part"]),
+                                tuple(db.names), jnp.asarray(extra["n_points"])), meta["report"]
+        except Exception as e:          # damaged: set it aside (nothing is deleted) and build again
+            for f in (npz, js):
+                os.replace(f, f.with_name(f.name + ".damaged"))
+            log.warning("part database cache %s cannot be read (%s: %s); moved it to %s.damaged and "
+                        "building it again", npz, type(e).__name__, e, npz.name)
+    check_writable_dir(out, "the database cache folder ($TACTILE_JAX_CACHE, or --out)")
     if progress:
         print(f"building the part database of {len(db.names)} objects ({params.n_steps} scan steps each) ...",
               flush=True)

@@ -41,7 +41,7 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
-from ..files import write_atomic, write_json_atomic
+from ..files import check_writable_dir, write_atomic, write_json_atomic
 from ..geometry.distance_field import DistanceField, build_distance_field
 from ..geometry.fpfh import FPFH_DIM, fpfh
 from ..geometry.neighbors import radius_neighbors_kdtree
@@ -330,13 +330,18 @@ def _cache_paths(out: Path, label: str, key: str) -> tuple[Path, Path]:
 
 def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = DatabaseParams(),
                    label: str = "custom", out: str | os.PathLike | None = None, use_cache: bool = True,
-                   progress: bool = True) -> ObjectDatabase:
+                   progress: bool = True, rebuild: bool = False) -> ObjectDatabase:
     """Build (or load from the cache) the database of ``meshes`` (name -> mesh, object frame).
 
     Args:
       label: a readable part of the cache file name (the subset or folder name).
-      out: cache folder (default :func:`default_cache_dir`); ``None`` with ``use_cache=False``
-        writes nothing.
+      out: cache folder (default :func:`default_cache_dir`). It is checked to be a writable
+        folder before the build starts, so a build is never thrown away at the end.
+      use_cache: ``False`` builds in memory and reads and writes nothing.
+      rebuild: build again and replace the cache entry.
+
+    A cache entry that cannot be read (damaged, truncated, another format) is moved aside to
+    ``<name>.damaged`` with a warning naming it, and the database is built again.
     """
     if not meshes:
         raise ValueError("build_database needs at least one mesh")
@@ -345,9 +350,15 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
     npz, js = _cache_paths(out, label, key)
     if not use_cache:
         return _build(meshes, params, label, key, None, None, progress)
+    check_writable_dir(out, "the database cache folder ($TACTILE_JAX_CACHE, or --out)")
     with cache_lock(npz):                      # parallel processes (pytest workers) wait for one build
-        if npz.is_file():
-            return load_cached(npz)
+        if npz.is_file() and not rebuild:
+            try:
+                return load_cached(npz)
+            except ValueError as e:
+                damaged = npz.with_name(npz.name + ".damaged")
+                os.replace(npz, damaged)
+                log.warning("%s; moved it to %s and building the database again", e, damaged)
         return _build(meshes, params, label, key, npz, js, progress)
 
 
@@ -401,9 +412,10 @@ def load_cached(path: str | os.PathLike) -> ObjectDatabase:
 def load_database(objects: str = "paper45", folder: str | os.PathLike | None = None,
                   params: DatabaseParams = DatabaseParams(), out: str | os.PathLike | None = None,
                   load_options: LoadOptions = LoadOptions(), skip_bad: bool = False,
-                  progress: bool = True, use_cache: bool = True) -> ObjectDatabase:
+                  progress: bool = True, use_cache: bool = True, rebuild: bool = False) -> ObjectDatabase:
     """The database of a catalog subset (``paper45``, ``paper5``, ``edges20``, ``features9``,
-    ``all``) or of a folder of user meshes; built once, then loaded from the cache."""
+    ``all``) or of a folder of user meshes; built once, then loaded from the cache
+    (``use_cache``, ``rebuild``: see :func:`build_database`)."""
     skipped: list[tuple[str, str]] = []
     if folder is not None:
         meshes, report = load_folder(folder, load_options, skip_bad=skip_bad)
@@ -414,7 +426,8 @@ def load_database(objects: str = "paper45", folder: str | os.PathLike | None = N
     else:
         meshes = catalog.make_subset(objects)
         label = objects
-    db = build_database(meshes, params, label=label, out=out, progress=progress, use_cache=use_cache)
+    db = build_database(meshes, params, label=label, out=out, progress=progress, use_cache=use_cache,
+                        rebuild=rebuild)
     if skipped:   # the skip report of this load travels with the database
         db = dataclasses.replace(db, info=tuple(sorted({**dict(db.info), "skipped": tuple(skipped)}.items())))
     return db

@@ -1,0 +1,99 @@
+"""The database cache (issue 22, case 7): an unusable cache folder is refused before the build
+starts, a damaged cache file is set aside by name and rebuilt, ``--rebuild`` replaces the entry,
+and the temporary file of a write killed mid-way is removed by the next write.
+
+A one-box database at a coarse field resolution keeps the real builds here to seconds."""
+
+import logging
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+import tactile_jax as tj
+from tactile_jax import db as db_cli
+from tactile_jax.files import write_json_atomic
+from tactile_jax.objects import database
+
+PARAMS = tj.DatabaseParams(field_resolution=16)
+MESHES = {"box": trimesh.creation.box((0.06, 0.04, 0.03))}
+
+
+@pytest.fixture
+def no_build(monkeypatch):
+    """A build that starts is a failure of the test: the error must come before it."""
+    def fail(*a, **k):
+        raise AssertionError("the build started")
+    monkeypatch.setattr(database, "build_object", fail)
+
+
+def test_a_cache_path_that_is_a_file_is_refused_before_the_build(tmp_path, no_build):
+    f = tmp_path / "cache"
+    f.write_text("not a folder")
+    with pytest.raises(NotADirectoryError, match=r"database cache folder .*cache is a file, not a folder"):
+        tj.build_database(MESHES, PARAMS, out=f)
+    assert f.read_text() == "not a folder"                                   # nothing lost
+
+
+def test_an_unwritable_cache_folder_is_refused_before_the_build(tmp_path, no_build, monkeypatch):
+    # the suite runs as root, whom chmod does not stop: the file system's refusal is simulated
+    real = type(tmp_path).write_bytes
+
+    def refuse(self, data):
+        if self.name.startswith(".write-test"):
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self, data)
+    monkeypatch.setattr(type(tmp_path), "write_bytes", refuse)
+    with pytest.raises(PermissionError, match=r"cannot be written \(Permission denied\): make it writable"):
+        tj.build_database(MESHES, PARAMS, out=tmp_path / "ro")
+
+
+def test_the_cli_names_an_unusable_cache_folder(tmp_path, capsys):
+    f = tmp_path / "cache"
+    f.write_text("")
+    mesh = tmp_path / "meshes"
+    mesh.mkdir()
+    MESHES["box"].export(mesh / "box.stl")
+    assert db_cli.main(["build", "--folder", str(mesh), "--out", str(f), "-q"]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_a_damaged_cache_file_is_set_aside_and_rebuilt(tmp_path, caplog):
+    db = tj.build_database(MESHES, PARAMS, out=tmp_path, progress=False)
+    npz = tmp_path / dict(db.info)["cache_file"].split("/")[-1]
+    good = npz.read_bytes()
+    npz.write_bytes(good[:1000])                                        # a truncated entry
+    with caplog.at_level(logging.WARNING):
+        again = tj.build_database(MESHES, PARAMS, out=tmp_path, progress=False)
+    assert "not a readable tactile_jax database cache" in caplog.text and ".damaged" in caplog.text
+    assert (tmp_path / (npz.name + ".damaged")).read_bytes() == good[:1000]   # set aside, not deleted
+    np.testing.assert_array_equal(np.asarray(again.features), np.asarray(db.features))
+    tj.load_cached(npz)                                                  # the new entry reads
+
+
+def test_rebuild_replaces_the_cache_entry(tmp_path, capsys):
+    mesh = tmp_path / "meshes"
+    mesh.mkdir()
+    MESHES["box"].export(mesh / "box.stl")
+    args = ["build", "--folder", str(mesh), "--out", str(tmp_path / "c"), "-q"]
+    assert db_cli.main(args) == 0
+    entry = next((tmp_path / "c").glob("db-*.npz"))
+    entry.write_bytes(b"damaged")
+    assert db_cli.main(args + ["--rebuild"]) == 0
+    out = capsys.readouterr().out
+    assert out.strip().endswith(str(entry)) and "None" not in out      # was: "database ready in 8.8 s: None"
+    tj.load_cached(entry)
+
+
+def test_a_killed_write_leaves_no_temporary_file_behind(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    orphan = tmp_path / f".x.json.{dead}.tmp"                         # what a SIGKILL mid-write leaves
+    live = tmp_path / f".x.json.{1}.tmp"                              # pid 1 is alive: its write may go on
+    orphan.write_text("half")
+    live.write_text("in progress")
+    write_json_atomic(tmp_path / "x.json", {"a": 1})
+    assert not orphan.exists() and live.exists()
+    assert (tmp_path / "x.json").read_text().strip().startswith("{")
