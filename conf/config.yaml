@@ -33,5 +33,7 @@ hydra:
       tactile_jax.run:   # one line per job: run programs compiled (see <job>/run.log)
         level: INFO
   callbacks:
+    sweep_check:       # every job of a -m sweep is validated before the first one starts
+      _target_: tactile_jax.experiment.SweepCheck
     sweep_table:
       _target_: tactile_jax.experiment.SweepTable

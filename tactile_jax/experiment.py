@@ -34,6 +34,7 @@ import csv
 import dataclasses
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -778,8 +779,51 @@ def combine_summaries(sweep_dir: str | os.PathLike, out: str | os.PathLike | Non
     return text
 
 
-try:  # a hydra callback that writes the combined table when a multirun ends
+def sweep_errors(config) -> list[str]:
+    """Validate every job of a hydra multirun before the first one starts: expand the sweep's
+    overrides (``a=1,2 b=x,y``: the four combinations, as hydra's basic sweeper does), compose
+    each job's config and check it with :func:`experiment_from_config`. Returns one line per
+    invalid job, naming its overrides and the field; empty when every job is valid."""
+    import itertools
+
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+
+    task = list(OmegaConf.to_container(config.hydra.overrides.task, resolve=False))
+    parsed = OverridesParser.create().parse_overrides(task)
+    choices = [[f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()] if o.is_sweep_override()
+               else [o.input_line] for o in parsed]
+    loader = GlobalHydra.instance().config_loader()
+    errors = []
+    for job in itertools.product(*choices):
+        cfg = loader.load_sweep_config(config, list(job))
+        plain = OmegaConf.to_container(cfg, resolve=False)
+        plain.pop("hydra", None)
+        plain = OmegaConf.to_container(OmegaConf.create(plain), resolve=True)
+        if plain.get("experiment", {}).get("kind") == "descriptors":     # Fig. A1: no runs to check
+            continue
+        try:
+            experiment_from_config(plain)
+        except ConfigError as e:
+            errors.append(f"{' '.join(job) or '(defaults)'}: {e}")
+    return errors
+
+
+try:  # hydra callbacks: check every job of a multirun before the first; the combined table at the end
     from hydra.experimental.callback import Callback as _Callback
+
+    class SweepCheck(_Callback):
+        """``hydra.callbacks.sweep_check._target_: tactile_jax.experiment.SweepCheck``: before a
+        ``-m`` sweep runs its first job, every job's config is validated; one invalid job stops
+        the sweep before any work (exit status 2), with one line per invalid job."""
+
+        def on_multirun_start(self, config, **kwargs) -> None:
+            errors = sweep_errors(config)
+            if errors:
+                print(f"config error: {len(errors)} job(s) of this sweep cannot run, so none was started:\n"
+                      + "\n".join(f"  {e}" for e in errors), file=sys.stderr)
+                raise SystemExit(2)
 
     class SweepTable(_Callback):
         """``hydra.callbacks.sweep_table._target_: tactile_jax.experiment.SweepTable``: after
