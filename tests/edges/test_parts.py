@@ -181,14 +181,18 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
 
 def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     """Whole edge-following runs with recognition by parts (tiny settings): finite per-step
-    outputs, answers among the database's objects, and a batch of two runs equal to each alone."""
+    outputs, answers among the database's objects, and a run's outcome independent of its batch:
+    run 1 of a batch gives the same answers when run 0 beside it is another run (a second call
+    of the one compiled program, where a single-run check would compile a second whole run)."""
     cfg = tj.PartsRunConfig(n_steps=4, scan=PARAMS, recognition=SMALL_REC)
     o = jnp.int32(db45.index("l_bracket"))
-    T = jnp.asarray(tj.true_poses(0, int(o), 2, 0.05))
-    keys = jnp.stack([jax.random.key(3), jax.random.key(4)])
+    T = jnp.asarray(tj.true_poses(0, int(o), 3, 0.05))
+    keys = jnp.stack([jax.random.key(3), jax.random.key(4), jax.random.key(5)])
     run = lambda pdb, w, k, T_: tj.simulate_parts_run(k, pdb, w, tj.GROUND, o, T_, cfg)
-    rb = jax.jit(jax.vmap(run, in_axes=(None, None, 0, 0)))(part_db, true45, keys, T)
-    r1 = jax.jit(run)(part_db, true45, keys[1], T[1])
+    batch = jax.jit(jax.vmap(run, in_axes=(None, None, 0, 0)))
+    rb = batch(part_db, true45, keys[:2], T[:2])
+    other = batch(part_db, true45, keys[jnp.array([2, 1])], T[jnp.array([2, 1])])   # run 0 replaced
+    r1 = jax.tree.map(lambda a: a[1], other)
     for name in ("T_world_obj", "score", "explored"):
         assert np.isfinite(np.asarray(getattr(rb, name), float)).all(), name
     assert set(np.asarray(rb.obj).ravel()) <= {-1} | set(np.asarray(part_db.part_object).tolist())

@@ -64,7 +64,11 @@ def test_runs_do_not_depend_on_their_batch(db45, rng):
     with_c = f(db45, jnp.arange(2), stack(obs_c, obs_b))
     for x, y in zip(with_a, with_c):
         np.testing.assert_array_equal(np.asarray(x)[1], np.asarray(y)[1])
-    alone = jax.jit(run)(db45, 1, obs_b)                  # unbatched: same object, pose up to round-off
+    # unbatched, through the shared init and step programs (compiled once for the estimator
+    # tests): the same object, the pose up to round-off
+    k_init, k_step = jax.random.split(jax.random.fold_in(base, 1))
+    _, info = step_program(db45, k_step, init_program(db45, k_init, obs_b), obs_b)
+    alone = (info.obj, info.T_world_obj)
     assert int(alone[0]) == int(with_a[0][1]) == db45.index("sphere")
     assert _adds(db45, db45.index("sphere"), np.asarray(alone[1]), np.asarray(with_a[1][1])) < 1e-3
 

@@ -47,6 +47,9 @@ def test_inside_grid_against_kdtree_all_objects(db45, rng):
 
 def test_outside_grid_is_a_tight_lower_bound(db45, rng):
     """Acceptance: outside the grid, never above the truth and never a cell below it."""
+    # one program for every object: the queries keep one shape, and those inside the grid are
+    # dropped after the call
+    dist = jax.jit(jax.vmap(field_distance, in_axes=(None, 0)))
     for i in range(0, 45, 4):
         fld = select(db45.field, i)
         cloud = db45.fine_cloud(i)
@@ -54,9 +57,10 @@ def test_outside_grid_is_a_tight_lower_bound(db45, rng):
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
         q = cloud.mean(0) + dirs * rng.uniform(0.05, 0.6, (6000, 1))
         u = (q - np.asarray(fld.origin)) / float(fld.cell)
-        q = q[((u < 0) | (u > fld.dist.shape[-1] - 1)).any(1)]
+        outside = ((u < 0) | (u > fld.dist.shape[-1] - 1)).any(1)
+        est = np.asarray(dist(fld, jnp.asarray(q, jnp.float32)))[outside]
+        q = q[outside]
         truth = cKDTree(cloud).query(q)[0]
-        est = np.asarray(jax.vmap(lambda p: field_distance(fld, p))(jnp.asarray(q, jnp.float32)))
         assert np.all(est <= truth + 1e-5)
         relevant = truth < D_OUTLIER                                # where eq. 5 is not saturated
         assert relevant.sum() > 100

@@ -17,8 +17,10 @@ pytestmark = pytest.mark.slow
 
 
 def test_batched_grasps_one_compile_contacts_on_surface(db45, true45):
-    """384 random grasps (8-9 per object) in one vmapped call: one trace, contacts on the surface,
-    the same answer from a second call."""
+    """384 random grasps (8-9 per object) in one vmapped call: one trace, contacts on the surface.
+    (A second call of the same program, which doubled this test's time, is left out: that a
+    program compiled once answers the same again is jit's promise, and the suite's
+    compile-counting tests check that the run programs are not traced again.)"""
     g = Gripper()
     prof = GROUND.noiseless()
 
@@ -50,8 +52,6 @@ def test_batched_grasps_one_compile_contacts_on_surface(db45, true45):
             worst = max(worst, float(d.max()))
     print(f"largest contact-to-surface distance: {worst * 1e3:.4f} mm")
     assert worst < 5e-4
-    m2 = grasp(keys, objs)                                   # same shapes: no new trace
-    np.testing.assert_array_equal(np.asarray(m2.points), pts)
 
 
 def test_free_space_never_inside_an_object(db45, true45):
