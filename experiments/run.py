@@ -53,7 +53,13 @@ def main(cfg: DictConfig) -> None:
         print(f"config error: {e}", file=sys.stderr)
         raise SystemExit(2)
     before = tj.run_program_stats()
-    tj.run_experiment(exp, out)
+    try:
+        tj.run_experiment(exp, out)
+    except (tj.ConfigError, tj.MeshLoadError, tj.RecordError, tj.FolderBusy) as e:
+        # checked before any work (a database object, a mesh, a record, a busy folder): the
+        # message names what to fix, so no traceback
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2)
     after = tj.run_program_stats()
     # one line per job in <job>/run.log: a sweep over real values, seeds or profiles at fixed
     # shapes compiles its run program in the first job only (the jobs share this process)

@@ -58,7 +58,7 @@ from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pos
 from .descriptiveness import descriptiveness, run_descriptiveness
 from .config import ConfigError, from_dict, static_part, to_dict, traced
 from .compile_cache import compilation_cache_dir, enable_compilation_cache
-from .experiment import (ExperimentConfig, RecordError, Variant, combine_summaries, experiment_from_config,
+from .experiment import (ExperimentConfig, FolderBusy, RecordError, Variant, combine_summaries, experiment_from_config,
                          load_experiment_database, read_chunk, read_records, run_experiment,
                          run_program_stats, summarise, true_poses)
 from .runs import (ESTIMATORS, STRATEGIES, PartsRunConfig, PartsRunResult, RunConfig, RunResult,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import time
 from pathlib import Path
@@ -57,7 +58,18 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+class _NotSkipped(logging.Filter):
+    """The CLI prints each skipped file itself (with the table); the library's warning of the
+    same line would print it twice."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("skipped ")
+
+
 def _load(a) -> ObjectDatabase:
+    db_log = logging.getLogger("tactile_jax.objects.database")
+    if not any(isinstance(f, _NotSkipped) for f in db_log.filters):
+        db_log.addFilter(_NotSkipped())
     opts = LoadOptions(scale=a.scale, max_extent=a.max_extent, center=not a.no_center, max_size=a.max_size)
     return load_database(a.objects, folder=a.folder, params=DatabaseParams(seed=a.seed), out=a.out,
                          load_options=opts, skip_bad=a.skip_bad, progress=not a.quiet,

@@ -47,7 +47,7 @@ import numpy as np
 from .config import ConfigError, check_number, from_dict, static_part, to_dict, traced
 from .estimation.batch_ransac import PAPER_CASES
 from .estimation.bricppf import BRICPPFParams
-from .files import write_atomic, write_json_atomic, write_text_atomic
+from .files import FolderBusy, folder_lock, write_atomic, write_json_atomic, write_text_atomic
 from .objects.database import DatabaseParams
 from .objects.meshio import LoadOptions
 from .metrics import ADDS_QUERY_POINTS, POSE_ERROR_CAP, pose_error, pose_error_symmetric, mean_ci, rate_ci
@@ -446,11 +446,20 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
     be the experiment's). ``devices``: the devices to shard runs over (default: all local
     devices). ``max_chunks``: stop after computing this many chunks (a time-boxed session; the
     next call goes on). Ends with :func:`summarise` (``plot=False``: tables only, no figure).
+
+    One process at a time works in ``out_dir``: a second one raises :class:`FolderBusy` at once,
+    naming the first one's pid.
     """
+    out = Path(out_dir)
+    # one process per folder: a second one is refused at once instead of redoing the same work
+    with folder_lock(out, f"experiment {exp.name!r}"):
+        return _run_experiment(exp, out, db, progress, devices, max_chunks, plot)
+
+
+def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     from jax.sharding import Mesh
     from .sensing import PROFILES, Gripper, PAD_72, PAD_324, true_geometry_from_database
 
-    out = Path(out_dir)
     _check_out_dir(out, exp)
     rec_dir = out / "records"
     rec_dir.mkdir(exist_ok=True)

@@ -10,12 +10,14 @@ same file removes the ones whose process is gone.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
 from typing import IO, Any, Callable
 
-__all__ = ["write_atomic", "write_text_atomic", "write_json_atomic", "check_writable_dir"]
+__all__ = ["write_atomic", "write_text_atomic", "write_json_atomic", "check_writable_dir", "FolderBusy",
+           "folder_lock"]
 
 
 def write_atomic(path: str | os.PathLike, write: Callable[[IO], Any], mode: str = "wb") -> Path:
@@ -82,3 +84,39 @@ def check_writable_dir(path: str | os.PathLike, what: str) -> Path:
         raise PermissionError(f"{what} {path} cannot be written ({e.strerror or e}): make it writable, "
                               f"or choose another folder") from e
     return path
+
+
+class FolderBusy(RuntimeError):
+    """Another process holds the folder's lock (:func:`folder_lock`)."""
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | os.PathLike, what: str = "an experiment"):
+    """Hold ``<folder>/.lock`` for one process at a time, or raise :class:`FolderBusy` at once,
+    naming the process that holds it: two processes computing the same results in one folder
+    would both do all the work. The lock is the operating system's (``flock``), so a killed
+    process leaves no stale lock. Where ``fcntl`` is missing (Windows) nothing is locked."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    with open(folder / ".lock", "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            pid = f.read().strip() or "unknown"
+            raise FolderBusy(f"{folder}: another process (pid {pid}) is running {what} in this folder; "
+                             "wait for it to finish (this command then resumes its results), or give "
+                             "this run another folder (hydra.run.dir=...)") from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)

@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from ..config import check_number, param_tree
+from ..geometry.clouds import masked_cloud
 from ..geometry.fpfh import fpfh
 from ..geometry.neighbors import radius_neighbors
 from ..geometry.normals import estimate_normals, orient_normals
@@ -226,6 +227,7 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
       key: PRNG key (split into triplet, registration and evaluation sub-keys).
       db: the :class:`~tactile_jax.ObjectDatabase`.
     """
+    points, mask = masked_cloud(points, mask, "batch_ransac: points")
     k_sub, k_tri, k_reg, k_eval = jax.random.split(key, 4)
     points, mask = random_valid_subset(k_sub, points, mask, params.cloud_points)
     feats = cloud_features(points, mask, params)

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..config import check_number, param_tree, static_field
+from ..geometry.clouds import masked_cloud
 from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
 from .icp import icp
 from .likelihood import log_contact_likelihood, log_free_likelihood
@@ -190,6 +191,8 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     """:func:`step`, also returning the step's Batch RANSAC hypotheses (lines 11-14), all N·R of
     them with their weights: (state, info, Hypotheses). Recognition by parts keeps each part's
     best pose from them (:mod:`.part_recognition`)."""
+    obs = Observation(*masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts"),
+                      *masked_cloud(obs.free, obs.free_mask, "Observation.free"))
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = jax.random.split(key, 5)
     pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)

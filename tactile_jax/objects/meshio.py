@@ -110,9 +110,16 @@ def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> 
     if size == 0:
         raise MeshLoadError(path, "empty: the file has 0 bytes")
     try:
-        loaded = trimesh.load(str(path), force="mesh", process=False)
+        # every format loads as a scene; its meshes become one, placed as in the scene (what
+        # trimesh.load(force="mesh") does), and a scene of several meshes says so
+        scene = trimesh.load_scene(str(path), process=False)
+        n_meshes = sum(isinstance(g, trimesh.Trimesh) for g in scene.geometry.values())
+        loaded = scene.to_mesh()
     except Exception as e:  # trimesh raises many types for broken files
         raise MeshLoadError(path, f"unreadable: {type(e).__name__}: {e}") from e
+    if n_meshes > 1:
+        log.warning("%s: a scene of %d meshes, merged into one object as placed in the scene; to get "
+                    "one object per mesh, export each to its own file", path, n_meshes)
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshLoadError(path, "empty: no triangle geometry in the file")
     v = np.asarray(loaded.vertices, np.float64)

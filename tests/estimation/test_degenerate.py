@@ -6,6 +6,7 @@ experiment's program.)"""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from tactile_jax.estimation import Observation, best, dead_state
 
@@ -49,3 +50,22 @@ def test_estimators_stay_finite_on_degenerate_clouds(db45, rng):
         if case != "noise":
             # no non-collinear triplet of interior points: no hypothesis, answered as "unknown"
             assert int(info.obj) == -1 and int(o) == -1, case
+
+
+def test_a_cloud_with_no_slots_is_an_empty_cloud(db45):
+    """A (0, 3) cloud (was: an IndexError inside Batch RANSAC's gather) means what an all-False
+    mask means: both estimators trace (eval_shape: shapes only, nothing compiled) and return
+    their usual outputs; a wrong shape is an error naming the argument."""
+    from tactile_jax.estimation import batch_ransac, init
+    from tactile_jax.geometry.clouds import masked_cloud
+    none = (np.zeros((0, 3), np.float32), np.zeros((0,), bool))
+    p, m = masked_cloud(*none)
+    assert p.shape == (1, 3) and m.shape == (1,) and not bool(m.any())
+    h = jax.eval_shape(lambda k: batch_ransac(k, db45, *none, PARAMS.ransac), jax.random.key(0))
+    assert h.T_world_obj.shape == (PARAMS.ransac.n_triplets * PARAMS.ransac.n_registrations, 4, 4)
+    s = jax.eval_shape(lambda k: init(k, db45, Observation(*none, *none), PARAMS), jax.random.key(0))
+    assert s.T_world_obj.shape == (PARAMS.n_particles, 4, 4)
+    with pytest.raises(ValueError, match=r"batch_ransac: points: a cloud must be \(M, 3\), got shape \(5, 2\)"):
+        batch_ransac(jax.random.key(0), db45, np.zeros((5, 2), np.float32), np.ones(5, bool), PARAMS.ransac)
+    with pytest.raises(ValueError, match=r"Observation.contacts: the mask must be \(5,\)"):
+        init(jax.random.key(0), db45, Observation(np.zeros((5, 3), np.float32), np.ones(4, bool), *none), PARAMS)

@@ -151,3 +151,45 @@ def test_mesh_sizes(tmp_path, caplog, case, sides, options, message):
         m = tj.load_mesh(p, tj.LoadOptions(**options))
         assert m.extents.max() == pytest.approx(max(sides) * options.get("scale", 1.0), rel=1e-6)
         assert ("s_obj_max" in caplog.text) == (m.extents.max() > 0.2)
+
+
+def test_skip_bad_reports_each_skipped_file_once(tmp_path, capsys):
+    """Issue 22, case 9: ``--skip-bad`` printed each skipped file twice (the library's warning and
+    the CLI's report)."""
+    import logging
+
+    import trimesh
+
+    from tactile_jax import db as db_cli
+    mesh = tmp_path / "meshes"
+    mesh.mkdir()
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(mesh / "box.stl")
+    (mesh / "bad.stl").write_bytes(b"\x00garbage")
+    logging.getLogger().addHandler(h := logging.StreamHandler())    # the warning would print here
+    try:
+        assert db_cli.main(["build", "--folder", str(mesh), "--out", str(tmp_path / "c"), "--skip-bad", "-q"]) == 0
+    finally:
+        logging.getLogger().removeHandler(h)
+    err = capsys.readouterr()
+    assert (err.out + err.err).count("bad.stl") == 1, err
+
+
+def test_a_scene_of_several_meshes_is_merged_with_a_note(tmp_path, caplog):
+    """Issue 22, case 9: a GLB scene of several meshes became one object without a word."""
+    import logging
+
+    import trimesh
+    scene = trimesh.Scene()
+    scene.add_geometry(trimesh.creation.box((0.05, 0.05, 0.05)))
+    scene.add_geometry(trimesh.creation.icosphere(radius=0.02),
+                       transform=trimesh.transformations.translation_matrix([0.06, 0.0, 0.0]))
+    scene.export(tmp_path / "two.glb")
+    with caplog.at_level(logging.WARNING):
+        m = tj.load_mesh(tmp_path / "two.glb")
+    assert "two.glb: a scene of 2 meshes, merged into one object" in caplog.text
+    assert m.extents[0] == pytest.approx(0.105, abs=1e-6)               # placed as in the scene
+    caplog.clear()
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(tmp_path / "one.glb")
+    with caplog.at_level(logging.WARNING):
+        tj.load_mesh(tmp_path / "one.glb")
+    assert "scene of" not in caplog.text

@@ -119,3 +119,29 @@ def test_a_failed_run_does_not_claim_its_folder(tmp_path):
     _chunk(out, "v__mug__00000-00001", [0, 1])
     with pytest.raises(tj.ConfigError, match="another configuration"):
         tj.run_experiment(exp("third"), out, progress=False)
+
+
+def test_a_second_process_on_the_same_folder_is_refused_at_once(tmp_path):
+    """Issue 22, case 9: two identical commands on one folder both computed everything. Now the
+    second is refused before any work (here the database is never loaded: its folder does not
+    exist, which would be the error otherwise), naming the first one's pid; once the first is
+    gone (even killed: the lock is the OS's), the folder is free."""
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "out"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom tactile_jax.files import folder_lock\n"
+                               "with folder_lock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(120)",
+                               str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        exp = tj.experiment_from_config({"db": {"folder": str(tmp_path / "no-such-meshes")},
+                                         "experiment": {"name": "x", "objects": ["mug"]}})
+        with pytest.raises(tj.FolderBusy, match=rf"another process \(pid {holder.pid}\) is running experiment 'x'"):
+            tj.run_experiment(exp, out, progress=False)
+        assert not (out / "experiment.json").exists()                 # nothing was claimed
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    with pytest.raises(Exception, match="no-such-meshes"):             # free again: the real error
+        tj.run_experiment(exp, out, progress=False)
