@@ -151,6 +151,12 @@ def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> 
     problem = _size_problem(L, options)
     if problem:
         raise MeshLoadError(path, problem)
+    # thickness along the vertices' flattest direction (any orientation, not only an axis)
+    v = np.asarray(mesh.vertices) - np.asarray(mesh.vertices).mean(0)
+    thin_axis = np.linalg.svd(v, full_matrices=False)[2][-1]
+    if np.ptp(v @ thin_axis) <= 1e-6 * L:
+        raise MeshLoadError(path, "flat: all vertices lie in one plane, so the object has no volume to "
+                                  "touch or scan; model a plate as a thin box")
     if L > S_OBJ_MAX:
         log.warning("%s: the longest side is %.2f m, over the paper's largest object (s_obj_max = %.2f m); "
                     "accepted", path, L, S_OBJ_MAX)
