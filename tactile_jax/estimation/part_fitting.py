@@ -120,28 +120,35 @@ def top_matches(part: jax.Array, T_world_part: jax.Array, score: jax.Array, t: i
     return jnp.where(ok, part[i], -1), T_world_part[i], w
 
 
-def top_distinct_parts(part: jax.Array, T_world_part: jax.Array, score: jax.Array, k: int):
+def best_of_each_part(part: jax.Array, T_world_part: jax.Array, score: jax.Array, n_parts: int):
+    """For every part p < ``n_parts`` (static), its highest-scoring live entry (finite score,
+    part ≥ 0; ties go to the lower index): its pose (P, 4, 4), its score (P,) (−inf for a part
+    with no entry) and whether it has one (P,). part, score: (n,); T_world_part: (n, 4, 4)."""
+    live = jnp.isfinite(score) & (part >= 0)
+    of_part = (part[None, :] == jnp.arange(n_parts)[:, None]) & live[None, :]            # (P, n)
+    s = jnp.where(of_part, score[None, :], -jnp.inf)
+    j = jnp.argmax(s, axis=1)
+    return T_world_part[j], jnp.max(s, axis=1), jnp.any(of_part, axis=1)
+
+
+def top_distinct_parts(part: jax.Array, T_world_part: jax.Array, score: jax.Array, k: int, n_parts: int):
     """The k best *distinct* parts among one region's particles, ranked by each part's best
-    particle: part ids (k,) (−1 where fewer than k distinct live parts exist) and the pose of
-    that best particle (k, 4, 4).
+    particle (:func:`best_of_each_part`): part ids (k,) (−1 where fewer than k distinct live
+    parts exist) and the pose of that best particle (k, 4, 4).
 
     After resampling a region's particles cluster on a few parts, so the top particles are mostly
     copies of one part; the paper's "correct part ranked in the top five" (§6.2.2, Fig. 19)
-    ranks parts. part, score: (n_p,); T_world_part: (n_p, 4, 4).
+    ranks parts. part, score: (n_p,); T_world_part: (n_p, 4, 4); n_parts: the part database's
+    size P (static).
     """
-    n = score.shape[0]
-    live = jnp.isfinite(score) & (part >= 0)
-    s = jnp.where(live, score, -jnp.inf)
-    i = jnp.arange(n)
-    # particle j is its part's representative when no particle of the same part beats it
-    # (ties go to the lower index)
-    beats = (part[None, :] == part[:, None]) & live[None, :] & (
-        (s[None, :] > s[:, None]) | ((s[None, :] == s[:, None]) & (i[None, :] < i[:, None])))
-    rep = live & ~jnp.any(beats, axis=1)
-    k = min(k, n)
-    top_s, j = jax.lax.top_k(jnp.where(rep, s, -jnp.inf), k)
+    T_best, s_best, _ = best_of_each_part(part, T_world_part, score, n_parts)
+    k = min(k, part.shape[0])                                    # at most one part per entry
+    if k > n_parts:                                              # fewer parts than asked: −1 after them
+        s_best = jnp.concatenate([s_best, jnp.full(k - n_parts, -jnp.inf, s_best.dtype)])
+    top_s, j = jax.lax.top_k(s_best, k)
     ok = jnp.isfinite(top_s)
-    return jnp.where(ok, part[j], -1), T_world_part[j]
+    j_part = jnp.minimum(j, n_parts - 1)
+    return jnp.where(ok, j, -1).astype(jnp.int32), T_best[j_part]
 
 
 def placement_delta(T_world_obj: jax.Array, T_obj_part: jax.Array, T_world_part: jax.Array) -> jax.Array:

@@ -36,7 +36,8 @@ from .batch_ransac import random_valid_subset
 from .bricppf import BRICPPFParams, Observation, ParticleState, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood
 from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, best_hypothesis,
-                           overlap_fraction, part_fitting, region_recognised, top_distinct_parts, top_matches)
+                           best_of_each_part, overlap_fraction, part_fitting, region_recognised,
+                           top_distinct_parts, top_matches)
 
 
 @param_tree
@@ -97,14 +98,6 @@ def init_slots(params: PartRecognitionParams, n_parts: int) -> RegionSlots:
                        jnp.tile(jnp.eye(4), (G, n_parts, 1, 1)), jnp.zeros((G, n_parts), bool))
 
 
-def _best_of_each_part(part: jax.Array, T: jax.Array, score: jax.Array, P: int):
-    """Per part p < P, the highest-scoring entry with part == p: T (P, 4, 4), has (P,) bool."""
-    live = jnp.isfinite(score) & (part >= 0)
-    of_part = (part[None, :] == jnp.arange(P)[:, None]) & live[None, :]                    # (P, n)
-    j = jnp.argmax(jnp.where(of_part, score[None, :], -jnp.inf), axis=1)
-    return T[j], jnp.any(of_part, axis=1)
-
-
 def update_part_memory(key: jax.Array, part_T: jax.Array, part_seen: jax.Array, particles: ParticleState,
                        hypotheses, contacts: jax.Array, region_mask: jax.Array, part_db,
                        params: PartRecognitionParams):
@@ -122,8 +115,9 @@ def update_part_memory(key: jax.Array, part_T: jax.Array, part_seen: jax.Array, 
     d_out = params.bricppf.d_outlier
     score = jax.vmap(lambda o, T_: log_contact_likelihood(part_db.field, o, T_, pc, mc, d_out))
     parts = jnp.arange(P)
-    cands = [(part_T, part_seen), _best_of_each_part(particles.obj, particles.T_world_obj, particles.score, P),
-             _best_of_each_part(hypotheses.obj, hypotheses.T_world_obj, hypotheses.log_w, P)]
+    best = lambda o, T_, s_: best_of_each_part(o, T_, s_, P)[::2]                      # (pose, has)
+    cands = [(part_T, part_seen), best(particles.obj, particles.T_world_obj, particles.score),
+             best(hypotheses.obj, hypotheses.T_world_obj, hypotheses.log_w)]
     T_c = jnp.stack([c[0] for c in cands])                                                # (C, P, 4, 4)
     has = jnp.stack([c[1] for c in cands])                                                # (C, P)
     s_c = jnp.where(has, jax.vmap(lambda T_: score(parts, T_))(T_c), -jnp.inf)
@@ -209,7 +203,7 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
 
     ov, rec = jax.vmap(evaluate)(jnp.arange(G))
     # the reported ranking (Fig. 19): distinct parts, each at its best pose (memory or particle)
-    top_p, top_T = jax.vmap(lambda o, T_, s_: top_distinct_parts(o, T_, s_, params.top_k))(*source)
+    top_p, top_T = jax.vmap(lambda o, T_, s_: top_distinct_parts(o, T_, s_, params.top_k, P))(*source)
     top_p = jnp.where(valid[:, None], top_p, -1)
     info = PartStepInfo(obj, T, weight, valid, n_pts, top_p, top_T, jnp.where(valid, ov, 0.0), rec,
                         member, masks)

@@ -135,7 +135,7 @@ def test_top_distinct_parts_rank_parts_not_particles(seed):
     score[rng.random(n) < 0.2] = -np.inf                          # dead particles
     T = np.tile(np.eye(4, dtype=np.float32), (n, 1, 1))
     T[:, 0, 3] = np.arange(n)                                     # tells the particles apart
-    f = jax.jit(lambda p_, T_, s_: top_distinct_parts(p_, T_, s_, k))
+    f = jax.jit(lambda p_, T_, s_: top_distinct_parts(p_, T_, s_, k, 4 + seed))
     got_p, got_T = map(np.asarray, f(jnp.asarray(part), jnp.asarray(T), jnp.asarray(score)))
     best = {}
     for j in np.argsort(-score, kind="stable"):
@@ -149,7 +149,7 @@ def test_top_distinct_parts_rank_parts_not_particles(seed):
     P = jnp.asarray(np.stack([part, part[::-1]]))
     S = jnp.asarray(np.stack([score, score[::-1]]))
     TT = jnp.asarray(np.stack([T, T[::-1]]))
-    bp, _ = jax.vmap(lambda p_, T_, s_: top_distinct_parts(p_, T_, s_, k))(P, TT, S)
+    bp, _ = jax.vmap(lambda p_, T_, s_: top_distinct_parts(p_, T_, s_, k, 4 + seed))(P, TT, S)
     np.testing.assert_array_equal(np.asarray(bp[0]), got_p)
     np.testing.assert_array_equal(np.asarray(bp[1]), np.asarray(f(P[1], TT[1], S[1])[0]))
 
