@@ -51,6 +51,7 @@ from .files import FolderBusy, folder_lock, write_atomic, write_json_atomic, wri
 from .objects.database import DatabaseParams
 from .objects.meshio import LoadOptions
 from .metrics import ADDS_QUERY_POINTS, POSE_ERROR_CAP, pose_error, pose_error_symmetric, mean_ci, rate_ci
+from .estimation.registry import BUILT_IN
 from .runs import PartsRunConfig, RunConfig, simulate_parts_run, simulate_run
 from .sensing.measure import FusionConfig
 
@@ -419,7 +420,10 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
             _TRACES[0] += 1                      # Python runs here once per trace
             return batched(*a)
 
-        if mesh.devices.size == 1:
+        # an estimator registered from outside the package is not in the package's hash: its
+        # program is traced in every process instead of being read back stale
+        built_in = isinstance(cfg, PartsRunConfig) or cfg.estimator in BUILT_IN
+        if mesh.devices.size == 1 and built_in:
             _RUNNERS[cache_key] = ExportedProgram("run", counted, static)
         else:
             _RUNNERS[cache_key] = jax.jit(counted, out_shardings=NamedSharding(mesh, P("runs")))
@@ -435,6 +439,30 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
                  *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
 
     return call
+
+
+def largest_extent(db) -> float:
+    """The longest bounding-box side (m) over the database's objects (their fine clouds)."""
+    pts, mask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
+    return max(float(np.ptp(p[m], axis=0).max()) for p, m in zip(pts, mask) if m.any())
+
+
+def fit_exploration_radius(db, runs: list, parts_scan=None) -> tuple[list, Any]:
+    """The run configurations with s_obj_max (§4.1.2: the cone strategy's start radius, the
+    free-space box of eq. 4, the part scan's jumps) raised to the database's largest object where
+    that is larger, with a warning saying so; unchanged otherwise (every catalog object is under
+    the paper's 0.20 m). s_obj_max is traced, so this compiles nothing new."""
+    L = largest_extent(db)
+    have = max([r.s_obj_max if isinstance(r, RunConfig) else r.scan.s_obj_max for r in runs]
+               + ([parts_scan.s_obj_max] if parts_scan is not None else []))
+    if L <= have:
+        return runs, parts_scan
+    import warnings
+    warnings.warn(f"the database's largest object is {L:.3f} m, over s_obj_max = {have:.3f} m: exploring "
+                  f"with s_obj_max = {L:.3f} m (cone start radius, free-space box, part-scan jumps)", stacklevel=3)
+    out = [dataclasses.replace(r, s_obj_max=L) if isinstance(r, RunConfig)
+           else dataclasses.replace(r, scan=dataclasses.replace(r.scan, s_obj_max=L)) for r in runs]
+    return out, (dataclasses.replace(parts_scan, s_obj_max=L) if parts_scan is not None else None)
 
 
 def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, progress: bool = True,
@@ -471,10 +499,11 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     world = true_geometry_from_database(db)
     gripper = Gripper(PAD_324 if exp.pads == 324 else PAD_72)
     profile = exp.sensor_profile()
+    run_cfgs, parts_scan = fit_exploration_radius(db, [v.run for v in exp.variants], exp.parts_scan)
     part_db = None
     if exp.by_parts:
         from .edges.parts import load_part_database
-        part_db, report = load_part_database(db, world, profile, exp.parts_scan, exp.seed, progress=progress)
+        part_db, report = load_part_database(db, world, profile, parts_scan, exp.seed, progress=progress)
         write_json_atomic(out / "part_database.json", report)
     devs = list(devices) if devices is not None else jax.local_devices()
     mesh = Mesh(np.array(devs), ("runs",))
@@ -506,7 +535,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
         v = exp.variants[vi]
         o = db.index(name)
         if vi not in runners:
-            runners[vi] = _runner(db, world, gripper, profile, v.run, exp.seed, mesh, part_db)
+            runners[vi] = _runner(db, world, gripper, profile, run_cfgs[vi], exp.seed, mesh, part_db)
         first = vi not in compiled                # this call may compile (or reuse a runner)
         compiled.add(vi)
         n = len(runs)

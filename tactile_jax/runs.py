@@ -19,8 +19,8 @@ import jax
 import jax.numpy as jnp
 
 from .config import param_tree, traced_field
-from .estimation.batch_ransac import batch_ransac, best
-from .estimation.bricppf import BRICPPFParams, Observation, dead_state, step
+from .estimation.bricppf import BRICPPFParams, Observation
+from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .geometry.se3 import check_pose
 from .sensing.fusion import free_space_cloud
@@ -28,7 +28,6 @@ from .sensing.measure import FusionConfig, fuse, init_fused, measure
 from .sensing.world import check_object_index
 
 STRATEGIES = ("random", "cone")
-ESTIMATORS = ("bricppf", "batch_ransac")
 
 
 @param_tree
@@ -40,7 +39,8 @@ class RunConfig:
 
     n_steps: exploration steps (the paper: 40). strategy: ``random`` (the data-collection grasps
     of §6.1.1-6.1.2) or ``cone`` (§4.1.3). tries: grasp retries until an active pad reports
-    contact. estimator: ``bricppf`` or ``batch_ransac``. s_obj_max: §4.1.2 (20 cm).
+    contact. estimator: a registered estimator's name (:mod:`~tactile_jax.estimation.registry`:
+    ``bricppf`` and ``batch_ransac`` built in). s_obj_max: §4.1.2 (20 cm).
     """
 
     n_steps: int = 40
@@ -54,8 +54,8 @@ class RunConfig:
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
             raise ValueError(f"exploration.strategy: {self.strategy!r} is not one of {STRATEGIES}")
-        if self.estimator not in ESTIMATORS:
-            raise ValueError(f"estimator.name: {self.estimator!r} is not one of {ESTIMATORS}")
+        if self.estimator not in estimator_names():
+            get_estimator(self.estimator)             # the error names the known ones
         if self.n_steps < 1 or self.tries < 1:
             raise ValueError(f"run: n_steps and tries must be ≥ 1, got {self.n_steps}, {self.tries}")
 
@@ -114,22 +114,18 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
         obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask)
         return fused, obs, m.valid.any(), k_e
 
-    if config.estimator == "batch_ransac":
-        def body(fused, k):
-            fused, obs, touched, k_e = observe(fused, k)
-            o, T, s = best(batch_ransac(k_e, db, obs.contacts, obs.contact_mask, p.ransac))
-            return fused, (o, T, s, touched, fused.cloud.mask.sum())
+    # the estimator protocol (estimation/registry.py): init before the first step, step per step.
+    # BRICPPF's init is its dead state (the first step initialises it from Batch RANSAC, X_0);
+    # the init key is not one of the steps' keys, so no step's random stream moves
+    est = get_estimator(config.estimator)
 
-        carry = init_fused(centre, config.fusion)
-    else:
-        # every particle starts dead: the first step initialises them from Batch RANSAC (X_0)
-        def body(carry, k):
-            fused, state = carry
-            fused, obs, touched, k_e = observe(fused, k)
-            state, info = step(k_e, state, obs, db, p)
-            return (fused, state), (info.obj, info.T_world_obj, info.score, touched, fused.cloud.mask.sum())
+    def body(carry, k):
+        fused, state = carry
+        fused, obs, touched, k_e = observe(fused, k)
+        state, info = est.step(k_e, state, obs, db, p)
+        return (fused, state), (info.obj, info.T_world_obj, info.score, touched, fused.cloud.mask.sum())
 
-        carry = (init_fused(centre, config.fusion), dead_state(p.n_particles))
+    carry = (init_fused(centre, config.fusion), est.init(jax.random.fold_in(key, config.n_steps), db, p))
     # one scan body for all steps: sensing and the estimator compile once
     _, out = jax.lax.scan(body, carry, jax.random.split(key, config.n_steps))
     return RunResult(out[0].astype(jnp.int32), *out[1:])

@@ -54,3 +54,30 @@ def test_run_config_names_bad_fields():
         RunConfig(strategy="spiral")
     with pytest.raises(ValueError, match="estimator"):
         RunConfig(estimator="icp_only")
+
+
+def test_the_readme_estimator_runs_through_the_protocol(db45, true45):
+    """README's "A new estimator" example, executed as written: registered by one line, it is a
+    valid ``RunConfig.estimator`` and a whole run traces with it (eval_shape: shapes only, no new
+    program compiled). Unknown names and a built-in name to replace are refused, naming them."""
+    import re
+    from pathlib import Path
+
+    from tactile_jax.estimation import Estimator, get_estimator, register_estimator
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = re.search(r"<!-- estimator-example -->\n```python\n(.*?)```", readme, re.S).group(1)
+    ns: dict = {}
+    exec(compile(code, "README.md (estimator example)", "exec"), ns)
+    cfg = ns["config"]
+    assert cfg.estimator == "ransac_memory" and get_estimator("ransac_memory").step is ns["step"]
+    cfg = RunConfig(n_steps=2, tries=1, estimator="ransac_memory", bricppf=SMALL)
+    r = jax.eval_shape(lambda k: simulate_run(k, db45, true45, Gripper(), GROUND, jnp.int32(0), jnp.eye(4), cfg),
+                       jax.random.key(0))
+    assert r.obj.shape == (2,) and r.T_world_obj.shape == (2, 4, 4) and r.score.shape == (2,)
+    with pytest.raises(ValueError, match=r"estimator\.name: 'icp_only' is not one of .*register_estimator"):
+        RunConfig(estimator="icp_only")
+    with pytest.raises(ValueError, match="'bricppf' is built in"):
+        register_estimator("bricppf", get_estimator("batch_ransac"))
+    with pytest.raises(TypeError, match=r"expected an Estimator\(init, step\)"):
+        register_estimator("mine", (ns["init"], ns["step"]))
+    assert isinstance(get_estimator("bricppf"), Estimator)

@@ -7,3 +7,5 @@ from .icp import ICPInfo, icp
 from .likelihood import (contact_error, free_error, log_contact_likelihood, log_free_likelihood,
                          log_likelihood)
 from ..geometry.se3 import clamp_change, inverse, kabsch, so3_exp, so3_log, transform
+from . import reference          # the NumPy/SciPy reference of one step (oracle, baseline)
+from .registry import Estimator, NoState, estimator_names, get_estimator, register_estimator

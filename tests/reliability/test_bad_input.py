@@ -193,3 +193,21 @@ def test_a_scene_of_several_meshes_is_merged_with_a_note(tmp_path, caplog):
     with caplog.at_level(logging.WARNING):
         tj.load_mesh(tmp_path / "one.glb")
     assert "scene of" not in caplog.text
+
+
+def test_the_exploration_radius_follows_the_largest_object(recwarn):
+    """Issue 22, case 2: an object over s_obj_max (accepted with a note at load) is explored with
+    s_obj_max raised to it (the cone's start radius, eq. 4's free-space box, the part scan's
+    jumps); a database within the paper's 0.20 m changes nothing. Traced: no new program."""
+    from tactile_jax.experiment import fit_exploration_radius
+    cube = lambda side: (np.array([[0, 0, 0], [side, side, side], [0, 0, 0]], np.float32), np.array([True, True, False]))
+    big = SimpleNamespace(**dict(zip(("fine_points", "fine_mask"), map(np.stack, zip(cube(0.1), cube(0.45))))))
+    small = SimpleNamespace(**dict(zip(("fine_points", "fine_mask"), map(np.stack, zip(cube(0.1), cube(0.19))))))
+    runs = [tj.RunConfig(), tj.PartsRunConfig()]
+    same, scan = fit_exploration_radius(small, runs, tj.PartScanParams())
+    assert same == runs and scan == tj.PartScanParams() and not recwarn.list
+    with pytest.warns(UserWarning, match=r"largest object is 0\.450 m, over s_obj_max = 0\.200 m"):
+        fitted, scan = fit_exploration_radius(big, runs, tj.PartScanParams())
+    assert fitted[0].s_obj_max == pytest.approx(0.45) and fitted[1].scan.s_obj_max == pytest.approx(0.45)
+    assert scan.s_obj_max == pytest.approx(0.45)
+    assert tj.static_part(fitted[0]) == tj.static_part(runs[0])        # the same compiled program
