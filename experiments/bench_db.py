@@ -48,7 +48,7 @@ def main() -> None:
 
     @jax.jit
     def lookups(fields, ids, p):
-        return jax.vmap(lambda i, x: tj.field_distance(fields, x, obj=i))(ids, p)
+        return jax.vmap(lambda i, x: tj.geometry.field_distance(fields, x, obj=i))(ids, p)
 
     lookups(db.field, ids, p).block_until_ready()
     t0 = time.perf_counter()

@@ -30,7 +30,7 @@ import numpy as np
 import tactile_jax as tj
 from benchlib import emit_table, with_triplet_batch
 
-ref_np = tj.estimation_reference
+ref_np = tj.estimation.reference
 GROUND = tj.GROUND
 
 
@@ -135,7 +135,7 @@ def _observation(db, geom, g, n_grasps=10):
     fused = tj.init_fused(jnp.zeros(3), cfg.fusion)
     for i in range(n_grasps):
         fused = sense(fused, jax.random.key(100 + i))
-    free, fmask = tj.free_space_cloud(fused.occ, fused.cloud, cfg.s_obj_max, cfg.bricppf.res_free)
+    free, fmask = tj.sensing.free_space_cloud(fused.occ, fused.cloud, cfg.s_obj_max, cfg.bricppf.res_free)
     return tj.Observation(fused.cloud.points, fused.cloud.mask, free, fmask)
 
 

@@ -7,7 +7,7 @@ random direction (about ``keep`` of the surface), voxel-filters them at 3 mm (a 
 resolution) and puts them at a random pose. Batch RANSAC (the paper's case, with W = 3000 and
 d_outlier = 20 cm) answers with its maximum-weight hypothesis. A hit is the right object with
 ADD < 5 mm, or ADD-S < 5 mm for an object with a rotational symmetry (found geometrically by
-``tactile_jax.symmetric_objects``). The rates with ADD-S for every object and with ADD for every
+``tactile_jax.metrics.symmetric_objects``). The rates with ADD-S for every object and with ADD for every
 object are printed too. Prints the rates over all trials and the trials that missed.
 """
 
@@ -49,7 +49,7 @@ def main() -> None:
     t0 = time.perf_counter()
     o_est, T_est, _ = map(np.asarray, run(keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
     dt = time.perf_counter() - t0
-    sym = tj.symmetric_objects(db)
+    sym = tj.metrics.symmetric_objects(db)
     print("asymmetric objects (hits need ADD < 5 mm): "
           + ", ".join(n for n, k in zip(db.names, sym) if not k), flush=True)
     hit, hit_s, hit_a, missed = [], [], [], []

@@ -5,88 +5,92 @@ The public API. Experiments and notebooks import only from here.
 Database (§4.2):
     db = tactile_jax.load_database("paper45")      # built once, then cached
     db.summary()
-Geometry kernels (jit, vmap-friendly, one point or one cloud at a time):
-    field_distance, field_nearest, fpfh, estimate_normals, radius_neighbors, ray_cast
+Geometry kernels (jit, vmap-friendly, one point or one cloud at a time), in ``tj.geometry``:
+    field_distance, field_nearest, fpfh, estimate_normals, radius_neighbors, ray_cast, se3
 Simulated sensing (§3, §4.1), one grasp at a time (vmap over grasps):
     gripper = tactile_jax.Gripper(); world = tactile_jax.true_geometry_from_database(db)
     m = tactile_jax.measure(key, gripper, world, tactile_jax.GROUND, obj, T_world_obj, T_cmd_eef)
     fused = tactile_jax.fuse(tactile_jax.init_fused(centre), m, gripper)
 Exploration: random_pad_grasp, cone_pad_grasp (pad first, as the paper), steer_until_contact;
     random_wrist_pose, cone_wrist_pose (palm first).
-Estimation: log_likelihood (eq. 5-10), kabsch, icp, batch_ransac (§4.3.2) and best_hypothesis,
-    bricppf_init / bricppf_step / bricppf_dead_state (Algorithm 1) with BRICPPFParams;
-    estimation_reference: the NumPy/SciPy reference of one estimator step (oracle, baseline).
+Estimation: batch_ransac (§4.3.2) and best_hypothesis, bricppf_init / bricppf_step (Algorithm 1)
+    with BRICPPFParams; ``tj.estimation``: log_likelihood (eq. 5-10), icp, kabsch, the part
+    fitting of §5 and ``tj.estimation.reference``, the NumPy/SciPy reference of one step.
 Runs: simulate_run(key, db, world, gripper, profile, obj, T_world_obj, RunConfig(...)), one whole
     exploration run (sensing, fusion, estimator per step) as one scan; vmap it over runs.
 Experiments (§6): experiment_from_config (a composed hydra config -> ExperimentConfig),
     run_experiment (sharded over local devices, incremental, resumable), summarise,
     combine_summaries (one table over a sweep); from_dict / ConfigError for validated configs;
-    descriptiveness / run_descriptiveness (Fig. A1: Spin Image, PFH, FPFH over 19 shapes).
-Edges and parts (§5): canny / sobel / pad_edges on tactile images, follow_edges (edge following
-    with one 324-sensel pad), scan_object / build_part_database (the part database of §5.2),
-    part_fitting (Algorithms 2-3, eq. 11-12) with PartMatches / PartFittingParams,
-    overlap_fraction and region_recognised (part match evaluation); parts_step: one step of
-    region segmentation, BRICPPF per region against the parts, evaluation and part fitting;
-    simulate_parts_run(key, part_db, world, profile, obj, T_world_obj, PartsRunConfig(...)): one
-    edge-following run with recognition by parts and the feedback of Fig. 10 (vmap over runs).
-    load_part_database (built once, cached); part_fit_matrix / part_ambiguity / tie_chance: which
-    parts a region of another part also fits, and the top-5 rate a tie among them allows.
+    ``tj.descriptiveness`` (Fig. A1: Spin Image, PFH, FPFH over 19 shapes).
+Recognition by parts (§5): simulate_parts_run(key, part_db, world, profile, obj, T_world_obj,
+    PartsRunConfig(...)), one edge-following run with recognition by parts and the feedback of
+    Fig. 10 (vmap over runs); load_part_database (built once, cached). ``tj.edges``: tactile edge
+    detection (canny, sobel, pad_edges), edge following, the part database's scan and the
+    congruence of parts (part_fit_matrix, part_ambiguity, tie_chance); ``tj.estimation``:
+    part fitting (Algorithms 2-3, eq. 11-12) and parts_step.
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
-    (ADD-S), rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
+    (ADD-S), pose_hit, rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
+
+Only the names in ``__all__`` are the top-level API; everything else is reached through its
+stage's namespace (``tj.geometry``, ``tj.objects``, ``tj.sensing``, ``tj.exploration``,
+``tj.estimation``, ``tj.edges``, ``tj.metrics``, ``tj.config``, ``tj.files``).
 """
 
-from .geometry import (FPFH_DIM, DistanceField, Triangles, build_distance_field, estimate_normals,
-                       field_distance, field_nearest, fpfh, orient_normals, radius_neighbors,
-                       radius_neighbors_kdtree, ray_cast, ray_cast_many, spfh,
-                       triangles_from_mesh, voxel_filter)
-from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, LoadReport, MeshLoadError,
-                      ObjectDatabase, ScannerConfig, build_database, default_cache_dir,
-                      display_name, load_cached, load_database, load_folder, load_mesh,
-                      make_object, make_subset, object_names, partial_view)
-
-from .estimation import (PAPER_CASES, BRICPPFParams, Hypotheses, ICPInfo, Observation,
-                         ParticleState, RansacParams, StepInfo, batch_ransac, icp, kabsch,
-                         log_likelihood)
-from .estimation import reference as estimation_reference
+from . import config, files, geometry, metrics, objects, sensing, exploration, estimation, edges
+from . import descriptiveness, experiment, runs   # viz (matplotlib): import tactile_jax.viz
+from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, MeshLoadError, ObjectDatabase,
+                      ScannerConfig, build_database, load_database, load_mesh, make_object, make_subset,
+                      object_names, partial_view)
+from .sensing import (GROUND, PAD_324, PROFILES, UNDERWATER, Gripper, SensorProfile,
+                      true_geometry_from_database)
+from .sensing.measure import fuse, init_fused, measure
+from .exploration import (cone_directions, cone_pad_grasp, cone_wrist_pose, random_pad_grasp,
+                          random_wrist_pose, steer_until_contact)
+from .estimation import (PAPER_CASES, BRICPPFParams, Hypotheses, Observation, ParticleState, RansacParams,
+                         StepInfo, batch_ransac)
 from .estimation import best as best_hypothesis
-from .estimation import dead_state as bricppf_dead_state
 from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
-from .metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error, pose_error_symmetric,
-                      pose_hit, symmetric_objects, symmetry_of_points,
-                      rate_ci)
-from .descriptiveness import descriptiveness, run_descriptiveness
+from .runs import PartsRunConfig, PartsRunResult, RunConfig, RunResult, simulate_parts_run, simulate_run
+from .edges.parts import PartScanParams, load_part_database
+from .metrics import confusion_matrix, mean_ci, pose_error, pose_error_symmetric, pose_hit, rate_ci
 from .config import ConfigError, from_dict, static_part, to_dict, traced
 from .compile_cache import compilation_cache_dir, enable_compilation_cache
-from .experiment import (ExperimentConfig, FolderBusy, RecordError, Variant, combine_summaries, experiment_from_config,
-                         load_experiment_database, read_chunk, read_records, run_experiment,
+from .experiment import (ExperimentConfig, FolderBusy, RecordError, Variant, combine_summaries,
+                         experiment_from_config, load_experiment_database, read_records, run_experiment,
                          run_program_stats, summarise, true_poses)
-from .runs import (ESTIMATORS, STRATEGIES, PartsRunConfig, PartsRunResult, RunConfig, RunResult,
-                   simulate_parts_run, simulate_run)
-from .exploration import (GraspPlan, cone_directions, cone_pad_grasp, cone_wrist_pose,
-                          random_pad_grasp, random_wrist_pose, steer_until_contact, widest_cone)
-from .sensing import (GROUND, PAD_72, PAD_324, PROFILES, UNDERWATER, Grasp, Gripper, PadSpec,
-                      SensorProfile, TrueGeometry, approach, build_true_geometry, close_fingers,
-                      true_geometry_from_database)
-from .sensing.fusion import ContactCloud, Occupancy, free_space_cloud
-from .sensing.measure import FusionConfig, Fused, Measurement, fuse, init_fused, measure
-
-from .edges import (EdgeParams, EdgeSplitParams, EdgeState, FollowParams, PadEdges, canny, follow_edges,
-                    follow_step, init_follow, pad_edges, press_aligned, sobel, split_at_corners)
-from .edges.parts import (Part, PartDatabase, PartScanParams, assemble_part_database,
-                          build_part_database, load_part_database, parts_from_scan, scan_object)
-from .edges.congruence import (part_ambiguity, part_fit_matrix, part_fit_residual, part_surface_subsets,
-                               tie_chance)
-from .estimation.part_fitting import (PartFittingParams, PartHypotheses, PartMatches,
-                                      best_hypothesis as best_part_hypothesis, check_part_placement,
-                                      overlap_fraction, part_fitting, region_recognised, top_distinct_parts,
-                                      top_matches)
-
-from .estimation.part_recognition import (PartRecognitionParams, PartStepInfo, RegionSlots, init_slots,
-                                          parts_step, segment_regions)
 
 __version__ = "0.1.0"
 
 enable_compilation_cache()          # on by default; TACTILE_JAX_COMPILE_CACHE=off turns it off
 
-__all__ = [name for name in dir() if not name.startswith("_")]
+__all__ = [
+    # the database (§4.2)
+    "load_database", "build_database", "load_mesh", "ObjectDatabase", "DatabaseParams", "ScannerConfig",
+    "LoadOptions", "MeshLoadError", "object_names", "make_object", "make_subset", "partial_view",
+    "SUBSETS", "S_OBJ_MAX",
+    # the simulated hand, its sensing and exploration (§3, §4.1)
+    "Gripper", "PAD_324", "SensorProfile", "GROUND", "UNDERWATER", "PROFILES",
+    "true_geometry_from_database", "measure", "fuse", "init_fused",
+    "random_pad_grasp", "cone_pad_grasp", "random_wrist_pose", "cone_wrist_pose", "cone_directions",
+    "steer_until_contact",
+    # the estimators (§4.3, Algorithm 1)
+    "batch_ransac", "best_hypothesis", "bricppf_init", "bricppf_step", "BRICPPFParams", "RansacParams",
+    "PAPER_CASES", "Observation", "ParticleState", "StepInfo", "Hypotheses",
+    # whole runs (§6), and recognition by parts (§5)
+    "simulate_run", "RunConfig", "RunResult", "simulate_parts_run", "PartsRunConfig", "PartsRunResult",
+    "PartScanParams", "load_part_database",
+    # experiments
+    "experiment_from_config", "run_experiment", "ExperimentConfig", "Variant", "summarise",
+    "combine_summaries", "read_records", "load_experiment_database", "true_poses", "run_program_stats",
+    "RecordError", "FolderBusy",
+    # configuration
+    "ConfigError", "from_dict", "to_dict", "static_part", "traced",
+    # metrics (§6.1.3)
+    "pose_error", "pose_error_symmetric", "pose_hit", "rate_ci", "mean_ci", "confusion_matrix",
+    # the compilation cache
+    "compilation_cache_dir", "enable_compilation_cache",
+    # the pipeline's stages, as namespaces
+    "geometry", "objects", "sensing", "exploration", "estimation", "edges", "metrics", "config", "files",
+    "descriptiveness", "experiment", "runs",
+]

@@ -42,3 +42,35 @@ def test_rigid_transforms_are_defined_once():
             if isinstance(node, ast.FunctionDef) and node.name.lstrip("_") in kernels:
                 where.setdefault(node.name.lstrip("_"), []).append(str(rel))
     assert where and all(v == ["tactile_jax/geometry/se3.py"] for v in where.values()), where
+
+
+def test_the_public_api_is_an_explicit_list_and_experiments_use_only_it():
+    """``tactile_jax.__all__`` is written out (not built from ``dir()``), every name in it exists,
+    and experiments/ and notebooks/ reach the library only through it: ``tj.<name>`` with a name
+    of ``__all__`` (a stage's namespace, such as ``tj.geometry``, counts) or a public module."""
+    import importlib
+
+    import tactile_jax as tj
+    tree = ast.parse((ROOT / "tactile_jax" / "__init__.py").read_text(encoding="utf-8"))
+    lists = [n.value for n in tree.body if isinstance(n, ast.Assign)
+             and any(getattr(t, "id", None) == "__all__" for t in n.targets)]
+    assert len(lists) == 1 and isinstance(lists[0], ast.List), "__all__ must be one literal list"
+    names = [ast.literal_eval(e) for e in lists[0].elts]
+    assert len(names) == len(set(names)) and all(hasattr(tj, n) for n in names)
+    assert len(names) <= 90, f"{len(names)} top-level names: put the rest in their stage's namespace"
+    outside = []
+    for rel, text in _sources():
+        if rel.parts[0] not in ("experiments", "notebooks"):
+            continue
+        for node in ast.walk(ast.parse(text, str(rel))):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "tj" \
+                    and node.attr not in names:
+                outside.append(f"{rel}:{node.lineno}: tj.{node.attr}")
+            if isinstance(node, ast.ImportFrom) and node.module == "tactile_jax" and node.level == 0:
+                for a in node.names:
+                    if a.name not in names:
+                        try:
+                            importlib.import_module(f"tactile_jax.{a.name}")       # a public module
+                        except ImportError:
+                            outside.append(f"{rel}:{node.lineno}: from tactile_jax import {a.name}")
+    assert not outside, "names outside the public API:\n" + "\n".join(outside)

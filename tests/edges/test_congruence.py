@@ -46,7 +46,7 @@ def cube_parts(db45):
 @pytest.fixture(scope="module")
 def residuals(cube_parts):
     # more points than any part has: every point is used, so single calls can repeat it exactly
-    return tj.part_fit_matrix(cube_parts[0], n_points=600, batch=8)
+    return tj.edges.part_fit_matrix(cube_parts[0], n_points=600, batch=8)
 
 
 def _oracle_rms(p, q, d_clamp=0.01):
@@ -72,7 +72,7 @@ def test_congruent_edges_fit_each_other_as_the_true_symmetry_does(db45, cube_par
     # the same residual as the matrix's (distance field of B, clamped RMS) at that true pose
     Tinv = np.linalg.inv(parts[1].T_obj_part)
     p_B = jnp.asarray(A_on_B @ Tinv[:3, :3].T + Tinv[:3, 3], jnp.float32)
-    d = np.minimum(np.asarray(jax.vmap(lambda p: tj.field_distance(pdb.parts.field, p, 1))(p_B)), 0.01)
+    d = np.minimum(np.asarray(jax.vmap(lambda p: tj.geometry.field_distance(pdb.parts.field, p, 1))(p_B)), 0.01)
     at_truth = float(np.sqrt(np.mean(d * d)))
     assert at_truth < 1.5e-3                                  # the field's floor (interpolation)
     for r in (residuals[0, 1], residuals[1, 0]):
@@ -99,8 +99,8 @@ def test_a_sphere_patch_and_an_edge_do_not_fit(cube_parts, residuals):
 def test_matrix_equals_single_calls_under_jit(cube_parts, residuals):
     pdb = cube_parts[0]
     d = pdb.parts
-    sub, sub_m = tj.part_surface_subsets(pdb, n_points=600)
-    f = jax.jit(lambda i, j: tj.part_fit_residual(d.field, d.fine_points, d.fine_normals, sub[i], sub_m[i], j))
+    sub, sub_m = tj.edges.part_surface_subsets(pdb, n_points=600)
+    f = jax.jit(lambda i, j: tj.edges.part_fit_residual(d.field, d.fine_points, d.fine_normals, sub[i], sub_m[i], j))
     for i in range(4):
         for j in range(4):
             np.testing.assert_allclose(float(f(i, j)), residuals[i, j], atol=2e-5, rtol=1e-3, err_msg=f"{i}->{j}")
@@ -111,7 +111,7 @@ def test_tie_chance_against_enumeration():
     for n, r, k in [(10, 2, 5), (7, 3, 5), (6, 1, 5), (12, 0, 5), (4, 1, 5), (9, 4, 3)]:
         draws = list(combinations(range(n), min(k, n)))
         hit = np.mean([any(i < r for i in c) for c in draws])
-        assert tj.tie_chance(n, r, k) == pytest.approx(hit, abs=1e-12), (n, r, k)
+        assert tj.edges.tie_chance(n, r, k) == pytest.approx(hit, abs=1e-12), (n, r, k)
 
 
 def test_part_ambiguity_counts():
@@ -119,7 +119,7 @@ def test_part_ambiguity_counts():
                   [0.005, 0.0, 0.005, 0.009],
                   [0.001, 0.001, 0.0, 0.009],
                   [0.009, 0.009, 0.009, 0.0]])
-    amb = tj.part_ambiguity(R, np.array([0, 0, 1, 2]), tol=0.002, k=1)
+    amb = tj.edges.part_ambiguity(R, np.array([0, 0, 1, 2]), tol=0.002, k=1)
     np.testing.assert_array_equal(amb["same"], [2, 1, 1, 1])
     np.testing.assert_array_equal(amb["other"], [1, 0, 2, 0])
     np.testing.assert_allclose(amb["chance"], [2 / 3, 1.0, 1 / 3, 1.0])

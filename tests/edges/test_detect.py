@@ -93,7 +93,7 @@ CUBE = 0.06
 
 @pytest.fixture(scope="module")
 def cube():
-    return tj.build_true_geometry([trimesh.creation.box((CUBE, CUBE, CUBE))])
+    return tj.sensing.build_true_geometry([trimesh.creation.box((CUBE, CUBE, CUBE))])
 
 
 def _cube_edges():
@@ -157,7 +157,7 @@ def test_cube_edge_points_within_2mm_of_the_true_edge(cube):
 
 def test_curved_patch_gives_no_edge(cube):
     """A pad pressed on a 5 cm sphere: the fading rim of the patch is not an edge."""
-    sphere = tj.build_true_geometry([trimesh.creation.icosphere(4, radius=0.05)])
+    sphere = tj.sensing.build_true_geometry([trimesh.creation.icosphere(4, radius=0.05)])
     p = FollowParams()
     R = jnp.asarray(_pad_down(0.3))
     _, info = jax.jit(lambda k: follow_step(k, init_follow(R, jnp.array([0.0, 0.0, 0.06]), p), sphere,

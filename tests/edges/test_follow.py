@@ -32,7 +32,7 @@ def _dist_to_edges(p):
 
 @pytest.fixture(scope="module")
 def traced():
-    geom = tj.build_true_geometry([trimesh.creation.box(SIZE)])
+    geom = tj.sensing.build_true_geometry([trimesh.creation.box(SIZE)])
     R = jnp.array(np.stack([[1, 0, 0], [0, -1, 0], [0, 0, -1]], 1), jnp.float32)   # facing down, x along the edge
     starts = jnp.array([[-0.06, 0.026, 0.04], [-0.058, 0.022, 0.045]], jnp.float32)
     p = FollowParams()

@@ -70,7 +70,7 @@ def test_a_damaged_cache_file_is_set_aside_and_rebuilt(tmp_path, caplog):
     assert "not a readable tactile_jax database cache" in caplog.text and ".damaged" in caplog.text
     assert (tmp_path / (npz.name + ".damaged")).read_bytes() == good[:1000]   # set aside, not deleted
     np.testing.assert_array_equal(np.asarray(again.features), np.asarray(db.features))
-    tj.load_cached(npz)                                                  # the new entry reads
+    tj.objects.load_cached(npz)                                                  # the new entry reads
 
 
 def test_rebuild_replaces_the_cache_entry(tmp_path, capsys):
@@ -84,7 +84,7 @@ def test_rebuild_replaces_the_cache_entry(tmp_path, capsys):
     assert db_cli.main(args + ["--rebuild"]) == 0
     out = capsys.readouterr().out
     assert out.strip().endswith(str(entry)) and "None" not in out      # was: "database ready in 8.8 s: None"
-    tj.load_cached(entry)
+    tj.objects.load_cached(entry)
 
 
 def test_a_killed_write_leaves_no_temporary_file_behind(tmp_path):
