@@ -47,6 +47,11 @@ def test_runs_are_finite_grow_their_cloud_and_compile_once(db45, true45, rng, es
     assert np.isfinite(np.asarray(r.score)[ok]).all()
     r2 = runs(db45, true45, jnp.arange(2), objs, jnp.asarray(T, jnp.float32))   # no new trace
     np.testing.assert_array_equal(np.asarray(r2.obj), np.asarray(r.obj))
+    # a traced object index out of range (issue 22): nothing is sensed and nothing is answered,
+    # where a gather would have sensed the last object (the same program: no new trace)
+    bad = runs(db45, true45, jnp.arange(2), jnp.array([db45.n_objects, -1]), jnp.asarray(T, jnp.float32))
+    assert not np.asarray(bad.contact).any() and (np.asarray(bad.obj) == -1).all()
+    assert (np.asarray(bad.cloud_size) == 0).all()
 
 
 def test_run_config_names_bad_fields():

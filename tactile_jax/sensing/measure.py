@@ -98,7 +98,10 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
         its z axis for ``config.travel``.
 
     A concrete ``obj`` outside the geometry's objects, or a ``T_world_obj`` that is not rigid
-    and finite, is refused (IndexError / ValueError); traced ones are the caller's to check.
+    and finite, is refused (IndexError / ValueError). A traced ``obj`` (inside jit or vmap)
+    outside them gives a measurement of nothing: no valid contact and ``touched`` False, so a
+    run on it answers "no object" (−1) instead of sensing the object a gather would clamp it
+    to. A traced pose is the caller's to check.
     """
     check_object_index(obj, geom.sdf.shape[0])
     check_pose(T_world_obj, "T_world_obj")
@@ -126,7 +129,9 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     swept_R = jnp.einsum("ij,sljk->slik", to_meas[:3, :3], g.swept_R)
     swept_t = g.swept_t @ to_meas[:3, :3].T + to_meas[:3, 3]
     g = g._replace(swept_R=swept_R, swept_t=swept_t)       # swept volume as measured
-    return Measurement(pts.reshape(-1, 3), valid.reshape(-1), T_meas, touched, g, e)
+    # a traced index past the objects: a gather would have read the last object; sense nothing
+    in_range = (obj >= 0) & (obj < geom.sdf.shape[0])
+    return Measurement(pts.reshape(-1, 3), valid.reshape(-1) & in_range, T_meas, touched & in_range, g, e)
 
 
 def fuse(fused: Fused, m: Measurement, gripper: Gripper, config: FusionConfig = FusionConfig()) -> Fused:
