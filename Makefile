@@ -39,8 +39,8 @@ figures: $(STAMP)
 	for f in $(FIGURES); do $(PY) -m experiments.run experiment=$$f scale=$(SCALE) || exit 1; done
 
 # make test: every kernel against its oracle and each estimator, the hydra entry point, resume,
-# sharding and the notebooks on the shared tiny configuration. make test-slow: the expensive
-# acceptance checks (all 45 objects, the paper figure commands at scale=small), marked slow.
+# the bad-input table and the notebooks on the shared tiny configuration. make test-slow: the expensive
+# acceptance checks (all 45 objects, 1 vs 4 devices, the figure commands at scale=small), marked slow.
 # pytest exits 5 when it collects no test: that is not a failure of the suite itself.
 PYTEST = $(PY) -m pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder
 test: $(STAMP)

@@ -61,10 +61,15 @@ GROUPS = {
 }
 # measured seconds of the heaviest units on the 2-core machine: the longest are handed out first
 # (longest-processing-time order), so the two workers finish close together
-WEIGHTS = {"tiny-experiment": 650, "tests/edges/test_parts.py": 216, "tests/estimation/test_reference.py": 127,
-           "estimator-programs": 120, "tests/test_runs.py": 70, "tests/estimation/test_batch_ransac.py": 57,
-           "tests/geometry/test_distance_field.py": 50, "tests/test_experiment_figures.py": 46,
-           "tests/sensing/test_tactile.py": 42, "tests/test_metrics.py": 36, "tests/test_sense_cli.py": 34}
+WEIGHTS = {  # make test
+           "tiny-experiment": 500, "tests/edges/test_parts.py": 190, "tests/estimation/test_reference.py": 90,
+           "estimator-programs": 110, "tests/test_runs.py": 85, "tests/estimation/test_batch_ransac.py": 60,
+           "tests/sensing/test_tactile.py": 42, "tests/test_sense_cli.py": 41, "tests/test_metrics.py": 31,
+           "tests/reliability/test_fuzz_loader.py": 25,
+           # make test-slow
+           "tests/test_experiment_parts.py": 700, "tests/test_experiment_figures.py": 500,
+           "tests/test_experiment_fig13.py": 350, "tests/sensing/test_sensing_all_objects.py": 240,
+           "tests/test_experiment_shard.py": 110}
 
 
 def pytest_collection_modifyitems(config, items):

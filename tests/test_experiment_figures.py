@@ -13,6 +13,7 @@ import tactile_jax as tj
 
 from .test_experiment import ROOT, composed
 
+@pytest.mark.slow          # a figure command, like Figs. 13-20 below: make test-slow
 def test_fig_a1_through_the_cli(cache_dir, tmp_path):
     """``experiment=figA1`` computes the 19-shape heat maps (no runs) and writes its outputs."""
     env = {**os.environ, "TACTILE_JAX_CACHE": str(cache_dir), "JAX_PLATFORMS": "cpu"}

@@ -1,0 +1,81 @@
+"""1 vs 4 forced CPU devices (make test-slow: the 4-device run is a second whole-run program,
+sharded, which the exported-program cache cannot keep): the same runs, the same records."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import numpy as np
+import pytest
+
+import tactile_jax as tj
+
+from .test_experiment import ROOT, records_table
+
+# the shapes of the tiny experiment's Batch RANSAC variant (tests/test_experiment.py)
+SHARD = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 72},
+         "exploration": {"strategy": "random", "tries": 3}, "seed": 3,
+         "estimator": {"name": "batch_ransac", "ransac": {"n_triplets": 4, "n_registrations": 32}},
+         "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 3, "chunk": 2}}
+SHARD_SCRIPT = textwrap.dedent("""
+    import json, sys
+    import jax
+    import tactile_jax as tj
+    assert len(jax.devices()) == 4, jax.devices()
+    exp = tj.experiment_from_config(json.loads(sys.argv[3]))
+    db = tj.load_database("paper45", out=sys.argv[1], progress=False)
+    tj.run_experiment(exp, sys.argv[2], db=db, progress=False, devices=jax.devices())
+""")
+
+
+@pytest.mark.slow          # a second whole-run program (sharded over 4 devices): make test-slow
+def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
+    """The same runs on one device, in this process (chunks of 2: the tiny experiment's Batch
+    RANSAC program, already compiled here), and on four forced CPU devices in a subprocess (one
+    chunk of 4, one run per device)."""
+    a, b = tmp_path / "one", tmp_path / "four"
+    tj.run_experiment(tj.experiment_from_config(SHARD), a, db=db45, progress=False, devices=jax.devices()[:1])
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(b), json.dumps(SHARD)], env=env,
+                   check=True, cwd=ROOT, timeout=1800)
+    ta, tb = records_table(a / "runs.csv"), records_table(b / "runs.csv")
+    assert len(ta) == len(tb) == 2 * 4 * 3
+    exact = ("variant", "object", "run", "step", "answer", "correct", "cloud_size", "contact")
+    assert [[r[k] for k in exact] for r in ta] == [[r[k] for k in exact] for r in tb]
+    # the same runs on 1 device (chunks of 2) and on 4 (one chunk of 4, one run per device): so
+    # neither the device count nor the chunk size changes a run's outcome. XLA may vectorise the two
+    # batch shapes differently, so poses agree to float rounding amplified by near-tied
+    # hypotheses, not bit for bit; the recognition table is identical. For an object with a
+    # rotational symmetry (both here) a near tie may turn the pose about its axis, which moves
+    # §6.1.3's pose error but not ADD-S
+    from tactile_jax.metrics import symmetry_of_points
+    sym = {o: symmetry_of_points(np.asarray(db45.fine_points[db45.index(o)])[np.asarray(db45.fine_mask[db45.index(o)])])[0]
+           for o in {r["object"] for r in ta}}
+    for k in ("pose_error_mm", "adds_mm"):
+        rows = [(ra, rb) for ra, rb in zip(ta, tb) if k == "adds_mm" or not sym[ra["object"]]]
+        va = np.array([float(ra[k]) if ra[k] else np.nan for ra, _ in rows])
+        vb = np.array([float(rb[k]) if rb[k] else np.nan for _, rb in rows])
+        np.testing.assert_allclose(va, vb, atol=0.1, equal_nan=True)
+    sa = json.loads((a / "summary.json").read_text())
+    sb = json.loads((b / "summary.json").read_text())
+    assert [g["rate"] for g in sa["groups"]] == [g["rate"] for g in sb["groups"]]
+    def by_run(d):                      # the chunks differ (2 and 4 runs): index by object and run
+        out = {}
+        for p in (d / "records").glob("*.npz"):
+            z = np.load(p)
+            for i, run in enumerate(z["runs"]):
+                out[int(z["obj_true"][i]), int(run)] = (z["obj"][i], z["T_world_obj"][i])
+        return out
+
+    ra, rb = by_run(a), by_run(b)
+    assert sorted(ra) == sorted(rb) and len(ra) == 2 * 4
+    for (o, run), (obj_a, T_a) in ra.items():
+        obj_b, T_b = rb[o, run]
+        np.testing.assert_array_equal(obj_a, obj_b)
+        # positions where the object is right (a sphere's rotation is arbitrary, so a near tie
+        # may rotate it; a wrong object's pose is one of several near-tied wrong hypotheses)
+        right = obj_a == o
+        np.testing.assert_allclose(T_a[right][:, :3, 3], T_b[right][:, :3, 3], atol=1e-3)
