@@ -21,11 +21,12 @@ FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 fig19 fig20 figA1
 
 # constraints.txt holds the exact versions the suite was last run with, so that a new upstream
 # release (mujoco 4.1 broke mujoco-mjx 3.17 this way) cannot change a fresh install under CI.
-# The venv's own pip is new enough for this install; --no-compile leaves the byte-compiling of
-# installed packages to their first import (only the modules used): 26 s instead of 41 s here.
+# The venv's own pip is new enough for this install (no self-upgrade). The packages are
+# byte-compiled at install: with PYTHONDONTWRITEBYTECODE set (as on CI) an uncompiled install
+# would compile every imported module again in each of the suite's ~20 Python processes.
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --no-compile -c constraints.txt -e ".[test]"
+	$(PY) -m pip install -q -c constraints.txt -e ".[test]"
 	touch $(STAMP)
 
 install: $(STAMP)

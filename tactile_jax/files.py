@@ -104,6 +104,7 @@ def folder_lock(folder: str | os.PathLike, what: str = "an experiment"):
         yield
         return
     with open(folder / ".lock", "a+") as f:
+        locked = True
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -112,6 +113,14 @@ def folder_lock(folder: str | os.PathLike, what: str = "an experiment"):
             raise FolderBusy(f"{folder}: another process (pid {pid}) is running {what} in this folder; "
                              "wait for it to finish (this command then resumes its results), or give "
                              "this run another folder (hydra.run.dir=...)") from None
+        except OSError as e:              # a file system without locks (some network mounts)
+            import warnings
+            warnings.warn(f"{folder}: cannot lock this folder ({e.strerror or e}); make sure no other "
+                          "process works in it", stacklevel=3)
+            locked = False
+        if not locked:
+            yield
+            return
         f.seek(0)
         f.truncate()
         f.write(str(os.getpid()))
