@@ -350,15 +350,16 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
     npz, js = _cache_paths(out, label, key)
     if not use_cache:
         return _build(meshes, params, label, key, None, None, progress)
-    check_writable_dir(out, "the database cache folder ($TACTILE_JAX_CACHE, or --out)")
     with cache_lock(npz):                      # parallel processes (pytest workers) wait for one build
         if npz.is_file() and not rebuild:
             try:
-                return load_cached(npz)
+                return load_cached(npz)        # a read-only cache that holds the entry is fine
             except ValueError as e:
                 damaged = npz.with_name(npz.name + ".damaged")
                 os.replace(npz, damaged)
                 log.warning("%s; moved it to %s and building the database again", e, damaged)
+        # checked before the build, not at the end of it
+        check_writable_dir(out, "the database cache folder ($TACTILE_JAX_CACHE, or --out)")
         return _build(meshes, params, label, key, npz, js, progress)
 
 

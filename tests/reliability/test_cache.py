@@ -50,6 +50,21 @@ def test_an_unwritable_cache_folder_is_refused_before_the_build(tmp_path, no_bui
         tj.build_database(MESHES, PARAMS, out=tmp_path / "ro")
 
 
+def test_a_read_only_cache_that_holds_the_entry_still_loads(tmp_path, monkeypatch):
+    """The write check guards a build, not a load: a shared read-only cache with the entry works."""
+    db = tj.build_database(MESHES, PARAMS, out=tmp_path, progress=False)
+    real = type(tmp_path).write_bytes
+
+    def refuse(self, data):
+        if self.name.startswith(".write-test"):
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self, data)
+    monkeypatch.setattr(type(tmp_path), "write_bytes", refuse)
+    monkeypatch.setattr(database, "build_object", lambda *a, **k: (_ for _ in ()).throw(AssertionError("built")))
+    again = tj.build_database(MESHES, PARAMS, out=tmp_path, progress=False)
+    np.testing.assert_array_equal(np.asarray(again.features), np.asarray(db.features))
+
+
 def test_the_cli_names_an_unusable_cache_folder(tmp_path, capsys):
     f = tmp_path / "cache"
     f.write_text("")
