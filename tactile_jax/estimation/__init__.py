@@ -2,7 +2,8 @@
 (§4.3.2) and BRICPPF (Algorithm 1)."""
 
 from .batch_ransac import PAPER_CASES, Hypotheses, RansacParams, batch_ransac, best, cloud_features
-from .bricppf import BRICPPFParams, Observation, ParticleState, StepInfo, dead_state, init, step
+from .bricppf import (BRICPPFParams, Observation, ParticleState, StepInfo, contact_free_weight, contact_weight,
+                      dead_state, init, step, step_with_hypotheses)
 from .icp import ICPInfo, icp
 from .likelihood import (contact_error, free_error, log_contact_likelihood, log_free_likelihood,
                          log_likelihood)

@@ -109,12 +109,13 @@ class ParticleState(NamedTuple):
 
 
 class Observation(NamedTuple):
-    """The fused measurements at a step (world frame): the cumulative contact cloud and PC_free."""
+    """The fused measurements at a step (world frame): the cumulative contact cloud and PC_free.
+    ``free`` is None for a weight function that uses no free space (:func:`contact_weight`)."""
 
     contacts: jax.Array
     contact_mask: jax.Array
-    free: jax.Array
-    free_mask: jax.Array
+    free: jax.Array | None = None
+    free_mask: jax.Array | None = None
 
 
 class StepInfo(NamedTuple):
@@ -128,9 +129,18 @@ class StepInfo(NamedTuple):
     icp_iterations: jax.Array
 
 
-def _score(db, params, obj, T, pc, mc, obs):
+def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
+    """The particle weight of Algorithm 1: log of eq. 6 × eq. 10, the contact likelihood of the
+    step's evaluation contacts ``pc``/``mc`` and the free-space likelihood of ``obs.free``."""
     return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
             + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, params.d_thresh, params.lam))
+
+
+def contact_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
+    """A weight of contacts alone (log of eq. 6): recognition by parts weighs a region against a
+    part, and the free space of the whole hand says nothing about one part (a part's database
+    entry has no surface where the rest of its object is)."""
+    return log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
 
 
 def temper(log_w: jax.Array, n_draws: int, ess_frac: float, n_bisect: int = 40) -> jax.Array:
@@ -187,12 +197,16 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
 
 
 def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation, db,
-                         params: BRICPPFParams = BRICPPFParams()):
+                         params: BRICPPFParams = BRICPPFParams(), weight_fn=contact_free_weight):
     """:func:`step`, also returning the step's Batch RANSAC hypotheses (lines 11-14), all N·R of
     them with their weights: (state, info, Hypotheses). Recognition by parts keeps each part's
-    best pose from them (:mod:`.part_recognition`)."""
-    obs = Observation(*masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts"),
-                      *masked_cloud(obs.free, obs.free_mask, "Observation.free"))
+    best pose from them (:mod:`.part_recognition`).
+
+    ``weight_fn(db, params, obj, T_world_obj, pc, mc, obs)``: a particle's log weight (lines 6-7);
+    :func:`contact_free_weight` (Algorithm 1) by default, :func:`contact_weight` for parts.
+    """
+    free = () if obs.free is None else masked_cloud(obs.free, obs.free_mask, "Observation.free")
+    obs = Observation(*masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts"), *free)
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = jax.random.split(key, 5)
     pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
@@ -206,7 +220,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
         T_icp, info = icp(db.field, db.fine_points, obj, T_bar, pc, mc, db.fine_normals,
                           max_iter=params.icp_iter, max_translation=params.icp_max_translation,
                           max_rotation=params.icp_max_rotation)
-        return T_icp, _score(db, params, obj, T_icp, pc, mc, obs), info.iterations
+        return T_icp, weight_fn(db, params, obj, T_icp, pc, mc, obs), info.iterations
 
     # dead particles (obj −1) are carried through on object 0 and masked below
     T_new, score, iters = jax.vmap(particle)(jax.random.split(k_motion, n), jnp.maximum(state.obj, 0),
@@ -243,7 +257,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
                                                  params.ess_frac), shape=(n_new,))
     src = jnp.concatenate([fill, pick])                                    # (n,) hypothesis index
     from_ransac = jnp.concatenate([dead, jnp.ones(n_new, bool)])
-    s_r = jax.vmap(lambda o, T_: _score(db, params, o, T_, pc, mc, obs))(h.obj[src], h.T_world_obj[src])
+    s_r = jax.vmap(lambda o, T_: weight_fn(db, params, o, T_, pc, mc, obs))(h.obj[src], h.T_world_obj[src])
     src_ok = h_ok[src] & jnp.concatenate([dead_ok, jnp.ones(n_new, bool)])
     s_r = jnp.where(src_ok & jnp.isfinite(s_r), s_r, -jnp.inf)
     pad = lambda a: jnp.concatenate([a, a[:1].repeat(n_new, 0)]) if n_new else a

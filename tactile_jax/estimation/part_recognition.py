@@ -1,8 +1,8 @@
 """Recognition by parts, one exploration step (§5.3, Fig. 10): region segmentation, BRICPPF per
 region against the part database, part match evaluation, part fitting.
 
-Regions. The cumulative edges of edge following (:class:`~tactile_jax.edges.EdgeState`), split
-at their corners into segments (:func:`~tactile_jax.edges.segments.split_at_corners`, as the part
+Regions. The cumulative edges of edge following (:class:`~tactile_jax.exploration.edge_following.EdgeState`), split
+at their corners into segments (:func:`~tactile_jax.sensing.edge_segments.split_at_corners`, as the part
 database's edges are), define the regions: region g holds the contact points within
 ``region_radius`` of the edge points of one segment (``edge_label`` below holds segment ids).
 G fixed region slots follow the G labels with the most edge points; a slot keeps its BRICPPF
@@ -33,7 +33,7 @@ import jax.numpy as jnp
 
 from ..config import param_tree
 from .batch_ransac import random_valid_subset
-from .bricppf import BRICPPFParams, Observation, ParticleState, dead_state, step_with_hypotheses
+from .bricppf import BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood
 from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, best_hypothesis,
                            best_of_each_part, overlap_fraction, part_fitting, region_recognised,
@@ -162,11 +162,9 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     same = lab == slots.label
     particles = jax.tree.map(lambda a, d: jnp.where(same.reshape((G,) + (1,) * (a.ndim - 1)), a, d[None]),
                              slots.particles, dead)
-    no_free = jnp.zeros((1, 3))
-
     def one(k, st, mask):
-        obs = Observation(contacts, mask, no_free, jnp.zeros(1, bool))
-        return step_with_hypotheses(k, st, obs, part_db, params.bricppf)
+        # BRICPPF per region with a weight of the region's contacts alone (no free space)
+        return step_with_hypotheses(k, st, Observation(contacts, mask), part_db, params.bricppf, contact_weight)
 
     new_p, _, hyp_r = jax.vmap(one)(jax.random.split(k_pf, G), particles, masks)
     valid = lab >= 0
