@@ -4,10 +4,10 @@
 
 Takes the part database of an experiment (the same hydra overrides as ``experiments.run``, so the
 same cached database), registers every part's surface onto every other part
-(``tactile_jax.edges.part_fit_matrix``), and counts, for each part, the parts of other objects that fit
+(``tactile_jax.analysis.part_fit_matrix``), and counts, for each part, the parts of other objects that fit
 it within ``--tol`` (RMS). A region seen on such a part ties with all of them under eq. 6, so a
 ranking that cannot break the tie finds a part of the right object among its top five only with
-the chance ``tactile_jax.edges.tie_chance`` gives. Prints, per object, its parts, how many parts of
+the chance ``tactile_jax.analysis.tie_chance`` gives. Prints, per object, its parts, how many parts of
 other objects fit them (mean) and that chance (mean over its parts); writes the table and a
 histogram. The residual matrix is cached next to the output (``.npy``).
 """
@@ -52,11 +52,11 @@ def main() -> None:
     if cache.exists():
         R = np.load(cache)
     else:
-        R = tj.edges.part_fit_matrix(pdb, n_points=a.points, progress=True)
+        R = tj.analysis.part_fit_matrix(pdb, n_points=a.points, progress=True)
         np.save(cache, R)
     secs = time.perf_counter() - t0
     po = np.asarray(pdb.part_object)
-    ambs = [tj.edges.part_ambiguity(R, po, t, a.k) for t in a.tol]
+    ambs = [tj.analysis.part_ambiguity(R, po, t, a.k) for t in a.tol]
     rows = []
     for o, name in enumerate(db.names):
         sel = po == o

@@ -42,7 +42,7 @@ def main(cfg: DictConfig) -> None:
     if plain.get("experiment", {}).get("kind") == "descriptors":       # Fig. A1: no runs
         e = plain["experiment"]
         db = tj.load_database(plain["db"]["objects"])
-        tj.descriptiveness.run_descriptiveness(db, out, e["normal_radius"], e["feature_radius"], tuple(e.get("paper", ())))
+        tj.analysis.run_descriptiveness(db, out, e["normal_radius"], e["feature_radius"], tuple(e.get("paper", ())))
         print(open(f"{out}/summary.md").read())
         print(f"summary and figure in {out}")
         return

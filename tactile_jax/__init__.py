@@ -21,23 +21,24 @@ Runs: simulate_run(key, db, world, gripper, profile, obj, T_world_obj, RunConfig
 Experiments (§6): experiment_from_config (a composed hydra config -> ExperimentConfig),
     run_experiment (sharded over local devices, incremental, resumable), summarise,
     combine_summaries (one table over a sweep); from_dict / ConfigError for validated configs;
-    ``tj.descriptiveness`` (Fig. A1: Spin Image, PFH, FPFH over 19 shapes).
+    ``tj.analysis``: descriptiveness (Fig. A1: Spin Image, PFH, FPFH over 19 shapes).
 Recognition by parts (§5): simulate_parts_run(key, part_db, world, profile, obj, T_world_obj,
     PartsRunConfig(...)), one edge-following run with recognition by parts and the feedback of
-    Fig. 10 (vmap over runs); load_part_database (built once, cached). ``tj.edges``: tactile edge
-    detection (canny, sobel, pad_edges), edge following, the part database's scan and the
-    congruence of parts (part_fit_matrix, part_ambiguity, tie_chance); ``tj.estimation``:
-    part fitting (Algorithms 2-3, eq. 11-12) and parts_step.
+    Fig. 10 (vmap over runs); load_part_database (built once, cached). ``tj.sensing``: tactile
+    edge detection (canny, sobel, pad_edges) and split_at_corners; ``tj.exploration``: edge
+    following and the part database's scan; ``tj.objects``: PartDatabase and its assembly;
+    ``tj.analysis``: the congruence of parts (part_fit_matrix, part_ambiguity, tie_chance);
+    ``tj.estimation``: part fitting (Algorithms 2-3, eq. 11-12) and parts_step.
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
     (ADD-S), pose_hit, rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
 
 Only the names in ``__all__`` are the top-level API; everything else is reached through its
 stage's namespace (``tj.geometry``, ``tj.objects``, ``tj.sensing``, ``tj.exploration``,
-``tj.estimation``, ``tj.edges``, ``tj.metrics``, ``tj.config``, ``tj.files``).
+``tj.estimation``, ``tj.analysis``, ``tj.metrics``, ``tj.config``, ``tj.files``).
 """
 
-from . import config, files, geometry, metrics, objects, sensing, exploration, estimation, edges
-from . import descriptiveness, experiment, runs   # viz (matplotlib): import tactile_jax.viz
+from . import config, files, geometry, metrics, objects, sensing, exploration, estimation, analysis
+from . import experiment, runs   # viz (matplotlib): import tactile_jax.viz
 from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, MeshLoadError, ObjectDatabase,
                       ScannerConfig, build_database, load_database, load_mesh, make_object, make_subset,
                       object_names, partial_view)
@@ -52,11 +53,12 @@ from .estimation import best as best_hypothesis
 from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
 from .runs import PartsRunConfig, PartsRunResult, RunConfig, RunResult, simulate_parts_run, simulate_run
-from .edges.parts import PartScanParams, load_part_database
+from .exploration import PartScanParams, load_part_database
 from .metrics import confusion_matrix, mean_ci, pose_error, pose_error_symmetric, pose_hit, rate_ci
 from .config import ConfigError, from_dict, static_part, to_dict, traced
 from .compile_cache import compilation_cache_dir, enable_compilation_cache
-from .experiment import (ExperimentConfig, FolderBusy, RecordError, Variant, combine_summaries,
+from .files import FolderBusy
+from .experiment import (ExperimentConfig, RecordError, Variant, combine_summaries,
                          experiment_from_config, load_experiment_database, read_records, run_experiment,
                          run_program_stats, summarise, true_poses)
 
@@ -91,6 +93,6 @@ __all__ = [
     # the compilation cache
     "compilation_cache_dir", "enable_compilation_cache",
     # the pipeline's stages, as namespaces
-    "geometry", "objects", "sensing", "exploration", "estimation", "edges", "metrics", "config", "files",
-    "descriptiveness", "experiment", "runs",
+    "geometry", "objects", "sensing", "exploration", "estimation", "analysis", "metrics", "config", "files",
+    "experiment", "runs",
 ]

@@ -27,6 +27,8 @@ def _named(where: str, msg: str) -> str:
     """``msg`` of a class's own check ("ransac.d_outlier: ...") under the path of the mapping it
     came from ("estimator.ransac"): the field's full name once, not twice."""
     head = msg.split(":", 1)[0]
+    if not where:
+        return msg
     if " " not in head and (head == where or head.startswith(where + ".")):
         return msg
     parent, _, last = where.rpartition(".")
@@ -114,15 +116,19 @@ def from_dict(cls: type, d: Mapping | None, where: str):
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     kwargs = {}
     for k, v in d.items():
+        path = f"{where}.{k}" if where else str(k)      # where "": the top of a config tree
         if k not in fields:
-            raise ConfigError(f"{where}.{k}: unknown field of {cls.__name__}; known: {sorted(fields)}")
-        kwargs[k] = _coerce(hints[k], v, f"{where}.{k}")
+            raise ConfigError(f"{path}: unknown field of {cls.__name__}; known: {sorted(fields)}")
+        kwargs[k] = _coerce(hints[k], v, path)
     try:
         return cls(**kwargs)
     except ConfigError:
         raise
     except (ValueError, TypeError) as e:
-        raise ConfigError(_named(where, str(e))) from None
+        msg = str(e)
+        if msg.split(":", 1)[0] in fields:            # "fine_res: must be ..." of the class's own check
+            raise ConfigError(f"{where}.{msg}" if where else msg) from None
+        raise ConfigError(_named(where, msg)) from None
 
 
 def to_dict(obj) -> dict:

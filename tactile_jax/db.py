@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             db = _load(a)
             print(json.dumps(db.summary(), indent=1) if a.json else _table(db))
         elif a.command == "parts":
-            from .edges.parts import PartScanParams, load_part_database
+            from .exploration import PartScanParams, load_part_database
             from .sensing import PROFILES
             if a.scan_steps < 1:
                 raise ValueError(f"--scan-steps: must be ≥ 1, got {a.scan_steps}")

@@ -12,6 +12,9 @@
   with ADD below a threshold, or ADD-S for an object with a rotational symmetry.
 * :func:`rate_ci` — a recognition rate with its 95 % Wilson score interval (NumPy).
 * :func:`mean_ci` — a mean with its 95 % Student-t interval over the valid entries (NumPy).
+* :func:`part_recognition_metrics` — Fig. 19's measures of one step of a recognition-by-parts
+  run: a correct part among the region's top five (placed or not), and the share of a true part
+  the region covers. JAX, one run.
 * :func:`confusion_matrix` — counts of (true object, recognised object), with a last column for
   "no answer" (object −1) (NumPy).
 
@@ -26,6 +29,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from .estimation.part_fitting import check_part_placement, overlap_fraction
 
 #: The paper's cap on the pose error (§6.1.3).
 POSE_ERROR_CAP = 0.04
@@ -225,3 +230,39 @@ def confusion_matrix(obj_true, obj_est, n_objects: int) -> np.ndarray:
     c = np.zeros((n_objects, n_objects + 1), np.int64)
     np.add.at(c, (t, np.where(e < 0, n_objects, e)), 1)
     return c
+
+
+def part_recognition_metrics(obj: jax.Array, T_world_obj: jax.Array, top_parts: jax.Array,
+                             top_T_world_part: jax.Array, region_valid: jax.Array, region_mask: jax.Array,
+                             cloud_points: jax.Array, part_object: jax.Array, T_obj_part: jax.Array,
+                             part_coarse_points: jax.Array, part_coarse_mask: jax.Array, fitting):
+    """Fig. 19's measures of one region at one step (§6.2.2), for the true object ``obj`` at
+    ``T_world_obj``.
+
+    top_parts, top_T_world_part: the region's (k,) best part matches (index or −1) and their
+    poses; region_valid: the region has enough points; region_mask: (C,) its contact points among
+    ``cloud_points``. part_object, T_obj_part, part_coarse_points/mask: the part database;
+    fitting: the part-fitting parameters (CheckPartPlacement's thresholds, the overlap distance).
+
+    Returns (top5, top5_placed, explored): a part of the true object is among the matches (the
+    paper's measure, pose unchecked); the same with that part also placed within
+    CheckPartPlacement's thresholds of its true pose (ours, stricter); the largest share of a true
+    part's coarse points that the region's contacts cover, at the true pose.
+    """
+    def correct(p_, T_):
+        ok, _ = check_part_placement(T_world_obj, T_obj_part[jnp.maximum(p_, 0)], T_, fitting)
+        right = (p_ >= 0) & (part_object[jnp.maximum(p_, 0)] == obj)
+        return right, right & ok
+
+    right, placed = jax.vmap(correct)(top_parts, top_T_world_part)
+    top5 = jnp.any(right) & region_valid
+    top5_placed = jnp.any(placed) & region_valid
+
+    def cover(pidx):
+        T_wp = T_world_obj @ T_obj_part[pidx]
+        return overlap_fraction(part_coarse_points[pidx], part_coarse_mask[pidx], T_wp, cloud_points,
+                                region_mask, fitting.overlap_dist)
+
+    cov = jax.vmap(cover)(jnp.arange(part_object.shape[0]))
+    explored = jnp.max(jnp.where(part_object == obj, cov, 0.0))
+    return top5, top5_placed, explored

@@ -20,10 +20,16 @@ import jax.numpy as jnp
 
 from .config import param_tree, traced_field
 from .estimation.bricppf import BRICPPFParams, Observation
+from .estimation.part_recognition import PartRecognitionParams, init_slots, parts_step
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
+from .exploration.edge_following import FollowParams, follow_step, init_follow
+from .exploration.edge_scan import PartScanParams, ScanState, command_jump, jump_pose, needs_jump, part_jump
 from .geometry.se3 import check_pose
-from .sensing.fusion import free_space_cloud
+from .metrics import part_recognition_metrics
+from .sensing.edge_segments import split_at_corners
+from .sensing.fusion import add_points, empty_cloud, free_space_cloud
+from .sensing.gripper import PAD_324
 from .sensing.measure import FusionConfig, fuse, init_fused, measure
 from .sensing.world import check_object_index
 
@@ -151,9 +157,6 @@ class PartsRunConfig:
     explore_recognised: bool = True
 
     def __post_init__(self):
-        from .edges.follow import FollowParams
-        from .edges.parts import PartScanParams
-        from .estimation.part_recognition import PartRecognitionParams
         for name, cls in (("follow", FollowParams), ("scan", PartScanParams),
                           ("recognition", PartRecognitionParams)):
             if getattr(self, name) is None:
@@ -186,21 +189,12 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
                        config: PartsRunConfig = PartsRunConfig()) -> PartsRunResult:
     """One edge-following run with recognition by parts on object ``obj`` at ``T_world_obj``.
 
-    ``part_db`` is a :class:`~tactile_jax.edges.parts.PartDatabase` whose parts come from the
+    ``part_db`` is a :class:`~tactile_jax.objects.parts.PartDatabase` whose parts come from the
     objects of the simulator's ``geom`` (same object order). The sensor is the 324-sensel pad.
     A concrete ``obj`` out of range or a non-rigid ``T_world_obj`` is refused before any work.
     """
     check_object_index(obj, geom.sdf.shape[0])
     check_pose(T_world_obj, "T_world_obj")
-    from .edges.follow import follow_step, init_follow
-    from .geometry.se3 import frame_from_z
-    from .edges.parts import ScanState, jump_pose, command_jump, needs_jump
-    from .edges.segments import split_at_corners
-    from .estimation.part_fitting import check_part_placement, overlap_fraction
-    from .estimation.part_recognition import init_slots, parts_step
-    from .sensing.fusion import add_points, empty_cloud
-    from .sensing.gripper import PAD_324
-
     fp, sp, rp = config.follow, config.scan, config.recognition
     dirs = cone_directions(sp.n_directions)
     pdb = part_db.parts
@@ -230,37 +224,14 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         done_region = config.explore_recognised & jnp.any(pi.recognised & on_current)
         jump = needs_jump(s.edges, st, info.contact) | done_region
         # where to: the best hypothesis's part farthest from every contact, else the widest cone
-        centres = jnp.einsum("ij,pjk->pik", pi.T_world_obj, part_db.T_obj_part)[:, :3, 3]        # (P, 3)
-        d_c = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], jnp.sum((centres[:, None] - cloud.points[None]) ** 2, -1),
-                                         1e6), axis=1))
-        mine = (part_db.part_object == pi.obj) & (pi.obj >= 0)
-        far = jnp.where(mine, d_c, -1.0)
-        q = jnp.argmax(far)
-        use_part = config.explore_recognised & (far[q] > rp.region_radius)
-        centre_obj = pi.T_world_obj[:3, 3]
-        out = centres[q] - centre_obj
-        out = out / jnp.maximum(jnp.linalg.norm(out), 1e-6)
-        R_c, t_c = jump_pose(k_j, st, cloud, T_world_obj, dirs, sp)
-        R_p, t_p = frame_from_z(-out, st.R[:, 0]), centres[q] + 0.5 * sp.s_obj_max * out
-        R_j, t_j = jnp.where(use_part, R_p, R_c), jnp.where(use_part, t_p, t_c)
+        R_j, t_j = part_jump(k_j, st, cloud, T_world_obj, dirs, sp, pi.obj, pi.T_world_obj,
+                             part_db.part_object, part_db.T_obj_part, rp.region_radius,
+                             config.explore_recognised)
         st = command_jump(st, jump, R_j, t_j, sp.s_obj_max)
-
         # Fig. 19 metrics on the largest region (slot 0)
-        tp = pi.top_parts[0]
-        def correct(p_, T_):
-            ok, _ = check_part_placement(T_world_obj, part_db.T_obj_part[jnp.maximum(p_, 0)], T_, rp.fitting)
-            right = (p_ >= 0) & (part_db.part_object[jnp.maximum(p_, 0)] == obj)
-            return right, right & ok
-        right, placed = jax.vmap(correct)(tp, pi.top_T_world_part[0])
-        top5 = jnp.any(right) & pi.region_valid[0]
-        top5_placed = jnp.any(placed) & pi.region_valid[0]
-        def cover(pidx):
-            T_wp = T_world_obj @ part_db.T_obj_part[pidx]
-            return overlap_fraction(pdb.coarse_points[pidx], pdb.coarse_mask[pidx], T_wp, cloud.points,
-                                    pi.region_mask[0], rp.fitting.overlap_dist)
-
-        cov = jax.vmap(cover)(jnp.arange(P))
-        explored = jnp.max(jnp.where(part_db.part_object == obj, cov, 0.0))
+        top5, top5_placed, explored = part_recognition_metrics(
+            obj, T_world_obj, pi.top_parts[0], pi.top_T_world_part[0], pi.region_valid[0], pi.region_mask[0],
+            cloud.points, part_db.part_object, part_db.T_obj_part, pdb.coarse_points, pdb.coarse_mask, rp.fitting)
         out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, top5_placed,
                 explored, jnp.sum(pi.region_valid))
         return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), slots), out_

@@ -21,13 +21,13 @@ def test_db_group_files_build_valid_params(name):
 
 
 def test_bad_params_name_the_field():
-    with pytest.raises(ValueError, match=r"db\.voxel: unknown database parameter"):
+    with pytest.raises(ValueError, match=r"db\.voxel: unknown field of DatabaseParams"):
         tj.DatabaseParams.from_dict({"voxel": 0.01})
     with pytest.raises(ValueError, match=r"db\.fine_res: must be positive"):
         tj.DatabaseParams.from_dict({"fine_res": -1.0})
-    with pytest.raises(ValueError, match=r"db\.field_resolution: expected int"):
+    with pytest.raises(ValueError, match=r"db\.field_resolution: expected an integer"):
         tj.DatabaseParams.from_dict({"field_resolution": 64.5})
-    with pytest.raises(ValueError, match=r"db\.scanner\.rays: unknown scanner parameter"):
+    with pytest.raises(ValueError, match=r"db\.scanner\.rays: unknown field of ScannerConfig"):
         tj.DatabaseParams.from_dict({"scanner": {"rays": 3}})
     p = tj.DatabaseParams.from_dict({"coarse_res": 0.005, "scanner": {"n_side": 64}})
     assert p.coarse_res == 0.005 and p.scanner.n_side == 64

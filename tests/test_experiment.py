@@ -97,12 +97,14 @@ def test_estimator_group_carries_the_paper_defaults():
     ("+estimator.ransac.w=3", r"estimator\.ransac\.w: unknown field of RansacParams"),
     ("sensor.pads=100", r"sensor\.pads: 100 is not one of"),
     ("sensor.profile=mars", r"sensor\.profile: 'mars'"),
-    ("+sensor.sigma_sensl=0.01", r"sensor\.sigma_sensl: unknown key"),
+    ("+sensor.sigma_sensl=0.01", r"sensor\.sigma_sensl: unknown field of SensorGroup"),
     ("+sensor.sigma_sensel=-1", r"sensor\.sigma_sensel: expected a finite number ≥ 0"),
     ("exploration.strategy=spiral", r"strategy"),
     ("experiment.objects=[teapott]", r"experiment\.objects: 'teapott' is not in the 'paper45' database"),
     ("experiment.n_steps=0", r"experiment\.n_steps"),
-    ("+experiment.runs=3", r"experiment\.runs: unknown key"),
+    ("+experiment.runs=3", r"experiment\.runs: unknown field of ExperimentGroup"),
+    ("+fusion.cloud_cap=3", r"fusion\.cloud_cap: unknown field of FusionConfig"),
+    ("+colour=red", r"colour: unknown field of ConfigTree"),
     ("db.params.fine_res=-1", r"db\.params\.fine_res: must be positive"),
 ])
 def test_bad_values_fail_at_start_naming_the_field(override, message):

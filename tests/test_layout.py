@@ -74,3 +74,69 @@ def test_the_public_api_is_an_explicit_list_and_experiments_use_only_it():
                         except ImportError:
                             outside.append(f"{rel}:{node.lineno}: from tactile_jax import {a.name}")
     assert not outside, "names outside the public API:\n" + "\n".join(outside)
+
+
+def _module_imports():
+    """Module-level imports between tactile_jax's modules: {module: {imported module}} (imports
+    inside functions are left out: they run on call, not at import)."""
+    pkg_root = ROOT / "tactile_jax"
+    graph = {}
+    for p in sorted(pkg_root.rglob("*.py")):
+        parts = list(p.relative_to(ROOT).with_suffix("").parts)
+        is_pkg = parts[-1] == "__init__"
+        mod = ".".join(parts[:-1] if is_pkg else parts)
+        here = mod.split(".") if is_pkg else mod.split(".")[:-1]
+        deps = set()
+        for node in ast.parse(p.read_text(encoding="utf-8")).body:
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = here[: len(here) - node.level + 1]
+                if node.module:
+                    deps.add(".".join(base + [node.module]))
+                else:                                      # from . import catalog: submodules
+                    deps.update(".".join(base + [a.name]) for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("tactile_jax"):
+                deps.add(node.module)
+        graph[mod] = {d for d in deps if d != mod}
+    return graph
+
+
+#: which rooms a room may import at module level: the pipeline's stages, bottom up
+ROOMS_MAY_IMPORT = {
+    "config": set(), "files": set(), "compile_cache": {"files"}, "geometry": {"config"},
+    "objects": {"config", "files", "geometry"},
+    "sensing": {"config", "files", "geometry"},
+    "estimation": {"config", "files", "geometry"},
+    "exploration": {"config", "files", "geometry", "objects", "sensing"},
+    "analysis": {"config", "geometry", "objects", "estimation"},
+    "metrics": {"estimation"},
+    "runs": {"config", "geometry", "sensing", "exploration", "estimation", "metrics"},
+    "experiment": {"config", "files", "objects", "sensing", "exploration", "estimation", "metrics", "runs"},
+    "db": {"objects"}, "sense": {"tactile_jax", "objects", "sensing", "exploration", "viz"}, "viz": {"objects"},
+}
+
+
+def test_no_import_cycles_and_rooms_import_only_the_stages_below():
+    graph = _module_imports()
+    # a cycle among modules: depth-first search for a back edge
+    state, cycles = {}, []
+
+    def visit(m, path):
+        state[m] = 1
+        for d in graph.get(m, ()):
+            if d not in graph:
+                continue
+            if state.get(d) == 1:
+                cycles.append(" -> ".join(path[path.index(d):] + [d]) if d in path else f"{m} -> {d}")
+            elif d not in state:
+                visit(d, path + [d])
+        state[m] = 2
+
+    for m in graph:
+        if m not in state:
+            visit(m, [m])
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+    room = lambda m: m.split(".")[1] if "." in m else m
+    wrong = sorted(f"{m} imports {d}" for m, ds in graph.items() for d in ds
+                   if m != "tactile_jax" and room(d) != room(m) and room(d) not in ROOMS_MAY_IMPORT[room(m)])
+    assert not wrong, "imports against the pipeline's order:\n" + "\n".join(wrong)

@@ -10,7 +10,7 @@ params:
 parts:                    # the part database (§5.2), built from these objects by edge following
   n_steps: 300            # scan steps per object ("a few hundred iterations")
   surface_radius: 0.012   # surface points this close to an edge belong to its part (m)
-  split:                  # cumulative edges split at corners: one part per edge or rim (tactile_jax.edges.segments)
+  split:                  # cumulative edges split at corners: one part per edge or rim (tactile_jax.sensing.edge_segments)
     enabled: true
     radius: 0.008         # neighbourhood of each edge point's direction fit (m)
     max_angle: 0.436      # largest direction change between linked edge points (rad, 25°)

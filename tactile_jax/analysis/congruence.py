@@ -9,7 +9,7 @@ A small residual means that j *contains* i's shape (a short straight edge fits a
 one), so the matrix is not symmetric.
 
 Registration: part j's principal frame is put on part i's (both parts are stored in their own
-principal frames, :mod:`.parts`) under each of 8 proper rotations that keep the principal axes
+principal frames, :mod:`tactile_jax.objects.parts`) under each of 8 proper rotations that keep the principal axes
 (4 axis flips, each also turned 90° about the first axis, for cross-sections whose second and
 third axes are nearly equal), each refined by point-to-plane ICP, and the best is kept. An
 initial alignment can still miss a fit that exists, so the matrix overstates residuals, never

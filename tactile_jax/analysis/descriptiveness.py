@@ -17,10 +17,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .geometry.descriptors import pfh, spin_image
-from .geometry.fpfh import fpfh
-from .geometry.neighbors import radius_neighbors
-from .geometry.normals import estimate_normals, orient_normals
+from ..geometry.descriptors import pfh, spin_image
+from ..geometry.fpfh import fpfh
+from ..geometry.neighbors import radius_neighbors
+from ..geometry.normals import estimate_normals, orient_normals
 
 DESCRIPTORS = ("Spin Image", "PFH", "FPFH")
 
@@ -128,7 +128,7 @@ def run_descriptiveness(db, out_dir, normal_radius: float = 0.01, feature_radius
     distance matrices) and ``summary.md`` (the paper's observations next to ours)."""
     import json
     from pathlib import Path
-    from .viz import descriptiveness_figure
+    from ..viz import descriptiveness_figure
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     r = descriptiveness(db, normal_radius, feature_radius)

@@ -1,7 +1,7 @@
 """Recognition by parts (§5.3): part match evaluation, part fitting (Algorithms 2-3, eq. 11-12).
 
 Inputs are the part matches of every region: for region r, BRICPPF against the part database
-(:mod:`tactile_jax.edges.parts`) gives t weighted matches p_i^r = (part, T_world_part, W). A part
+(:mod:`tactile_jax.objects.parts`) gives t weighted matches p_i^r = (part, T_world_part, W). A part
 belongs to one object and sits at ``T_obj_part`` on it, so a match implies the object pose
 ``T_world_obj = T_world_part · T_obj_part⁻¹``.
 

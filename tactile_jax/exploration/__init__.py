@@ -1,4 +1,5 @@
-"""Exploration strategies: random grasps (§6.1.1-6.1.2) and the widest unexplored cone (§4.1.3).
+"""Exploration strategies: random grasps (§6.1.1-6.1.2), the widest unexplored cone (§4.1.3), and
+edge following with cone jumps (§5.1-5.2), the part-database scan and its cache.
 
 Palm-first wrist poses (:func:`random_wrist_pose`, :func:`cone_wrist_pose`) approach along the
 wrist's z axis; pad-first plans (:func:`random_pad_grasp`, :func:`cone_pad_grasp`) steer a
@@ -10,3 +11,7 @@ from .random_grasp import look_at, random_wrist_pose
 from .surface_grasp import (GraspPlan, along_z, cone_pad_grasp, line_surface_targets, plan_pad_grasp,
                             steer_until_contact,
                             random_pad_grasp, random_surface_targets)
+from .edge_following import (EdgeState, FollowInfo, FollowParams, PadPress, follow_edges, follow_step,
+                             init_follow, merge_edges, press, press_aligned)
+from .edge_scan import (PartScanParams, ScanInfo, ScanState, build_part_database, command_jump, jump_pose,
+                        load_part_database, needs_jump, part_jump, scan_by_edges, scan_step)

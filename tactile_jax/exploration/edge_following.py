@@ -10,7 +10,7 @@ pose a low-level controller sets. Each step:
    about its two in-plane axes onto it, then press again ("rotated about two fixed orthogonal axes
    lying in the plane of the sensor for maximizing contact").
 3. **Read** the image (signal and noise of the profile), eq. 1-2 contact points, eq. 3 with the
-   measured pad pose; **detect edges** (:mod:`.detect`).
+   measured pad pose; **detect edges** (:mod:`tactile_jax.sensing.edges`).
 4. **Merge** the new edge points into the cumulative edges: a new edge joins every cumulative edge
    it comes within ``merge_dist`` of (several are combined into one label).
 5. **End points**: each image's edge end points (mask filters) are kept with a 3-D direction. An
@@ -38,9 +38,9 @@ from ..config import param_tree
 from ..geometry.raycast import Triangles, ray_cast
 from ..geometry.se3 import frame_from_z
 from ..sensing.gripper import PAD_324, PadSpec
-from ..sensing.tactile import SensorProfile, contact_points_pad, signal
+from ..sensing.sensor_model import SensorProfile, contact_points_pad, signal
 from ..sensing.world import TrueGeometry
-from .detect import EdgeParams, PadEdges, pad_edges, pad_pitch
+from ..sensing.edges import EdgeParams, PadEdges, pad_edges, pad_pitch
 
 
 @param_tree

@@ -2,7 +2,7 @@
 
 The wrist starts at a random point on a sphere of radius ``2 · s_obj_max`` around the object and
 looks at a random point near the object's centre, with a random roll; it then approaches along
-its z axis until first contact (:func:`tactile_jax.sensing.tactile.approach`) and closes the
+its z axis until first contact (:func:`tactile_jax.sensing.contact.approach`) and closes the
 fingers. Motion planning of the arm (RRT, redundancy resolution) is out of scope in simulation:
 the wrist is placed directly.
 """

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 
 from ..geometry.raycast import ray_cast
 from ..sensing.gripper import Gripper
-from ..sensing.tactile import closing_q, hand_penetration
+from ..sensing.contact import closing_q, hand_penetration
 from ..sensing.world import TrueGeometry, object_triangles
 from .cone import cone_target
 

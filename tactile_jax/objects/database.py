@@ -49,7 +49,8 @@ from ..geometry.normals import estimate_normals, orient_normals
 from ..geometry.voxel import voxel_filter
 from . import catalog
 from .meshio import LoadOptions, LoadReport, load_folder
-from .scanner import ScannerConfig, scan_object
+from ..config import from_dict
+from .scanner import ScannerConfig, check_positive_fields, scan_object
 
 FORMAT_VERSION = 1
 log = logging.getLogger(__name__)
@@ -84,37 +85,21 @@ class DatabaseParams:
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
+    def __post_init__(self):
+        check_positive_fields(self, skip=("seed",))
+        for name in ("field_resolution", "far_resolution"):
+            if getattr(self, name) < 8:
+                raise ValueError(f"{name}: a distance field needs at least 8 nodes per axis "
+                                 f"(its cells would be wider than the objects' features), got {getattr(self, name)!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
+            raise ValueError(f"seed: expected int, got {self.seed!r}")
+
     @classmethod
-    def from_dict(cls, d: dict, where: str = "db") -> "DatabaseParams":
-        """Validated construction from a plain mapping (e.g. a hydra ``db`` group).
-
-        Unknown keys, wrong types and non-positive lengths fail with a message naming the field.
-        """
-        d = dict(d)
-        scanner = d.pop("scanner", {}) or {}
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        sfields = {f.name: f for f in dataclasses.fields(ScannerConfig)}
-        for key in d:
-            if key not in fields:
-                raise ValueError(f"{where}.{key}: unknown database parameter; known: {sorted(fields)}")
-        for key in scanner:
-            if key not in sfields:
-                raise ValueError(f"{where}.scanner.{key}: unknown scanner parameter; known: {sorted(sfields)}")
-
-        def check(prefix, f, v):
-            want = int if f.type in ("int", int) else float
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or (want is int and not isinstance(v, int)):
-                raise ValueError(f"{prefix}.{f.name}: expected {want.__name__}, got {v!r}")
-            if f.name != "seed" and v <= 0:
-                raise ValueError(f"{prefix}.{f.name}: must be positive, got {v!r}")
-            if f.name in ("field_resolution", "far_resolution") and v < 8:
-                raise ValueError(f"{prefix}.{f.name}: a distance field needs at least 8 nodes per axis "
-                                 f"(its cells would be wider than the objects' features), got {v!r}")
-            return want(v)
-
-        d = {k: check(where, fields[k], v) for k, v in d.items()}
-        sc = ScannerConfig(**{k: check(where + ".scanner", sfields[k], v) for k, v in scanner.items()})
-        return cls(scanner=sc, **d)
+    def from_dict(cls, d: dict | None, where: str = "db") -> "DatabaseParams":
+        """Validated construction from a plain mapping (a hydra ``db.params`` group):
+        :func:`tactile_jax.config.from_dict`, so an unknown key, a wrong type or a length that is
+        not positive fails with a :class:`~tactile_jax.ConfigError` naming the field."""
+        return from_dict(cls, d, where)
 
 
 @jax.tree_util.register_dataclass

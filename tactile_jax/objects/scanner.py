@@ -23,6 +23,7 @@ watertight or not consistently wound still give outward normals on the visible s
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,21 @@ import trimesh
 
 from ..geometry.voxel import occupied_voxels
 
+
+
+def check_positive_fields(obj, skip: tuple[str, ...] = ()) -> None:
+    """Every int or float field of the dataclass ``obj`` must be a positive number of its type
+    (``skip``: fields that may be 0 or negative); a ValueError names the field
+    (:func:`tactile_jax.config.from_dict` puts the path of the mapping in front)."""
+    for f in dataclasses.fields(obj):
+        if f.name in skip or f.type not in (int, float, "int", "float"):
+            continue
+        v = getattr(obj, f.name)
+        want = int if f.type in (int, "int") else float
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (want is int and not isinstance(v, int)):
+            raise ValueError(f"{f.name}: expected {want.__name__}, got {v!r}")
+        if not v > 0:
+            raise ValueError(f"{f.name}: must be positive, got {v!r}")
 
 @dataclass(frozen=True)
 class ScannerConfig:
@@ -56,6 +72,9 @@ class ScannerConfig:
     random_every: int = 4
     tabu_deg: float = 20.0
     n_directions: int = 2000
+
+    def __post_init__(self):
+        check_positive_fields(self)
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:

@@ -205,7 +205,7 @@ def pad_edges(img: jax.Array, p_pad: jax.Array, valid: jax.Array, pad_R_w: jax.A
 
     Args:
       img: (rows, cols) calibrated signal. p_pad: (rows·cols, 3) contact points in the pad frame
-        (eq. 1-2, :func:`~tactile_jax.sensing.tactile.contact_points_pad`); valid: (rows·cols,).
+        (eq. 1-2, :func:`~tactile_jax.sensing.sensor_model.contact_points_pad`); valid: (rows·cols,).
       pad_R_w, pad_t_w: (3, 3), (3,) the measured pad frame in the world.
       pitch: sensel spacing (m) along the pad's x (rows) and y (cols).
     """

@@ -20,8 +20,8 @@ from ..geometry.se3 import check_pose
 from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples, empty_cloud,
                      empty_occupancy, mark, mark_swept_links)
 from .gripper import Gripper
-from .tactile import (Grasp, SensorProfile, approach, close_fingers, contact_points_pad,
-                      contact_points_world, read_pads)
+from .contact import Grasp, approach, close_fingers
+from .sensor_model import SensorProfile, contact_points_pad, contact_points_world, read_pads
 from .world import TrueGeometry, check_object_index
 
 

@@ -1,4 +1,4 @@
-"""Part ambiguity (tactile_jax.edges.congruence): which parts a part's surface also fits."""
+"""Part ambiguity (tactile_jax.analysis.congruence): which parts a part's surface also fits."""
 
 from itertools import combinations
 
@@ -10,7 +10,8 @@ import jax
 import jax.numpy as jnp
 
 import tactile_jax as tj
-from tactile_jax.edges.parts import PartScanParams, assemble_part_database, parts_from_scan
+from tactile_jax.exploration import PartScanParams
+from tactile_jax.objects import assemble_part_database, parts_from_scan
 
 SCAN = PartScanParams()
 
@@ -46,7 +47,7 @@ def cube_parts(db45):
 @pytest.fixture(scope="module")
 def residuals(cube_parts):
     # more points than any part has: every point is used, so single calls can repeat it exactly
-    return tj.edges.part_fit_matrix(cube_parts[0], n_points=600, batch=8)
+    return tj.analysis.part_fit_matrix(cube_parts[0], n_points=600, batch=8)
 
 
 def _oracle_rms(p, q, d_clamp=0.01):
@@ -99,8 +100,8 @@ def test_a_sphere_patch_and_an_edge_do_not_fit(cube_parts, residuals):
 def test_matrix_equals_single_calls_under_jit(cube_parts, residuals):
     pdb = cube_parts[0]
     d = pdb.parts
-    sub, sub_m = tj.edges.part_surface_subsets(pdb, n_points=600)
-    f = jax.jit(lambda i, j: tj.edges.part_fit_residual(d.field, d.fine_points, d.fine_normals, sub[i], sub_m[i], j))
+    sub, sub_m = tj.analysis.part_surface_subsets(pdb, n_points=600)
+    f = jax.jit(lambda i, j: tj.analysis.part_fit_residual(d.field, d.fine_points, d.fine_normals, sub[i], sub_m[i], j))
     for i in range(4):
         for j in range(4):
             np.testing.assert_allclose(float(f(i, j)), residuals[i, j], atol=2e-5, rtol=1e-3, err_msg=f"{i}->{j}")
@@ -111,7 +112,7 @@ def test_tie_chance_against_enumeration():
     for n, r, k in [(10, 2, 5), (7, 3, 5), (6, 1, 5), (12, 0, 5), (4, 1, 5), (9, 4, 3)]:
         draws = list(combinations(range(n), min(k, n)))
         hit = np.mean([any(i < r for i in c) for c in draws])
-        assert tj.edges.tie_chance(n, r, k) == pytest.approx(hit, abs=1e-12), (n, r, k)
+        assert tj.analysis.tie_chance(n, r, k) == pytest.approx(hit, abs=1e-12), (n, r, k)
 
 
 def test_part_ambiguity_counts():
@@ -119,7 +120,7 @@ def test_part_ambiguity_counts():
                   [0.005, 0.0, 0.005, 0.009],
                   [0.001, 0.001, 0.0, 0.009],
                   [0.009, 0.009, 0.009, 0.0]])
-    amb = tj.edges.part_ambiguity(R, np.array([0, 0, 1, 2]), tol=0.002, k=1)
+    amb = tj.analysis.part_ambiguity(R, np.array([0, 0, 1, 2]), tol=0.002, k=1)
     np.testing.assert_array_equal(amb["same"], [2, 1, 1, 1])
     np.testing.assert_array_equal(amb["other"], [1, 0, 2, 0])
     np.testing.assert_allclose(amb["chance"], [2 / 3, 1.0, 1 / 3, 1.0])

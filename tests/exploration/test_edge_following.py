@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import trimesh
 
 import tactile_jax as tj
-from tactile_jax.edges import FollowParams, follow_edges
+from tactile_jax.exploration import FollowParams, follow_edges
 
 SIZE = np.array([0.16, 0.06, 0.06])
 N_STEPS = 13

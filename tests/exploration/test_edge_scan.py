@@ -8,7 +8,8 @@ import jax
 import jax.numpy as jnp
 
 import tactile_jax as tj
-from tactile_jax.edges.parts import PartScanParams, assemble_part_database, parts_from_scan, scan_object
+from tactile_jax.exploration import PartScanParams, scan_by_edges
+from tactile_jax.objects import assemble_part_database, parts_from_scan
 
 NAMES = ("cube_6cm", "l_bracket")
 PARAMS = PartScanParams(n_steps=40)
@@ -28,7 +29,7 @@ def _sharp_edge_points(mesh, angle=np.radians(30), step=0.001):
 def scanned(db45, true45):
     ids = jnp.asarray([db45.index(n) for n in NAMES], jnp.int32)
     # the geometry is an argument, not a constant folded into the program
-    run = jax.jit(jax.vmap(lambda w, k, o: scan_object(k, w, o, tj.GROUND, PARAMS), in_axes=(None, 0, 0)))
+    run = jax.jit(jax.vmap(lambda w, k, o: scan_by_edges(k, w, o, tj.GROUND, PARAMS), in_axes=(None, 0, 0)))
     st, info = run(true45, jax.vmap(lambda i: jax.random.fold_in(jax.random.key(0), i))(ids), ids)
     return ids, st, info
 
@@ -80,7 +81,7 @@ def test_scanned_cube_edges_split_at_corners(db45, scanned):
     """The cube's scan joins its edges into one label; split at corners, each segment runs
     along one of the cube's edges (its points within 5 mm of one edge line) and the parts are
     several, each smaller than the whole edge set."""
-    from tactile_jax.edges.segments import split_at_corners
+    from tactile_jax.sensing import split_at_corners
     ids, st, _ = scanned
     b = NAMES.index("cube_6cm")
     seg = np.asarray(jax.jit(split_at_corners)(st.edges.points[b], st.edges.label[b]))

@@ -8,7 +8,7 @@ import trimesh
 from tactile_jax.exploration import (line_surface_targets, plan_pad_grasp, random_surface_targets,
                                      steer_until_contact)
 from tactile_jax.sensing import Gripper, build_true_geometry
-from tactile_jax.sensing.tactile import closing_q
+from tactile_jax.sensing.contact import closing_q
 
 
 def _geom(mesh):

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tactile_jax.geometry.raycast import triangles_from_mesh
-from tactile_jax.sensing.tactile import box_overlaps_triangles
+from tactile_jax.sensing.contact import box_overlaps_triangles
 
 
 def _clip_overlap(tri, half):

@@ -1,4 +1,4 @@
-"""Cumulative edges split at corners (tactile_jax.edges.segments) against a NumPy/SciPy oracle."""
+"""Cumulative edges split at corners (tactile_jax.sensing.edge_segments) against a NumPy/SciPy oracle."""
 
 import math
 
@@ -10,7 +10,7 @@ from scipy.sparse.csgraph import connected_components
 import jax
 import jax.numpy as jnp
 
-from tactile_jax.edges.segments import EdgeSplitParams, local_directions, split_at_corners
+from tactile_jax.sensing.edge_segments import EdgeSplitParams, local_directions, split_at_corners
 
 C = 1024
 P = EdgeSplitParams()

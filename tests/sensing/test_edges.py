@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import trimesh
 
 import tactile_jax as tj
-from tactile_jax.edges import (EdgeParams, canny, edge_endpoints, FollowParams, follow_step,
-                               init_follow, press_aligned, sobel)
+from tactile_jax.exploration import FollowParams, follow_step, init_follow, press_aligned
+from tactile_jax.sensing import EdgeParams, canny, edge_endpoints, sobel
 
 ROWS, COLS = 27, 12
 

@@ -1,0 +1,335 @@
+"""The configuration of an experiment: :class:`ExperimentConfig` and its variants, validated from a
+composed hydra config by :func:`experiment_from_config` (errors name the field), and the
+database it matches against.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..config import ConfigError, check_number, from_dict, to_dict
+from ..estimation.batch_ransac import PAPER_CASES
+from ..estimation.bricppf import BRICPPFParams
+from ..estimation.part_recognition import PartRecognitionParams
+from ..exploration import FollowParams, PartScanParams
+from ..objects.catalog import object_names
+from ..objects.database import DatabaseParams, load_database
+from ..sensing import PROFILES, SensorProfile
+from ..objects.meshio import LoadOptions
+from ..runs import PartsRunConfig, RunConfig
+from ..sensing.measure import FusionConfig
+
+
+PAD_CHOICES = (72, 324)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One estimator setting of an experiment: a label for tables and plots, and the run config."""
+
+    label: str
+    run: "RunConfig | PartsRunConfig"
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A whole experiment (hashable, static). See the module docstring.
+
+    name: the experiment (``fig14``); title: the figure's title. db: a catalog subset
+    (``paper45``, ``paper5``, ``edges20``) unless ``db_folder`` names a folder of meshes.
+    profile: ``ground`` or ``underwater``; pads: 72 or 324 sensels; sensor: ``(field, value)``
+    pairs that replace real values of that profile (``sensor.sigma_sensel=0.01``: σ_sensel of eq. 2,
+    ``sensor.eef_sigma_pos``, ``sensor.gain``, ... any real field of :class:`SensorProfile`). They
+    are traced, so a sweep over them runs on one compiled program. objects: the explored objects.
+    n_runs: runs per object and variant; chunk: runs vmapped at once (per device count);
+    pose_offset: the true pose's translation, uniform in ± this (m), its rotation uniform.
+    paper: the paper's reported results, one line each, for ``summary.md``.
+    """
+
+    name: str
+    objects: tuple[str, ...]
+    variants: tuple[Variant, ...]
+    db: str = "paper45"
+    db_folder: str | None = None
+    profile: str = "ground"
+    pads: int = 72
+    sensor: tuple[tuple[str, float], ...] = ()
+    n_runs: int = 20
+    chunk: int = 20
+    seed: int = 0
+    pose_offset: float = 0.05
+    title: str = ""
+    paper: tuple[str, ...] = ()
+    db_params: DatabaseParams = field(default_factory=DatabaseParams)
+    db_load: LoadOptions = field(default_factory=LoadOptions)
+    db_skip_bad: bool = False
+    parts_scan: "PartScanParams | None" = None
+
+    @property
+    def by_parts(self) -> bool:
+        """Recognition by parts (§5): edge following with the 324-sensel pad, a part database."""
+        return any(isinstance(v.run, PartsRunConfig) for v in self.variants)
+
+    def __post_init__(self):
+        if not self.objects:
+            raise ConfigError("experiment.objects: no object to explore")
+        if not self.variants:
+            raise ConfigError("experiment.variants: no estimator variant")
+        labels = [v.label for v in self.variants]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"experiment.variants: labels must differ, got {labels}")
+        if self.profile not in PROFILES:
+            raise ConfigError(f"sensor.profile: {self.profile!r} is not one of {sorted(PROFILES)}")
+        if self.pads not in PAD_CHOICES:
+            raise ConfigError(f"sensor.pads: {self.pads} is not one of {PAD_CHOICES}")
+        real = sensor_fields()
+        for k, v in self.sensor:
+            if k not in real:
+                raise ConfigError(f"sensor.{k}: unknown key; known: {sorted(('pads', 'profile') + real)}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"sensor.{k}: expected a finite number ≥ 0, got {v!r}")
+        try:
+            self.sensor_profile()                     # SensorProfile checks the values themselves
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        try:
+            check_number("experiment.pose_offset", self.pose_offset, lo=0,
+                         why="the true pose's translation range in metres")
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        if self.n_runs < 1 or self.chunk < 1:
+            raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
+        if len({v.run.n_steps for v in self.variants}) != 1:
+            raise ConfigError("experiment.variants: all variants must run the same number of steps")
+        if self.by_parts:
+            if not all(isinstance(v.run, PartsRunConfig) for v in self.variants):
+                raise ConfigError("experiment.variants: recognition by parts cannot be mixed with "
+                                  "grasp-based estimators in one experiment")
+            if self.pads != 324:
+                raise ConfigError(f"sensor.pads: edge following needs the 324-sensel pad (sensor=highres), "
+                                  f"got {self.pads}")
+
+    @property
+    def n_steps(self) -> int:
+        return self.variants[0].run.n_steps
+
+    def sensor_profile(self):
+        """The :class:`SensorProfile` the runs use: ``profile`` with the ``sensor`` overrides."""
+        return dataclasses.replace(PROFILES[self.profile], **{k: float(v) for k, v in self.sensor})
+
+
+def sensor_fields() -> tuple[str, ...]:
+    """The real-valued fields of :class:`SensorProfile` an experiment may override (``sensor.*``)."""
+    return tuple(f.name for f in dataclasses.fields(SensorProfile) if f.type in (float, "float"))
+
+
+def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
+                         fusion: Mapping | None = None, where: str = "estimator",
+                         follow: Mapping | None = None, scan: "PartScanParams | None" = None):
+    """A :class:`RunConfig` from an ``estimator`` group: ``name`` (bricppf or batch_ransac), an
+    optional Batch RANSAC ``case`` (a-d, Fig. 13: sets N and R) and any :class:`BRICPPFParams`
+    field (``ransac`` nested). Batch RANSAC alone uses the ``ransac`` fields."""
+    est = dict(est or {})
+    name = est.pop("name", "bricppf")
+    if (name == "parts") != (strategy == "edges"):
+        raise ConfigError(f"{where}.name: {name!r} with exploration.strategy {strategy!r}: recognition "
+                          "by parts goes with edge following (estimator=parts exploration=edges), and only with it")
+    if name == "parts":
+        fp = from_dict(FollowParams, follow or {}, "exploration.follow")
+        sp = dataclasses.replace(scan or PartScanParams(), follow=fp)
+        return from_dict(PartsRunConfig, dict(n_steps=n_steps, follow=fp, scan=sp,
+                                              recognition=from_dict(PartRecognitionParams, est, where)), "")
+    case = est.pop("case", None)
+    if case is not None:
+        if case not in PAPER_CASES:
+            raise ConfigError(f"{where}.case: {case!r} is not one of {sorted(PAPER_CASES)}")
+        n, r = PAPER_CASES[case]
+        est["ransac"] = {**(est.get("ransac") or {}), "n_triplets": n, "n_registrations": r}
+    params = from_dict(BRICPPFParams, est, where)
+    return from_dict(RunConfig, dict(n_steps=n_steps, strategy=strategy, tries=tries, estimator=name,
+                                     fusion=from_dict(FusionConfig, fusion, "fusion"), bricppf=params), "")
+
+
+# --------------------------------------------------------------------------- the config tree
+# One frozen dataclass per hydra group of conf/ (their fields are the groups' keys), validated by
+# one tactile_jax.config.from_dict: an unknown key or a wrong value fails naming the field. The
+# estimator group is checked by the estimator's own parameter class (estimator_run_config),
+# since which class that is depends on its ``name``.
+
+@dataclass(frozen=True)
+class DbGroup:
+    """``db``: a catalog subset (``objects``) or a ``folder`` of meshes with its loading options
+    (:class:`~tactile_jax.LoadOptions`: scale, max_extent, max_size, center), the database's
+    build ``params``, ``skip_bad`` (leave out meshes that cannot be loaded), and the settings of
+    the part database's scan (``parts``, edges20 experiments)."""
+
+    objects: str | None = None
+    folder: str | None = None
+    params: DatabaseParams = field(default_factory=DatabaseParams)
+    scale: float = LoadOptions.scale
+    max_extent: float | None = LoadOptions.max_extent
+    max_size: float = LoadOptions.max_size
+    center: bool = LoadOptions.center
+    skip_bad: bool = False
+    parts: PartScanParams = field(default_factory=PartScanParams)
+
+    def __post_init__(self):
+        if self.folder == "???":           # hydra's mark of a value nobody gave (conf/db/folder.yaml)
+            raise ValueError("db.folder: db=folder needs the folder of meshes: add db.folder=/path/to/meshes")
+        if not self.objects and not self.folder:
+            raise ValueError("db: set db.objects (a catalog subset) or db.folder (a folder of meshes)")
+
+
+def _sensor_group():
+    """``sensor``: the profile's name, the pad (72 or 324 sensels) and, optionally, any real field of
+    :class:`SensorProfile` to replace (``+sensor.sigma_sensel=0.01``); one source: the profile's fields."""
+    real = [(f.name, float | None, field(default=None)) for f in dataclasses.fields(SensorProfile)
+            if f.type in (float, "float")]
+    return dataclasses.make_dataclass("SensorGroup", [("profile", str, field(default="ground")),
+                                                      ("pads", int, field(default=72))] + real,
+                                      frozen=True)
+
+
+SensorGroup = _sensor_group()
+SensorGroup.__module__ = __name__
+
+
+@dataclass(frozen=True)
+class ExplorationGroup:
+    """``exploration``: ``strategy`` (random, cone or edges), grasp ``tries`` until an active pad
+    reports contact, and edge following's settings (``follow``, with strategy edges only)."""
+
+    strategy: str = "random"
+    tries: int = 3
+    follow: FollowParams | None = None
+
+    def __post_init__(self):
+        if self.follow is not None and self.strategy != "edges":
+            raise ValueError("exploration.follow: edge-following settings need exploration.strategy: edges")
+
+
+@dataclass(frozen=True)
+class VariantGroup:
+    """One entry of ``experiment.variants``: a ``label`` and its ``estimator`` group."""
+
+    label: str | None = None
+    estimator: Any = None
+
+
+@dataclass(frozen=True)
+class ExperimentGroup:
+    """``experiment``: see :class:`ExperimentConfig` (``variants``: null means the ``estimator``
+    group is the one variant)."""
+
+    name: str = "experiment"
+    title: str = ""
+    objects: tuple[str, ...] = ()
+    n_runs: int = 20
+    n_steps: int = 40
+    chunk: int = 20
+    pose_offset: float = 0.05
+    variants: tuple[VariantGroup, ...] | None = None
+    paper: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if self.n_steps < 1:
+            raise ValueError(f"experiment.n_steps: expected an integer ≥ 1, got {self.n_steps!r}")
+
+
+@dataclass(frozen=True)
+class ConfigTree:
+    """A whole composed config of ``python -m experiments.run`` (conf/config.yaml's groups)."""
+
+    db: DbGroup
+    sensor: SensorGroup = field(default_factory=SensorGroup)
+    exploration: ExplorationGroup = field(default_factory=ExplorationGroup)
+    estimator: Any = None
+    experiment: ExperimentGroup = field(default_factory=ExperimentGroup)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    seed: int = 0
+    hydra: Any = None
+
+
+def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
+    """The frozen :class:`ExperimentConfig` of a composed hydra config (as plain containers).
+
+    The config is read into a :class:`ConfigTree` (groups ``db``, ``sensor``, ``exploration``,
+    ``estimator``, ``experiment``, ``fusion``, plus ``seed``) by one
+    :func:`~tactile_jax.config.from_dict`, so a wrong key or value fails with a
+    :class:`~tactile_jax.ConfigError` naming the field. (The ``scale`` group of ``conf/`` sets
+    ``experiment.n_runs`` etc. before this sees them.)
+    """
+    cfg = dict(cfg)
+    cfg.setdefault("db", {"objects": "paper45"})
+    if isinstance((cfg.get("experiment") or {}).get("objects"), str):     # objects=a,b on a command line
+        cfg["experiment"] = dict(cfg["experiment"], objects=cfg["experiment"]["objects"].split(","))
+    tree = from_dict(ConfigTree, cfg, "")
+    db, exp, explo, sensor = tree.db, tree.experiment, tree.exploration, tree.sensor
+    db_load = LoadOptions(scale=db.scale, max_extent=db.max_extent, max_size=db.max_size, center=db.center)
+    fusion = to_dict(tree.fusion)
+    follow = to_dict(explo.follow) if explo.follow is not None else None
+    scan = db.parts
+    args = (exp.n_steps, explo.strategy, explo.tries, fusion)
+    if exp.variants:
+        vs = []
+        for i, v in enumerate(exp.variants):
+            est = v.estimator or {}
+            label = v.label or est.get("name", "bricppf")
+            vs.append(Variant(str(label), estimator_run_config(est, *args, f"experiment.variants[{i}].estimator",
+                                                               follow, scan)))
+    else:
+        est = dict(tree.estimator or {})
+        label = est.get("name", "bricppf") + (f" case {est['case']}" if est.get("case") else "")
+        vs = [Variant(label, estimator_run_config(est, *args, follow=follow, scan=scan))]
+    overrides = tuple(sorted((f.name, getattr(sensor, f.name)) for f in dataclasses.fields(sensor)
+                             if f.name not in ("profile", "pads") and getattr(sensor, f.name) is not None))
+    if not db.folder:
+        try:
+            names = object_names(db.objects)
+        except (KeyError, ValueError) as e:
+            raise ConfigError(f"db.objects: {e}") from None
+        for n in exp.objects:
+            if n not in names:
+                raise ConfigError(f"experiment.objects: {n!r} is not in the {db.objects!r} database")
+    return ExperimentConfig(name=exp.name, objects=exp.objects, variants=tuple(vs),
+                            db=db.objects or "folder", db_folder=db.folder, profile=sensor.profile,
+                            pads=sensor.pads, sensor=overrides, n_runs=exp.n_runs, chunk=exp.chunk,
+                            seed=tree.seed, pose_offset=exp.pose_offset, title=exp.title, paper=exp.paper,
+                            db_params=db.params, db_load=db_load, db_skip_bad=db.skip_bad,
+                            parts_scan=scan if explo.strategy == "edges" else None)
+
+
+def load_experiment_database(exp: ExperimentConfig, progress: bool = True):
+    """The database an experiment matches against (built once, then cached)."""
+    if exp.db_folder:
+        return load_database(folder=exp.db_folder, params=exp.db_params, load_options=exp.db_load,
+                             skip_bad=exp.db_skip_bad, progress=progress)
+    return load_database(exp.db, params=exp.db_params, progress=progress)
+
+
+def largest_extent(db) -> float:
+    """The longest bounding-box side (m) over the database's objects (their fine clouds)."""
+    pts, mask = np.asarray(db.fine_points), np.asarray(db.fine_mask)
+    return max(float(np.ptp(p[m], axis=0).max()) for p, m in zip(pts, mask) if m.any())
+
+
+def fit_exploration_radius(db, runs: list, parts_scan=None) -> tuple[list, Any]:
+    """The run configurations with s_obj_max (§4.1.2: the cone strategy's start radius, the
+    free-space box of eq. 4, the part scan's jumps) raised to the database's largest object where
+    that is larger, with a warning saying so; unchanged otherwise (every catalog object is under
+    the paper's 0.20 m). s_obj_max is traced, so this compiles nothing new."""
+    L = largest_extent(db)
+    have = max([r.s_obj_max if isinstance(r, RunConfig) else r.scan.s_obj_max for r in runs]
+               + ([parts_scan.s_obj_max] if parts_scan is not None else []))
+    if L <= have:
+        return runs, parts_scan
+    import warnings
+    warnings.warn(f"the database's largest object is {L:.3f} m, over s_obj_max = {have:.3f} m: exploring "
+                  f"with s_obj_max = {L:.3f} m (cone start radius, free-space box, part-scan jumps)", stacklevel=3)
+    out = [dataclasses.replace(r, s_obj_max=L) if isinstance(r, RunConfig)
+           else dataclasses.replace(r, scan=dataclasses.replace(r.scan, s_obj_max=L)) for r in runs]
+    return out, (dataclasses.replace(parts_scan, s_obj_max=L) if parts_scan is not None else None)

@@ -1,0 +1,153 @@
+"""The records of an experiment folder: ``experiment.json`` (the configuration the folder belongs
+to), one checked CSV + NPZ pair per finished chunk of runs, and damaged chunks set aside.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..config import ConfigError, to_dict
+from ..files import write_json_atomic
+from ..objects.meshio import LoadOptions
+from .config import ExperimentConfig
+
+
+RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
+                  "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile",
+                  "part_top5", "explored")
+
+
+def slug(s: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "-" for c in s)
+
+
+def _manifest(exp: ExperimentConfig) -> dict:
+    d = to_dict(exp)
+    if not d.get("sensor"):
+        d.pop("sensor", None)          # as written before sensor overrides existed: those resume
+    for k in ("min_size", "max_size"):  # likewise for the size limits of user meshes, at their defaults
+        if d.get("db_load", {}).get(k) == getattr(LoadOptions, k):
+            d["db_load"].pop(k)
+    return {"format": 1, "experiment": d}
+
+
+class RecordError(RuntimeError):
+    """A damaged file of an experiment directory; the message names it and says what to do."""
+
+
+def read_manifest(path: Path) -> dict:
+    """experiment.json, checked: a damaged one is a RecordError naming it (not a raw traceback)."""
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        d["experiment"]["variants"][0]["run"]["n_steps"]
+        return d
+    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, IndexError, TypeError) as e:
+        raise RecordError(f"{path}: damaged ({type(e).__name__}: {e}); it records the configuration "
+                          "of this folder's results: restore it, or use another output directory "
+                          "(hydra.run.dir=...)") from None
+
+
+def claim_out_dir(out: Path, exp: ExperimentConfig) -> None:
+    """Claim ``out`` for ``exp``, or refuse it when it holds results of another configuration. A
+    folder whose experiment.json names another configuration but that holds no finished chunk
+    (a run that failed before its first one) is claimed anew: there is nothing to protect."""
+    path = out / "experiment.json"
+    want = _manifest(exp)
+    if path.exists() and any((out / "records").glob("*.csv")):
+        have, b = read_manifest(path), json.loads(json.dumps(want))
+        if have != b:
+            a, b = have.get("experiment", {}), b["experiment"]
+            diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+            raise ConfigError(f"{out}: holds results of another configuration (differs in {diff}); "
+                              "use another output directory (hydra.run.dir=...)")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, want)
+
+
+def read_chunk(csv_path: str | os.PathLike, n_steps: int | None = None) -> list[dict]:
+    """The rows of one finished chunk (``records/<stem>.csv``), checked against its arrays
+    (``<stem>.npz``): UTF-8 text with the header ``RECORD_COLUMNS``, every row complete, the
+    runs of the two files the same, and each run's steps 1..n_steps once each; the npz must load
+    in full (zip's CRC catches damaged bytes). Anything else is a :class:`RecordError` naming the
+    file."""
+    p = Path(csv_path)
+    npz = p.with_suffix(".npz")
+    try:
+        with open(p, encoding="utf-8", newline="") as f:
+            reader = csv.DictReader(f)
+            rows = list(reader)
+            header = tuple(reader.fieldnames or ())
+    except UnicodeDecodeError as e:
+        raise RecordError(f"{p}: damaged: not a records file (not UTF-8 text: {e.reason})") from None
+    except csv.Error as e:
+        raise RecordError(f"{p}: damaged: {e}") from None
+    if header != RECORD_COLUMNS:
+        raise RecordError(f"{p}: damaged: its header is not the records' columns")
+    for i, r in enumerate(rows):
+        if None in r or any(v is None for v in r.values()):
+            raise RecordError(f"{p}: damaged: row {i + 2} has {len(r) - (None in r)} fields, not "
+                              f"{len(RECORD_COLUMNS)} (a cut or overwritten file)")
+    try:
+        with np.load(npz) as z:
+            arrays = {k: z[k] for k in z.files}
+        runs = {int(x) for x in arrays["runs"]}
+    except FileNotFoundError:
+        raise RecordError(f"{p}: its arrays {npz.name} are missing") from None
+    except Exception as e:                    # zipfile.BadZipFile, a CRC error, a missing key, ...
+        raise RecordError(f"{npz}: damaged ({type(e).__name__}: {e})") from None
+    try:
+        steps: dict[int, list[int]] = {}
+        for r in rows:
+            steps.setdefault(int(r["run"]), []).append(int(r["step"]))
+    except ValueError as e:
+        raise RecordError(f"{p}: damaged: {e}") from None
+    if set(steps) != runs:
+        raise RecordError(f"{p}: damaged: its runs {sorted(steps)} are not those of {npz.name} {sorted(runs)}")
+    want = list(range(1, (n_steps or max(max(s) for s in steps.values())) + 1)) if steps else []
+    bad = [r for r, s in steps.items() if sorted(s) != want]
+    if bad:
+        raise RecordError(f"{p}: damaged: run {bad[0]} does not have steps 1-{len(want)} once each")
+    return rows
+
+
+def _n_steps(out: Path) -> int | None:
+    path = out / "experiment.json"
+    return read_manifest(path)["experiment"]["variants"][0]["run"]["n_steps"] if path.exists() else None
+
+
+def read_records(out_dir: str | os.PathLike) -> list[dict]:
+    """All finished records of an experiment directory (rows of ``RECORD_COLUMNS``), each chunk
+    checked by :func:`read_chunk`: a damaged one is a :class:`RecordError` naming it
+    (``run_experiment`` moves damaged chunks aside and computes them again)."""
+    out = Path(out_dir)
+    n_steps = _n_steps(out)
+    rows = []
+    for p in sorted((out / "records").glob("*.csv")):
+        rows.extend(read_chunk(p, n_steps))
+    return rows
+
+
+def read_records_setting_aside_damaged(out: Path, n_steps: int) -> tuple[list[dict], list[str]]:
+    """The rows of every sound chunk, as :func:`read_records`, in one pass; every damaged chunk
+    (csv and npz) is moved to ``records/damaged/`` instead, so that its runs are computed again
+    and nothing is deleted. Returns the rows and the messages, one per damaged chunk."""
+    rows, said = [], []
+    for p in sorted((out / "records").glob("*.csv")):
+        try:
+            rows.extend(read_chunk(p, n_steps))
+        except RecordError as e:
+            aside = out / "records" / "damaged"
+            aside.mkdir(exist_ok=True)
+            stamp = time.strftime("%Y%m%dT%H%M%S")
+            for q in (p, p.with_suffix(".npz")):
+                if q.exists():
+                    os.replace(q, aside / f"{q.name}.{stamp}")
+            said.append(f"{e}; moved to {aside.relative_to(out)}/, its runs are computed again")
+    return rows, said

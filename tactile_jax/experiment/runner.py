@@ -1,0 +1,226 @@
+"""Running an experiment: whole-run programs compiled once per static shape (real values and the
+seed traced), chunks of runs sharded over the local devices, each finished chunk recorded.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..config import ConfigError, static_part, traced
+from ..files import folder_lock, write_atomic, write_json_atomic
+from ..metrics import ADDS_QUERY_POINTS, pose_error, pose_error_symmetric
+from ..estimation.registry import BUILT_IN
+from ..runs import PartsRunConfig, simulate_parts_run, simulate_run
+from .config import ExperimentConfig, fit_exploration_radius, load_experiment_database
+from .records import RECORD_COLUMNS, claim_out_dir, read_records_setting_aside_damaged, slug
+from .summary import summarise
+
+
+def true_poses(seed: int, obj: int, n_runs: int, offset: float) -> np.ndarray:
+    """(n_runs, 4, 4) float32 true T_world_obj of an object's runs: uniform rotations, translations
+    uniform in ± ``offset``. Run r's pose depends only on (seed, obj, r)."""
+    from scipy.spatial.transform import Rotation
+    T = np.tile(np.eye(4), (n_runs, 1, 1))
+    for r in range(n_runs):
+        rng = np.random.default_rng([seed, obj, r])
+        T[r, :3, :3] = Rotation.random(random_state=rng).as_matrix()
+        T[r, :3, 3] = rng.uniform(-offset, offset, 3)
+    return T.astype(np.float32)
+
+
+_RUNNERS: dict = {}
+
+
+_TRACES = [0]
+
+
+def run_program_stats() -> dict:
+    """``{"programs": distinct whole-run programs this process holds, "traces": how often they
+    were traced, "loaded": how many were read back traced from the exported-program cache}``. A
+    program is traced (or read back) once per static shape, so ``traces + loaded == programs``
+    unless something forced a retrace, and a sweep over real-valued parameters, seeds or sensor
+    profiles adds at most one program."""
+    loaded = sum(getattr(f, "loaded", 0) for f in _RUNNERS.values())
+    return {"programs": len(_RUNNERS), "traces": _TRACES[0], "loaded": loaded}
+
+
+def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
+    """jit(vmap(simulate_run)) over a chunk, with the chunk sharded along the mesh's runs axis.
+
+    Only shapes and loop counts are static: the run configuration's and the sensor profile's real
+    values (λ, σ, d_outlier, gains, noise, EEF error, which pads report, ...) and the seed's key are
+    traced arguments, and so are the database and the geometry. One compiled program therefore
+    serves both sensor profiles, every seed and every value of a real-valued parameter at the same
+    shapes; programs are kept per (static part of the run config, pad, devices, part count) for the
+    life of the process, and compiled ones also persist on disk (:func:`enable_compilation_cache`).
+    On one device the traced program persists too (:class:`~tactile_jax.compile_cache.ExportedProgram`),
+    so a second process neither traces nor compiles it; a program sharded over several devices is
+    traced in every process (an exported program fixes its device assignment).
+    """
+    from jax.sharding import NamedSharding, PartitionSpec as P
+    from ..compile_cache import ExportedProgram
+    parts = isinstance(cfg, PartsRunConfig)
+    static = (static_part(cfg), static_part(profile), gripper.pad, parts and part_db.n_parts)
+    cache_key = static + (tuple(mesh.devices.flat),)
+    if cache_key not in _RUNNERS:
+        def one(db_, world_, pdb_, cfg_, profile_, base_data, obj, run, T_true):
+            base = jax.random.wrap_key_data(base_data)    # key data: an exported program takes no typed key
+            key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
+            if parts:
+                r = simulate_parts_run(key, pdb_, world_, profile_, obj, T_true, cfg_)
+            else:
+                r = simulate_run(key, db_, world_, gripper, profile_, obj, T_true, cfg_)
+            err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)
+            adds, _ = jax.vmap(lambda o, T: pose_error_symmetric(db_, obj, T_true, o, T,
+                                                                 n_query=ADDS_QUERY_POINTS))(r.obj, r.T_world_obj)
+            return r, err, adds, ok
+
+        batched = jax.vmap(one, in_axes=(None,) * 6 + (0, 0, 0))
+
+        def counted(*a):
+            _TRACES[0] += 1                      # Python runs here once per trace
+            return batched(*a)
+
+        # an estimator registered from outside the package is not in the package's hash: its
+        # program is traced in every process instead of being read back stale
+        built_in = isinstance(cfg, PartsRunConfig) or cfg.estimator in BUILT_IN
+        if mesh.devices.size == 1 and built_in:
+            _RUNNERS[cache_key] = ExportedProgram("run", counted, static)
+        else:
+            _RUNNERS[cache_key] = jax.jit(counted, out_shardings=NamedSharding(mesh, P("runs")))
+    f = _RUNNERS[cache_key]
+    runs_axis, replicated = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
+    db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
+    pdb_r = jax.device_put(part_db, replicated) if parts else None
+    cfg_r, prof_r = jax.device_put(traced(cfg), replicated), jax.device_put(traced(profile), replicated)
+    base = jax.device_put(jax.random.key_data(jax.random.key(seed)), replicated)
+
+    def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray):
+        return f(db_r, world_r, pdb_r, cfg_r, prof_r, base,
+                 *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
+
+    return call
+
+
+def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, progress: bool = True,
+                   devices=None, max_chunks: int | None = None, plot: bool = True) -> Path:
+    """Run (or resume) an experiment into ``out_dir``; returns the directory.
+
+    Runs already recorded in ``out_dir/records`` are skipped, so a killed experiment restarts
+    where it stopped; nothing finished is redone. ``db``: the database, if already loaded (it must
+    be the experiment's). ``devices``: the devices to shard runs over (default: all local
+    devices). ``max_chunks``: stop after computing this many chunks (a time-boxed session; the
+    next call goes on). Ends with :func:`summarise` (``plot=False``: tables only, no figure).
+
+    One process at a time works in ``out_dir``: a second one raises :class:`FolderBusy` at once,
+    naming the first one's pid.
+    """
+    out = Path(out_dir)
+    # one process per folder: a second one is refused at once instead of redoing the same work
+    with folder_lock(out, f"experiment {exp.name!r}"):
+        return _run_experiment(exp, out, db, progress, devices, max_chunks, plot)
+
+
+def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
+    from jax.sharding import Mesh
+    from ..sensing import Gripper, PAD_72, PAD_324, true_geometry_from_database
+
+    claim_out_dir(out, exp)
+    rec_dir = out / "records"
+    rec_dir.mkdir(exist_ok=True)
+    db = db if db is not None else load_experiment_database(exp, progress=progress)
+    for n in exp.objects:
+        if n not in db.names:
+            raise ConfigError(f"experiment.objects: {n!r} is not in the database {exp.db!r} "
+                              f"(it has {', '.join(db.names[:8])}{', ...' if db.n_objects > 8 else ''})")
+    world = true_geometry_from_database(db)
+    gripper = Gripper(PAD_324 if exp.pads == 324 else PAD_72)
+    profile = exp.sensor_profile()
+    run_cfgs, parts_scan = fit_exploration_radius(db, [v.run for v in exp.variants], exp.parts_scan)
+    part_db = None
+    if exp.by_parts:
+        from ..exploration import load_part_database
+        part_db, report = load_part_database(db, world, profile, parts_scan, exp.seed, progress=progress)
+        write_json_atomic(out / "part_database.json", report)
+    devs = list(devices) if devices is not None else jax.local_devices()
+    mesh = Mesh(np.array(devs), ("runs",))
+    n_dev = len(devs)
+    chunk = -(-min(exp.chunk, exp.n_runs) // n_dev) * n_dev          # a multiple of the devices
+
+    rows_done, damaged = read_records_setting_aside_damaged(out, exp.n_steps)
+    for msg in damaged:
+        import warnings
+        warnings.warn(msg, stacklevel=2)
+    done = {(r["variant"], r["object"], int(r["run"])) for r in rows_done}
+    todo = []        # chunks of the runs not yet recorded (whatever chunking wrote the others)
+    for vi, v in enumerate(exp.variants):
+        for name in exp.objects:
+            left = [r for r in range(exp.n_runs) if (v.label, name, r) not in done]
+            for i in range(0, len(left), chunk):
+                todo.append((vi, name, np.asarray(left[i:i + chunk])))
+    total = len(exp.variants) * len(exp.objects) * exp.n_runs
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=total, initial=total - sum(len(t[2]) for t in todo), unit="run",
+                   desc=exp.name, dynamic_ncols=True)
+    runners: dict[int, Any] = {}
+    compiled: set = set()
+    if max_chunks is not None:
+        todo = todo[:max_chunks]
+    for vi, name, runs in todo:
+        v = exp.variants[vi]
+        o = db.index(name)
+        if vi not in runners:
+            runners[vi] = _runner(db, world, gripper, profile, run_cfgs[vi], exp.seed, mesh, part_db)
+        first = vi not in compiled                # this call may compile (or reuse a runner)
+        compiled.add(vi)
+        n = len(runs)
+        stem = f"{slug(v.label)}__{slug(name)}__{runs[0]:05d}-{runs[-1]:05d}"
+        pad = np.concatenate([runs, np.full(chunk - n, runs[-1])])   # one compiled chunk size
+        T_true = true_poses(exp.seed, o, exp.n_runs, exp.pose_offset)[pad]
+        if bar is not None:
+            bar.set_postfix_str(f"{v.label} · {name} · runs {runs[0]}-{runs[-1]}"
+                                + (" (compiling)" if first else ""))
+        t0 = time.perf_counter()
+        r, err, adds, ok = runners[vi](np.full(chunk, o, np.int32), pad.astype(np.int32), T_true)
+        r, err, adds, ok = jax.tree.map(lambda a: np.asarray(a)[:n], (r, err, adds, ok))
+        dt = time.perf_counter() - t0
+        per = dt / (n * exp.n_steps)
+        rows = []
+        for i, run in enumerate(runs):
+            for s in range(exp.n_steps):
+                ans = int(r.obj[i, s])
+                rows.append([v.label, name, int(run), s + 1, db.names[ans] if ans >= 0 else "",
+                             int(ans == o), f"{err[i, s] * 1e3:.4f}" if ok[i, s] else "",
+                             f"{adds[i, s] * 1e3:.4f}" if ok[i, s] else "", int(r.cloud_size[i, s]),
+                             int(r.contact[i, s]), f"{per:.6g}", int(first),
+                             int(r.part_top5[i, s]) if exp.by_parts else "",
+                             f"{r.explored[i, s]:.4f}" if exp.by_parts else ""])
+
+        def write_csv(f):
+            w = csv.writer(f)
+            w.writerow(RECORD_COLUMNS)
+            w.writerows(rows)
+
+        write_atomic(rec_dir / f"{stem}.npz", lambda f: np.savez_compressed(
+            f, runs=runs, obj_true=np.full(n, o), T_true=T_true[:n], obj=r.obj,
+            T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
+            pose_error=err, adds=adds, valid=ok, seconds=dt,
+            **({"part_top5": r.part_top5, "part_top5_placed": r.part_top5_placed, "explored": r.explored}
+               if exp.by_parts else {})))
+        write_atomic(rec_dir / f"{stem}.csv", write_csv, mode="w")   # the csv marks the chunk done
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
+    summarise(out, plot=plot)
+    return out

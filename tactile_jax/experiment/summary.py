@@ -1,0 +1,168 @@
+"""Summaries of an experiment folder: ``runs.csv``, ``summary.json``, ``summary.md`` (with the
+paper's numbers) and the figure; one table over a hydra sweep.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..files import write_atomic, write_json_atomic, write_text_atomic
+from ..metrics import POSE_ERROR_CAP, mean_ci, rate_ci
+from .records import RECORD_COLUMNS, read_manifest, read_records
+
+
+def _steps_shown(n_steps: int) -> list[int]:
+    return sorted({s for s in (1, 3, 5, 10, 15, 20, 30, 40, n_steps) if s <= n_steps})
+
+
+def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
+    """Write ``runs.csv``, ``summary.json``, ``summary.md`` and the figure of an experiment
+    directory from its finished records; returns the summary."""
+    out = Path(out_dir)
+    exp = read_manifest(out / "experiment.json")["experiment"]
+    rows = read_records(out)                   # every chunk read and checked before anything is written
+    def write_runs(f):
+        w = csv.DictWriter(f, RECORD_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+
+    write_atomic(out / "runs.csv", write_runs, mode="w")
+    n_steps = exp["variants"][0]["run"]["n_steps"]
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["variant"], r["object"]), []).append(r)
+    summary = {"name": exp["name"], "title": exp.get("title", ""), "n_steps": n_steps,
+               "profile": exp["profile"], "db": exp["db_folder"] or exp["db"], "groups": []}
+    for v in [v["label"] for v in exp["variants"]]:
+        for name in exp["objects"] + ["all"]:
+            sel = [r for r in rows if r["variant"] == v and (name == "all" or r["object"] == name)]
+            if not sel or (name == "all" and len(exp["objects"]) == 1):
+                continue
+            keys = sorted({(r["object"], int(r["run"])) for r in sel})
+            idx = {k: i for i, k in enumerate(keys)}
+            hit = np.zeros((len(keys), n_steps), bool)
+            err = np.zeros((len(keys), n_steps))
+            adds = np.zeros((len(keys), n_steps))
+            ok = np.zeros((len(keys), n_steps), bool)
+            sec, sec_compile = [], []
+            for r in sel:
+                i, s = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
+                hit[i, s] = r["correct"] == "1"
+                if r["pose_error_mm"]:
+                    ok[i, s] = True
+                    err[i, s], adds[i, s] = float(r["pose_error_mm"]), float(r["adds_mm"])
+                (sec_compile if r["includes_compile"] == "1" else sec).append(float(r["sec_per_run_step"]))
+            cap_mm = (0.0, 1000 * POSE_ERROR_CAP)
+            rate = rate_ci(hit, axis=0)
+            pe, pa = mean_ci(err, ok, axis=0, bounds=cap_mm), mean_ci(adds, ok, axis=0, bounds=cap_mm)
+            part = {}
+            if sel[0].get("part_top5", "") != "":
+                top5 = np.zeros((len(keys), n_steps), bool)
+                expl = np.zeros((len(keys), n_steps))
+                for r in sel:
+                    i, s_ = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
+                    top5[i, s_], expl[i, s_] = r["part_top5"] == "1", float(r["explored"])
+                pr, ex = rate_ci(top5, axis=0), mean_ci(expl, np.ones_like(top5), axis=0, bounds=(0.0, 1.0))
+                part = {"part_rate": pr.value.tolist(), "part_rate_lo": pr.lo.tolist(),
+                        "part_rate_hi": pr.hi.tolist(), "explored": ex.value.tolist(),
+                        "explored_lo": ex.lo.tolist(), "explored_hi": ex.hi.tolist()}
+            summary["groups"].append({
+                "variant": v, "object": name, "runs": len(keys),
+                "rate": rate.value.tolist(), "rate_lo": rate.lo.tolist(), "rate_hi": rate.hi.tolist(),
+                "pose_error_mm": pe.value.tolist(), "pose_error_lo": pe.lo.tolist(),
+                "pose_error_hi": pe.hi.tolist(), "pose_error_n": pe.n.tolist(),
+                "adds_mm": pa.value.tolist(),
+                "sec_per_run_step": float(np.median(sec)) if sec else None,
+                "sec_per_run_step_incl_compile": float(np.median(sec_compile)) if sec_compile else None,
+                **part})
+    write_json_atomic(out / "summary.json", summary)
+    write_text_atomic(out / "summary.md", _summary_md(summary, exp))
+    if plot and summary["groups"]:
+        from ..viz import experiment_figure
+        experiment_figure(summary, out / "figure.png")
+        experiment_figure(summary, out / "figure.pdf")
+        if any("part_rate" in g for g in summary["groups"]):
+            from ..viz import parts_figure
+            parts_figure(summary, out / "parts_figure.png")
+            parts_figure(summary, out / "parts_figure.pdf")
+    return summary
+
+
+def _summary_md(summary: dict, exp: dict) -> str:
+    steps = _steps_shown(summary["n_steps"])
+    lines = [f"# {summary['name']}: {summary['title']}".rstrip(": "), "",
+             f"{summary['db']} database, {summary['profile']} profile, "
+             f"{exp['n_runs']} runs per object and variant, {summary['n_steps']} steps.", "",
+             "Recognition rate (top-1) [95 % Wilson interval], then the pose error in mm (§6.1.3, "
+             "mean over the runs that recognised the object) / ADD-S, per exploration step. "
+             "s / run-step: the median wall time per run and step, compilation excluded.", "",
+             "| variant | object | runs | " + " | ".join(f"step {s}" for s in steps) + " | s / run-step |",
+             "|---|---|---:|" + "---:|" * len(steps) + "---:|"]
+    for g in summary["groups"]:
+        cells = []
+        for s in steps:
+            i = s - 1
+            e = (f", {g['pose_error_mm'][i]:.1f} / {g['adds_mm'][i]:.1f} mm" if g["pose_error_n"][i]
+                 else "")
+            cells.append(f"{g['rate'][i]:.2f} [{g['rate_lo'][i]:.2f}, {g['rate_hi'][i]:.2f}]{e}")
+        if g["sec_per_run_step"] is not None:
+            tail = f" | {g['sec_per_run_step']:.3g} |"
+        elif g["sec_per_run_step_incl_compile"] is not None:     # only a compiling chunk ran
+            tail = f" | {g['sec_per_run_step_incl_compile']:.3g} (incl. compile) |"
+        else:
+            tail = " | |"
+        lines.append(f"| {g['variant']} | {g['object']} | {g['runs']} | " + " | ".join(cells) + tail)
+    if any("part_rate" in g for g in summary["groups"]):
+        lines += ["", "Recognition by parts: a correct part (one of the true object's, as §6.2.2 counts it; "
+                  "the records' npz also holds part_top5_placed, which requires its pose too) among the "
+                  "top five of the largest region [95 % Wilson interval] / the share of a true part explored, per step (Fig. 19).", "",
+                  "| variant | object | " + " | ".join(f"step {s}" for s in steps) + " |",
+                  "|---|---|" + "---:|" * len(steps)]
+        for g in summary["groups"]:
+            if "part_rate" in g:
+                lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(
+                    f"{g['part_rate'][s - 1]:.2f} [{g['part_rate_lo'][s - 1]:.2f}, {g['part_rate_hi'][s - 1]:.2f}]"
+                    f" / {g['explored'][s - 1]:.2f}" for s in steps) + " |")
+    if exp.get("paper"):
+        lines += ["", "## The paper reports", ""] + [f"- {p}" for p in exp["paper"]]
+    return "\n".join(lines) + "\n"
+
+
+def combine_summaries(sweep_dir: str | os.PathLike, out: str | os.PathLike | None = None) -> str:
+    """One Markdown table over the jobs of a hydra multirun directory: each job's overrides with
+    its recognition rate at the last step (per group). Written to ``sweep_dir/sweep.md`` and
+    ``sweep.csv``; returns the Markdown."""
+    sweep = Path(sweep_dir)
+    rows = []
+    for sj in sorted(sweep.glob("**/summary.json")):
+        s = json.loads(sj.read_text())
+        job = sj.parent
+        ov = job / ".hydra" / "overrides.yaml"
+        overrides = ""
+        if ov.exists():
+            overrides = " ".join(x.strip("- \n") for x in ov.read_text().splitlines() if x.strip())
+        for g in s["groups"]:
+            last = s["n_steps"] - 1
+            rows.append({"job": str(job.relative_to(sweep)), "overrides": overrides, "variant": g["variant"],
+                         "object": g["object"], "runs": g["runs"], "steps": s["n_steps"],
+                         "rate_last": g["rate"][last], "rate_lo": g["rate_lo"][last],
+                         "rate_hi": g["rate_hi"][last],
+                         "pose_error_mm_last": g["pose_error_mm"][last] if g["pose_error_n"][last] else None})
+    with open(sweep / "sweep.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, list(rows[0]) if rows else ["job"])
+        w.writeheader()
+        w.writerows(rows)
+    md = ["| overrides | variant | object | runs | rate at last step | pose error (mm) |",
+          "|---|---|---|---:|---:|---:|"]
+    for r in rows:
+        pe = f"{r['pose_error_mm_last']:.1f}" if r["pose_error_mm_last"] is not None else ""
+        md.append(f"| {r['overrides'] or '(defaults)'} | {r['variant']} | {r['object']} | {r['runs']} | "
+                  f"{r['rate_last']:.2f} [{r['rate_lo']:.2f}, {r['rate_hi']:.2f}] | {pe} |")
+    text = "\n".join(md) + "\n"
+    write_text_atomic(Path(out) if out else sweep / "sweep.md", text)
+    return text

@@ -1,0 +1,214 @@
+"""Autonomous exploration by edge following with cone jumps (§5.2): the part-database scan and
+the jump policy of recognition-by-parts runs.
+
+An object is explored with the simulated 324-sensel pad: edge following
+(:mod:`.edge_following`) while a cumulative edge has open end points, and a jump by the widest
+unexplored cone (§4.1.3, :func:`~tactile_jax.exploration.cone.cone_target`) of the contact cloud
+once none is left (or contact is lost). A recognition run may jump instead to the recognised
+object's least explored part (:func:`part_jump`). The scan is one ``lax.scan`` per object,
+vmapped over objects; :func:`scan_database` turns the scans into the parts of a
+:class:`~tactile_jax.objects.parts.PartDatabase`, and :func:`load_part_database` caches it.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..config import param_tree
+from ..geometry.se3 import frame_from_z
+from ..files import check_writable_dir
+from ..objects.database import default_cache_dir
+from ..objects.parts import (PartDatabase, assemble_part_database, part_database_key, parts_from_scan,
+                             read_part_database, write_part_database)
+from ..sensing.edge_segments import EdgeSplitParams, split_at_corners
+from ..sensing.fusion import ContactCloud, add_points, empty_cloud
+from ..sensing.gripper import PAD_324, PadSpec
+from ..sensing.sensor_model import SensorProfile
+from ..sensing.world import TrueGeometry
+from .cone import cone_directions, cone_target
+from .edge_following import EdgeState, FollowParams, follow_step, init_follow
+
+log = logging.getLogger(__name__)
+
+
+@param_tree
+@dataclass(frozen=True)
+class PartScanParams:
+    """Settings of the autonomous part-database scan (a parameter pytree: reals traced, counts
+    static). Lengths in metres.
+
+    n_steps: scan steps per object (edge-following steps and cone jumps together; the paper scans
+      "a few hundred iterations"). surface_radius: surface points this close to an edge belong to
+      its part. min_edge_points: a label with fewer edge points is noise, not a part.
+    s_obj_max: the largest object size (jumps start this far out along the cone's axis).
+    n_directions: candidate cone axes. cloud_res, cloud_capacity: the scan's contact cloud.
+    split: how cumulative edges are split at corners into the edges of parts
+      (:mod:`tactile_jax.sensing.edge_segments`); a recognition run splits its own edges the same way.
+    """
+
+    n_steps: int = 300
+    surface_radius: float = 0.012
+    min_edge_points: int = 12
+    s_obj_max: float = 0.2
+    n_directions: int = 256
+    cloud_res: float = 0.004
+    cloud_capacity: int = 4096
+    follow: FollowParams = field(default_factory=FollowParams)
+    split: EdgeSplitParams = field(default_factory=EdgeSplitParams)
+
+
+class ScanState(NamedTuple):
+    edges: EdgeState
+    cloud: ContactCloud
+    n_jumps: jax.Array
+
+
+class ScanInfo(NamedTuple):
+    contact: jax.Array
+    jumped: jax.Array
+    n_edge_points: jax.Array
+
+
+def jump_pose(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, params: PartScanParams):
+    """The pad pose of a widest-unexplored-cone jump: ``s_obj_max`` out along the cone's axis,
+    facing the cloud's centroid (the next press travels up to ``2 s_obj_max``). With an empty
+    cloud the axis is random."""
+    axis, vertex = cone_target(key, cloud, directions, T_world_obj[:3, 3])
+    return frame_from_z(-axis, st.R[:, 0]), vertex + params.s_obj_max * axis
+
+
+def needs_jump(prev: EdgeState, st: EdgeState, contact: jax.Array) -> jax.Array:
+    """A cone (or part) jump is due: the press touched and no open end point is left, or it
+    found no contact and there is nothing to regain from (no contact yet, or a regain failed)."""
+    open_left = jnp.any(st.end_open & (st.end_label >= 0))
+    return (~open_left & contact) | (~contact & (prev.regaining | ~st.regaining))
+
+
+def command_jump(st: EdgeState, jump: jax.Array, R: jax.Array, t: jax.Array, s_obj_max: float) -> EdgeState:
+    """Where ``jump``: the next press starts at pose (R, t) with no stand-off and travels up to
+    ``2 s_obj_max``; no edge is being followed."""
+    return st._replace(R=jnp.where(jump, R, st.R), t=jnp.where(jump, t, st.t),
+                       current=jnp.where(jump, -1, st.current),
+                       heading=jnp.where(jump, R[:, 0], st.heading),
+                       standoff=jnp.where(jump, 0.0, st.standoff),
+                       travel=jnp.where(jump, 2.0 * s_obj_max, st.travel),
+                       regaining=st.regaining & ~jump, done=jnp.where(jump, False, st.done))
+
+
+def part_jump(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, params: PartScanParams,
+              hyp_obj: jax.Array, T_world_hyp: jax.Array, part_object: jax.Array, T_obj_part: jax.Array,
+              min_gap: jax.Array, enabled: jax.Array):
+    """The pad pose of the next jump of a recognition-by-parts run (the feedback of Fig. 10): if
+    ``enabled`` and the hypothesis (object ``hyp_obj`` at ``T_world_hyp``) has a part whose centre
+    lies farther than ``min_gap`` from every contact, half ``s_obj_max`` out from that part's
+    centre (the farthest such part), facing it along the line from the object's centre; else the
+    widest-cone jump (:func:`jump_pose`). ``part_object``, ``T_obj_part``: the part database's
+    object index and pose of every part."""
+    centres = jnp.einsum("ij,pjk->pik", T_world_hyp, T_obj_part)[:, :3, 3]                  # (P, 3)
+    d_c = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], jnp.sum((centres[:, None] - cloud.points[None]) ** 2, -1),
+                                     1e6), axis=1))
+    mine = (part_object == hyp_obj) & (hyp_obj >= 0)
+    far = jnp.where(mine, d_c, -1.0)
+    q = jnp.argmax(far)
+    use_part = enabled & (far[q] > min_gap)
+    out = centres[q] - T_world_hyp[:3, 3]
+    out = out / jnp.maximum(jnp.linalg.norm(out), 1e-6)
+    R_c, t_c = jump_pose(key, st, cloud, T_world_obj, directions, params)
+    R_p, t_p = frame_from_z(-out, st.R[:, 0]), centres[q] + 0.5 * params.s_obj_max * out
+    return jnp.where(use_part, R_p, R_c), jnp.where(use_part, t_p, t_c)
+
+
+def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, params: PartScanParams,
+              pad: PadSpec = PAD_324):
+    """One scan step: an edge-following step, then a cone jump is commanded if no open end point
+    is left (or the press found no contact and nothing is known yet to regain from)."""
+    k_follow, k_jump = jax.random.split(key)
+    st, info = follow_step(k_follow, s.edges, geom, obj, T_world_obj, profile, params.follow, pad)
+    cloud = add_points(s.cloud, info.contacts, info.contact_mask, params.cloud_res)
+    jump = needs_jump(s.edges, st, info.contact)
+    R, t = jump_pose(k_jump, st, cloud, T_world_obj, directions, params)
+    st = command_jump(st, jump, R, t, params.s_obj_max)
+    n_pts = jnp.sum(st.label >= 0)
+    return ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), ScanInfo(info.contact, jump, n_pts)
+
+
+def scan_by_edges(key: jax.Array, geom: TrueGeometry, obj: jax.Array, profile: SensorProfile,
+                params: PartScanParams = PartScanParams(), pad: PadSpec = PAD_324):
+    """Scan one object at the world origin: ``params.n_steps`` steps as one ``lax.scan``.
+
+    Returns the final :class:`ScanState` (cumulative edges and contact cloud) and the stacked
+    :class:`ScanInfo`. vmap over ``key`` and ``obj`` for a database.
+    """
+    T = jnp.eye(4)
+    directions = cone_directions(params.n_directions)
+    k0, k_steps = jax.random.split(key)
+    st0 = init_follow(jnp.eye(3), jnp.zeros(3), params.follow)
+    cloud0 = empty_cloud(params.cloud_capacity)
+    R, t = jump_pose(k0, st0, cloud0, T, directions, params)
+    st0 = command_jump(st0, jnp.array(True), R, t, params.s_obj_max)
+    s0 = ScanState(st0, cloud0, jnp.int32(0))
+    keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(params.n_steps))
+    return jax.lax.scan(lambda s, k: scan_step(k, s, geom, obj, T, profile, directions, params, pad), s0, keys)
+
+
+# ----------------------------------------------------------------------------- the part database
+def build_part_database(key: jax.Array, db, geom: TrueGeometry, profile: SensorProfile,
+                        params: PartScanParams = PartScanParams(), pad: PadSpec = PAD_324,
+                        batch: int = 4) -> tuple[PartDatabase, dict]:
+    """Scan every object of ``db`` (vmapped in batches of ``batch`` objects) and build its parts.
+
+    Returns the :class:`PartDatabase` and a report: parts per object, jumps and edge points per
+    object.
+    """
+    def scan_split(k, o):
+        st, _ = scan_by_edges(k, geom, o, profile, params, pad)
+        return st, split_at_corners(st.edges.points, st.edges.label, params.split)
+
+    run = jax.jit(jax.vmap(scan_split))
+    O = db.n_objects
+    parts, report = [], {"parts": {}, "jumps": {}, "edge_points": {}}
+    for s in range(0, O, batch):
+        ids = np.minimum(np.arange(s, s + batch), O - 1)           # pad the last batch: one shape
+        keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.asarray(ids))
+        st, segs = run(keys, jnp.asarray(ids, jnp.int32))
+        for b, o in enumerate(ids[: min(batch, O - s)]):
+            lab = np.asarray(segs[b])
+            pts = np.asarray(st.edges.points[b])
+            found = parts_from_scan(pts, lab, db.fine_cloud(int(o)), db.coarse_cloud(int(o)), int(o), params)
+            parts += found
+            name = db.names[int(o)]
+            report["parts"][name] = len(found)
+            report["jumps"][name] = int(st.n_jumps[b])
+            report["edge_points"][name] = int((np.asarray(st.edges.label[b]) >= 0).sum())
+    return assemble_part_database(db, parts), report
+
+
+def load_part_database(db, geom: TrueGeometry | None, profile: SensorProfile, params: PartScanParams = PartScanParams(),
+                       seed: int = 0, out=None, progress: bool = True) -> tuple[PartDatabase, dict]:
+    """The part database of ``db``: built once (:func:`build_part_database`), then cached as
+    ``parts-<key>.npz`` + ``.json`` (the report) in the database cache directory
+    (:func:`~tactile_jax.objects.parts.write_part_database`). ``geom``: the true geometry of
+    ``db``'s objects; None builds it only if the part database must be built."""
+    out = Path(out) if out is not None else default_cache_dir()
+    key = part_database_key(db, profile, params, seed)
+    cached = read_part_database(out, key, db)
+    if cached is not None:
+        return cached
+    check_writable_dir(out, "the database cache folder ($TACTILE_JAX_CACHE, or --out)")
+    if progress:
+        print(f"building the part database of {len(db.names)} objects ({params.n_steps} scan steps each) ...",
+              flush=True)
+    if geom is None:
+        from ..sensing.world import true_geometry_from_database
+        geom = true_geometry_from_database(db)
+    part_db, report = build_part_database(jax.random.key(seed), db, geom, profile, params)
+    report = dict(report, n_parts=part_db.n_parts)
+    write_part_database(out, key, part_db, report)
+    return part_db, report
