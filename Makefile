@@ -15,7 +15,7 @@ SCALE  ?= paper
 # pytest workers (pytest-xdist): one work unit per test file, or per group of files that share
 # compiled programs (tests/conftest.py), so module fixtures are built once
 WORKERS ?= 2
-FIGURES := fig13 fig14 fig15 fig16 fig17 fig18 fig19 fig20 figA1
+FIGURES := fig13 fig13_paper fig14 fig15 fig16 fig17 fig18 fig19 fig20 figA1 underwater6
 
 .PHONY: install demo test test-slow figures bench clean lock
 

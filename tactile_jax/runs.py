@@ -20,6 +20,7 @@ import jax.numpy as jnp
 
 from .config import param_tree, traced_field
 from .estimation.bricppf import BRICPPFParams, Observation
+from .estimation.diagnosis import truth_and_answer_scores
 from .estimation.part_recognition import PartRecognitionParams, init_slots, parts_step
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
@@ -69,13 +70,19 @@ class RunConfig:
 class RunResult(NamedTuple):
     """Per exploration step (leading axis n_steps): the recognised obj () (−1 while no hypothesis
     exists: too few contacts yet), its T_world_obj (4, 4) and log weight (); whether the grasp
-    made contact; the contact cloud's size."""
+    made contact; the contact cloud's size; and the diagnosis of the step
+    (:mod:`~tactile_jax.estimation.diagnosis`): true_score, the log of eq. 6 × eq. 10 of the true
+    object at its true pose polished by ICP, and answer_score, the answer's under the same model
+    and contacts (−inf without an answer). A wrong answer with true_score > answer_score is a
+    search failure, otherwise a model failure."""
 
     obj: jax.Array
     T_world_obj: jax.Array
     score: jax.Array
     contact: jax.Array
     cloud_size: jax.Array
+    true_score: jax.Array
+    answer_score: jax.Array
 
 
 def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_world_obj: jax.Array,
@@ -129,7 +136,11 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
         fused, state = carry
         fused, obs, touched, k_e = observe(fused, k)
         state, info = est.step(k_e, state, obs, db, p)
-        return (fused, state), (info.obj, info.T_world_obj, info.score, touched, fused.cloud.mask.sum())
+        # the diagnosis draws from a key of its own: the estimator's streams are unchanged
+        s_true, s_ans = truth_and_answer_scores(jax.random.fold_in(k_e, 1), db, obs, p, obj, T_world_obj,
+                                                info.obj, info.T_world_obj)
+        return (fused, state), (info.obj, info.T_world_obj, info.score, touched, fused.cloud.mask.sum(),
+                                s_true, s_ans)
 
     carry = (init_fused(centre, config.fusion), est.init(jax.random.fold_in(key, config.n_steps), db, p))
     # one scan body for all steps: sensing and the estimator compile once

@@ -134,20 +134,27 @@ def experiment_figure(summary: dict, path: str | Path = "figure.png") -> Path:
                           color=line.get_color(), alpha=0.12)
         n = np.asarray(g["pose_error_n"])
         ok = n > 0
-        mean = np.asarray(g["pose_error_mm"]) / 10.0           # cm, as the paper
-        lo, hi = np.asarray(g["pose_error_lo"]) / 10.0, np.asarray(g["pose_error_hi"]) / 10.0
+        # the symmetry-aware ADD-S with its 95 % interval (a sphere found to a millimetre is not
+        # "lost" at the 4 cm cap), and §6.1.3's error dashed; summaries written before ADD-S had
+        # an interval plot §6.1.3's with its interval
+        key = "adds" if "adds_lo" in g else "pose_error"
+        mean = np.asarray(g[f"{key}_mm"]) / 10.0           # cm, as the paper
+        lo, hi = np.asarray(g[f"{key}_lo"]) / 10.0, np.asarray(g[f"{key}_hi"]) / 10.0
         ax_e.errorbar(x[ok] + 0.08 * (k - len(groups) / 2), mean[ok],
                       yerr=[np.maximum(mean - lo, 0)[ok], np.maximum(hi - mean, 0)[ok]],
                       color=line.get_color(), marker="o", ms=3, capsize=2, lw=1, label=label)
-        if "adds_mm" in g:        # the symmetry-aware ADD-S, dashed
-            ax_e.plot(x[ok], np.asarray(g["adds_mm"])[ok] / 10.0, color=line.get_color(), ls="--", lw=0.8)
+        other = "pose_error_mm" if key == "adds" else "adds_mm"
+        if other in g:
+            ax_e.plot(x[ok], np.asarray(g[other])[ok] / 10.0, color=line.get_color(), ls="--", lw=0.8)
     ax_r.set_xlabel("exploration step")
     ax_r.set_ylabel("recognition rate (%)")
     ax_r.set_ylim(-2, 102)
     ax_e.set_xlabel("exploration step")
-    ax_e.set_ylabel("average pose error (cm)")
+    adds_first = any("adds_lo" in g for g in groups)
+    ax_e.set_ylabel("average pose error, ADD-S (cm)" if adds_first else "average pose error (cm)")
     ax_e.set_ylim(bottom=0)
-    ax_e.set_title("solid: §6.1.3 error with 95 % CI; dashed: ADD-S", fontsize=7)
+    ax_e.set_title("solid: ADD-S (symmetry-aware) with 95 % CI; dashed: §6.1.3 error" if adds_first
+                   else "solid: §6.1.3 error with 95 % CI; dashed: ADD-S", fontsize=7)
     from matplotlib.ticker import MaxNLocator
     for ax in (ax_r, ax_e):
         ax.grid(alpha=0.3)
@@ -212,5 +219,35 @@ def parts_figure(summary: dict, path: str | Path = "parts_figure.png") -> Path:
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+def confusion_figure(summary: dict, path: str | Path = "confusion.png") -> Path:
+    """The confusion matrices of ``summary["confusion"]`` (one panel per variant, the last step):
+    the share of each true object's runs (rows) given each answer (columns), counts written in."""
+    conf = summary.get("confusion") or []
+    fig, axes = plt.subplots(1, max(len(conf), 1), figsize=(4.5 * max(len(conf), 1) + 1, 3.6), squeeze=False)
+    for ax, c in zip(axes[0], conf):
+        counts = np.asarray(c["counts"], float)
+        cols = [j for j in range(counts.shape[1]) if counts[:, j].any()] or [counts.shape[1] - 1]
+        share = counts[:, cols] / np.maximum(counts.sum(1, keepdims=True), 1)
+        ax.imshow(share, cmap="Blues", vmin=0, vmax=1, aspect="auto")
+        for i in range(share.shape[0]):
+            for j in range(share.shape[1]):
+                if counts[i, cols[j]]:
+                    ax.text(j, i, int(counts[i, cols[j]]), ha="center", va="center", fontsize=7,
+                            color="white" if share[i, j] > 0.6 else "black")
+        ax.set_xticks(range(len(cols)), [_label(c["answers"][j]) if c["answers"][j] != "no answer" else "none"
+                                         for j in cols], rotation=45, ha="right", fontsize=7)
+        ax.set_yticks(range(len(c["objects"])), [_label(n) for n in c["objects"]], fontsize=7)
+        ax.set_xlabel("answer"), ax.set_ylabel("true object")
+        ax.set_title(f"{c['variant']}, step {c['step']}", fontsize=8)
+    title = summary.get("title") or summary.get("name", "")
+    fig.suptitle(f"{title}: confusion at the last step", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

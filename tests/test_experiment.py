@@ -15,11 +15,13 @@ import tactile_jax as tj
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
-FIGURES = ["demo", "check_bricppf", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18", "fig19", "fig20"]   # figA1: below
+FIGURES = ["demo", "check_bricppf", "fig13", "fig13_paper", "fig14", "fig15", "fig16", "fig17", "fig18", "fig19", "fig20", "underwater6"]   # figA1: below
 # what each figure runs at paper scale (§6.1): runs, steps, profile, database, objects
 PAPER = {"fig13": (50, 40, "underwater", "paper45", ("pitcher",)),
          "fig14": (20, 40, "underwater", "paper45", ("pitcher",)),
          "fig15": (20, 40, "underwater", "paper45", ("cuboid", "nut", "sphere")),
+         "fig13_paper": (50, 40, "underwater", "paper45", ("pitcher",)),
+         "underwater6": (20, 40, "underwater6", "paper45", ("cuboid", "nut", "sphere")),
          "fig16": (50, 40, "underwater", "paper5", ("pitcher", "cuboid", "nut", "sphere")),
          "fig17": (20, 20, "ground", "paper45", ("pitcher", "nut", "sphere")),
          "fig18": (20, 20, "ground", "paper5", ("pitcher", "nut", "sphere")),
@@ -50,10 +52,12 @@ def test_experiment_files_compose_and_validate(fig, scale):
         assert (exp.n_runs, exp.n_steps) == SCALES[scale]
     elif fig in PAPER:
         assert (exp.n_runs, exp.n_steps, exp.profile, exp.db, exp.objects) == PAPER[fig]
-    if fig == "fig13":
+    if fig in ("fig13", "fig13_paper"):
         got = [(v.run.estimator, v.run.bricppf.ransac.n_triplets, v.run.bricppf.ransac.n_registrations)
                for v in exp.variants]
         assert got == [("batch_ransac",) + tj.PAPER_CASES[c] for c in "abcd"]
+        # the paper's Batch RANSAC ranks its hypotheses unpolished; ours polishes the best 16
+        assert {v.run.bricppf.ransac.refine_top for v in exp.variants} == ({0} if fig == "fig13_paper" else {16})
     if fig == "fig14":
         assert [v.run.estimator for v in exp.variants] == ["bricppf", "batch_ransac"]
         assert exp.variants[0].run.bricppf.ransac.n_triplets * exp.variants[0].run.bricppf.ransac.n_registrations == 3000

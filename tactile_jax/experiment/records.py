@@ -20,7 +20,10 @@ from .config import ExperimentConfig
 
 RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
                   "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile",
-                  "part_top5", "explored")
+                  "part_top5", "explored", "true_score", "answer_score")
+#: the columns of records written before the diagnosis (true_score, answer_score) existed: they
+#: are read (those two left empty), so that a folder of older results resumes and summarises
+RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-2]
 
 
 def slug(s: str) -> str:
@@ -88,12 +91,15 @@ def read_chunk(csv_path: str | os.PathLike, n_steps: int | None = None) -> list[
         raise RecordError(f"{p}: damaged: not a records file (not UTF-8 text: {e.reason})") from None
     except csv.Error as e:
         raise RecordError(f"{p}: damaged: {e}") from None
-    if header != RECORD_COLUMNS:
+    if header not in (RECORD_COLUMNS, RECORD_COLUMNS_BEFORE_DIAGNOSIS):
         raise RecordError(f"{p}: damaged: its header is not the records' columns")
     for i, r in enumerate(rows):
         if None in r or any(v is None for v in r.values()):
-            raise RecordError(f"{p}: damaged: row {i + 2} has {len(r) - (None in r)} fields, not "
-                              f"{len(RECORD_COLUMNS)} (a cut or overwritten file)")
+            n = sum(v is not None for k, v in r.items() if k is not None) + len(r.get(None) or ())
+            raise RecordError(f"{p}: damaged: row {i + 2} has {n} fields, not "
+                              f"{len(header)} (a cut or overwritten file)")
+        for k in RECORD_COLUMNS[len(header):]:
+            r[k] = ""
     try:
         with np.load(npz) as z:
             arrays = {k: z[k] for k in z.files}

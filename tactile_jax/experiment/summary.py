@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import write_atomic, write_json_atomic, write_text_atomic
-from ..metrics import POSE_ERROR_CAP, mean_ci, rate_ci
+from ..metrics import POSE_ERROR_CAP, confusion_matrix, mean_ci, rate_ci
 from .records import RECORD_COLUMNS, read_manifest, read_records
 
 
@@ -49,10 +49,14 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
             err = np.zeros((len(keys), n_steps))
             adds = np.zeros((len(keys), n_steps))
             ok = np.zeros((len(keys), n_steps), bool)
+            s_true = np.full((len(keys), n_steps), np.nan)
+            s_ans = np.full((len(keys), n_steps), np.nan)
             sec, sec_compile = [], []
             for r in sel:
                 i, s = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
                 hit[i, s] = r["correct"] == "1"
+                if r.get("true_score", "") != "":
+                    s_true[i, s], s_ans[i, s] = float(r["true_score"]), float(r["answer_score"])
                 if r["pose_error_mm"]:
                     ok[i, s] = True
                     err[i, s], adds[i, s] = float(r["pose_error_mm"]), float(r["adds_mm"])
@@ -71,26 +75,55 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 part = {"part_rate": pr.value.tolist(), "part_rate_lo": pr.lo.tolist(),
                         "part_rate_hi": pr.hi.tolist(), "explored": ex.value.tolist(),
                         "explored_lo": ex.lo.tolist(), "explored_hi": ex.hi.tolist()}
+            diag = {}
+            if not np.isnan(s_true).any():
+                # a wrong answer: search failure where the truth scores higher, else model failure
+                search = ~hit & (s_true > s_ans)
+                diag = {"search_failures": search.mean(0).tolist(),
+                        "model_failures": (~hit & ~search).mean(0).tolist()}
             summary["groups"].append({
                 "variant": v, "object": name, "runs": len(keys),
                 "rate": rate.value.tolist(), "rate_lo": rate.lo.tolist(), "rate_hi": rate.hi.tolist(),
                 "pose_error_mm": pe.value.tolist(), "pose_error_lo": pe.lo.tolist(),
                 "pose_error_hi": pe.hi.tolist(), "pose_error_n": pe.n.tolist(),
-                "adds_mm": pa.value.tolist(),
+                "adds_mm": pa.value.tolist(), "adds_lo": pa.lo.tolist(), "adds_hi": pa.hi.tolist(),
                 "sec_per_run_step": float(np.median(sec)) if sec else None,
                 "sec_per_run_step_incl_compile": float(np.median(sec_compile)) if sec_compile else None,
-                **part})
+                **part, **diag})
+    summary["confusion"] = _confusion(rows, exp, n_steps)
     write_json_atomic(out / "summary.json", summary)
     write_text_atomic(out / "summary.md", _summary_md(summary, exp))
     if plot and summary["groups"]:
         from ..viz import experiment_figure
         experiment_figure(summary, out / "figure.png")
         experiment_figure(summary, out / "figure.pdf")
+        if summary["confusion"]:
+            from ..viz import confusion_figure
+            confusion_figure(summary, out / "confusion.png")
         if any("part_rate" in g for g in summary["groups"]):
             from ..viz import parts_figure
             parts_figure(summary, out / "parts_figure.png")
             parts_figure(summary, out / "parts_figure.pdf")
     return summary
+
+
+def _confusion(rows: list[dict], exp: dict, n_steps: int) -> list[dict]:
+    """Per variant, the confusion matrix of the last step (:func:`~tactile_jax.metrics.confusion_matrix`):
+    rows the explored objects, columns the answers given (explored objects first, then any other
+    database object answered, then "no answer")."""
+    out = []
+    for v in [v["label"] for v in exp["variants"]]:
+        last = [r for r in rows if r["variant"] == v and int(r["step"]) == n_steps]
+        if not last:
+            continue
+        others = sorted({r["answer"] for r in last if r["answer"] and r["answer"] not in exp["objects"]})
+        labels = list(exp["objects"]) + others
+        ids = {n: i for i, n in enumerate(labels)}
+        counts = confusion_matrix([ids[r["object"]] for r in last],
+                                  [ids[r["answer"]] if r["answer"] else -1 for r in last], len(labels))
+        out.append({"variant": v, "step": n_steps, "objects": list(exp["objects"]),
+                    "answers": labels + ["no answer"], "counts": counts[: len(exp["objects"])].tolist()})
+    return out
 
 
 def _summary_md(summary: dict, exp: dict) -> str:
@@ -128,6 +161,25 @@ def _summary_md(summary: dict, exp: dict) -> str:
                 lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(
                     f"{g['part_rate'][s - 1]:.2f} [{g['part_rate_lo'][s - 1]:.2f}, {g['part_rate_hi'][s - 1]:.2f}]"
                     f" / {g['explored'][s - 1]:.2f}" for s in steps) + " |")
+    diag = [g for g in summary["groups"] if "search_failures" in g]
+    if diag:
+        lines += ["", "Why runs miss (tactile_jax.estimation.diagnosis): the share of runs whose answer is "
+                  "wrong although the true object at its true pose, polished by ICP, scores higher under "
+                  "eq. 6 × eq. 10 (a **search** failure: never proposed, or lost in resampling) / wrong "
+                  "because the answer scores at least as high (a **model** failure: the data fit it as well).", "",
+                  "| variant | object | " + " | ".join(f"step {s}" for s in steps) + " |",
+                  "|---|---|" + "---:|" * len(steps)]
+        for g in diag:
+            lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(
+                f"{g['search_failures'][s - 1]:.2f} / {g['model_failures'][s - 1]:.2f}" for s in steps) + " |")
+    for c in summary.get("confusion", []):
+        cols = [j for j, n in enumerate(c["answers"]) if any(row[j] for row in c["counts"])]
+        lines += ["", f"Confusion at step {c['step']} ({c['variant']}): true object (rows) against the answer "
+                  "(columns; answers no run gave are left out).", "",
+                  "| true \\ answer | " + " | ".join(c["answers"][j] for j in cols) + " |",
+                  "|---|" + "---:|" * len(cols)]
+        for name, row in zip(c["objects"], c["counts"]):
+            lines.append(f"| {name} | " + " | ".join(str(row[j]) for j in cols) + " |")
     if exp.get("paper"):
         lines += ["", "## The paper reports", ""] + [f"- {p}" for p in exp["paper"]]
     return "\n".join(lines) + "\n"

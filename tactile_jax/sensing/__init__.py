@@ -3,7 +3,7 @@ compression), the sensor model (eq. 1-3), tactile edge detection (§5.1) and the
 contacts and free space."""
 
 from .gripper import FINGERS, LINKS, PAD_72, PAD_324, Gripper, PadSpec
-from .sensor_model import (GROUND, PROFILES, UNDERWATER, SensorProfile, contact_points_pad,
+from .sensor_model import (GROUND, PROFILES, UNDERWATER, UNDERWATER6, SensorProfile, contact_points_pad,
                            contact_points_world, read_pads, signal)
 from .contact import Grasp, approach, close_fingers, pad_compression
 from .world import TrueGeometry, build_true_geometry, sdf, true_geometry_from_database

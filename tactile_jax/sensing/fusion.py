@@ -146,6 +146,42 @@ def mark_swept_links(occ: Occupancy, link_R: jax.Array, link_t: jax.Array, mask:
     return mark(occ, centre, valid, FREE)
 
 
+def mark_swept_prisms(occ: Occupancy, box_R: jax.Array, box_t: jax.Array, half: jax.Array, axis: jax.Array,
+                      length: jax.Array, valid: jax.Array, shrink: float = 0.002) -> Occupancy:
+    """Mark free the cells whose centres lie in the volume that boxes sweep along a straight line.
+
+    Box b (axes ``box_R[b]``, centre ``box_t[b]``, half sizes ``half[b]`` shrunk by ``shrink``)
+    moves by s · ``axis`` for s in [0, ``length``] (the approach of §4.1.2: the open hand
+    translates until first contact). A cell centre c is inside the swept volume when the
+    per-axis intervals of s at which |R_bᵀ(c − t_b − s·axis)| ≤ half_b − shrink intersect in
+    [0, length]: exact, with no sampling along the path. Occupied cells stay occupied.
+
+    Args:
+      box_R, box_t, half: (B, 3, 3), (B, 3), (B, 3) the boxes at the start of the motion (world).
+      axis: (3,) unit direction of the motion; length: () how far (≤ 0: nothing is marked).
+      valid: () whether the motion happened at all (False marks nothing).
+    """
+    g = occ.state.shape[0]
+    idx = jnp.stack(jnp.meshgrid(*(jnp.arange(g),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    c = occ.origin + (idx + 0.5) * occ.res                                          # (G³, 3)
+
+    def one(R, t, h):
+        u = (c - t) @ R                                   # the cell centres in the box frame at s = 0
+        v = axis @ R                                      # the motion in the box frame
+        h = h - shrink
+        moving = jnp.abs(v) > 1e-9
+        safe = jnp.where(moving, v, 1.0)
+        a, b = (u - h) / safe, (u + h) / safe
+        still_in = jnp.abs(u) <= h
+        lo = jnp.where(moving, jnp.minimum(a, b), jnp.where(still_in, -jnp.inf, jnp.inf))
+        hi = jnp.where(moving, jnp.maximum(a, b), jnp.where(still_in, jnp.inf, -jnp.inf))
+        return jnp.maximum(jnp.max(lo, -1), 0.0) <= jnp.minimum(jnp.min(hi, -1), length)
+
+    inside = jnp.any(jax.vmap(one)(box_R, box_t, half), 0) & valid & (length > 0)
+    state = jnp.where(inside.reshape(occ.state.shape) & (occ.state == UNKNOWN), jnp.int8(FREE), occ.state)
+    return occ._replace(state=state)
+
+
 def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2,
                      res_free: float = 0.04, occ_res: float = 0.01, capacity: int = 1024):
     """PC_free of eq. 4: the centres of the free ``res_free`` cubes inside box B.

@@ -18,7 +18,7 @@ import numpy as np
 from ..config import param_tree, static_field
 from ..geometry.se3 import check_pose
 from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples, empty_cloud,
-                     empty_occupancy, mark, mark_swept_links)
+                     empty_occupancy, mark, mark_swept_links, mark_swept_prisms)
 from .gripper import Gripper
 from .contact import Grasp, approach, close_fingers
 from .sensor_model import SensorProfile, contact_points_pad, contact_points_world, read_pads
@@ -35,6 +35,11 @@ class FusionConfig:
     occ_size, occ_res: occupancy grid cells per axis and cell side (m).
     swept_spacing: spacing of the points that fill a link box when marking free space (m).
     travel: maximum approach distance of the wrist (m).
+    approach_free: also mark free the volume the open hand (palm and every link) swept along its
+      approach, up to ``approach_backoff`` short of the first contact (§4.1.2: the hand's whole
+      path is free), not only the finger links' closing sweep (static; off by default, so that
+      the recorded results stay those of the code that wrote them).
+    approach_backoff: how far short of the contact pose the approach's free volume ends (m).
     """
 
     cloud_capacity: int = 4096
@@ -43,6 +48,8 @@ class FusionConfig:
     occ_res: float = static_field(0.01)        # static: with res_free, sets the free-space cubes
     swept_spacing: float = static_field(0.006)  # static: sets the number of box samples
     travel: float = 0.45
+    approach_free: bool = static_field(False)
+    approach_backoff: float = 0.01
 
 
 class Fused(NamedTuple):
@@ -59,6 +66,8 @@ class Measurement(NamedTuple):
     T_eef: (4, 4) believed wrist pose at contact; touched: () whether the approach met the object.
     grasp: the physical :class:`Grasp` (true frames), for diagnostics and pictures.
     signal: (6, n) tactile images.
+    approach_axis: (3,) the approach's direction as measured (world); approach_length: () how
+      far the open hand moved along it to ``T_eef`` (the approach ended where the closing began).
     """
 
     points: jax.Array
@@ -67,6 +76,8 @@ class Measurement(NamedTuple):
     touched: jax.Array
     grasp: Grasp
     signal: jax.Array
+    approach_axis: jax.Array
+    approach_length: jax.Array
 
 
 def init_fused(centre: jax.Array, config: FusionConfig = FusionConfig()) -> Fused:
@@ -112,8 +123,8 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     k_eef_r, k_eef_t, k_read, k_model = jax.random.split(key, 4)
     delta = _se3_exp(profile.eef_sigma_rot * jax.random.normal(k_eef_r, (3,)),
                      profile.eef_sigma_pos * jax.random.normal(k_eef_t, (3,)))
-    T_true = T_cmd_eef @ delta
-    T_true, touched = approach(gripper, geom, obj, T_world_obj, T_true, travel, axis_eef=axis_eef)
+    T_start = T_cmd_eef @ delta
+    T_true, touched = approach(gripper, geom, obj, T_world_obj, T_start, travel, axis_eef=axis_eef)
     # no sensel may end beyond the signal peak of Fig. 5: eq. 1 would misread it
     g = close_fingers(gripper, geom, obj, T_world_obj, T_true, profile.stop_compression,
                       max_compression=jnp.minimum(2.0 * profile.stop_compression, profile.peak_frac * gripper.pad.foam))
@@ -131,7 +142,11 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     g = g._replace(swept_R=swept_R, swept_t=swept_t)       # swept volume as measured
     # a traced index past the objects: a gather would have read the last object; sense nothing
     in_range = (obj >= 0) & (obj < geom.sdf.shape[0])
-    return Measurement(pts.reshape(-1, 3), valid.reshape(-1) & in_range, T_meas, touched & in_range, g, e)
+    moved = T_true[:3, 3] - T_start[:3, 3]
+    length = jnp.sqrt(jnp.sum(moved * moved))
+    axis_meas = to_meas[:3, :3] @ (moved / jnp.maximum(length, 1e-9))
+    return Measurement(pts.reshape(-1, 3), valid.reshape(-1) & in_range, T_meas, touched & in_range, g, e,
+                       axis_meas, jnp.where(in_range, length, 0.0))
 
 
 def fuse(fused: Fused, m: Measurement, gripper: Gripper, config: FusionConfig = FusionConfig()) -> Fused:
@@ -141,5 +156,26 @@ def fuse(fused: Fused, m: Measurement, gripper: Gripper, config: FusionConfig = 
     samples = jnp.asarray(box_samples(half, config.swept_spacing), jnp.float32)
     occ = mark_swept_links(fused.occ, m.grasp.swept_R, m.grasp.swept_t, m.grasp.swept_mask, samples,
                            jnp.asarray(half, jnp.float32))
+    if config.approach_free:
+        occ = mark_approach(occ, m, gripper, config.approach_backoff)
     occ = mark(occ, m.points, m.valid, OCCUPIED)
     return Fused(cloud, occ)
+
+
+def mark_approach(occ: Occupancy, m: Measurement, gripper: Gripper, backoff) -> Occupancy:
+    """Mark free the volume the open hand swept along its approach (as measured): the palm (the
+    square inscribed in its disc) and the six link boxes at the open configuration, from the
+    start of the approach to ``backoff`` short of where it ended (:func:`~.fusion.mark_swept_prisms`)."""
+    _, _, link_R, link_t = gripper.kinematics(jnp.asarray(gripper.q_open, jnp.float32))
+    r, h = (float(x) for x in gripper.mj_model.geom_size[gripper.palm_geom_id][:2])
+    palm_t = jnp.asarray(gripper.mj_model.geom_pos[gripper.palm_geom_id], jnp.float32)
+    R_eef = jnp.concatenate([link_R, jnp.eye(3)[None]], 0)                        # (7, 3, 3)
+    t_eef = jnp.concatenate([link_t, palm_t[None]], 0)
+    half = jnp.concatenate([jnp.asarray(gripper.link_half_size, jnp.float32),
+                            jnp.asarray([[r / np.sqrt(2), r / np.sqrt(2), h]], jnp.float32)], 0)
+    R_w = jnp.einsum("ij,bjk->bik", m.T_eef[:3, :3], R_eef)
+    back = m.approach_axis * backoff
+    t_w = t_eef @ m.T_eef[:3, :3].T + m.T_eef[:3, 3] - back                     # backed off the contact
+    # the path is free whether or not it ended on the object (a miss travelled its whole length)
+    return mark_swept_prisms(occ, R_w, t_w, half, -m.approach_axis, m.approach_length - backoff,
+                             jnp.array(True))

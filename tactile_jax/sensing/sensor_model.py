@@ -106,7 +106,13 @@ GROUND = SensorProfile("ground", active=(True,) * 6, gain=1.0, signal_noise=0.01
 UNDERWATER = SensorProfile("underwater", active=(False, True, False, False, False, False), gain=0.5, signal_noise=0.03,
                            sigma_sensel=0.0005, eef_sigma_pos=0.005, eef_sigma_rot=np.radians(1.0),
                            lead_pad=1)
-PROFILES = {"ground": GROUND, "underwater": UNDERWATER}
+#: Beyond the paper (§8 expects "robust recognition within 4-5 grasps" once every sensor works
+#: underwater): all six pads report contact, with the underwater foam's signal and noise and the
+#: Orion7P's EEF error; the lead pad stays the distal one, as the underwater approach.
+UNDERWATER6 = SensorProfile("underwater6", active=(True,) * 6, gain=0.5, signal_noise=0.03,
+                            sigma_sensel=0.0005, eef_sigma_pos=0.005, eef_sigma_rot=np.radians(1.0),
+                            lead_pad=1)
+PROFILES = {"ground": GROUND, "underwater": UNDERWATER, "underwater6": UNDERWATER6}
 
 def signal(compression: jax.Array, profile: SensorProfile, foam: float) -> jax.Array:
     """Noise-free calibrated signal e(c) of Fig. 5 (see module docstring)."""

@@ -15,17 +15,32 @@ from tactile_jax.experiment import RECORD_COLUMNS
 N_STEPS = 2
 
 
-def _chunk(folder, stem, runs):
+def _chunk(folder, stem, runs, columns=RECORD_COLUMNS):
     rec = folder / "records"
     rec.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(rec / f"{stem}.npz", runs=np.asarray(runs), obj=np.zeros((len(runs), N_STEPS), int))
     with open(rec / f"{stem}.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(RECORD_COLUMNS)
+        w.writerow(columns)
         for r in runs:
             for s in range(1, N_STEPS + 1):
-                w.writerow(["v", "mug", r, s, "mug", 1, "1.0", "0.5", 10, 1, "0.1", 0, "", ""])
+                w.writerow(["v", "mug", r, s, "mug", 1, "1.0", "0.5", 10, 1, "0.1", 0, "", "", "-3.5", "-4.25"]
+                           [: len(columns)])
     return rec / f"{stem}.csv"
+
+
+def test_records_written_before_the_diagnosis_are_read(tmp_path):
+    """A folder of results from before the diagnosis columns (true_score, answer_score) existed
+    still reads, resumes and summarises: the two columns come back empty."""
+    from tactile_jax.experiment.records import RECORD_COLUMNS_BEFORE_DIAGNOSIS
+    (tmp_path / "experiment.json").write_text(json.dumps(
+        {"format": 1, "experiment": {"variants": [{"run": {"n_steps": N_STEPS}}]}}))
+    _chunk(tmp_path, "v__mug__00000-00001", [0, 1], RECORD_COLUMNS_BEFORE_DIAGNOSIS)
+    _chunk(tmp_path, "v__mug__00002-00003", [2, 3])
+    rows = tj.read_records(tmp_path)
+    assert len(rows) == 4 * N_STEPS and all(tuple(r) == RECORD_COLUMNS for r in rows)
+    assert {r["true_score"] for r in rows[: 2 * N_STEPS]} == {""}
+    assert {r["true_score"] for r in rows[2 * N_STEPS:]} == {"-3.5"}
 
 
 @pytest.fixture

@@ -78,3 +78,81 @@ def test_occupancy_marks_and_free_space_cloud():
     np.testing.assert_allclose(np.sort(np.linalg.norm(few - [0.05, 0, 0], axis=1)), d[:3], atol=1e-6)
     with pytest.raises(ValueError, match="res_free"):
         free_space_cloud(occ, cloud, res_free=0.05, occ_res=0.02)
+
+
+def test_swept_prisms_match_a_densely_sampled_sweep(rng):
+    """mark_swept_prisms (exact intervals along the path) against a NumPy oracle that moves the
+    boxes in 0.2 mm steps and tests every cell centre at every step; jitted, and vmap over
+    motions equal to single calls. Occupied cells stay occupied."""
+    from scipy.spatial.transform import Rotation
+
+    from tactile_jax.sensing.fusion import empty_occupancy, mark_swept_prisms
+
+    g, res = 24, 0.01
+    occ = empty_occupancy(jnp.zeros(3), g, res)
+    occ = occ._replace(state=occ.state.at[3, 4, 5].set(OCCUPIED))
+    B = 3
+    R = np.stack([Rotation.random(random_state=rng).as_matrix() for _ in range(B)]).astype(np.float32)
+    t = rng.uniform(-0.06, 0.06, (B, 3)).astype(np.float32)
+    half = rng.uniform(0.006, 0.03, (B, 3)).astype(np.float32)
+    axis = rng.normal(size=3)
+    axis = (axis / np.linalg.norm(axis)).astype(np.float32)
+    length, shrink = np.float32(0.08), 0.002
+    f = jax.jit(lambda o, a, L, v: mark_swept_prisms(o, R, t, half, a, L, v, shrink))
+    got = np.asarray(f(occ, axis, length, True).state)
+
+    idx = np.stack(np.meshgrid(*(np.arange(g),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    c = np.asarray(occ.origin) + (idx + 0.5) * res
+    want = np.zeros(len(c), bool)
+    margin = np.zeros(len(c))                              # how deep inside the nearest-to-inside step
+    for s in np.arange(0.0, length + 1e-9, 0.0002):
+        for b in range(B):
+            u = (c - t[b] - s * axis) @ R[b]
+            depth = np.min(half[b] - shrink - np.abs(u), -1)
+            want |= depth >= 0
+            margin = np.maximum(margin, depth)
+    want = want.reshape((g,) * 3)
+    free = got == FREE
+    # cells the sampled sweep misses by less than its step are the only ones allowed to differ
+    differ = (free != want) & (np.abs(margin.reshape((g,) * 3)) > 2e-4)
+    assert not differ.any(), np.argwhere(differ)[:5]
+    assert want.sum() > 100 and free.sum() >= 0.98 * want.sum()
+    assert got[3, 4, 5] == OCCUPIED                        # occupied wins
+    assert not (np.asarray(f(occ, axis, length, False).state) == FREE).any()      # no motion, no mark
+    assert not (np.asarray(f(occ, axis, np.float32(-0.01), True).state) == FREE).any()
+    # vmap over motions equals single calls
+    axes = np.stack([axis, -axis]).astype(np.float32)
+    lens = np.array([0.08, 0.03], np.float32)
+    batched = jax.jit(jax.vmap(lambda a, L: mark_swept_prisms(occ, R, t, half, a, L, True, shrink).state))(axes, lens)
+    for k in range(2):
+        np.testing.assert_array_equal(np.asarray(batched[k]), np.asarray(f(occ, axes[k], lens[k], True).state))
+
+
+def test_the_approach_marks_free_only_what_the_open_hand_passed_through():
+    """mark_approach on a hand that came straight down onto a sphere and stopped 1.5 cm above
+    it: the palm and link boxes swept back along its path are marked free, every free cell centre
+    lies outside the sphere (the true SDF), and nothing below the hand is marked."""
+    import tactile_jax as tj
+    from tactile_jax.sensing import Gripper, build_true_geometry, sdf
+    from tactile_jax.sensing.measure import Measurement, mark_approach
+
+    geom = build_true_geometry([tj.make_object("sphere")])
+    gripper = Gripper()
+    _, _, link_R, link_t = gripper.kinematics(jnp.asarray(gripper.q_open, jnp.float32))
+    # the hand points its EEF z down (world −z); its lowest point (EEF +z) ends 1.5 cm above the sphere
+    R = jnp.asarray(np.diag([1.0, -1.0, -1.0]), jnp.float32)
+    unit = np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T                     # (8, 3)
+    scaled = unit[None] * np.asarray(gripper.link_half_size)[:, None]                # (6, 8, 3)
+    corners = np.asarray(link_t)[:, None] + np.einsum("lij,lkj->lki", np.asarray(link_R), scaled)
+    reach = corners[..., 2].max()                                       # along EEF z
+    top = float(np.asarray(tj.make_object("sphere").bounds)[1, 2])
+    T_eef = jnp.eye(4).at[:3, :3].set(R).at[2, 3].set(top + 0.015 + reach)
+    down = jnp.array([0.0, 0.0, -1.0])
+    m = Measurement(None, None, T_eef, jnp.array(True), None, None, down, jnp.float32(0.2))
+    occ = mark_approach(empty_occupancy(jnp.zeros(3), 64, 0.01), m, gripper, 0.01)
+    free = np.argwhere(np.asarray(occ.state) == FREE)
+    assert len(free) > 500
+    centres = np.asarray(occ.origin) + (free + 0.5) * 0.01
+    d = np.asarray(jax.vmap(lambda p: sdf(geom, 0, p))(jnp.asarray(centres, jnp.float32)))
+    assert (d > 0).all(), d.min()
+    assert centres[:, 2].min() > top, (centres[:, 2].min(), top)         # the path is above, not below

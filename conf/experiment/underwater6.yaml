@@ -1,0 +1,19 @@
+# @package _global_
+# Beyond the paper: Fig. 15's protocol (BRICPPF on Cuboid, Nut and Sphere, 45 objects, 20 runs x
+# 40 steps) with all six pads reporting contact underwater (sensor=underwater6).
+defaults:
+  - override /db: paper45
+  - override /sensor: underwater6
+  - override /exploration: random
+  - override /estimator: bricppf
+experiment:
+  name: underwater6
+  title: "Six pads underwater: BRICPPF, Cuboid, Nut and Sphere, 45 objects"
+  objects: [cuboid, nut, sphere]
+  n_runs: 20
+  n_steps: 40
+  chunk: 20
+  pose_offset: 0.05
+  variants: null
+  paper:
+    - "§8 (expected, not measured): robust recognition within 4-5 grasps once all six sensors report underwater."
