@@ -33,7 +33,8 @@ def test_no_private_name_is_imported_from_another_module():
 
 
 def test_rigid_transforms_are_defined_once():
-    kernels = {"kabsch", "so3_exp", "so3_log", "inverse", "transform", "make_pose", "frame_from_z"}
+    kernels = {"kabsch", "so3_exp", "so3_log", "inverse", "transform", "make_pose", "frame_from_z", "se3_exp",
+               "se3_exp_unit_axis", "frame_from_z_unit", "frame", "rotation_angle"}
     where = {}
     for rel, text in _sources():
         if rel.parts[0] != "tactile_jax":

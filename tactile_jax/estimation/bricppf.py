@@ -55,6 +55,10 @@ class BRICPPFParams:
       as bad ones. Both draws (lines 8-10 and 12-14) therefore use w^β, with the smallest β ≥ 1
       at which the effective sample size falls to ``ess_frac`` × the number of draws. β = 1
       (the paper) wherever the weights are already that peaked.
+    free_clearance: eq. 9's threshold of each free-space point becomes min(d_thresh, its
+      distance to the nearest cell not known to be free) (static; off: the paper's d_thresh for
+      all). A free point as near the unknown as the true surface can be penalises the truth;
+      with the clearance it says only what it knows: no surface within that distance.
     """
 
     n_particles: int = 100
@@ -70,6 +74,7 @@ class BRICPPFParams:
     icp_max_rotation: float = float(np.radians(15.0))
     eval_contacts: int = 512
     ess_frac: float = 0.5
+    free_clearance: bool = static_field(False)
 
     @property
     def d_thresh(self) -> float:
@@ -110,12 +115,16 @@ class ParticleState(NamedTuple):
 
 class Observation(NamedTuple):
     """The fused measurements at a step (world frame): the cumulative contact cloud and PC_free.
-    ``free`` is None for a weight function that uses no free space (:func:`contact_weight`)."""
+    ``free`` is None for a weight function that uses no free space (:func:`contact_weight`).
+    ``free_clearance``: optionally, each free point's distance to the nearest cell not known to
+    be free (:func:`~tactile_jax.sensing.fusion.free_clearance`); eq. 9's threshold of that point
+    is then min(d_thresh, clearance)."""
 
     contacts: jax.Array
     contact_mask: jax.Array
     free: jax.Array | None = None
     free_mask: jax.Array | None = None
+    free_clearance: jax.Array | None = None
 
 
 class StepInfo(NamedTuple):
@@ -132,8 +141,9 @@ class StepInfo(NamedTuple):
 def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
     """The particle weight of Algorithm 1: log of eq. 6 × eq. 10, the contact likelihood of the
     step's evaluation contacts ``pc``/``mc`` and the free-space likelihood of ``obs.free``."""
+    d_thresh = params.d_thresh if obs.free_clearance is None else jnp.minimum(params.d_thresh, obs.free_clearance)
     return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
-            + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, params.d_thresh, params.lam))
+            + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, d_thresh, params.lam))
 
 
 def contact_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
@@ -206,7 +216,11 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     :func:`contact_free_weight` (Algorithm 1) by default, :func:`contact_weight` for parts.
     """
     free = () if obs.free is None else masked_cloud(obs.free, obs.free_mask, "Observation.free")
-    obs = Observation(*masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts"), *free)
+    clear = obs.free_clearance
+    if clear is not None and obs.free is not None and clear.shape[0] != free[0].shape[0]:   # (0, 3) -> one slot
+        clear = jnp.zeros(free[0].shape[0])
+    obs = Observation(*masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts"), *free,
+                      *((clear,) if clear is not None else ()))
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = jax.random.split(key, 5)
     pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)

@@ -26,9 +26,10 @@ def contact_error(d: jax.Array, d_outlier: float) -> jax.Array:
     return jnp.where(d < d_outlier, (d / d_outlier) ** 2, 1.0)
 
 
-def free_error(d: jax.Array, d_thresh: float) -> jax.Array:
-    """Eq. 9, elementwise."""
-    return jnp.where(d <= d_thresh, (d_thresh ** 2 - d ** 2) / d_thresh ** 2, 0.0)
+def free_error(d: jax.Array, d_thresh) -> jax.Array:
+    """Eq. 9, elementwise (``d_thresh`` a number or one per point; a threshold of 0 gives 0)."""
+    safe = jnp.where(d_thresh > 0, d_thresh, 1.0)
+    return jnp.where((d <= d_thresh) & (d_thresh > 0), (safe ** 2 - d ** 2) / safe ** 2, 0.0)
 
 
 def _distances(fields: DistanceField, obj, T_world_obj, p_world):
@@ -45,7 +46,7 @@ def log_contact_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: j
 
 
 def log_free_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
-                        free: jax.Array, mask: jax.Array, d_thresh: float = 0.02,
+                        free: jax.Array, mask: jax.Array, d_thresh=0.02,
                         lam: float = 0.02) -> jax.Array:
     """log p_free (eq. 10) of free-space points (Q, 3) world with mask (Q,)."""
     e = free_error(_distances(fields, obj, T_world_obj, free), d_thresh)

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from ..geometry.raycast import ray_cast
+from ..geometry.se3 import frame_from_z_unit
 from ..sensing.gripper import Gripper
 from ..sensing.contact import closing_q, hand_penetration
 from ..sensing.world import TrueGeometry, object_triangles
@@ -52,16 +53,6 @@ def along_z(T_eef: jax.Array, travel: float) -> GraspPlan:
     """A palm-first plan: approach along the wrist's z axis from ``T_eef``."""
     return GraspPlan(T_eef, jnp.array([0.0, 0.0, 1.0]), jnp.asarray(travel, jnp.float32),
                      jnp.asarray(True))
-
-
-def _frame(z: jax.Array, x_hint: jax.Array) -> jax.Array:
-    """(3, 3) rotation with z axis ``z`` and x axis the part of ``x_hint`` orthogonal to it."""
-    x = x_hint - jnp.dot(x_hint, z) * z
-    alt = jnp.where(jnp.abs(z[0]) < 0.9, jnp.array([1.0, 0, 0]), jnp.array([0, 1.0, 0]))
-    ok = jnp.linalg.norm(x) > 1e-6
-    x = jnp.where(ok, x, jnp.cross(alt, z))
-    x = x / jnp.linalg.norm(x)
-    return jnp.stack([x, jnp.cross(z, x), z], 1)
 
 
 def _rotate(v: jax.Array, axis: jax.Array, angle: jax.Array) -> jax.Array:
@@ -137,10 +128,10 @@ def plan_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: ja
         pad_R, pad_t, _, _ = gripper.kinematics(q_c)
         R_eef_pad, t_eef_pad = pad_R[lead_pad], pad_t[lead_pad]
         # desired pad frame in the object: z towards the object, tilted; random roll about z
-        tilt_axis = _frame(f_obj, jax.random.normal(k_tilt_axis, (3,)))[:, 0]
+        tilt_axis = frame_from_z_unit(f_obj, jax.random.normal(k_tilt_axis, (3,)))[:, 0]
         z = _rotate(f_obj, tilt_axis, max_tilt * jnp.sqrt(jax.random.uniform(k_tilt)))
         roll = jax.random.uniform(k_roll, (), minval=0.0, maxval=2 * jnp.pi)
-        R_obj_pad = _frame(z, _rotate(_frame(z, jnp.array([1.0, 0.3, 0.1]))[:, 0], z, roll))
+        R_obj_pad = frame_from_z_unit(z, _rotate(frame_from_z_unit(z, jnp.array([1.0, 0.3, 0.1]))[:, 0], z, roll))
         offset = jax.random.uniform(k_off, (), minval=-max_offset, maxval=max_offset)
         t_obj_pad = p_obj - (foam + standoff) * z + offset * R_obj_pad[:, 0]
         R_obj_eef = R_obj_pad @ R_eef_pad.T

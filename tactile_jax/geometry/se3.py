@@ -97,6 +97,20 @@ def frame_from_z(z: jax.Array, x_hint: jax.Array) -> jax.Array:
     return jnp.stack([x, jnp.cross(z, x), z], 1)
 
 
+def frame_from_z_unit(z: jax.Array, x_hint: jax.Array) -> jax.Array:
+    """(3, 3) rotation with the unit z axis ``z`` and x axis the part of ``x_hint`` orthogonal to
+    it (a fallback axis when they are parallel). :func:`frame_from_z` for a ``z`` known to be
+    unit: it skips the normalisation of z, and pad-first grasp planning
+    (:mod:`tactile_jax.exploration.surface_grasp`) is drawn through this one, so the recorded
+    runs keep their bits."""
+    x = x_hint - jnp.dot(x_hint, z) * z
+    alt = jnp.where(jnp.abs(z[0]) < 0.9, jnp.array([1.0, 0, 0]), jnp.array([0, 1.0, 0]))
+    ok = jnp.linalg.norm(x) > 1e-6
+    x = jnp.where(ok, x, jnp.cross(alt, z))
+    x = x / jnp.linalg.norm(x)
+    return jnp.stack([x, jnp.cross(z, x), z], 1)
+
+
 def hat(w: jax.Array) -> jax.Array:
     return jnp.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]], dtype=w.dtype)
 
@@ -110,6 +124,20 @@ def so3_exp(w: jax.Array) -> jax.Array:
     b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / jnp.where(small, 1.0, th2))
     K = hat(w)
     return jnp.eye(3, dtype=w.dtype) + a * K + b * (K @ K)
+
+
+def se3_exp_unit_axis(w: jax.Array, v: jax.Array) -> jax.Array:
+    """(4, 4) pose from a rotation vector w and a translation v (small-error model).
+
+    Rodrigues' formula through the unit axis (a 1e-30 guard instead of :func:`so3_exp`'s series
+    at 0). It agrees with ``make_pose(so3_exp(w), v)`` to float32 rounding; every simulated
+    grasp's end-effector error is drawn through this one (:func:`tactile_jax.measure`), so
+    replacing it would change the bits of every recorded run without changing what is simulated."""
+    th = jnp.sqrt(jnp.sum(w * w) + 1e-30)
+    k = w / th
+    K = jnp.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    R = jnp.eye(3) + jnp.sin(th) * K + (1 - jnp.cos(th)) * K @ K
+    return jnp.eye(4).at[:3, :3].set(R).at[:3, 3].set(v)
 
 
 def so3_log(R: jax.Array) -> jax.Array:

@@ -182,6 +182,33 @@ def mark_swept_prisms(occ: Occupancy, box_R: jax.Array, box_t: jax.Array, half: 
     return occ._replace(state=state)
 
 
+def free_clearance(occ: Occupancy, points: jax.Array, reach: float, occ_res: float) -> jax.Array:
+    """(K,) each point's distance to the nearest grid cell that is not FREE (unknown, occupied, or
+    outside the grid), searched within ``reach`` metres (a point with none that near gets
+    ``reach``). The distance is to the cell's box, a lower bound of the distance to any surface
+    in it: a hypothesis whose surface is at least that far from the point agrees with it.
+
+    Args:
+      reach, occ_res: static: they set the search window, ceil(reach / occ_res) cells each way.
+    """
+    g = occ.state.shape[0]
+    w = int(np.ceil(reach / occ_res - 1e-9))
+    off = jnp.stack(jnp.meshgrid(*(jnp.arange(-w, w + 1),) * 3, indexing="ij"), -1).reshape(-1, 3)   # (W, 3)
+
+    def one(p):
+        c = jnp.floor((p - occ.origin) / occ.res).astype(jnp.int32)
+        cells = c + off                                                       # (W, 3)
+        inside = jnp.all((cells >= 0) & (cells < g), -1)
+        cl = jnp.clip(cells, 0, g - 1)
+        not_free = ~inside | (occ.state[cl[:, 0], cl[:, 1], cl[:, 2]] != FREE)
+        lo = occ.origin + cells * occ.res                                     # the cell's box
+        gap = jnp.maximum(jnp.maximum(lo - p, p - (lo + occ.res)), 0.0)
+        d = jnp.sqrt(jnp.sum(gap * gap, -1))
+        return jnp.minimum(jnp.min(jnp.where(not_free, d, jnp.inf)), reach)
+
+    return jax.vmap(one)(points)
+
+
 def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2,
                      res_free: float = 0.04, occ_res: float = 0.01, capacity: int = 1024):
     """PC_free of eq. 4: the centres of the free ``res_free`` cubes inside box B.

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..config import param_tree, static_field
-from ..geometry.se3 import check_pose
+from ..geometry.se3 import check_pose, se3_exp_unit_axis
 from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples, empty_cloud,
                      empty_occupancy, mark, mark_swept_links, mark_swept_prisms)
 from .gripper import Gripper
@@ -85,19 +85,6 @@ def init_fused(centre: jax.Array, config: FusionConfig = FusionConfig()) -> Fuse
     return Fused(empty_cloud(config.cloud_capacity), empty_occupancy(centre, config.occ_size, config.occ_res))
 
 
-def _se3_exp(w: jax.Array, v: jax.Array) -> jax.Array:
-    """(4, 4) pose from a rotation vector w and a translation v (small-error model).
-
-    Not ``geometry.se3.so3_exp``: the two agree to float32 rounding, but every simulated grasp's
-    end-effector error is drawn through this one, so replacing it would change the bits of every
-    recorded run (experiments/results) without changing what is simulated."""
-    th = jnp.sqrt(jnp.sum(w * w) + 1e-30)
-    k = w / th
-    K = jnp.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    R = jnp.eye(3) + jnp.sin(th) * K + (1 - jnp.cos(th)) * K @ K
-    return jnp.eye(4).at[:3, :3].set(R).at[:3, 3].set(v)
-
-
 def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: SensorProfile,
             obj: jax.Array, T_world_obj: jax.Array, plan,
             config: FusionConfig = FusionConfig()) -> Measurement:
@@ -121,7 +108,7 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     else:
         T_cmd_eef, axis_eef, travel = plan, None, config.travel
     k_eef_r, k_eef_t, k_read, k_model = jax.random.split(key, 4)
-    delta = _se3_exp(profile.eef_sigma_rot * jax.random.normal(k_eef_r, (3,)),
+    delta = se3_exp_unit_axis(profile.eef_sigma_rot * jax.random.normal(k_eef_r, (3,)),
                      profile.eef_sigma_pos * jax.random.normal(k_eef_t, (3,)))
     T_start = T_cmd_eef @ delta
     T_true, touched = approach(gripper, geom, obj, T_world_obj, T_start, travel, axis_eef=axis_eef)

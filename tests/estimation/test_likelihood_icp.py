@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -104,3 +105,36 @@ def test_icp_converges_from_1cm_10deg_on_all_objects(db45, rng):
                                                         db.fine_normals)[0])(
         db45, objs[5], jnp.asarray(T_init[5], jnp.float32), jnp.asarray(clouds[5], jnp.float32)))
     np.testing.assert_allclose(single, T_est[5], atol=1e-5)
+
+
+def test_free_space_with_per_point_clearance_matches_the_oracle(db45, rng):
+    """contact_free_weight with Observation.free_clearance: eq. 9's threshold of each free point is
+    min(d_thresh, clearance) (a clearance of 0 makes a point say nothing), against cKDTree."""
+    from tactile_jax.estimation import BRICPPFParams, Observation, contact_free_weight
+
+    p = BRICPPFParams()
+    o = db45.index("mug")
+    T = _pose(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.03)
+    fine = np.asarray(db45.fine_points)[o][np.asarray(db45.fine_mask)[o]]
+    pc = fine[rng.permutation(len(fine))[:100]] @ T[:3, :3].T + T[:3, 3]
+    free = rng.normal(size=(80, 3)) * 0.05 + T[:3, 3]
+    clear = rng.uniform(0.0, 0.03, 80)
+    clear[:10] = 0.0
+    obs = Observation(jnp.asarray(pc, jnp.float32), jnp.ones(100, bool), jnp.asarray(free, jnp.float32),
+                      jnp.ones(80, bool), jnp.asarray(clear, jnp.float32))
+    f = jax.jit(lambda ob: contact_free_weight(db45, p, o, jnp.asarray(T, jnp.float32), ob.contacts,
+                                               ob.contact_mask, ob))
+    got = float(f(obs))
+    inv = np.linalg.inv(T)
+    tree = cKDTree(fine)
+    dc, _ = tree.query(pc @ inv[:3, :3].T + inv[:3, 3])
+    dq, _ = tree.query(free @ inv[:3, :3].T + inv[:3, 3])
+    th = np.minimum(p.d_thresh, clear)
+    eq = np.where((dq <= th) & (th > 0), (th ** 2 - dq ** 2) / np.where(th > 0, th, 1.0) ** 2, 0.0)
+    want = -np.mean(np.where(dc < p.d_outlier, (dc / p.d_outlier) ** 2, 1.0)) - p.lam * eq.sum()
+    assert got == pytest.approx(want, abs=0.01), (got, want)
+    # with no clearance given, the paper's threshold for every point
+    plain = float(f(obs._replace(free_clearance=None)))
+    eq0 = np.where(dq <= p.d_thresh, (p.d_thresh ** 2 - dq ** 2) / p.d_thresh ** 2, 0.0)
+    assert plain == pytest.approx(want + p.lam * eq.sum() - p.lam * eq0.sum(), abs=0.01)
+    assert plain <= got + 1e-6                                   # the clearance only forgives

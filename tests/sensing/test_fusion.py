@@ -156,3 +156,29 @@ def test_the_approach_marks_free_only_what_the_open_hand_passed_through():
     d = np.asarray(jax.vmap(lambda p: sdf(geom, 0, p))(jnp.asarray(centres, jnp.float32)))
     assert (d > 0).all(), d.min()
     assert centres[:, 2].min() > top, (centres[:, 2].min(), top)         # the path is above, not below
+
+
+def test_free_clearance_matches_a_brute_force_search(rng):
+    """free_clearance against NumPy: the distance from each point to the box of every cell that is
+    not FREE (outside the grid counts as not free), the minimum, capped at the reach."""
+    from tactile_jax.sensing.fusion import empty_occupancy, free_clearance
+
+    g, res, reach = 16, 0.01, 0.02
+    occ = empty_occupancy(jnp.zeros(3), g, res)
+    state = np.where(rng.random((g,) * 3) < 0.85, FREE, UNKNOWN).astype(np.int8)
+    state[2, 3, 4] = OCCUPIED
+    occ = occ._replace(state=jnp.asarray(state))
+    pts = rng.uniform(-0.085, 0.085, (200, 3)).astype(np.float32)
+    got = np.asarray(jax.jit(lambda o, p: free_clearance(o, p, reach, res))(occ, jnp.asarray(pts)))
+    lo = np.asarray(occ.origin)
+    big = np.stack(np.meshgrid(*(np.arange(-3, g + 3),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    inside = np.all((big >= 0) & (big < g), -1)
+    st = np.full(len(big), UNKNOWN)
+    st[inside] = state[tuple(big[inside].T)]
+    bad = big[st != FREE]
+    for k, p in enumerate(pts):
+        cell_lo = lo + bad * res
+        gap = np.maximum(np.maximum(cell_lo - p, p - cell_lo - res), 0.0)
+        want = min(np.sqrt((gap ** 2).sum(-1)).min(), reach)
+        assert got[k] == pytest.approx(want, abs=1e-6), (k, got[k], want)
+    assert (got < reach).any() and (got <= reach + 1e-7).all() and (got >= 0).all()
