@@ -37,6 +37,15 @@ def _manifest(exp: ExperimentConfig) -> dict:
     for k in ("min_size", "max_size"):  # likewise for the size limits of user meshes, at their defaults
         if d.get("db_load", {}).get(k) == getattr(LoadOptions, k):
             d["db_load"].pop(k)
+    # and for the free-space options of issue 23 at their defaults (off): folders written before
+    # them resume
+    for v in d.get("variants", []):
+        run = v.get("run", {})
+        fusion, est = run.get("fusion") or {}, run.get("bricppf") or {}
+        if fusion.get("approach_free") is False and fusion.get("approach_backoff") == 0.01:
+            fusion.pop("approach_free"), fusion.pop("approach_backoff")
+        if est.get("free_clearance") is False:
+            est.pop("free_clearance")
     return {"format": 1, "experiment": d}
 
 
