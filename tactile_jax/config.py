@@ -38,21 +38,22 @@ def _named(where: str, msg: str) -> str:
 
 
 def check_number(where: str, v: Any, lo: float | None = None, lo_open: bool = False,
-                 hi: float | None = None, why: str = "") -> None:
+                 hi: float | None = None, why: str = "", error: type = ValueError) -> None:
     """Refuse a concrete number that is not finite or lies outside [lo, hi] (``lo_open``: > lo),
     naming ``where`` (``estimator.d_outlier``) and saying why the bound is there. Arrays inside
-    jit (the traced copies of a parameter object) are not checked: they were, when it was made."""
+    jit (the traced copies of a parameter object) are not checked: they were, when it was made.
+    ``error``: the exception class raised (ConfigError where a config is read)."""
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         if hasattr(v, "shape"):             # an array leaf of a traced parameter pytree
             return
-        raise ValueError(f"{where}: expected a number, got {v!r}")
+        raise error(f"{where}: expected a number, got {v!r}")
     if not np.isfinite(v):
-        raise ValueError(f"{where}: expected a finite number, got {v!r}")
+        raise error(f"{where}: expected a finite number, got {v!r}")
     below = lo is not None and (v <= lo if lo_open else v < lo)
     if below or (hi is not None and v > hi):
         rng = (f"{'>' if lo_open else '≥'} {lo}" if hi is None else
                f"in {'(' if lo_open else '['}{lo}, {hi}]")
-        raise ValueError(f"{where}: must be {rng}, got {v!r}" + (f" ({why})" if why else ""))
+        raise error(f"{where}: must be {rng}, got {v!r}" + (f" ({why})" if why else ""))
 
 
 def _coerce(tp: Any, v: Any, where: str) -> Any:

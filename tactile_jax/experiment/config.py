@@ -92,15 +92,9 @@ class ExperimentConfig:
                 raise ConfigError(f"sensor.{k}: unknown key; known: {sorted(('pads', 'profile') + real)}")
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ConfigError(f"sensor.{k}: expected a finite number ≥ 0, got {v!r}")
-        try:
-            self.sensor_profile()                     # SensorProfile checks the values themselves
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-        try:
-            check_number("experiment.pose_offset", self.pose_offset, lo=0,
-                         why="the true pose's translation range in metres")
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
+        self.sensor_profile()                         # SensorProfile checks the values themselves
+        check_number("experiment.pose_offset", self.pose_offset, lo=0,
+                     why="the true pose's translation range in metres", error=ConfigError)
         if self.n_runs < 1 or self.chunk < 1:
             raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
         if len({v.run.n_steps for v in self.variants}) != 1:

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..config import param_tree, traced_field, label_field
+from ..config import ConfigError, label_field, param_tree, traced_field
 
 
 
@@ -74,17 +74,17 @@ class SensorProfile:
 
     def __post_init__(self):
         if len(self.active) != 6 or not all(isinstance(a, (bool, np.bool_)) for a in self.active):
-            raise ValueError(f"sensor.active: a mask of the six pads (true or false each), got {self.active!r}")
+            raise ConfigError(f"sensor.active: a mask of the six pads (true or false each), got {self.active!r}")
         if not any(self.active):
-            raise ValueError("sensor.active: no pad reports contact; set at least one true")
+            raise ConfigError("sensor.active: no pad reports contact; set at least one true")
         if not 0 <= self.lead_pad < 6:
-            raise ValueError(f"sensor.lead_pad: a pad index in 0-5, got {self.lead_pad}")
+            raise ConfigError(f"sensor.lead_pad: a pad index in 0-5, got {self.lead_pad}")
         for f in fields(self):
             v = getattr(self, f.name)
             if f.type in (float, "float") and not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"sensor.{f.name}: expected a finite number ≥ 0, got {v!r}")
+                raise ConfigError(f"sensor.{f.name}: expected a finite number ≥ 0, got {v!r}")
         if not self.gain > 0:
-            raise ValueError("sensor.gain: must be positive")
+            raise ConfigError("sensor.gain: must be positive")
 
     @property
     def active_pads(self) -> tuple[int, ...]:
