@@ -22,6 +22,15 @@ def _label(name: str) -> str:
         return name
 
 
+def _save(fig, path, **savefig_kw) -> Path:
+    """Write ``fig`` to ``path`` (its folder made if missing), close it, return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, **savefig_kw)
+    plt.close(fig)
+    return path
+
+
 def gallery(db, path: str | Path = "db_gallery.png", clouds: bool = False, cols: int | None = None,
             dpi: int = 110) -> Path:
     """A grid of the database objects, like the paper's Fig. 7. Returns the written path."""
@@ -49,11 +58,7 @@ def gallery(db, path: str | Path = "db_gallery.png", clouds: bool = False, cols:
         ext = np.asarray(db.extents[i]).max() * 100
         ax.set_title(f"{_label(name)}\n{ext:.0f} cm", fontsize=7, pad=-2)
     fig.subplots_adjust(0, 0, 1, 0.97, 0.0, 0.12)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=dpi)
 
 
 PAD_TITLES = ("middle proximal", "middle distal", "left proximal", "left distal",
@@ -77,11 +82,7 @@ def tactile_images(signal, rows: int, cols: int, path: str | Path = "tactile.png
     fig.colorbar(im, ax=axes, shrink=0.8, label="signal (e / e_max)")
     if title:
         fig.suptitle(title, fontsize=10)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def fusion_3d(contacts, free_points, mesh=None, path: str | Path = "fusion.png",
@@ -107,11 +108,7 @@ def fusion_3d(contacts, free_points, mesh=None, path: str | Path = "fusion.png",
     ax.legend(loc="upper left", fontsize=8)
     if title:
         ax.set_title(title)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def experiment_figure(summary: dict, path: str | Path = "figure.png") -> Path:
@@ -165,11 +162,7 @@ def experiment_figure(summary: dict, path: str | Path = "figure.png") -> Path:
     fig.suptitle(f"{title}\n{summary.get('db', '')} database, {summary.get('profile', '')} profile, "
                  f"{runs} runs per object", fontsize=9)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def descriptiveness_figure(result, path: str | Path = "figure.png") -> Path:
@@ -187,11 +180,7 @@ def descriptiveness_figure(result, path: str | Path = "figure.png") -> Path:
         ax.set_yticklabels(result.labels, fontsize=6)
     fig.colorbar(im, ax=axes, shrink=0.6, label="distance / largest distance")
     fig.suptitle("Discriminative characteristics of the descriptors (Fig. A1)", fontsize=10)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=130, bbox_inches="tight")
 
 
 def parts_figure(summary: dict, path: str | Path = "parts_figure.png") -> Path:
@@ -217,10 +206,7 @@ def parts_figure(summary: dict, path: str | Path = "parts_figure.png") -> Path:
     ax_r.legend(fontsize=7, loc="lower right")
     fig.suptitle((summary.get("title") or summary.get("name", "")) + " (parts)", fontsize=9)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=150)
 
 
 def confusion_figure(summary: dict, path: str | Path = "confusion.png") -> Path:
@@ -246,8 +232,4 @@ def confusion_figure(summary: dict, path: str | Path = "confusion.png") -> Path:
     title = summary.get("title") or summary.get("name", "")
     fig.suptitle(f"{title}: confusion at the last step", fontsize=9)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)

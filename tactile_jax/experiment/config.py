@@ -181,8 +181,7 @@ class DbGroup:
 def _sensor_group():
     """``sensor``: the profile's name, the pad (72 or 324 sensels) and, optionally, any real field of
     :class:`SensorProfile` to replace (``+sensor.sigma_sensel=0.01``); one source: the profile's fields."""
-    real = [(f.name, float | None, field(default=None)) for f in dataclasses.fields(SensorProfile)
-            if f.type in (float, "float")]
+    real = [(name, float | None, field(default=None)) for name in sensor_fields()]
     return dataclasses.make_dataclass("SensorGroup", [("profile", str, field(default="ground")),
                                                       ("pads", int, field(default=72))] + real,
                                       frozen=True)

@@ -37,8 +37,9 @@ def test_a_cache_path_that_is_a_file_is_refused_before_the_build(tmp_path, no_bu
     assert f.read_text() == "not a folder"                                   # nothing lost
 
 
-def test_an_unwritable_cache_folder_is_refused_before_the_build(tmp_path, no_build, monkeypatch):
-    # the suite runs as root, whom chmod does not stop: the file system's refusal is simulated
+def _refuse_the_write_test(monkeypatch, tmp_path):
+    """The file system refuses the cache folder's write test (the suite runs as root, whom chmod
+    does not stop, so the refusal is simulated)."""
     real = type(tmp_path).write_bytes
 
     def refuse(self, data):
@@ -46,6 +47,10 @@ def test_an_unwritable_cache_folder_is_refused_before_the_build(tmp_path, no_bui
             raise PermissionError(13, "Permission denied", str(self))
         return real(self, data)
     monkeypatch.setattr(type(tmp_path), "write_bytes", refuse)
+
+
+def test_an_unwritable_cache_folder_is_refused_before_the_build(tmp_path, no_build, monkeypatch):
+    _refuse_the_write_test(monkeypatch, tmp_path)
     with pytest.raises(PermissionError, match=r"cannot be written \(Permission denied\): make it writable"):
         tj.build_database(MESHES, PARAMS, out=tmp_path / "ro")
 
@@ -53,13 +58,7 @@ def test_an_unwritable_cache_folder_is_refused_before_the_build(tmp_path, no_bui
 def test_a_read_only_cache_that_holds_the_entry_still_loads(tmp_path, monkeypatch):
     """The write check guards a build, not a load: a shared read-only cache with the entry works."""
     db = tj.build_database(MESHES, PARAMS, out=tmp_path, progress=False)
-    real = type(tmp_path).write_bytes
-
-    def refuse(self, data):
-        if self.name.startswith(".write-test"):
-            raise PermissionError(13, "Permission denied", str(self))
-        return real(self, data)
-    monkeypatch.setattr(type(tmp_path), "write_bytes", refuse)
+    _refuse_the_write_test(monkeypatch, tmp_path)
     monkeypatch.setattr(database, "build_object", lambda *a, **k: (_ for _ in ()).throw(AssertionError("built")))
     again = tj.build_database(MESHES, PARAMS, out=tmp_path, progress=False)
     np.testing.assert_array_equal(np.asarray(again.features), np.asarray(db.features))
