@@ -11,6 +11,7 @@ defaults:
   - estimator: bricppf
   - experiment: demo
   - scale: paper       # or small: 2 runs x 3 steps, minutes on a laptop CPU
+  - free_space: paper  # or certified (issue 23): conf/free_space/certified.yaml
   - _self_
 
 seed: 0

@@ -6,7 +6,7 @@ Database (§4.2):
     db = tactile_jax.load_database("paper45")      # built once, then cached
     db.summary()
 Geometry kernels (jit, vmap-friendly, one point or one cloud at a time), in ``tj.geometry``:
-    field_distance, field_nearest, fpfh, estimate_normals, radius_neighbors, ray_cast, se3
+    field_distance, field_inside, field_nearest, fpfh, estimate_normals, radius_neighbors, ray_cast, se3
 Simulated sensing (§3, §4.1), one grasp at a time (vmap over grasps):
     gripper = tactile_jax.Gripper(); world = tactile_jax.true_geometry_from_database(db)
     m = tactile_jax.measure(key, gripper, world, tactile_jax.GROUND, obj, T_world_obj, T_cmd_eef)

@@ -29,7 +29,7 @@ from .exploration.edge_scan import PartScanParams, ScanState, command_jump, jump
 from .geometry.se3 import check_pose
 from .metrics import part_recognition_metrics
 from .sensing.edge_segments import split_at_corners
-from .sensing.fusion import add_points, empty_cloud, free_clearance, free_space_cloud
+from .sensing.fusion import add_points, clearance_at, empty_cloud, free_space_cloud
 from .sensing.gripper import PAD_324
 from .sensing.measure import FusionConfig, fuse, init_fused, measure
 from .sensing.world import check_object_index
@@ -124,8 +124,7 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
         fused = fuse(fused, m, gripper, config.fusion)
         free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, p.res_free,
                                          config.fusion.occ_res)
-        clear = (free_clearance(fused.occ, free, p.res_free / 2, config.fusion.occ_res) if p.free_clearance
-                 else None)
+        clear = clearance_at(fused.occ, free) if config.fusion.free_clearance else None
         obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask, clear)
         return fused, obs, m.valid.any(), k_e
 

@@ -42,6 +42,23 @@ def composed(*overrides) -> dict:
         return OmegaConf.to_container(compose("config", overrides=list(overrides)), resolve=True)
 
 
+@pytest.mark.parametrize("fig", ["fig15", "fig16", "fig17", "underwater6"])
+def test_free_space_group_sets_the_certified_free_space(fig):
+    """free_space=certified (conf/free_space) turns on what it says for every variant, and the
+    default (paper) leaves the paper's free space: one free-space cloud of 4 cm cubes, eq. 9 as
+    written."""
+    paper = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
+    cert = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", "free_space=certified"))
+    for v in paper.variants:
+        assert not (v.run.fusion.approach_free or v.run.fusion.free_clearance or v.run.bricppf.free_inside)
+        assert (v.run.bricppf.res_free, v.run.bricppf.lam) == (0.04, 0.02)
+    for v in cert.variants:
+        f, b = v.run.fusion, v.run.bricppf
+        assert f.free_clearance and not f.approach_free and b.free_inside and b.inside_margin == 0.01
+        assert b.res_free == f.occ_res == 0.01
+        assert b.lam == pytest.approx(0.02 * (0.01 / 0.04) ** 3)
+
+
 @pytest.mark.parametrize("scale", ["paper", "medium", "small"])
 @pytest.mark.parametrize("fig", FIGURES)
 def test_experiment_files_compose_and_validate(fig, scale):

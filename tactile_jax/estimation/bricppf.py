@@ -55,10 +55,13 @@ class BRICPPFParams:
       as bad ones. Both draws (lines 8-10 and 12-14) therefore use w^β, with the smallest β ≥ 1
       at which the effective sample size falls to ``ess_frac`` × the number of draws. β = 1
       (the paper) wherever the weights are already that peaked.
-    free_clearance: eq. 9's threshold of each free-space point becomes min(d_thresh, its
-      distance to the nearest cell not known to be free) (static; off: the paper's d_thresh for
-      all). A free point as near the unknown as the true surface can be penalises the truth;
-      with the clearance it says only what it knows: no surface within that distance.
+    free_inside: a free-space point inside the hypothesis's object pays eq. 9's full penalty, as
+      if on its surface (static; off: the paper's eq. 9, which reads an unsigned distance and so
+      charges nothing for a free point deep inside a wrong object;
+      :mod:`~tactile_jax.estimation.likelihood`).
+    inside_margin: how deep inside (m) a free point must lie to pay in full (with
+      ``free_inside``): more than the EEF error, by which the measured free space can reach into
+      the true object.
     """
 
     n_particles: int = 100
@@ -74,7 +77,8 @@ class BRICPPFParams:
     icp_max_rotation: float = float(np.radians(15.0))
     eval_contacts: int = 512
     ess_frac: float = 0.5
-    free_clearance: bool = static_field(False)
+    free_inside: bool = static_field(False)
+    inside_margin: float = 0.01
 
     @property
     def d_thresh(self) -> float:
@@ -96,7 +100,7 @@ class BRICPPFParams:
         check_number("estimator.res_free", self.res_free, lo=0, lo_open=True, why="the free-space cube size")
         check_number("estimator.d_outlier", self.d_outlier, lo=0, lo_open=True,
                      why="eq. 5 divides by it: 0 makes every distance an outlier")
-        for name in ("sigma_pos", "sigma_rot", "icp_max_translation", "icp_max_rotation"):
+        for name in ("sigma_pos", "sigma_rot", "icp_max_translation", "icp_max_rotation", "inside_margin"):
             check_number(f"estimator.{name}", getattr(self, name), lo=0)
         check_number("estimator.icp_iter", self.icp_iter, lo=0)
         check_number("estimator.eval_contacts", self.eval_contacts, lo=1,
@@ -116,8 +120,8 @@ class ParticleState(NamedTuple):
 class Observation(NamedTuple):
     """The fused measurements at a step (world frame): the cumulative contact cloud and PC_free.
     ``free`` is None for a weight function that uses no free space (:func:`contact_weight`).
-    ``free_clearance``: optionally, each free point's distance to the nearest cell not known to
-    be free (:func:`~tactile_jax.sensing.fusion.free_clearance`); eq. 9's threshold of that point
+    ``free_clearance``: optionally, each free point's certified distance to anything not known to
+    be free (:func:`~tactile_jax.sensing.fusion.clearance_at`); eq. 9's threshold of that point
     is then min(d_thresh, clearance)."""
 
     contacts: jax.Array
@@ -143,7 +147,8 @@ def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Arr
     step's evaluation contacts ``pc``/``mc`` and the free-space likelihood of ``obs.free``."""
     d_thresh = params.d_thresh if obs.free_clearance is None else jnp.minimum(params.d_thresh, obs.free_clearance)
     return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
-            + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, d_thresh, params.lam))
+            + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, d_thresh, params.lam,
+                                  (db.fine_points, db.fine_normals, params.inside_margin) if params.free_inside else None))
 
 
 def contact_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:

@@ -10,6 +10,14 @@ near the object, a provable lower bound far from it). Padded points carry ``mask
     e_free(d)  = (d_thresh² − d²) / d_thresh²  if d ≤ d_thresh, else 0            (eq. 9)
     log p_free = −λ Σ_i e_free(d_i)                                               (eq. 10)
     log p      = log p_cont + log p_free                                          (eq. 7)
+
+Optionally (``inside``, an addition to the paper) a free point that lies *inside* the hypothesis's
+object, more than a margin from its surface, counts as on its surface, d = 0, so it pays eq. 9's
+full 1: eq. 9 reads an unsigned distance, so a free point deep inside a wrong object (more than
+d_thresh from its surface) costs it nothing, although it is the plainest contradiction free
+space can show. The margin keeps the true object clear of it: the free space is marked from the
+believed wrist pose, so with an EEF error of a few millimetres the swept volume reaches that far
+into the true object.
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..geometry.distance_field import DistanceField, field_distance
+from ..geometry.distance_field import DistanceField, field_distance, field_inside
 from ..geometry.se3 import inverse, transform
 
 
@@ -47,9 +55,21 @@ def log_contact_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: j
 
 def log_free_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
                         free: jax.Array, mask: jax.Array, d_thresh=0.02,
-                        lam: float = 0.02) -> jax.Array:
-    """log p_free (eq. 10) of free-space points (Q, 3) world with mask (Q,)."""
-    e = free_error(_distances(fields, obj, T_world_obj, free), d_thresh)
+                        lam: float = 0.02, inside=None) -> jax.Array:
+    """log p_free (eq. 10) of free-space points (Q, 3) world with mask (Q,).
+
+    Args:
+      inside: None (the paper), or ``(fine_points, fine_normals, margin)`` of the database and a
+        depth: a free point inside the object (:func:`~tactile_jax.geometry.field_inside`) and
+        more than ``margin`` from its surface then counts as d = 0.
+    """
+    d = _distances(fields, obj, T_world_obj, free)
+    if inside is not None:
+        fine, normals, margin = inside
+        p_obj = transform(inverse(T_world_obj), free)
+        within = jax.vmap(lambda p: field_inside(fields, fine, normals, p, obj))(p_obj)
+        d = jnp.where(within & (d > margin), 0.0, d)
+    e = free_error(d, d_thresh)
     return -lam * jnp.sum(jnp.where(mask, e, 0.0))
 
 

@@ -44,8 +44,12 @@ def _manifest(exp: ExperimentConfig) -> dict:
         fusion, est = run.get("fusion") or {}, run.get("bricppf") or {}
         if fusion.get("approach_free") is False and fusion.get("approach_backoff") == 0.01:
             fusion.pop("approach_free"), fusion.pop("approach_backoff")
-        if est.get("free_clearance") is False:
+        if fusion.get("free_clearance") is False:
+            fusion.pop("free_clearance")
+        if est.get("free_clearance") is False:        # where that option lived at first
             est.pop("free_clearance")
+        if est.get("free_inside") is False and est.get("inside_margin") == 0.01:
+            est.pop("free_inside"), est.pop("inside_margin")
     return {"format": 1, "experiment": d}
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ..objects.scanner import fibonacci_sphere
 from ..sensing.fusion import ContactCloud

@@ -22,6 +22,8 @@ Lookups, for one point in the object frame (vmap for many):
   below; measured within 0.65 far cells (8 mm) of the truth up to ``d_outlier``.
   Beyond the far grid (more than 22 cm from the object): the lower bound below, which then is
   itself above ``d_outlier``, so eq. 5 saturates correctly.
+* :func:`field_inside` — whether a point lies inside the object, from the outward normals of
+  the fine-cloud points stored at the near-grid node nearest it (a vote of its K closest).
 * :func:`field_nearest` — the accurate path (ICP correspondences, evaluation): the closest of
   the 6 × 8 candidate points stored at the 8 nodes around the query, i.e. a real cloud point and
   an upper bound of the distance; measured within 0.25 h of cKDTree over the 45 built-in
@@ -211,6 +213,32 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
     d = _safe_sqrt(jnp.sum((pts - p) ** 2, axis=-1))
     j = jnp.argmin(d)
     return d[j], cand[j]
+
+
+def field_inside(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: jax.Array,
+                 obj: jax.Array | int | None = None) -> jax.Array:
+    """Whether one point p (3,, object frame) lies inside the object, (): a majority of the K
+    fine-cloud points stored at the near-grid node nearest p has p behind its outward normal,
+    (p − q)·n < 0. Outside the near grid (beyond the cloud's box and margin) it is outside.
+
+    A vote, not one point: at an edge or a thin wall the nearest point's normal alone may face
+    away. Reliable from about a grid cell h off the surface (tested against trimesh's
+    inside test on the built-in objects); nearer, eq. 9 charges a point about as much whichever
+    side it is on.
+
+    Args:
+      cloud, normals: (N, 3) the fine cloud the field was built from and its outward normals,
+        or (O, N, 3) with ``obj``.
+    """
+    g = field.dist.shape[-1]
+    u = (p - _leaf(field.origin, obj)) / _leaf(field.cell, obj)
+    in_grid = jnp.all((u >= 0.0) & (u <= g - 1.0))
+    i = jnp.clip(jnp.round(u), 0, g - 1).astype(jnp.int32)
+    cand = _at(field.closest, obj, i[0], i[1], i[2]).astype(jnp.int32)             # (K,)
+    q = cloud[cand] if obj is None else cloud[obj, cand]
+    n = normals[cand] if obj is None else normals[obj, cand]
+    behind = jnp.sum(((p - q) * n).sum(-1) < 0.0)
+    return in_grid & (2 * behind > cand.shape[0])
 
 
 def select(fields: DistanceField, obj: jax.Array | int) -> DistanceField:

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..geometry.raycast import Triangles, ray_cast
 from ..geometry.se3 import inverse, transform
+from .fusion import box_samples
 from .gripper import Gripper
 from .world import TrueGeometry, sdf
 
@@ -104,18 +105,55 @@ def _palm_probes(gripper: Gripper) -> np.ndarray:
     return np.concatenate([rim, inner, [[0.0, 0.0, z0 + h]]])
 
 
-def hand_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) -> jax.Array:
-    """() deepest penetration of the open hand (pads' foam, links, palm) into the object."""
-    palm = transform(T_obj_eef, jnp.asarray(_palm_probes(gripper), jnp.float32))
-    d_palm = jax.vmap(lambda p: sdf(geom, obj, p))(palm)
+def hand_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q,
+                     box_probes: jax.Array | None = None) -> jax.Array:
+    """() deepest penetration of the open hand (pads' foam, links, palm) into the object; with
+    ``box_probes`` ((P, 3), EEF frame) also of those points."""
+    palm = jnp.asarray(_palm_probes(gripper), jnp.float32)
+    if box_probes is not None:
+        palm = jnp.concatenate([palm, box_probes])
+    d_palm = jax.vmap(lambda p: sdf(geom, obj, p))(transform(T_obj_eef, palm))
     return jnp.maximum(jnp.max(finger_penetration(gripper, geom, obj, T_obj_eef, q)),
                        jnp.max(jnp.maximum(-d_palm, 0.0)))
 
 
+def open_hand_boxes(gripper: Gripper):
+    """The open hand as seven boxes in the EEF frame: the six link boxes at ``q_open`` and the
+    palm's square inscribed in its disc. Returns rotations (7, 3, 3), centres (7, 3), and half
+    sizes (7, 3) as a NumPy array (they set sample counts) (the palm last)."""
+    _, _, link_R, link_t = gripper.kinematics(jnp.asarray(gripper.q_open, jnp.float32))
+    r, h = (float(x) for x in gripper.mj_model.geom_size[gripper.palm_geom_id][:2])
+    palm_t = jnp.asarray(gripper.mj_model.geom_pos[gripper.palm_geom_id], jnp.float32)
+    R = jnp.concatenate([link_R, jnp.eye(3)[None]], 0)
+    t = jnp.concatenate([link_t, palm_t[None]], 0)
+    half = np.concatenate([np.asarray(gripper.link_half_size, np.float32),
+                           np.asarray([[r / np.sqrt(2), r / np.sqrt(2), h]], np.float32)], 0)
+    return R, t, half
+
+
+def _box_surface(half: np.ndarray, spacing: float) -> np.ndarray:
+    """(P, 3) points covering the six faces of a box (its own frame) at about ``spacing``."""
+    grid = box_samples(half, spacing)                   # the box's filling; keep its faces
+    return grid[np.any(np.isclose(np.abs(grid), half), -1)]
+
+
+def open_hand_surface_probes(gripper: Gripper, spacing: float = 0.005) -> jax.Array:
+    """(P, 3) EEF-frame points on every face of the open hand's seven boxes
+    (:func:`open_hand_boxes`) at about ``spacing``: with them the approach stops before any part
+    of those boxes enters the object, so the volume they swept is free space (the default probes
+    cover the pads, a few points per link and the palm's front, and leave the box sides open)."""
+    R, t, half = open_hand_boxes(gripper)
+    pts = []
+    for b, h in enumerate(np.asarray(half, np.float64)):
+        local = jnp.asarray(_box_surface(h, spacing), jnp.float32)
+        pts.append(local @ R[b].T + t[b])
+    return jnp.concatenate(pts)
+
+
 def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array,
              T_world_eef: jax.Array, travel: jax.Array | float, n_steps: int = 48, n_bisect: int = 8,
-             stop_compression: float = 0.0005, axis_eef: jax.Array | None = None
-             ) -> tuple[jax.Array, jax.Array]:
+             stop_compression: float = 0.0005, axis_eef: jax.Array | None = None,
+             box_probes: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Move the open hand straight along ``axis_eef`` (default: EEF z) until first contact.
 
     The arm's motion is abstracted: the wrist translates by up to ``travel`` metres. Contact is
@@ -125,6 +163,8 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
     Args:
       axis_eef: (3,) unit direction of the motion in the wrist's own frame (so an error of the
         wrist's orientation turns the motion with it, as on a real arm).
+      box_probes: more points of the hand to keep out of the object, (P, 3) EEF frame
+        (:func:`open_hand_surface_probes`, for a swept volume that is free space).
 
     Returns:
       T_world_eef at contact (or after the full travel), (4, 4); and whether contact happened.
@@ -137,7 +177,7 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
 
     def pen(d):
         T = T_obj_eef0.at[:3, 3].add(d * axis)
-        return hand_penetration(gripper, geom, obj, T, q_open)
+        return hand_penetration(gripper, geom, obj, T, q_open, box_probes)
 
     grid = jnp.linspace(0.0, 1.0, n_steps) * travel
     hit = jax.vmap(pen)(grid) >= stop_compression

@@ -11,7 +11,9 @@ Everything has a fixed shape so that a run scans over exploration steps without 
   around the object, instead of the paper's octree: a fixed-shape array is what jit and vmap
   need, and at 1 cm cells a 64³ grid (64 cm) holds box B of eq. 4 for objects up to 20 cm.
   Contacts mark their cells occupied; cells whose centres the link boxes swept through are free
-  (occupied wins).
+  (occupied wins). Optionally the grid also keeps each free cell centre's **clearance**: how
+  deep it lies inside a swept box (the largest over the boxes), a certified lower bound of its
+  distance to any surface, since the swept boxes are free of the object.
 * :func:`free_space_cloud` — PC_free: the centres of the wholly free ``res_free`` cubes inside
   box B of eq. 4, in a fixed-capacity buffer with a mask.
 """
@@ -83,17 +85,26 @@ def add_points(cloud: ContactCloud, points: jax.Array, valid: jax.Array, res: fl
 
 class Occupancy(NamedTuple):
     """Dense occupancy grid. state: (G, G, G) int8 (UNKNOWN/FREE/OCCUPIED); origin: (3,) world
-    position of cell (0, 0, 0)'s corner; res: () cell side."""
+    position of cell (0, 0, 0)'s corner; res: () cell side.
+
+    clear: (G, G, G) float32, each cell centre's clearance (m): the largest depth at which it lies
+    inside any swept box (shrunk like the free marking), 0 where it lies in none; a lower bound of
+    its distance to anything that is not free space. Shape (0, 0, 0) when the grid does not keep it
+    (the default: the paper's free space needs only ``state``).
+    """
 
     state: jax.Array
     origin: jax.Array
     res: jax.Array
+    clear: jax.Array
 
 
-def empty_occupancy(centre: jax.Array, size: int = 64, res: float = 0.01) -> Occupancy:
-    """A grid of ``size``³ cells of side ``res`` centred at ``centre`` (world frame)."""
+def empty_occupancy(centre: jax.Array, size: int = 64, res: float = 0.01, clearance: bool = False) -> Occupancy:
+    """A grid of ``size``³ cells of side ``res`` centred at ``centre`` (world frame); with
+    ``clearance`` (static) it also keeps each cell's clearance (:class:`Occupancy`)."""
     centre = jnp.asarray(centre, jnp.float32)
-    return Occupancy(jnp.zeros((size,) * 3, jnp.int8), centre - 0.5 * size * res, jnp.float32(res))
+    return Occupancy(jnp.zeros((size,) * 3, jnp.int8), centre - 0.5 * size * res, jnp.float32(res),
+                     jnp.zeros((size,) * 3 if clearance else (0, 0, 0), jnp.float32))
 
 
 def _cells(occ: Occupancy, p: jax.Array):
@@ -143,7 +154,38 @@ def mark_swept_links(occ: Occupancy, link_R: jax.Array, link_t: jax.Array, mask:
     local = jnp.einsum("slji,slpj->slpi", link_R, centre - link_t[:, :, None])
     in_box = jnp.all(jnp.abs(local) <= jnp.asarray(half_size) - shrink, -1)
     valid = mask[:, :, None] & in_box & inside
+    if occ.clear.size:      # the centre's depth in this box: its distance to the box's faces
+        depth = jnp.min(jnp.asarray(half_size) - shrink - jnp.abs(local), -1)
+        occ = _raise_clear(occ, i, valid, depth)
     return mark(occ, centre, valid, FREE)
+
+
+def _raise_clear(occ: Occupancy, i: jax.Array, valid: jax.Array, depth: jax.Array) -> Occupancy:
+    """clear[i] = max(clear[i], depth) where valid (a scatter-max: deterministic with repeats)."""
+    g = occ.state.shape
+    i = i.reshape(-1, 3)
+    flat = (i[:, 0] * g[1] + i[:, 1]) * g[2] + i[:, 2]
+    clear = occ.clear.reshape(-1).at[flat].max(jnp.where(valid.reshape(-1), depth.reshape(-1), 0.0))
+    return occ._replace(clear=clear.reshape(g))
+
+
+def swept_box_depth(u: jax.Array, v: jax.Array, h: jax.Array, length) -> jax.Array:
+    """The largest depth of a point inside a box that moves along a straight line: the maximum over
+    s in [0, ``length``] of min_k (h_k − |u_k − s·v_k|), with u the point in the box frame at
+    s = 0, v the motion per unit s in that frame and h the half sizes. Negative: the box never
+    contains the point. Exact: the depth is the minimum of six lines in s, so its maximum lies at
+    an end of the interval or where two of the lines cross, and all 2 + 15 candidates are tried.
+    Any s gives a certified depth (the ball of that radius lies in the box at s).
+    """
+    a = jnp.concatenate([h - u, h + u], -1)              # line j: a_j + b_j · s
+    b = jnp.concatenate([v, -v], -1)
+    i, j = np.triu_indices(6, 1)
+    db = b[..., i] - b[..., j]
+    cross = jnp.where(jnp.abs(db) > 1e-12, (a[..., j] - a[..., i]) / jnp.where(jnp.abs(db) > 1e-12, db, 1.0), 0.0)
+    s = jnp.concatenate([jnp.zeros_like(cross[..., :1]), jnp.full_like(cross[..., :1], length), cross], -1)
+    s = jnp.clip(s, 0.0, jnp.maximum(length, 0.0))
+    depth = jnp.min(a[..., None, :] + b[..., None, :] * s[..., :, None], -1)     # (..., 17)
+    return jnp.max(depth, -1)
 
 
 def mark_swept_prisms(occ: Occupancy, box_R: jax.Array, box_t: jax.Array, half: jax.Array, axis: jax.Array,
@@ -175,38 +217,28 @@ def mark_swept_prisms(occ: Occupancy, box_R: jax.Array, box_t: jax.Array, half: 
         still_in = jnp.abs(u) <= h
         lo = jnp.where(moving, jnp.minimum(a, b), jnp.where(still_in, -jnp.inf, jnp.inf))
         hi = jnp.where(moving, jnp.maximum(a, b), jnp.where(still_in, jnp.inf, -jnp.inf))
-        return jnp.maximum(jnp.max(lo, -1), 0.0) <= jnp.minimum(jnp.min(hi, -1), length)
+        inside = jnp.maximum(jnp.max(lo, -1), 0.0) <= jnp.minimum(jnp.min(hi, -1), length)
+        depth = swept_box_depth(u, jnp.broadcast_to(v, u.shape), h, length) if occ.clear.size else None
+        return inside, depth
 
-    inside = jnp.any(jax.vmap(one)(box_R, box_t, half), 0) & valid & (length > 0)
+    inside, depth = jax.vmap(one)(box_R, box_t, half)
+    inside = jnp.any(inside, 0) & valid & (length > 0)
     state = jnp.where(inside.reshape(occ.state.shape) & (occ.state == UNKNOWN), jnp.int8(FREE), occ.state)
+    if occ.clear.size:
+        depth = jnp.where(inside, jnp.maximum(jnp.max(depth, 0), 0.0), 0.0).reshape(occ.state.shape)
+        occ = occ._replace(clear=jnp.maximum(occ.clear, depth))
     return occ._replace(state=state)
 
 
-def free_clearance(occ: Occupancy, points: jax.Array, reach: float, occ_res: float) -> jax.Array:
-    """(K,) each point's distance to the nearest grid cell that is not FREE (unknown, occupied, or
-    outside the grid), searched within ``reach`` metres (a point with none that near gets
-    ``reach``). The distance is to the cell's box, a lower bound of the distance to any surface
-    in it: a hypothesis whose surface is at least that far from the point agrees with it.
-
-    Args:
-      reach, occ_res: static: they set the search window, ceil(reach / occ_res) cells each way.
-    """
-    g = occ.state.shape[0]
-    w = int(np.ceil(reach / occ_res - 1e-9))
-    off = jnp.stack(jnp.meshgrid(*(jnp.arange(-w, w + 1),) * 3, indexing="ij"), -1).reshape(-1, 3)   # (W, 3)
-
-    def one(p):
-        c = jnp.floor((p - occ.origin) / occ.res).astype(jnp.int32)
-        cells = c + off                                                       # (W, 3)
-        inside = jnp.all((cells >= 0) & (cells < g), -1)
-        cl = jnp.clip(cells, 0, g - 1)
-        not_free = ~inside | (occ.state[cl[:, 0], cl[:, 1], cl[:, 2]] != FREE)
-        lo = occ.origin + cells * occ.res                                     # the cell's box
-        gap = jnp.maximum(jnp.maximum(lo - p, p - (lo + occ.res)), 0.0)
-        d = jnp.sqrt(jnp.sum(gap * gap, -1))
-        return jnp.minimum(jnp.min(jnp.where(not_free, d, jnp.inf)), reach)
-
-    return jax.vmap(one)(points)
+def clearance_at(occ: Occupancy, points: jax.Array) -> jax.Array:
+    """(K,) the clearance of the cells holding (K, 3) world points (0 outside the grid): for the
+    free-space points of :func:`free_space_cloud`, which are cell centres, their own certified
+    distance to anything not known to be free. Needs a grid that keeps it (``clearance=True``)."""
+    if not occ.clear.size:
+        raise ValueError("clearance_at: this occupancy grid keeps no clearance; make it with "
+                         "empty_occupancy(..., clearance=True) (FusionConfig.free_clearance=True)")
+    i, inside = _cells(occ, points)
+    return jnp.where(inside, occ.clear[i[..., 0], i[..., 1], i[..., 2]], 0.0)
 
 
 def free_space_cloud(occ: Occupancy, cloud: ContactCloud, s_obj_max: float = 0.2,

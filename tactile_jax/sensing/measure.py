@@ -13,14 +13,13 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ..config import param_tree, static_field
 from ..geometry.se3 import check_pose, se3_exp_unit_axis
 from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples, empty_cloud,
                      empty_occupancy, mark, mark_swept_links, mark_swept_prisms)
 from .gripper import Gripper
-from .contact import Grasp, approach, close_fingers
+from .contact import Grasp, approach, close_fingers, open_hand_boxes, open_hand_surface_probes
 from .sensor_model import SensorProfile, contact_points_pad, contact_points_world, read_pads
 from .world import TrueGeometry, check_object_index
 
@@ -38,8 +37,18 @@ class FusionConfig:
     approach_free: also mark free the volume the open hand (palm and every link) swept along its
       approach, up to ``approach_backoff`` short of the first contact (§4.1.2: the hand's whole
       path is free), not only the finger links' closing sweep (static; off by default, so that
-      the recorded results stay those of the code that wrote them).
+      the recorded results stay those of the code that wrote them). With it the approach also
+      keeps every face of those boxes out of the object (at 5 mm spacing,
+      :func:`~.contact.open_hand_surface_probes`): the default probes leave the boxes' sides
+      unchecked, and an open hand measured without them was found to pass up to 2 cm into a
+      sphere, whose cells would then be marked free.
     approach_backoff: how far short of the contact pose the approach's free volume ends (m).
+    free_clearance: keep each free cell's clearance in the grid (its certified distance to
+      anything not swept, :class:`~.fusion.Occupancy`), and make it eq. 9's threshold of each
+      free-space point: min(d_thresh, clearance) (static; off: the paper's d_thresh for every
+      point). A free point nearer the unswept space than d_thresh can lie that near the true
+      surface, and eq. 9 would then charge the truth for it; with its clearance it says only what
+      the sweeps prove: no surface within that distance.
     """
 
     cloud_capacity: int = 4096
@@ -50,6 +59,7 @@ class FusionConfig:
     travel: float = 0.45
     approach_free: bool = static_field(False)
     approach_backoff: float = 0.01
+    free_clearance: bool = static_field(False)
 
 
 class Fused(NamedTuple):
@@ -82,7 +92,8 @@ class Measurement(NamedTuple):
 
 def init_fused(centre: jax.Array, config: FusionConfig = FusionConfig()) -> Fused:
     """Empty fusion state with the occupancy grid centred at ``centre`` (world)."""
-    return Fused(empty_cloud(config.cloud_capacity), empty_occupancy(centre, config.occ_size, config.occ_res))
+    return Fused(empty_cloud(config.cloud_capacity),
+                 empty_occupancy(centre, config.occ_size, config.occ_res, config.free_clearance))
 
 
 def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: SensorProfile,
@@ -111,7 +122,11 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     delta = se3_exp_unit_axis(profile.eef_sigma_rot * jax.random.normal(k_eef_r, (3,)),
                      profile.eef_sigma_pos * jax.random.normal(k_eef_t, (3,)))
     T_start = T_cmd_eef @ delta
-    T_true, touched = approach(gripper, geom, obj, T_world_obj, T_start, travel, axis_eef=axis_eef)
+    # the approach's free volume (approach_free) needs a hand that stops before any of its boxes
+    # enters the object: probe every face of them
+    probes = open_hand_surface_probes(gripper) if config.approach_free else None
+    T_true, touched = approach(gripper, geom, obj, T_world_obj, T_start, travel, axis_eef=axis_eef,
+                               box_probes=probes)
     # no sensel may end beyond the signal peak of Fig. 5: eq. 1 would misread it
     g = close_fingers(gripper, geom, obj, T_world_obj, T_true, profile.stop_compression,
                       max_compression=jnp.minimum(2.0 * profile.stop_compression, profile.peak_frac * gripper.pad.foam))
@@ -153,13 +168,7 @@ def mark_approach(occ: Occupancy, m: Measurement, gripper: Gripper, backoff) -> 
     """Mark free the volume the open hand swept along its approach (as measured): the palm (the
     square inscribed in its disc) and the six link boxes at the open configuration, from the
     start of the approach to ``backoff`` short of where it ended (:func:`~.fusion.mark_swept_prisms`)."""
-    _, _, link_R, link_t = gripper.kinematics(jnp.asarray(gripper.q_open, jnp.float32))
-    r, h = (float(x) for x in gripper.mj_model.geom_size[gripper.palm_geom_id][:2])
-    palm_t = jnp.asarray(gripper.mj_model.geom_pos[gripper.palm_geom_id], jnp.float32)
-    R_eef = jnp.concatenate([link_R, jnp.eye(3)[None]], 0)                        # (7, 3, 3)
-    t_eef = jnp.concatenate([link_t, palm_t[None]], 0)
-    half = jnp.concatenate([jnp.asarray(gripper.link_half_size, jnp.float32),
-                            jnp.asarray([[r / np.sqrt(2), r / np.sqrt(2), h]], jnp.float32)], 0)
+    R_eef, t_eef, half = open_hand_boxes(gripper)                                  # (7, ...)
     R_w = jnp.einsum("ij,bjk->bik", m.T_eef[:3, :3], R_eef)
     back = m.approach_axis * backoff
     t_w = t_eef @ m.T_eef[:3, :3].T + m.T_eef[:3, 3] - back                     # backed off the contact

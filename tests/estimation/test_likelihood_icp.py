@@ -138,3 +138,41 @@ def test_free_space_with_per_point_clearance_matches_the_oracle(db45, rng):
     eq0 = np.where(dq <= p.d_thresh, (p.d_thresh ** 2 - dq ** 2) / p.d_thresh ** 2, 0.0)
     assert plain == pytest.approx(want + p.lam * eq.sum() - p.lam * eq0.sum(), abs=0.01)
     assert plain <= got + 1e-6                                   # the clearance only forgives
+
+
+def test_free_points_inside_the_object_pay_in_full_with_free_inside(db45, rng):
+    """BRICPPFParams.free_inside: eq. 9 with d = 0 for a free point inside the hypothesis's object
+    more than inside_margin (here 4 mm) from its surface, against cKDTree distances and trimesh's
+    inside test of the true mesh (points more than 8 mm off the surface, where the database's
+    inside test is exact for the cuboid). Off, it is the paper's eq. 10, which points deep inside do
+    not reach."""
+    import trimesh
+
+    from tactile_jax.estimation import BRICPPFParams, Observation, contact_free_weight
+    from tactile_jax.objects import make_object
+
+    o = db45.index("cuboid")
+    mesh = make_object("cuboid")
+    T = _pose(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.03)
+    lo, hi = mesh.bounds
+    q_obj = rng.uniform(lo - 0.02, hi + 0.02, (400, 3))
+    q_obj = q_obj[np.abs(trimesh.proximity.signed_distance(mesh, q_obj)) > 0.008][:120]
+    inside = mesh.contains(q_obj)
+    assert inside.sum() >= 10 and (~inside).sum() >= 10
+    free = q_obj @ T[:3, :3].T + T[:3, 3]
+    fine = np.asarray(db45.fine_points)[o][np.asarray(db45.fine_mask)[o]]
+    pc = fine[:50] @ T[:3, :3].T + T[:3, 3]
+    obs = Observation(jnp.asarray(pc, jnp.float32), jnp.ones(50, bool), jnp.asarray(free, jnp.float32),
+                      jnp.ones(len(free), bool))
+    dc, _ = cKDTree(fine).query(fine[:50])
+    dq, _ = cKDTree(fine).query(q_obj)
+    got = {}
+    for flag in (False, True):
+        p = BRICPPFParams(free_inside=flag, inside_margin=0.004)
+        got[flag] = float(jax.jit(lambda ob: contact_free_weight(db45, p, o, jnp.asarray(T, jnp.float32),
+                                                                 ob.contacts, ob.contact_mask, ob))(obs))
+        d = np.where(inside & flag & (dq > 0.004), 0.0, dq)
+        e = np.where(d <= p.d_thresh, (p.d_thresh ** 2 - d ** 2) / p.d_thresh ** 2, 0.0)
+        want = -np.mean(np.where(dc < p.d_outlier, (dc / p.d_outlier) ** 2, 1.0)) - p.lam * e.sum()
+        assert got[flag] == pytest.approx(want, abs=0.01), (flag, got[flag], want)
+    assert got[True] < got[False] - 0.1 * p.lam                  # the inside points now count

@@ -109,3 +109,36 @@ def test_traced_object_id_compiles_once_and_vmap_matches_singles(db45, rng):
     for k in range(0, 64, 9):
         d1, j1 = field_nearest(select(db45.field, int(ids[k])), db45.fine_points[int(ids[k])], pts[k])
         assert int(j1) == int(j_stack[k]) and float(d1) == pytest.approx(float(d_stack[k]), rel=1e-6)
+
+
+def test_field_inside_against_trimesh_on_all_objects(db45, rng):
+    """field_inside (a vote of the normals stored at the nearest node) against trimesh's inside
+    test of the true meshes, for points more than a grid cell off the surface, in the box 3 cm
+    around each of the 45 objects: at least 99.5 % agree in all, and on the sphere, cuboid, nut and
+    mug every point does. Its known misses are points the laser scan did not see from the other
+    side (cavities, thin rims, apexes): they read inside. Jitted, vmapped over objects and points,
+    equal to single calls."""
+    import trimesh
+
+    from tactile_jax.geometry import field_inside
+    from tactile_jax.objects import make_object
+
+    f = jax.jit(jax.vmap(lambda p, o: field_inside(db45.field, db45.fine_points, db45.fine_normals, p, o)))
+    agree = total = 0
+    for o, name in enumerate(db45.names):
+        mesh = make_object(name)
+        lo, hi = mesh.bounds
+        p = rng.uniform(lo - 0.03, hi + 0.03, (300, 3))
+        keep = np.abs(trimesh.proximity.signed_distance(mesh, p)) > float(db45.field.cell[o])
+        got = np.asarray(f(jnp.asarray(p, jnp.float32), jnp.full(len(p), o)))[keep]
+        want = mesh.contains(p)[keep]
+        agree += (got == want).sum()
+        total += keep.sum()
+        if name in ("sphere", "cuboid", "nut", "mug"):
+            assert want.any() and (~want).any()
+            np.testing.assert_array_equal(got, want, err_msg=name)
+    assert agree >= 0.995 * total, (agree, total)
+    o = db45.index("sphere")
+    p = jnp.asarray([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]], jnp.float32)            # centre; far outside
+    single = [bool(field_inside(db45.field, db45.fine_points, db45.fine_normals, q, o)) for q in p]
+    assert single == [True, False] == np.asarray(f(p, jnp.full(2, o))).tolist()

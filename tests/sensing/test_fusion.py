@@ -149,36 +149,80 @@ def test_the_approach_marks_free_only_what_the_open_hand_passed_through():
     T_eef = jnp.eye(4).at[:3, :3].set(R).at[2, 3].set(top + 0.015 + reach)
     down = jnp.array([0.0, 0.0, -1.0])
     m = Measurement(None, None, T_eef, jnp.array(True), None, None, down, jnp.float32(0.2))
-    occ = mark_approach(empty_occupancy(jnp.zeros(3), 64, 0.01), m, gripper, 0.01)
+    occ = mark_approach(empty_occupancy(jnp.zeros(3), 64, 0.01, clearance=True), m, gripper, 0.01)
     free = np.argwhere(np.asarray(occ.state) == FREE)
     assert len(free) > 500
     centres = np.asarray(occ.origin) + (free + 0.5) * 0.01
     d = np.asarray(jax.vmap(lambda p: sdf(geom, 0, p))(jnp.asarray(centres, jnp.float32)))
     assert (d > 0).all(), d.min()
+    # each free cell's clearance is certified: the true surface is at least that far
+    clear = np.asarray(occ.clear)[tuple(free.T)]
+    assert (clear > 0).all() and (d >= clear - 1e-4).all(), (d - clear).min()
     assert centres[:, 2].min() > top, (centres[:, 2].min(), top)         # the path is above, not below
 
 
-def test_free_clearance_matches_a_brute_force_search(rng):
-    """free_clearance against NumPy: the distance from each point to the box of every cell that is
-    not FREE (outside the grid counts as not free), the minimum, capped at the reach."""
-    from tactile_jax.sensing.fusion import empty_occupancy, free_clearance
+def test_clearance_grid_against_a_numpy_sweep(rng):
+    """The grid's clearance (FusionConfig.free_clearance) against NumPy: for link boxes, each
+    reached cell centre's depth in the deepest box holding it; for swept prisms, the depth
+    maximised over the path (a 0.1 mm-step oracle, to within that step). It changes no state,
+    it is 0 off the swept volume, clearance_at reads it at points, jitted, and vmap equals single
+    calls; a grid that keeps none refuses to be read."""
+    from scipy.spatial.transform import Rotation
 
-    g, res, reach = 16, 0.01, 0.02
-    occ = empty_occupancy(jnp.zeros(3), g, res)
-    state = np.where(rng.random((g,) * 3) < 0.85, FREE, UNKNOWN).astype(np.int8)
-    state[2, 3, 4] = OCCUPIED
-    occ = occ._replace(state=jnp.asarray(state))
-    pts = rng.uniform(-0.085, 0.085, (200, 3)).astype(np.float32)
-    got = np.asarray(jax.jit(lambda o, p: free_clearance(o, p, reach, res))(occ, jnp.asarray(pts)))
-    lo = np.asarray(occ.origin)
-    big = np.stack(np.meshgrid(*(np.arange(-3, g + 3),) * 3, indexing="ij"), -1).reshape(-1, 3)
-    inside = np.all((big >= 0) & (big < g), -1)
-    st = np.full(len(big), UNKNOWN)
-    st[inside] = state[tuple(big[inside].T)]
-    bad = big[st != FREE]
-    for k, p in enumerate(pts):
-        cell_lo = lo + bad * res
-        gap = np.maximum(np.maximum(cell_lo - p, p - cell_lo - res), 0.0)
-        want = min(np.sqrt((gap ** 2).sum(-1)).min(), reach)
-        assert got[k] == pytest.approx(want, abs=1e-6), (k, got[k], want)
-    assert (got < reach).any() and (got <= reach + 1e-7).all() and (got >= 0).all()
+    from tactile_jax.sensing.fusion import clearance_at, mark_swept_prisms, swept_box_depth
+
+    g, res, shrink = 24, 0.01, 0.002
+    occ0 = empty_occupancy(jnp.zeros(3), g, res, clearance=True)
+    idx = np.stack(np.meshgrid(*(np.arange(g),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    c = np.asarray(occ0.origin) + (idx + 0.5) * res
+    # link boxes: 2 sweep samples × 2 links
+    half = np.array([0.012, 0.02, 0.035], np.float32)
+    R = np.stack([Rotation.random(random_state=rng).as_matrix() for _ in range(4)]).astype(np.float32).reshape(2, 2, 3, 3)
+    t = rng.uniform(-0.05, 0.05, (2, 2, 3)).astype(np.float32)
+    samples = jnp.asarray(box_samples(half, 0.006), jnp.float32)
+    links = jax.jit(lambda o: mark_swept_links(o, R, t, jnp.ones((2, 2), bool), samples, half))
+    occ = links(occ0)
+    np.testing.assert_array_equal(np.asarray(occ.state),
+                                  np.asarray(links(empty_occupancy(jnp.zeros(3), g, res)).state))
+    want = np.zeros(len(c))
+    for R_b, t_b in zip(R.reshape(-1, 3, 3), t.reshape(-1, 3)):
+        want = np.maximum(want, np.min(half - shrink - np.abs((c - t_b) @ R_b), -1))
+    got = np.asarray(occ.clear).reshape(-1)
+    free = np.asarray(occ.state).reshape(-1) == FREE
+    assert free.sum() > 50
+    np.testing.assert_allclose(got[free], want[free], atol=1e-6)
+    assert (got[~free] == 0).all()
+    # swept prisms: 2 boxes moving 6 cm along a random axis
+    Rp, tp = R[0], t[0]
+    hp = np.array([[0.01, 0.015, 0.02], [0.02, 0.008, 0.012]], np.float32)
+    axis = rng.normal(size=3)
+    axis = (axis / np.linalg.norm(axis)).astype(np.float32)
+    prism = jax.jit(lambda o, a, L: mark_swept_prisms(o, Rp, tp, hp, a, L, True, shrink))
+    occp = prism(occ0, axis, jnp.float32(0.06))
+    np.testing.assert_array_equal(np.asarray(occp.state),
+                                  np.asarray(prism(empty_occupancy(jnp.zeros(3), g, res), axis, jnp.float32(0.06)).state))
+    want = np.full(len(c), -np.inf)
+    for s in np.arange(0.0, 0.06 + 1e-9, 0.0001):
+        for b in range(2):
+            want = np.maximum(want, np.min(hp[b] - shrink - np.abs((c - tp[b] - s * axis) @ Rp[b]), -1))
+    got = np.asarray(occp.clear).reshape(-1)
+    free = np.asarray(occp.state).reshape(-1) == FREE
+    assert free.sum() > 100
+    assert np.all(got[free] >= want[free] - 1e-6) and np.all(got[free] <= want[free] + 1e-4 + 1e-6)
+    assert (got[~free] == 0).all()
+    # the exact maximum over the path, single point, vmap equal to single calls
+    u = rng.normal(size=(50, 3)).astype(np.float32) * 0.02
+    v = rng.normal(size=(50, 3)).astype(np.float32)
+    h = rng.uniform(0.005, 0.02, (50, 3)).astype(np.float32)
+    batched = np.asarray(jax.jit(jax.vmap(lambda a, b, e: swept_box_depth(a, b, e, 0.05)))(u, v, h))
+    ss = np.linspace(0, 0.05, 20001)
+    for k in range(50):
+        dense = np.min(h[k] - np.abs(u[k] - ss[:, None] * v[k]), -1).max()
+        assert batched[k] == pytest.approx(dense, abs=1e-5)
+        assert batched[k] == pytest.approx(float(swept_box_depth(u[k], v[k], h[k], 0.05)), abs=1e-7)
+    # clearance_at: the value of the cell of each point, 0 outside the grid
+    pts = np.concatenate([c[free][:20], [[1.0, 1.0, 1.0]]]).astype(np.float32)
+    np.testing.assert_allclose(np.asarray(jax.jit(clearance_at)(occp, jnp.asarray(pts))),
+                               np.append(got[free][:20], 0.0), atol=1e-7)
+    with pytest.raises(ValueError, match="keeps no clearance"):
+        clearance_at(empty_occupancy(jnp.zeros(3), g, res), jnp.asarray(pts))
