@@ -62,7 +62,7 @@ GROUPS = {
 # measured seconds of the heaviest units on the 2-core machine: the longest are handed out first
 # (longest-processing-time order), so the two workers finish close together
 WEIGHTS = {  # make test
-           "tiny-experiment": 500, "tests/exploration/test_edge_scan.py": 190, "tests/estimation/test_reference.py": 90,
+           "tiny-experiment": 360, "tests/exploration/test_edge_scan.py": 190, "tests/estimation/test_reference.py": 90,
            "estimator-programs": 110, "tests/test_runs.py": 85, "tests/estimation/test_batch_ransac.py": 60,
            "tests/sensing/test_tactile.py": 42, "tests/test_sense_cli.py": 41, "tests/test_metrics.py": 31,
            "tests/reliability/test_fuzz_loader.py": 25,

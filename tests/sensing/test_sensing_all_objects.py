@@ -11,7 +11,7 @@ import trimesh
 from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
 from tactile_jax.sensing import GROUND, UNDERWATER, Gripper
 from tactile_jax.sensing.fusion import FREE, free_space_cloud
-from tactile_jax.sensing.measure import fuse, init_fused, measure
+from tactile_jax.sensing.measure import FusionConfig, fuse, init_fused, measure
 
 pytestmark = pytest.mark.slow
 
@@ -55,23 +55,30 @@ def test_batched_grasps_one_compile_contacts_on_surface(db45, true45):
 
 
 def test_free_space_never_inside_an_object(db45, true45):
+    """Three palm-first grasps per object (noiseless), with the open hand's approach marked free
+    too (FusionConfig.approach_free, which probes every face of the hand's boxes) and the grid's
+    clearance kept: no free-space point and no free cell near the object lies inside it
+    (trimesh's signed distance of the true mesh), and no cell's clearance exceeds its true
+    distance to the surface by more than 1 mm (the closing and approach sweeps are certified)."""
     g = Gripper()
     prof = GROUND.noiseless()
+    cfg = FusionConfig(approach_free=True, free_clearance=True)
 
     def run(key, obj):
-        fused = init_fused(jnp.zeros(3))
+        fused = init_fused(jnp.zeros(3), cfg)
 
         def step(fused, k):
             k_pose, k_meas = jax.random.split(k)
-            m = measure(k_meas, g, true45, prof, obj, jnp.eye(4), random_wrist_pose(k_pose, jnp.zeros(3)))
-            return fuse(fused, m, g), None
+            m = measure(k_meas, g, true45, prof, obj, jnp.eye(4), random_wrist_pose(k_pose, jnp.zeros(3)), cfg)
+            return fuse(fused, m, g, cfg), None
 
-        fused, _ = jax.lax.scan(step, fused, jax.random.split(key, 6))
+        fused, _ = jax.lax.scan(step, fused, jax.random.split(key, 3))
         return free_space_cloud(fused.occ, fused.cloud), fused.occ
 
     (free, mask), occ = jax.jit(jax.vmap(run))(jax.random.split(jax.random.key(5), db45.n_objects),
                                                jnp.arange(db45.n_objects))
     state, origin, res = np.asarray(occ.state), np.asarray(occ.origin), np.asarray(occ.res)
+    clear = np.asarray(occ.clear)
     sample = np.random.default_rng(0)
     near_cells = 0
     for o in range(db45.n_objects):
@@ -79,15 +86,18 @@ def test_free_space_never_inside_an_object(db45, true45):
         # PC_free (wholly free 4 cm cubes: few points) and, the stronger check, the free cells
         # themselves near the object (within its bounds + 1 cm), up to 300 of them per object
         F = np.asarray(free[o])[np.asarray(mask[o])]
-        cells = origin[o] + (np.argwhere(state[o] == FREE) + 0.5) * res[o]
+        idx = np.argwhere(state[o] == FREE)
+        cells = origin[o] + (idx + 0.5) * res[o]
         lo, hi = mesh.bounds[0] - 0.01, mesh.bounds[1] + 0.01
-        cells = cells[np.all((cells >= lo) & (cells <= hi), -1)]
-        near_cells += len(cells)
-        cells = cells[sample.permutation(len(cells))[:300]]
+        near = np.all((cells >= lo) & (cells <= hi), -1)
+        near_cells += near.sum()
+        pick = sample.permutation(near.sum())[:300]
+        cells, c_clear = cells[near][pick], clear[o][tuple(idx[near][pick].T)]
         P = np.concatenate([F, cells])
         if len(P):
             sd = trimesh.proximity.signed_distance(mesh, P)              # positive inside
             assert sd.max() <= 1e-9, (db45.names[o], sd.max())   # on the surface is not inside
+            assert (c_clear <= -sd[len(F):] + 1e-3).all(), (db45.names[o], (-sd[len(F):] - c_clear).min())
     assert near_cells > 45 * 20
 
 
