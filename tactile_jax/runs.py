@@ -85,6 +85,37 @@ class RunResult(NamedTuple):
     answer_score: jax.Array
 
 
+def observe(key: jax.Array, fused, geom, gripper, profile, obj: jax.Array, T_world_obj: jax.Array,
+            config: RunConfig, dirs: jax.Array):
+    """One exploration step of :func:`simulate_run` up to the estimator: plan a grasp (the run's
+    strategy), measure it on the true object (retries until a pad reports contact), fuse it and
+    form the step's :class:`~tactile_jax.estimation.bricppf.Observation` (contacts, PC_free and,
+    with ``fusion.free_clearance``, each free point's clearance).
+
+    Returns (fused, obs, touched (), the estimator's key of this step). ``dirs``:
+    :func:`~tactile_jax.exploration.cone_directions` (read by the cone strategy). Diagnostics that
+    need more of a step than :class:`RunResult` keeps call this, so they see the run's own data.
+    """
+    k_s, k_e = jax.random.split(key)
+    centre = T_world_obj[:3, 3]
+
+    def plan(kp):
+        if config.strategy == "cone":
+            return cone_pad_grasp(kp, gripper, geom, obj, T_world_obj, fused.cloud, dirs, centre,
+                                  profile.lead_pad, config.s_obj_max)
+        return random_pad_grasp(kp, gripper, geom, obj, T_world_obj, profile.lead_pad)
+
+    m, _ = steer_until_contact(k_s, plan, lambda km, pl: measure(km, gripper, geom, profile, obj,
+                                                                 T_world_obj, pl, config.fusion),
+                               config.tries)
+    fused = fuse(fused, m, gripper, config.fusion)
+    free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, config.bricppf.res_free,
+                                   config.fusion.occ_res)
+    clear = clearance_at(fused.occ, free) if config.fusion.free_clearance else None
+    obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask, clear)
+    return fused, obs, m.valid.any(), k_e
+
+
 def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_world_obj: jax.Array,
                  config: RunConfig = RunConfig()) -> RunResult:
     """One run on object ``obj`` (true geometry ``geom``) at the true pose ``T_world_obj`` (4, 4).
@@ -103,30 +134,8 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
                          "(true_geometry_from_database(db))")
     check_object_index(obj, geom.sdf.shape[0])
     check_pose(T_world_obj, "T_world_obj")
-    dirs = cone_directions()
-    centre = T_world_obj[:3, 3]
     p = config.bricppf
-
-    def observe(fused, k):
-        """One grasp fused: the new fusion state, the observation, whether it touched, and the
-        estimator's key of this step."""
-        k_s, k_e = jax.random.split(k)
-
-        def plan(kp):
-            if config.strategy == "cone":
-                return cone_pad_grasp(kp, gripper, geom, obj, T_world_obj, fused.cloud, dirs, centre,
-                                      profile.lead_pad, config.s_obj_max)
-            return random_pad_grasp(kp, gripper, geom, obj, T_world_obj, profile.lead_pad)
-
-        m, _ = steer_until_contact(k_s, plan, lambda km, pl: measure(km, gripper, geom, profile, obj,
-                                                                     T_world_obj, pl, config.fusion),
-                                   config.tries)
-        fused = fuse(fused, m, gripper, config.fusion)
-        free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, p.res_free,
-                                         config.fusion.occ_res)
-        clear = clearance_at(fused.occ, free) if config.fusion.free_clearance else None
-        obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask, clear)
-        return fused, obs, m.valid.any(), k_e
+    dirs = cone_directions()
 
     # the estimator protocol (estimation/registry.py): init before the first step, step per step.
     # BRICPPF's init is its dead state (the first step initialises it from Batch RANSAC, X_0);
@@ -135,7 +144,7 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
 
     def body(carry, k):
         fused, state = carry
-        fused, obs, touched, k_e = observe(fused, k)
+        fused, obs, touched, k_e = observe(k, fused, geom, gripper, profile, obj, T_world_obj, config, dirs)
         state, info = est.step(k_e, state, obs, db, p)
         # the diagnosis draws from a key of its own: the estimator's streams are unchanged
         s_true, s_ans = truth_and_answer_scores(jax.random.fold_in(k_e, 1), db, obs, p, obj, T_world_obj,
@@ -143,7 +152,7 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
         return (fused, state), (info.obj, info.T_world_obj, info.score, touched, fused.cloud.mask.sum(),
                                 s_true, s_ans)
 
-    carry = (init_fused(centre, config.fusion), est.init(jax.random.fold_in(key, config.n_steps), db, p))
+    carry = (init_fused(T_world_obj[:3, 3], config.fusion), est.init(jax.random.fold_in(key, config.n_steps), db, p))
     # one scan body for all steps: sensing and the estimator compile once
     _, out = jax.lax.scan(body, carry, jax.random.split(key, config.n_steps))
     return RunResult(out[0].astype(jnp.int32), *out[1:])

@@ -21,6 +21,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..geometry.distance_field import field_distance
+from ..geometry.se3 import inverse, transform
 from .batch_ransac import random_valid_subset
 from .bricppf import BRICPPFParams, Observation, contact_free_weight
 from .icp import icp
@@ -44,3 +46,48 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     s_answer = contact_free_weight(db, params, jnp.maximum(obj_answer, 0), T_answer, pc, mc, obs)
     s_answer = jnp.where(answered & jnp.isfinite(s_answer), s_answer, -jnp.inf)
     return jnp.where(jnp.isfinite(s_true), s_true, -jnp.inf), s_answer
+
+
+def near_truth(db, h_obj: jax.Array, h_T: jax.Array, obj_true: jax.Array, T_true: jax.Array,
+               tol: float = 0.005, n_points: int = 64) -> jax.Array:
+    """Which hypotheses (H,) are the truth up to ``tol`` (m): the true object, placed so that its
+    surface lies on the true surface: the mean distance of ``n_points`` of its fine points (evenly spread over its cloud's order), put at
+    the hypothesis's pose, to the true object's surface at the true pose (its distance field), an
+    ADD-S-like error, so a symmetric object's equivalent poses count as the truth."""
+    mask = db.fine_mask[obj_true]
+    order = jnp.argsort(~mask)                                     # valid points first (stable)
+    idx = order[(jnp.arange(n_points) * jnp.sum(mask)) // n_points]  # spread over the whole cloud
+    p_obj = db.fine_points[obj_true][idx]
+    w = mask[idx].astype(jnp.float32)
+
+    def err(T_h):
+        p_true = transform(inverse(T_true) @ T_h, p_obj)
+        d = jax.vmap(lambda q: field_distance(db.field, q, obj_true))(p_true)
+        return jnp.sum(w * d) / jnp.maximum(w.sum(), 1.0)
+
+    return (h_obj == obj_true) & (jax.vmap(err)(h_T) < tol)
+
+
+def proposal_ranks(key: jax.Array, db, obs: Observation, params: BRICPPFParams, h, obj_true: jax.Array,
+                   T_true: jax.Array, tol: float = 0.005, top: int = 256):
+    """Where the truth stands among one step's Batch RANSAC hypotheses ``h`` (lines 11-14): the
+    number of hypotheses near it (:func:`near_truth`), and the best rank (0: first) of one of them
+    by the weight the filter draws them with (eq. 6, ``h.log_w``) and by the particle weight
+    (eq. 6 × eq. 10, :func:`~.bricppf.contact_free_weight` on the step's PC_free) among the
+    ``top`` (static) best by eq. 6 (the others rank after them); ranks are −1 when no hypothesis
+    is near the truth. A search failure with no near hypothesis is one of
+    proposal (Batch RANSAC never registered the truth); one with a near hypothesis ranked low by
+    eq. 6 but high by eq. 6 × eq. 10 is one of drawing (free space would have picked it)."""
+    pc, mc = random_valid_subset(key, obs.contacts, obs.contact_mask, params.eval_contacts)
+    ok = jnp.isfinite(h.log_w)
+    near = near_truth(db, h.obj, h.T_world_obj, obj_true, T_true, tol) & ok
+    H = h.log_w.shape[0]
+    _, cand = jax.lax.top_k(h.log_w, min(top, H))
+    w_cand = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs))(h.obj[cand], h.T_world_obj[cand])
+    full = jnp.full(H, -jnp.inf).at[cand].set(jnp.where(ok[cand] & jnp.isfinite(w_cand), w_cand, -jnp.inf))
+
+    def rank(w):
+        r = jnp.sum(w[None, :] > w[:, None], axis=1)                     # hypotheses ranked above each
+        return jnp.where(near.any(), jnp.min(jnp.where(near, r, h.log_w.shape[0])), -1)
+
+    return near.sum(), rank(h.log_w), rank(full)

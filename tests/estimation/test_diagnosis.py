@@ -1,17 +1,20 @@
 """The search/model diagnosis of a step (tactile_jax.estimation.diagnosis) against the NumPy
 reference: the truth polished by point-to-plane ICP (reference.icp_np) and both scores by
-eq. 6 + eq. 10 (reference.log_likelihood_np), on the same evaluation subset; jitted, and vmap
+eq. 6 + eq. 10 (reference.log_likelihood_np), on the same evaluation subset; which Batch RANSAC
+hypotheses are near the truth (cKDTree of the true surface) and their ranks; jitted, and vmap
 equal to single calls."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from tactile_jax.estimation import Observation
 from tactile_jax.estimation.batch_ransac import random_valid_subset
-from tactile_jax.estimation.diagnosis import truth_and_answer_scores
+from tactile_jax.estimation import Hypotheses
+from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks, truth_and_answer_scores
 from tactile_jax.estimation.reference import ReferenceDB, icp_np, log_likelihood_np
 
 from .clouds import PARAMS, M, Q, partial_view
@@ -79,3 +82,67 @@ def test_diagnosis_vmaps_over_runs_like_single_calls(db45, rng):
         one = diagnose(db45, keys[b], jax.tree.map(lambda a: a[b], obs), o[b], T[b], o[b], T[b])
         np.testing.assert_allclose(got[:, b], np.asarray(one), rtol=1e-5, atol=1e-5)
     assert np.isfinite(got).all()
+
+
+def _hypotheses(db, rng, o, T):
+    """Eight hypotheses around the truth of object o at T: the truth, 2 mm and 3 cm off, turned
+    about the object's centre by 90° (near only for a symmetric object), two wrong objects at
+    the true pose, and two invalid slots (log_w −inf)."""
+    wrong = [db.index(n) for n in ("pitcher", "cuboid") if db.index(n) != o][:2]
+    shift = lambda d: T @ np.block([[np.eye(3), np.asarray(d, float)[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+    c = np.asarray(db.fine_points)[o][np.asarray(db.fine_mask)[o]].mean(0)
+    turn = np.eye(4)
+    turn[:3, :3] = Rotation.from_rotvec([np.pi / 2, 0, 0]).as_matrix()
+    turn[:3, 3] = c - turn[:3, :3] @ c
+    poses = [T, shift([0.002, 0, 0]), shift([0, 0.03, 0]), T @ turn, T, T, T, T]
+    objs = [o, o, o, o, *wrong, o, o]
+    log_w = np.array([-0.5, -0.1, -0.2, -0.3, -0.05, -0.4, -np.inf, -np.inf], np.float32)
+    return Hypotheses(jnp.asarray(objs, jnp.int32), jnp.asarray(np.stack(poses), jnp.float32), jnp.asarray(log_w))
+
+
+def _near_np(db, h, o, T, tol, n=64):
+    """NumPy: the mean distance of the true object's first n fine points, put at each hypothesis's
+    pose, to the true surface at the true pose (cKDTree), below tol, for the true object only."""
+    fm = np.asarray(db.fine_mask)[o]
+    P = np.asarray(db.fine_points, np.float64)[o][fm][(np.arange(n) * fm.sum()) // n]
+    tree = cKDTree(np.asarray(db.fine_points, np.float64)[o][fm] @ T[:3, :3].T + T[:3, 3])
+    out = []
+    for ob, Th in zip(np.asarray(h.obj), np.asarray(h.T_world_obj, np.float64)):
+        out.append(ob == o and tree.query(P @ Th[:3, :3].T + Th[:3, 3])[0].mean() < tol)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", ["mug", "sphere"])
+def test_near_truth_and_proposal_ranks_match_numpy(db45, rng, name):
+    o, T, obs = _case(db45, rng, name)
+    h = _hypotheses(db45, rng, o, T)
+    T = jnp.asarray(T, jnp.float32)
+    near = np.asarray(jax.jit(lambda db, ob, Th, t: near_truth(db, ob, Th, o, t, 0.005))(db45, h.obj, h.T_world_obj, T))
+    want = _near_np(db45, h, o, np.asarray(T, np.float64), 0.005)
+    np.testing.assert_array_equal(near, want)
+    assert near[0] and near[1] and not near[2] and not near[4] and not near[5]
+    assert near[3] == (name == "sphere")                      # a turn about its centre: the same sphere
+
+    key = jax.random.key(2)
+    n_near, r_c, r_f = (int(x) for x in jax.jit(lambda db, k, ob, hh, t: proposal_ranks(
+        k, db, ob, PARAMS, hh, o, t, 0.005))(db45, key, obs, h, T))
+    ok = np.isfinite(np.asarray(h.log_w))
+    valid_near = want & ok
+    assert n_near == valid_near.sum()
+    rank = lambda w: min(int(np.sum(w > w[i])) for i in np.nonzero(valid_near)[0])
+    assert r_c == rank(np.where(ok, np.asarray(h.log_w, np.float64), -np.inf))
+    ref = ReferenceDB.from_database(db45)
+    pc, mc = (np.asarray(a) for a in random_valid_subset(key, obs.contacts, obs.contact_mask, PARAMS.eval_contacts))
+    full = np.array([sum(log_likelihood_np(ref, int(ob), Th, pc, mc, np.asarray(obs.free), np.asarray(obs.free_mask),
+                                           PARAMS.d_outlier, PARAMS.d_thresh, PARAMS.lam)) if v else -np.inf
+                     for ob, Th, v in zip(np.asarray(h.obj), np.asarray(h.T_world_obj, np.float64), ok)])
+    assert r_f == rank(full)
+    # vmap over runs equals single calls
+    hs = jax.tree.map(lambda a: jnp.stack([a, a[::-1]]), h)
+    batched = jax.jit(jax.vmap(lambda hh: proposal_ranks(key, db45, obs, PARAMS, hh, o, T, 0.005)))(hs)
+    for b in range(2):
+        one = proposal_ranks(key, db45, obs, PARAMS, jax.tree.map(lambda a: a[b], hs), o, T, 0.005)
+        assert [int(x[b]) for x in batched] == [int(x) for x in one]
+    # no hypothesis near the truth: ranks −1
+    far = h._replace(obj=jnp.full(8, (o + 1) % db45.n_objects, jnp.int32))
+    assert [int(x) for x in proposal_ranks(key, db45, obs, PARAMS, far, o, T, 0.005)] == [0, -1, -1]
