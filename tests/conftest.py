@@ -11,11 +11,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# The suite is compile-bound: at LLVM's lowest optimisation level XLA compiles the CPU programs
-# about a third faster (the tiny run program: 273 s -> 169 s of compilation on 2 cores, measured
-# with experiments/bench_compile.py) and runs them about 1.5x slower, a gain for programs that
-# run seconds. The same code runs; the oracles' tolerances hold. A user's XLA_FLAGS is kept.
-os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
 # one cache folder for the databases and (under xla/) the compiled programs; subprocesses inherit it
 os.environ.setdefault("TACTILE_JAX_CACHE", str(ROOT / ".cache" / "tactile_jax"))
 
