@@ -51,9 +51,10 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
 def near_truth(db, h_obj: jax.Array, h_T: jax.Array, obj_true: jax.Array, T_true: jax.Array,
                tol: float = 0.005, n_points: int = 64) -> jax.Array:
     """Which hypotheses (H,) are the truth up to ``tol`` (m): the true object, placed so that its
-    surface lies on the true surface: the mean distance of ``n_points`` of its fine points (evenly spread over its cloud's order), put at
-    the hypothesis's pose, to the true object's surface at the true pose (its distance field), an
-    ADD-S-like error, so a symmetric object's equivalent poses count as the truth."""
+    surface lies on the true surface: the mean distance of ``n_points`` of its fine points
+    (evenly spread over its cloud's order), put at the hypothesis's pose, to the true object's
+    surface at the true pose (its distance field), an ADD-S-like error, so a symmetric object's
+    equivalent poses count as the truth."""
     mask = db.fine_mask[obj_true]
     order = jnp.argsort(~mask)                                     # valid points first (stable)
     idx = order[(jnp.arange(n_points) * jnp.sum(mask)) // n_points]  # spread over the whole cloud
@@ -88,6 +89,6 @@ def proposal_ranks(key: jax.Array, db, obs: Observation, params: BRICPPFParams, 
 
     def rank(w):
         r = jnp.sum(w[None, :] > w[:, None], axis=1)                     # hypotheses ranked above each
-        return jnp.where(near.any(), jnp.min(jnp.where(near, r, h.log_w.shape[0])), -1)
+        return jnp.where(near.any(), jnp.min(jnp.where(near, r, H)), -1)
 
     return near.sum(), rank(h.log_w), rank(full)
