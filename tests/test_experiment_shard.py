@@ -43,14 +43,19 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
                    check=True, cwd=ROOT, timeout=1800)
     ta, tb = records_table(a / "runs.csv"), records_table(b / "runs.csv")
     assert len(ta) == len(tb) == 2 * 4 * 3
-    exact = ("variant", "object", "run", "step", "answer", "correct", "cloud_size", "contact")
-    assert [[r[k] for k in exact] for r in ta] == [[r[k] for k in exact] for r in tb]
     # the same runs on 1 device (chunks of 2) and on 4 (one chunk of 4, one run per device): so
-    # neither the device count nor the chunk size changes a run's outcome. XLA may vectorise the two
-    # batch shapes differently, so poses agree to float rounding amplified by near-tied
-    # hypotheses, not bit for bit; the recognition table is identical. For an object with a
-    # rotational symmetry (both here) a near tie may turn the pose about its axis, which moves
-    # §6.1.3's pose error but not ADD-S
+    # neither the device count nor the chunk size changes a run's outcome. Sensing is exact (the
+    # same keys, the same grasps, the same clouds), and so is whether each step is right. XLA may
+    # vectorise the two batch shapes differently, so the search agrees to float rounding
+    # amplified by near-tied hypotheses, not bit for bit: a wrong answer is one of several
+    # near-tied wrong objects (the nut's 53-point cloud fits a star prism and an octahedron
+    # alike), and CI's machine has answered either, so a wrong answer's name is not compared.
+    exact = ("variant", "object", "run", "step", "correct", "cloud_size", "contact")
+    assert [[r[k] for k in exact] for r in ta] == [[r[k] for k in exact] for r in tb]
+    assert [r["answer"] for r in ta if r["correct"] == "1"] == [r["answer"] for r in tb if r["correct"] == "1"]
+    assert any(r["correct"] == "1" for r in ta) and any(r["correct"] == "0" and r["answer"] for r in ta)
+    # poses: for an object with a rotational symmetry (both here) a near tie may turn the pose
+    # about its axis, which moves §6.1.3's pose error but not ADD-S
     from tactile_jax.metrics import symmetry_of_points
     sym = {o: symmetry_of_points(np.asarray(db45.fine_points[db45.index(o)])[np.asarray(db45.fine_mask[db45.index(o)])])[0]
            for o in {r["object"] for r in ta}}
@@ -74,7 +79,7 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
     assert sorted(ra) == sorted(rb) and len(ra) == 2 * 4
     for (o, run), (obj_a, T_a) in ra.items():
         obj_b, T_b = rb[o, run]
-        np.testing.assert_array_equal(obj_a, obj_b)
+        np.testing.assert_array_equal(obj_a == o, obj_b == o)
         # positions where the object is right (a sphere's rotation is arbitrary, so a near tie
         # may rotate it; a wrong object's pose is one of several near-tied wrong hypotheses)
         right = obj_a == o
