@@ -237,7 +237,8 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         # regions follow edge segments, split at corners as the part database's edges were
         seg = split_at_corners(st.points, st.label, sp.split)
         slots, pi = parts_step(k_r, slots, st.points, seg, cloud.points, cloud.mask, pdb,
-                               part_db.part_object, part_db.T_obj_part, rp, fp.capacity)
+                               part_db.part_object, part_db.T_obj_part, rp, fp.capacity,
+                               part_db.part_class, part_db.evidence)
         # feedback (Fig. 10): leave the current region once it is recognised (a slot's segment id
         # is the index of one of its points, whose edge label is the followed edge's)
         slot_edge = jnp.where(slots.label >= 0, st.label[jnp.maximum(slots.label, 0)], -1)

@@ -17,3 +17,5 @@ fitting:                  # §6.2.3: N = 100, t = 50, R = 100, Q = 50; K = 100
   overlap_frac: 0.3       # part match evaluation (§5.3)
   quality_index: -0.000625  # and eq. 7 above this: points 5 mm from the part on average
   match_temperature: 1.0    # match weights ∝ exp(eq. 7 / τ); 1 is eq. 7 as printed, 2e-4 a Gaussian of σ = 2 mm
+  balance: 0.0              # β: Algorithm 2-3 draw matches ∝ W · π^β, π uniform over objects (1: by evidence, not part count)
+  distinct_weight: 0.0      # γ: eq. 11 weighs a match by W · e_p^γ, e_p = 1 / objects sharing the part (0: the paper)

@@ -16,6 +16,21 @@ Eq. 12 as printed, Π δ_dof / thresh_dof, is zero for a perfect fit and grows w
 worse placement would weigh more in eq. 11. We use the closeness Π (1 − δ_dof / thresh_dof)
 instead: 1 for a perfect fit, 0 at the rejection threshold of CheckPartPlacement. The region a
 hypothesis starts from defines its pose and gets 1.
+
+The count bias (additions to the paper, both off by default). Eq. 11's value does not grow with
+an object's part count: W is normalised within a region, and a hypothesis sums one chosen match
+per region. Algorithm 2's *draws* do: lines 5 and 11 of Algorithms 2-3 draw a region's match by
+the CDF of its weights, so where eq. 7's weights are nearly flat an object with 20 parts that fit
+a region is drawn five times as often as one with 4, gets five times the hypotheses, and the
+maximum over them is higher by count alone (measured in the tests: the same evidence for a 4-part
+and a 20-part object). ``balance`` = β draws a match by W · π^β instead, with π
+(:func:`match_prior`) the prior of a part under a uniform prior over objects, then over an
+object's part classes (congruent parts are one class), then over a class's members: each object
+is then drawn by its evidence, not by its number of parts. The draws only propose; eq. 11 still
+weighs by W. Separately, ``distinct_weight`` = γ scales a match's W in eq. 11 by e_p^γ, e_p the
+part's distinctiveness (:func:`~tactile_jax.analysis.distinctiveness`: 1 / the number of
+objects with a part its surface fits), so a region matched to a part that many objects share
+carries less evidence than a region on a unique one.
 """
 
 from __future__ import annotations
@@ -48,6 +63,10 @@ class PartFittingParams:
       differ (fits 1 mm and 5 mm off: by 0.06 %), Algorithm 2's CDF draws are nearly uniform over
       the t matches, and objects with many parts win by count. τ = 2σ² / d_outlier² makes W a
       Gaussian exp(−d_rms² / 2σ²) of the RMS residual, e.g. 2e-4 for σ = 2 mm.
+    balance: β, Algorithm 2-3's match draws ∝ W · π^β (:func:`match_prior`; module docstring).
+      0 (the paper): ∝ W; 1: every object is drawn by its evidence alone, whatever its part count.
+    distinct_weight: γ, eq. 11 weighs a match by W · e_p^γ (e_p the part's distinctiveness,
+      :class:`~tactile_jax.objects.PartDatabase`); 0: the paper.
     """
 
     n_init: int = 100
@@ -61,10 +80,16 @@ class PartFittingParams:
     overlap_dist: float = 0.005
     quality_index: float = -(0.005 / 0.2) ** 2
     match_temperature: float = 1.0
+    balance: float = 0.0
+    distinct_weight: float = 0.0
 
     def __post_init__(self):
         if not self.match_temperature > 0:
             raise ValueError(f"match_temperature: must be > 0, got {self.match_temperature}")
+        for name in ("balance", "distinct_weight"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float)) and not 0.0 <= v <= 1.0:       # traced: the caller's sweep
+                raise ValueError(f"fitting.{name}: must be in [0, 1] (0: the paper), got {v}")
 
     @property
     def capacity(self) -> int:
@@ -76,7 +101,9 @@ class PartMatches(NamedTuple):
 
     part: (G, t) int32 part index (-1: no match); T_world_part: (G, t, 4, 4);
     weight: (G, t) importance weights (normalised within each region; 0 where no match);
-    n_points: (G,) contact points of each region (pts_r); valid: (G,) the region exists.
+    n_points: (G,) contact points of each region (pts_r); valid: (G,) the region exists;
+    log_draw: (G, t) the log weights Algorithms 2-3 draw a region's match by (−inf: never), or
+    None: log weight (the paper). See :func:`balanced_matches`.
     """
 
     part: jax.Array
@@ -84,6 +111,7 @@ class PartMatches(NamedTuple):
     weight: jax.Array
     n_points: jax.Array
     valid: jax.Array
+    log_draw: jax.Array = None
 
 
 class PartHypotheses(NamedTuple):
@@ -177,11 +205,43 @@ def calculate_weight(member: jax.Array, match: jax.Array, error: jax.Array, m: P
     return jnp.sum(jnp.where(member, W * ratio * error, 0.0))
 
 
+def _log_weight(w):
+    return jnp.where(w > 0, jnp.log(jnp.where(w > 0, w, 1.0)), -jnp.inf)
+
+
 def _sample_match(key, m: PartMatches, r):
-    """A match of region r drawn by the CDF of its weights (index; -1 if it has none)."""
+    """A match of region r drawn by the CDF of its weights (index; -1 if it has none), or by
+    ``m.log_draw`` where it is given."""
     w = m.weight[r]
-    i = jax.random.categorical(key, jnp.where(w > 0, jnp.log(jnp.where(w > 0, w, 1.0)), -jnp.inf))
-    return jnp.where(jnp.sum(w) > 0, i, -1)
+    logits = _log_weight(w) if m.log_draw is None else m.log_draw[r]
+    i = jax.random.categorical(key, logits)
+    return jnp.where((jnp.sum(w) > 0) & jnp.any(jnp.isfinite(logits)), i, -1)
+
+
+def match_prior(part_object: jax.Array, part_class: jax.Array) -> jax.Array:
+    """(P,) π of each part: a uniform prior over objects, then over an object's part classes,
+    then over a class's members, 1 / (n_classes(obj) · |class|) up to a factor common to all
+    parts (the number of objects). ``part_class``: (P,) the index of each part's class
+    representative (a part of the same object; ``arange(P)``: every part its own class, so
+    π = 1 / n_parts(obj)). Only the ratios matter: draws by W · π^β are normalised per region."""
+    P = part_object.shape[0]
+    rep = part_class == jnp.arange(P)
+    n_classes = jnp.sum((part_object[:, None] == part_object[None, :]) & rep[None, :], axis=1)
+    size = jnp.sum(part_class[:, None] == part_class[None, :], axis=1)
+    return 1.0 / jnp.maximum(n_classes * size, 1).astype(jnp.float32)
+
+
+def balanced_matches(m: PartMatches, log_prior: jax.Array, evidence: jax.Array,
+                     params: PartFittingParams) -> PartMatches:
+    """The matches with the count-bias corrections of the module docstring: W · e_p^γ as eq. 11's
+    weight, and log W + β · log π as the draws' log weights. ``log_prior``: (P,) log π
+    (:func:`match_prior`); ``evidence``: (P,) e_p in (0, 1]. With β = γ = 0 both are the
+    paper's exactly (W · 1, log W + 0)."""
+    pp = jnp.maximum(m.part, 0)
+    ok = (m.part >= 0) & (m.weight > 0)
+    w = jnp.where(ok, m.weight * evidence[pp] ** params.distinct_weight, 0.0)
+    log_draw = jnp.where(ok, _log_weight(m.weight) + params.balance * log_prior[pp], -jnp.inf)
+    return m._replace(weight=w, log_draw=log_draw)
 
 
 def _sample_region(key, allowed):

@@ -35,8 +35,8 @@ from ..config import param_tree
 from .batch_ransac import random_valid_subset
 from .bricppf import BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood
-from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, best_hypothesis,
-                           best_of_each_part, overlap_fraction, part_fitting, region_recognised,
+from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, balanced_matches, best_hypothesis,
+                           best_of_each_part, match_prior, overlap_fraction, part_fitting, region_recognised,
                            top_distinct_parts, top_matches)
 
 
@@ -150,9 +150,12 @@ def segment_regions(edge_points, edge_label, contacts, contact_mask, params: Par
 
 
 def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, contacts, contact_mask,
-               part_db, part_object, T_obj_part, params: PartRecognitionParams, max_labels: int):
+               part_db, part_object, T_obj_part, params: PartRecognitionParams, max_labels: int,
+               part_class=None, evidence=None):
     """One recognition-by-parts step. ``part_db`` is the parts' ObjectDatabase; part_object (P,)
-    and T_obj_part (P, 4, 4) place the parts on their objects. Returns (slots, PartStepInfo)."""
+    and T_obj_part (P, 4, 4) place the parts on their objects; part_class (P,) and evidence (P,)
+    (:class:`~tactile_jax.objects.PartDatabase`; None: every part its own class, evidence 1) feed
+    ``fitting.balance`` and ``fitting.distinct_weight``. Returns (slots, PartStepInfo)."""
     G = params.n_regions
     P = part_object.shape[0]
     k_pf, k_fit, k_mem = jax.random.split(key, 3)
@@ -186,7 +189,10 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     part, T_wp, w = jax.vmap(lambda o, T_, s_: top_matches(o, T_, s_, params.fitting.t_matches,
                                                                  params.fitting.match_temperature))(*source)
     n_pts = jnp.sum(masks, 1)
-    m = PartMatches(part, T_wp, w, n_pts, valid)
+    P_idx = jnp.arange(P, dtype=jnp.int32)
+    prior = match_prior(part_object, P_idx if part_class is None else part_class)
+    m = balanced_matches(PartMatches(part, T_wp, w, n_pts, valid), jnp.log(prior),
+                         jnp.ones(P) if evidence is None else evidence, params.fitting)
     hyp = part_fitting(k_fit, m, part_object, T_obj_part, params.fitting)
     obj, T, weight, member = best_hypothesis(hyp)
 

@@ -50,6 +50,11 @@ def _manifest(exp: ExperimentConfig) -> dict:
             est.pop("free_clearance")
         if est.get("free_inside") is False and est.get("inside_margin") == 0.01:
             est.pop("free_inside"), est.pop("inside_margin")
+        # and for part fitting's count-bias corrections of issue 24 at their defaults (0)
+        fit = (run.get("recognition") or {}).get("fitting") or {}
+        for k in ("balance", "distinct_weight"):
+            if fit.get(k) == 0.0:
+                fit.pop(k)
     return {"format": 1, "experiment": d}
 
 

@@ -195,3 +195,81 @@ def test_region_recognised_needs_overlap_and_fit_quality():
     lw = jnp.array([good, poor, good, poor])
     got = jax.jit(lambda o, w: region_recognised(o, w, p))(ov, lw)
     np.testing.assert_array_equal(np.asarray(got), [True, False, False, False])
+
+
+def test_match_prior_against_hand_counts():
+    """π = 1 / (n_classes(obj) · |class|): object 0 has classes {0, 1} and {2}, object 1 has
+    {3, 4, 5}, {6} and {7}; without classes π = 1 / n_parts(obj). π sums to 1 over each object."""
+    from tactile_jax.estimation.part_fitting import match_prior
+    po = jnp.asarray([0, 0, 0, 1, 1, 1, 1, 1], jnp.int32)
+    pc = jnp.asarray([0, 0, 2, 3, 3, 3, 6, 7], jnp.int32)
+    got = jax.jit(match_prior)(po, pc)
+    np.testing.assert_allclose(np.asarray(got), [1 / 4, 1 / 4, 1 / 2, 1 / 9, 1 / 9, 1 / 9, 1 / 3, 1 / 3], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(match_prior(po, jnp.arange(8))), [1 / 3] * 3 + [1 / 5] * 5, rtol=1e-6)
+
+
+def test_balanced_matches_are_the_paper_at_zero_and_scale_eq11_by_distinctiveness():
+    from tactile_jax.estimation.part_fitting import balanced_matches
+    m, po, Top, _, _ = _scene(0)
+    e = jnp.asarray([1.0, 0.5, 0.25, 1 / 3, 1.0], jnp.float32)
+    lp = jnp.log(jnp.asarray([0.2, 0.3, 0.1, 0.25, 0.15], jnp.float32))
+    f = jax.jit(balanced_matches)
+    b0 = f(m, lp, e, SMALL)                                      # β = γ = 0: the paper, bit for bit
+    np.testing.assert_array_equal(np.asarray(b0.weight), np.asarray(m.weight))
+    w = np.asarray(m.weight)
+    want_log = np.where(w > 0, np.log(np.where(w > 0, w, 1.0)), -np.inf)
+    np.testing.assert_array_equal(np.asarray(b0.log_draw), want_log.astype(np.float32))
+    p1 = PartFittingParams(n_init=20, t_matches=6, n_rounds=8, q_tries=10, k_tries=20, balance=1.0, distinct_weight=1.0)
+    b1 = f(m, lp, e, p1)                                         # the same program: β, γ are data
+    part = np.asarray(m.part)
+    ok = (part >= 0) & (w > 0)
+    np.testing.assert_allclose(np.asarray(b1.weight), np.where(ok, w * np.asarray(e)[np.maximum(part, 0)], 0), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(b1.log_draw)[ok], np.log(w[ok]) + np.asarray(lp)[part[ok]], rtol=1e-5)
+    assert np.all(np.asarray(b1.log_draw)[~ok] == -np.inf)
+    assert f._cache_size() == 1
+    # eq. 11 with γ = 1 against a hand sum: Σ W · e_p · pts_r / max pts · Error_r
+    member = jnp.asarray([True, True, False, False])
+    match = jnp.asarray([0, 1, 0, 0], jnp.int32)
+    err = jnp.asarray([1.0, 0.5, 0.0, 0.0])
+    pts = np.asarray(m.n_points, float)
+    hand = (w[0, 0] * float(e[part[0, 0]]) * pts[0] / pts.max() * 1.0
+            + w[1, 1] * float(e[part[1, 1]]) * pts[1] / pts.max() * 0.5)
+    np.testing.assert_allclose(float(calculate_weight(member, match, err, b1)), hand, rtol=1e-5)
+    with pytest.raises(ValueError, match="fitting.balance"):
+        PartFittingParams(balance=1.5)
+
+
+def test_balance_removes_the_part_count_bias_of_the_draws():
+    """The same evidence for a 4-part and a 20-part object: one region, every part of both fits
+    it equally (the flat weights measured at scale, experiments/results/edges_parts.md). Eq. 11
+    then ties every hypothesis, so the answer is the object drawn first: by the paper's draws
+    (∝ W) the 20-part object with chance 20/24, by the balanced draws (∝ W · π, β = 1) 1/2."""
+    from tactile_jax.estimation.part_fitting import balanced_matches, match_prior
+    rng = np.random.default_rng(0)
+    po = jnp.asarray([0] * 4 + [1] * 20, jnp.int32)
+    P, G = 24, 2
+    Top = jnp.asarray(np.stack([_pose(rng) for _ in range(P)]), jnp.float32)
+    part = np.full((G, P), -1, np.int32)
+    part[0] = np.arange(P)
+    Tm = np.tile(np.eye(4, dtype=np.float32), (G, P, 1, 1))
+    Tm[0] = np.stack([_pose(rng, 0.2) for _ in range(P)])
+    w = np.zeros((G, P), np.float32)
+    w[0] = 1.0 / P
+    m = PartMatches(jnp.asarray(part), jnp.asarray(Tm), jnp.asarray(w), jnp.asarray([50, 0]),
+                    jnp.asarray([True, False]))
+    lp = jnp.log(match_prior(po, jnp.arange(P, dtype=jnp.int32)))
+    small = PartFittingParams(n_init=4, t_matches=P, n_rounds=1, q_tries=4, k_tries=4)
+    balanced = PartFittingParams(n_init=4, t_matches=P, n_rounds=1, q_tries=4, k_tries=4, balance=1.0)
+
+    @jax.jit
+    def answers(keys, prm):
+        mb = balanced_matches(m, lp, jnp.ones(P), prm)
+        return jax.vmap(lambda k: best_hypothesis(part_fitting(k, mb, po, Top, prm))[0])(keys)
+
+    keys = jax.random.split(jax.random.key(0), 600)
+    share = [float(np.mean(np.asarray(answers(keys, prm)) == 1)) for prm in (small, balanced)]
+    # binomial standard errors at n = 600: 0.015 and 0.020
+    print(f"share of answers for the 20-part object: paper {share[0]:.3f}, balanced {share[1]:.3f}")
+    assert abs(share[0] - 20 / 24) < 0.06, share
+    assert abs(share[1] - 0.5) < 0.07, share
+    assert answers._cache_size() == 1
