@@ -9,7 +9,14 @@ it within ``--tol`` (RMS). A region seen on such a part ties with all of them un
 ranking that cannot break the tie finds a part of the right object among its top five only with
 the chance ``tactile_jax.analysis.tie_chance`` gives. Prints, per object, its parts, how many parts of
 other objects fit them (mean) and that chance (mean over its parts); writes the table and a
-histogram. The residual matrix is cached next to the output (``.npy``).
+histogram. The residual matrix and the registrations are cached in the database cache folder
+(``tactile_jax.analysis.load_part_fit``, the cache the count-bias corrections of part fitting read).
+
+It then merges each object's congruent parts into classes (``tactile_jax.analysis.congruent_classes``:
+parts of one object that fit each other both ways within ``--congruent-tol``) and reports, per
+object, its classes, the ambiguity counted over classes (a merged ranking lists a class once),
+and the mean distinctiveness e_p (``tactile_jax.analysis.distinctiveness``: 1 / the number of
+objects whose parts a part fits within the last ``--tol``).
 """
 
 from __future__ import annotations
@@ -36,6 +43,8 @@ def main() -> None:
                     help="RMS residuals (m) under which a part fits (one column pair each)")
     ap.add_argument("--k", type=int, default=5, help="the top k of Fig. 19")
     ap.add_argument("--points", type=int, default=160, help="surface points per part")
+    ap.add_argument("--congruent-tol", type=float, default=0.0015,
+                    help="RMS residual (m) both ways under which two parts of one object are one class")
     ap.add_argument("--out", default="experiments/results/part_ambiguity.md")
     a = ap.parse_args()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
@@ -47,13 +56,8 @@ def main() -> None:
     pdb, report = tj.load_part_database(db, None, exp.sensor_profile(), exp.parts_scan, exp.seed)
     P = pdb.n_parts
     out = Path(a.out)
-    cache = out.with_suffix(f".{P}parts.{a.points}pts.npy")
     t0 = time.perf_counter()
-    if cache.exists():
-        R = np.load(cache)
-    else:
-        R = tj.analysis.part_fit_matrix(pdb, n_points=a.points, progress=True)
-        np.save(cache, R)
+    R, T = tj.analysis.load_part_fit(pdb, n_points=a.points, progress=True)
     secs = time.perf_counter() - t0
     po = np.asarray(pdb.part_object)
     ambs = [tj.analysis.part_ambiguity(R, po, t, a.k) for t in a.tol]
@@ -81,8 +85,33 @@ def main() -> None:
             f"region that covers only part of a part fits more parts, so both columns are lower bounds on "
             f"the ambiguity.")
     print(note)
+    # congruence classes and distinctiveness (issue 24): the ambiguity after merging
+    pc = tj.analysis.congruent_classes(R, po, a.congruent_tol)
+    e = tj.analysis.distinctiveness(R, po, a.tol[-1])
+    merged = tj.analysis.part_ambiguity(R, po, a.tol[-1], a.k, part_class=pc)
+    before = ambs[-1]
+    rows2 = []
+    for o, name in enumerate(db.names):
+        sel = po == o
+        if not sel.any():
+            continue
+        n_cls = len(set(pc[sel].tolist()))
+        rows2.append([name, str(int(sel.sum())), str(n_cls), f"{before['other'][sel].mean():.1f}",
+                      f"{merged['other'][sel].mean():.1f}", f"{before['chance'][sel].mean():.2f}",
+                      f"{merged['chance'][sel].mean():.2f}", f"{e[sel].mean():.2f}"])
+    t_mm = a.tol[-1] * 1000
+    text2 = emit_table(f"Congruence classes of `{' '.join(a.overrides)}`: {P} parts, "
+                       f"{len(set(pc.tolist()))} classes (both ways ≤ {a.congruent_tol * 1000:.1f} mm)",
+                       ["object", "parts", "classes", f"fit by others ≤ {t_mm:.1f} mm: parts",
+                        "…: classes", "tie chance: parts", "tie chance: classes", "mean e_p"], rows2)
+    note2 = (f"*Classes*: an object's parts that fit each other both ways within {a.congruent_tol * 1000:.1f} mm "
+             f"(connected components). *Fit by others* and *tie chance* as above at {t_mm:.1f} mm, counted over "
+             f"parts (before) and over classes (after merging). *e_p*: 1 / the number of objects with a part "
+             f"that part p's surface fits within {t_mm:.1f} mm, its own included (mean over the object's parts; "
+             f"over all parts {e.mean():.3f}, and {np.mean(e == 1.0):.2f} of the parts are unique, e_p = 1).")
+    print(note2)
     with open(out, "a") as f:
-        f.write(text + "\n\n" + note + "\n\n")
+        f.write(text + "\n\n" + note + "\n\n" + text2 + "\n\n" + note2 + "\n\n")
     amb = ambs[-1]
     fig_path = out.with_suffix(".png")
     try:

@@ -39,6 +39,21 @@ INITIAL_ROTATIONS = np.concatenate([np.stack([np.diag(f) for f in _FLIPS]),
                                     np.stack([np.diag(f) @ _QUARTER_X for f in _FLIPS])])
 
 
+def part_fit(fields, fine_points, fine_normals, p_i: jax.Array, m_i: jax.Array,
+             j: jax.Array, d_clamp: float = 0.01, max_iter: int = 20):
+    """:func:`part_fit_residual` and the registration that gives it: (residual (), T_j_i (4, 4)),
+    T_j_i taking part i's frame into part j's (so ``T_j_i · p_i`` lies on part j)."""
+
+    def one(R0):
+        T, _ = icp(fields, fine_points, j, make_pose(jnp.asarray(R0), jnp.zeros(3)), p_i, m_i, fine_normals,
+                   max_iter=max_iter, d_max=0.03, max_translation=0.1, max_rotation=float(np.pi))
+        return d_clamp * jnp.sqrt(-log_contact_likelihood(fields, j, T, p_i, m_i, d_clamp)), T
+
+    r, T = jax.vmap(one)(jnp.asarray(INITIAL_ROTATIONS))
+    best = jnp.argmin(r)
+    return r[best], T[best]
+
+
 def part_fit_residual(fields, fine_points, fine_normals, p_i: jax.Array, m_i: jax.Array,
                       j: jax.Array, d_clamp: float = 0.01, max_iter: int = 20) -> jax.Array:
     """RMS distance (m) of points ``p_i`` (n, 3, part i's frame; mask ``m_i`` (n,)) to part ``j``'s
@@ -46,13 +61,7 @@ def part_fit_residual(fields, fine_points, fine_normals, p_i: jax.Array, m_i: ja
     That is eq. 6 with d_outlier = ``d_clamp``, the score recognition ranks parts by:
     d_clamp · √(−log p_cont). ``fields``, ``fine_points`` (P, Nf, 3), ``fine_normals``: the part
     database's stacked clouds. ()."""
-
-    def one(R0):
-        T, _ = icp(fields, fine_points, j, make_pose(jnp.asarray(R0), jnp.zeros(3)), p_i, m_i, fine_normals,
-                   max_iter=max_iter, d_max=0.03, max_translation=0.1, max_rotation=float(np.pi))
-        return d_clamp * jnp.sqrt(-log_contact_likelihood(fields, j, T, p_i, m_i, d_clamp))
-
-    return jnp.min(jax.vmap(one)(jnp.asarray(INITIAL_ROTATIONS)))
+    return part_fit(fields, fine_points, fine_normals, p_i, m_i, j, d_clamp, max_iter)[0]
 
 
 def part_surface_subsets(part_db, n_points: int = 160, seed: int = 0):
@@ -73,22 +82,25 @@ def part_surface_subsets(part_db, n_points: int = 160, seed: int = 0):
 
 
 def part_fit_matrix(part_db, n_points: int = 160, d_clamp: float = 0.01, max_iter: int = 20,
-                    batch: int = 512, seed: int = 0, progress: bool = False) -> np.ndarray:
+                    batch: int = 512, seed: int = 0, progress: bool = False, poses: bool = False):
     """(P, P) residuals: entry [i, j] is the RMS distance (m) of part i's fine points (at most
     ``n_points``, :func:`part_surface_subsets`) to part j after registration
     (:func:`part_fit_residual`). The diagonal is the distance field's floor, about 1 mm. Pairs are
-    evaluated ``batch`` at a time under one jit (vmap over pairs)."""
+    evaluated ``batch`` at a time under one jit (vmap over pairs). With ``poses``, also the
+    registrations (P, P, 4, 4): [i, j] is T_j_i of :func:`part_fit`."""
     d = part_db.parts
     P = len(d.names)
     sub, sub_m = part_surface_subsets(part_db, n_points, seed)
 
     @jax.jit
     def run(ii, jj):
-        return jax.vmap(lambda i, j: part_fit_residual(d.field, d.fine_points, d.fine_normals, sub[i], sub_m[i], j,
-                                                       d_clamp, max_iter))(ii, jj)
+        return jax.vmap(lambda i, j: part_fit(d.field, d.fine_points, d.fine_normals, sub[i], sub_m[i], j,
+                                              d_clamp, max_iter))(ii, jj)
 
     pairs = np.stack(np.meshgrid(np.arange(P), np.arange(P), indexing="ij"), -1).reshape(-1, 2)
+    batch = min(batch, len(pairs))                    # a small database: no padding beyond its pairs
     out = np.empty(len(pairs), np.float32)
+    T_out = np.empty((len(pairs), 4, 4), np.float32)
     starts = range(0, len(pairs), batch)
     if progress:
         from tqdm.auto import tqdm
@@ -96,8 +108,9 @@ def part_fit_matrix(part_db, n_points: int = 160, d_clamp: float = 0.01, max_ite
     for s in starts:
         b = pairs[s:s + batch]
         pad = np.concatenate([b, np.repeat(b[-1:], batch - len(b), 0)])       # one shape
-        out[s:s + len(b)] = np.asarray(run(jnp.asarray(pad[:, 0]), jnp.asarray(pad[:, 1])))[:len(b)]
-    return out.reshape(P, P)
+        r, T = run(jnp.asarray(pad[:, 0]), jnp.asarray(pad[:, 1]))
+        out[s:s + len(b)], T_out[s:s + len(b)] = np.asarray(r)[:len(b)], np.asarray(T)[:len(b)]
+    return (out.reshape(P, P), T_out.reshape(P, P, 4, 4)) if poses else out.reshape(P, P)
 
 
 def tie_chance(n_tied: int, n_right: int, k: int = 5) -> float:
@@ -110,9 +123,12 @@ def tie_chance(n_tied: int, n_right: int, k: int = 5) -> float:
     return 1.0 - comb(n_tied - n_right, k) / comb(n_tied, k)
 
 
-def part_ambiguity(residual: np.ndarray, part_object: np.ndarray, tol: float = 0.002, k: int = 5):
+def part_ambiguity(residual: np.ndarray, part_object: np.ndarray, tol: float = 0.002, k: int = 5,
+                   part_class: np.ndarray | None = None):
     """Per part i: the parts that fit i's surface within ``tol`` (RMS, m), split into those of
     i's own object and those of others, and the chance of a right part in a top-k drawn among them.
+    With ``part_class`` (:func:`congruent_classes`) the counts are of classes, not parts: a
+    ranking of a merged database lists a class once.
 
     Returns a dict of (P,) arrays: ``same`` (parts of i's object that fit, i included), ``other``
     (parts of other objects that fit) and ``chance`` (:func:`tie_chance`).
@@ -120,7 +136,129 @@ def part_ambiguity(residual: np.ndarray, part_object: np.ndarray, tol: float = 0
     po = np.asarray(part_object)
     fits = residual <= tol
     np.fill_diagonal(fits, True)
-    same = np.array([int(np.sum(fits[i] & (po == po[i]))) for i in range(len(po))])
-    other = np.array([int(np.sum(fits[i] & (po != po[i]))) for i in range(len(po))])
+    if part_class is not None:
+        pc = np.asarray(part_class)
+        count = lambda sel: len(set(pc[sel].tolist()))
+    else:
+        count = lambda sel: int(np.sum(sel))
+    same = np.array([count(fits[i] & (po == po[i])) for i in range(len(po))])
+    other = np.array([count(fits[i] & (po != po[i])) for i in range(len(po))])
     chance = np.array([tie_chance(s + o, s, k) for s, o in zip(same, other)])
     return {"same": same, "other": other, "chance": chance}
+
+
+def congruent_classes(residual: np.ndarray, part_object: np.ndarray, tol: float = 0.0015) -> np.ndarray:
+    """(P,) int: each part's congruence class, named by its lowest-index member. Two parts of one
+    object are congruent when each one's surface fits the other within ``tol`` (RMS, m; both
+    entries of :func:`part_fit_matrix`, since one way alone also holds for a short edge on a
+    long one); classes are the connected components of that relation (scipy). Parts of different
+    objects are never merged: a class is a shape of one object, placed there once per member."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    po = np.asarray(part_object)
+    r = np.asarray(residual)
+    if r.shape != (len(po), len(po)):
+        raise ValueError(f"residual: expected ({len(po)}, {len(po)}) for {len(po)} parts, got {r.shape}")
+    mutual = (r <= tol) & (r.T <= tol) & (po[:, None] == po[None, :])
+    _, comp = connected_components(csr_matrix(mutual), directed=False)
+    first = {}
+    for i, c in enumerate(comp):
+        first.setdefault(c, i)
+    return np.array([first[c] for c in comp], np.int32)
+
+
+def class_placements(T_obj_part: np.ndarray, part_class: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(P, 4, 4): where each part's class shape (its representative's points, in the
+    representative's frame) sits on the object, T_obj_part[j] · T_j_rep with T_j_rep the
+    registration of the representative onto part j (``poses`` of :func:`part_fit_matrix`). A
+    class of n members is one shape with these n placements (a cube's 12 edges: 1 shape, 12
+    placements); a representative's own placement is its T_obj_part up to a symmetry of its shape."""
+    T = np.asarray(T_obj_part, np.float64)
+    pc = np.asarray(part_class)
+    return np.stack([T[j] @ np.asarray(poses, np.float64)[pc[j], j] for j in range(len(pc))]).astype(np.float32)
+
+
+def distinctiveness(residual: np.ndarray, part_object: np.ndarray, tol: float = 0.002) -> np.ndarray:
+    """(P,) e_p = 1 / n_p, n_p the number of objects (p's own included) with a part on which p's
+    surface lies within ``tol`` (RMS, m; row p of :func:`part_fit_matrix`).
+
+    Why 1 / n_p: a region whose match cannot tell the n_p objects' parts apart is, by that match,
+    one of n_p objects with equal odds, so the match's evidence for its own object is the chance
+    1 / n_p that a uniform draw among them is right (the quantity :func:`part_ambiguity` measures,
+    here counted over objects rather than parts, so that congruent parts of one object count once).
+    A unique part keeps e_p = 1."""
+    po = np.asarray(part_object)
+    fits = np.asarray(residual) <= tol
+    np.fill_diagonal(fits, True)
+    n = np.array([len(set(po[fits[i]].tolist()) | {int(po[i])}) for i in range(len(po))])
+    return (1.0 / n).astype(np.float32)
+
+
+def with_part_statistics(part_db, residual: np.ndarray, poses: np.ndarray | None = None,
+                         congruent_tol: float = 0.0015, distinct_tol: float = 0.002):
+    """``part_db`` with its congruence classes (:func:`congruent_classes`) and distinctiveness
+    (:func:`distinctiveness`) set, from its fit matrix ``residual`` (:func:`part_fit_matrix`).
+    With ``poses``, also the class placements (:func:`class_placements`) as a third return
+    value; the part database itself keeps each part's own T_obj_part."""
+    import dataclasses
+
+    po = np.asarray(part_db.part_object)
+    pc = congruent_classes(residual, po, congruent_tol)
+    e = distinctiveness(residual, po, distinct_tol)
+    out = dataclasses.replace(part_db, part_class=jnp.asarray(pc), evidence=jnp.asarray(e))
+    if poses is None:
+        return out
+    return out, class_placements(np.asarray(part_db.T_obj_part), pc, poses)
+
+
+def load_part_fit(part_db, out=None, n_points: int = 160, progress: bool = True):
+    """:func:`part_fit_matrix` of ``part_db`` with its registrations, (residual (P, P), poses
+    (P, P, 4, 4)), computed once (P² registrations: minutes for 180 parts on a 2-core CPU) and
+    cached as ``partfit-<key>.npz`` in the database cache folder (``out``; default
+    ``$TACTILE_JAX_CACHE``), the key a hash of the parts' clouds and ``n_points``. A cache entry
+    of the wrong shape, non-finite or unreadable is set aside as ``.damaged`` (nothing is deleted)
+    and computed again."""
+    import hashlib
+    import logging
+    import os
+    from pathlib import Path
+
+    from ..files import write_atomic
+    from ..objects.database import default_cache_dir
+
+    d = part_db.parts
+    P = len(d.names)
+    h = hashlib.sha256(b"tactile_jax-partfit-v1")
+    h.update(f"{P}-{n_points}".encode())
+    for a in (d.fine_points, d.fine_mask):
+        h.update(np.ascontiguousarray(np.asarray(a)).tobytes())
+    path = Path(out if out is not None else default_cache_dir()) / f"partfit-{h.hexdigest()[:16]}.npz"
+    if path.exists():
+        try:
+            with np.load(path) as z:
+                R, T = z["residual"], z["poses"]
+            if R.shape != (P, P) or T.shape != (P, P, 4, 4) or not np.isfinite(R).all():
+                raise ValueError(f"shapes {R.shape}, {T.shape} for {P} parts, or non-finite residuals")
+            return R, T
+        except Exception as e:
+            os.replace(path, path.with_name(path.name + ".damaged"))
+            logging.getLogger(__name__).warning("part fit cache %s cannot be used (%s); moved it aside "
+                                                "and computing it again", path, e)
+    if progress:
+        print(f"registering every part onto every part ({P * P} pairs) ...", flush=True)
+    R, T = part_fit_matrix(part_db, n_points=n_points, progress=progress, poses=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, lambda f: np.savez_compressed(f, residual=R, poses=T))
+    return R, T
+
+
+def load_part_statistics(part_db, out=None, n_points: int = 160, progress: bool = True):
+    """:func:`with_part_statistics` of ``part_db`` from its cached fit matrix
+    (:func:`load_part_fit`). Returns (part_db, a report: classes per object, their total, the
+    mean distinctiveness)."""
+    R, T = load_part_fit(part_db, out, n_points, progress)
+    out_db, _ = with_part_statistics(part_db, R, T)
+    classes = out_db.classes_per_object()
+    return out_db, {"classes": classes, "n_classes": int(sum(classes.values())),
+                    "mean_distinctiveness": float(np.asarray(out_db.evidence).mean())}

@@ -149,6 +149,13 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     if exp.by_parts:
         from ..exploration import load_part_database
         part_db, report = load_part_database(db, world, profile, parts_scan, exp.seed, progress=progress)
+        # the count-bias corrections read the parts' fit matrix (classes, distinctiveness): only
+        # computed (and cached) when a variant uses them
+        fits = [v.run.recognition.fitting for v in exp.variants if isinstance(v.run, PartsRunConfig)]
+        if any(f.balance > 0 or f.distinct_weight > 0 for f in fits):
+            from ..analysis import load_part_statistics
+            part_db, stats = load_part_statistics(part_db, progress=progress)
+            report = dict(report, **stats)
         write_json_atomic(out / "part_database.json", report)
     devs = list(devices) if devices is not None else jax.local_devices()
     mesh = Mesh(np.array(devs), ("runs",))

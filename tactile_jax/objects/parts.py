@@ -97,6 +97,11 @@ class PartDatabase:
     part_object: (P,) int32 object index (into ``object_names``) of each part.
     T_obj_part: (P, 4, 4) each part's pose in its object's frame.
     object_names: the source database's names (static); n_points: (P,) fine points per part.
+    part_class: (P,) int32 the index of each part's congruence class representative (a part of
+    the same object; as built: every part its own class); evidence: (P,) each part's
+    distinctiveness e_p in (0, 1] (as built: 1). Both come from the parts' fit matrix
+    (:func:`~tactile_jax.analysis.with_part_statistics`), not from the scan, so they are not
+    cached with it.
     """
 
     parts: object
@@ -104,6 +109,8 @@ class PartDatabase:
     T_obj_part: jax.Array
     object_names: tuple = field(metadata=dict(static=True))
     n_points: jax.Array = None
+    part_class: jax.Array = None
+    evidence: jax.Array = None
 
     @property
     def n_parts(self) -> int:
@@ -112,6 +119,13 @@ class PartDatabase:
     def parts_per_object(self) -> dict[str, int]:
         po = np.asarray(self.part_object)
         return {n: int((po == i).sum()) for i, n in enumerate(self.object_names)}
+
+    def classes_per_object(self) -> dict[str, int]:
+        """The number of congruence classes of each object (its parts, where no classes are set)."""
+        po = np.asarray(self.part_object)
+        pc = np.arange(len(po)) if self.part_class is None else np.asarray(self.part_class)
+        rep = pc == np.arange(len(po))
+        return {n: int((rep & (po == i)).sum()) for i, n in enumerate(self.object_names)}
 
 
 def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
@@ -138,9 +152,11 @@ def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
     # each part carries its object's mesh (the true geometry, for pictures; sensing uses ``db``'s)
     arrays = assemble_arrays(names, {n: db.mesh(q.obj) for n, q in zip(names, parts)}, built)
     pdb = database_from_arrays(arrays, names, p, {"kind": "parts"})
+    P = len(parts)
     return PartDatabase(pdb, jnp.asarray([q.obj for q in parts], jnp.int32),
                         jnp.asarray(np.stack([q.T_obj_part for q in parts]), jnp.float32),
-                        tuple(db.names), jnp.asarray([len(q.fine_idx) for q in parts], jnp.int32))
+                        tuple(db.names), jnp.asarray([len(q.fine_idx) for q in parts], jnp.int32),
+                        jnp.arange(P, dtype=jnp.int32), jnp.ones(P, jnp.float32))
 
 
 def _database_arrays(d) -> dict[str, np.ndarray]:
@@ -181,8 +197,10 @@ def read_part_database(out, key: str, db) -> tuple[PartDatabase, dict] | None:
             a = {k: z[k] for k in z.files}
         extra = {k: a.pop(k) for k in ("part_object", "T_obj_part", "n_points")}
         pdb = database_from_arrays(a, meta["names"], db.params, {"kind": "parts"})
+        P = len(extra["part_object"])
         return PartDatabase(pdb, jnp.asarray(extra["part_object"]), jnp.asarray(extra["T_obj_part"]),
-                            tuple(db.names), jnp.asarray(extra["n_points"])), meta["report"]
+                            tuple(db.names), jnp.asarray(extra["n_points"]),
+                            jnp.arange(P, dtype=jnp.int32), jnp.ones(P, jnp.float32)), meta["report"]
     except Exception as e:          # damaged: set it aside (nothing is deleted) and build again
         for f in (npz, js):
             os.replace(f, f.with_name(f.name + ".damaged"))

@@ -124,3 +124,101 @@ def test_part_ambiguity_counts():
     np.testing.assert_array_equal(amb["same"], [2, 1, 1, 1])
     np.testing.assert_array_equal(amb["other"], [1, 0, 2, 0])
     np.testing.assert_allclose(amb["chance"], [2 / 3, 1.0, 1 / 3, 1.0])
+
+
+def test_distinctiveness_and_classes_against_hand_counts():
+    """Parts 0, 1 of object 0, 2 of object 1, 3 of object 2. Row p: where p's surface fits.
+    Part 0 fits 1 (its own object) and 2 (object 1): 2 objects, e = 1/2. Part 1 fits nothing
+    else: 1. Part 2 fits 0 and 1 (both object 0): 2 objects, 1/2. Part 3 fits 2 and 0: 3 objects."""
+    R = np.array([[0.0, 0.001, 0.001, 0.009],
+                  [0.005, 0.0, 0.005, 0.009],
+                  [0.001, 0.001, 0.0, 0.009],
+                  [0.0015, 0.009, 0.001, 0.0]])
+    po = np.array([0, 0, 1, 2])
+    np.testing.assert_allclose(tj.analysis.distinctiveness(R, po, tol=0.002), [1 / 2, 1, 1 / 2, 1 / 3], rtol=1e-6)
+    # classes: 0 fits 1 but 1 does not fit 0 (a short edge on a long one): not merged; 0 and 2
+    # fit each other both ways but are parts of different objects: not merged
+    np.testing.assert_array_equal(tj.analysis.congruent_classes(R, po, tol=0.002), [0, 1, 2, 3])
+    R2 = R.copy()
+    R2[1, 0] = 0.001                                          # now 0 and 1 fit both ways
+    np.testing.assert_array_equal(tj.analysis.congruent_classes(R2, po, tol=0.002), [0, 0, 2, 3])
+    # mutual fits chain: 0~1 and 1~2 of one object make one class even if 0, 2 do not fit
+    R3 = np.full((3, 3), 0.009)
+    np.fill_diagonal(R3, 0.0)
+    R3[0, 1] = R3[1, 0] = R3[1, 2] = R3[2, 1] = 0.001
+    np.testing.assert_array_equal(tj.analysis.congruent_classes(R3, np.zeros(3, int), tol=0.002), [0, 0, 0])
+    with pytest.raises(ValueError, match="residual"):
+        tj.analysis.congruent_classes(R3, po)
+
+
+@pytest.fixture(scope="module")
+def cube_edges(db45):
+    """The 6 cm cube's 12 edges as 12 parts (exact edge points from its mesh), their fit matrix
+    and registrations."""
+    cube = db45.index("cube_6cm")
+    m = db45.mesh(cube)
+    segs = [m.vertices[e] for e in m.face_adjacency_edges[m.face_adjacency_angles > np.radians(30)]]
+    assert len(segs) == 12
+    parts = [parts_from_scan(_line(a, b, 60), np.zeros(60, int), db45.fine_cloud(cube), db45.coarse_cloud(cube),
+                             cube, SCAN)[0] for a, b in segs]
+    pdb = assemble_part_database(db45, parts)
+    R, T = tj.analysis.part_fit_matrix(pdb, n_points=160, batch=144, poses=True)
+    return pdb, parts, segs, R, T
+
+
+def test_a_cubes_twelve_edges_merge_into_one_class_with_twelve_placements(db45, cube_edges):
+    pdb, parts, segs, R, T = cube_edges
+    out, placements = tj.analysis.with_part_statistics(pdb, R, T)
+    pc = np.asarray(out.part_class)
+    assert len(set(pc.tolist())) == 1 and out.classes_per_object()["cube_6cm"] == 1, (pc, R.max())
+    assert placements.shape == (12, 4, 4)
+    # each placement puts the class shape (the representative's points, its own frame) onto its
+    # own edge: against the object-frame points of that part (cKDTree), and the 12 placements
+    # reach 12 different edges (their centres at the 12 edge midpoints)
+    fine = db45.fine_cloud(db45.index("cube_6cm"))
+    rep = int(pc[0])
+    shape = np.asarray(pdb.parts.fine_points[rep])[np.asarray(pdb.parts.fine_mask[rep])]
+    hit = []
+    for j in range(12):
+        on_obj = shape @ placements[j, :3, :3].T + placements[j, :3, 3]
+        assert _oracle_rms(on_obj, fine[parts[j].fine_idx]) < 1.5e-3, j
+        mid = on_obj.mean(0)
+        hit.append(int(np.argmin([np.linalg.norm(mid - 0.5 * (a + b)) for a, b in segs])))
+    assert sorted(hit) == list(range(12))
+    # the edges are unique to the cube among these parts: distinctiveness 1; a placement is rigid
+    np.testing.assert_allclose(np.asarray(out.evidence), 1.0)
+    np.testing.assert_allclose(np.einsum("pij,pkj->pik", placements[:, :3, :3], placements[:, :3, :3]),
+                               np.tile(np.eye(3), (12, 1, 1)), atol=1e-4)
+
+
+def test_part_fit_cache_reads_back_and_sets_a_damaged_entry_aside(cube_parts, residuals, tmp_path, monkeypatch):
+    """load_part_fit: computed once, read back without computing, and a damaged entry is moved
+    aside (kept as .damaged) and computed again. The computation is the matrix fixture's (the
+    same pairs) so that only the cache is under test here."""
+    from tactile_jax.analysis import congruence
+    pdb = cube_parts[0]
+    P = pdb.n_parts
+    calls = []
+
+    def fake(part_db, n_points, progress, poses):
+        calls.append(n_points)
+        return residuals, np.tile(np.eye(4, dtype=np.float32), (P, P, 1, 1))
+
+    monkeypatch.setattr(congruence, "part_fit_matrix", fake)
+    R, T = tj.analysis.load_part_fit(pdb, out=tmp_path, n_points=600, progress=False)
+    np.testing.assert_array_equal(R, residuals)
+    R2, T2 = tj.analysis.load_part_fit(pdb, out=tmp_path, n_points=600, progress=False)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(R2, residuals)
+    np.testing.assert_array_equal(T2, T)
+    (f,) = tmp_path.glob("partfit-*.npz")
+    f.write_bytes(b"not an npz")
+    R3, _ = tj.analysis.load_part_fit(pdb, out=tmp_path, n_points=600, progress=False)
+    assert len(calls) == 2 and f.exists() and f.with_name(f.name + ".damaged").exists()
+    np.testing.assert_array_equal(R3, residuals)
+    # the statistics from it: every part its own class (no two of one object fit both ways
+    # here: A and B are congruent, but C is half of A), evidence 1 where no other object fits
+    db2, rep = tj.analysis.load_part_statistics(pdb, out=tmp_path, n_points=600, progress=False)
+    assert len(calls) == 2
+    assert rep["n_classes"] == sum(db2.classes_per_object().values())
+    np.testing.assert_allclose(np.asarray(db2.evidence), tj.analysis.distinctiveness(residuals, np.asarray(pdb.part_object)))

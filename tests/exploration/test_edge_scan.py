@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 import tactile_jax as tj
 from tactile_jax.exploration import PartScanParams, scan_by_edges
-from tactile_jax.objects import assemble_part_database, parts_from_scan
+from tactile_jax.objects import assemble_part_database, parts_from_scan, read_part_database, write_part_database
 
 NAMES = ("cube_6cm", "l_bracket")
 PARAMS = PartScanParams(n_steps=40)
@@ -50,7 +50,7 @@ def test_scan_edge_points_lie_on_sharp_edges(db45, scanned):
         assert np.isfinite(pts).all()
 
 
-def test_parts_and_part_database(db45, scanned):
+def test_parts_and_part_database(db45, scanned, tmp_path):
     ids, st, _ = scanned
     parts = []
     for b in range(len(NAMES)):
@@ -75,6 +75,15 @@ def test_parts_and_part_database(db45, scanned):
         # the part frame sits at the part's centroid
         np.testing.assert_allclose(fine_part.mean(0), 0.0, atol=1e-5)
     assert int(pdb.parts.feat_matrix.shape[0]) == sum(len(q.coarse_idx) for q in parts)
+    # as built, every part is its own class with evidence 1 (the fit matrix sets them), and the
+    # cache reads back what it wrote, with the same defaults
+    np.testing.assert_array_equal(np.asarray(pdb.part_class), np.arange(len(parts)))
+    np.testing.assert_array_equal(np.asarray(pdb.evidence), 1.0)
+    write_part_database(tmp_path, "k", pdb, {"n": 1})
+    back, rep = read_part_database(tmp_path, "k", db45)
+    assert rep == {"n": 1} and back.parts.names == pdb.parts.names
+    for name in ("part_object", "T_obj_part", "n_points", "part_class", "evidence"):
+        np.testing.assert_array_equal(np.asarray(getattr(back, name)), np.asarray(getattr(pdb, name)), err_msg=name)
 
 
 def test_scanned_cube_edges_split_at_corners(db45, scanned):
@@ -169,8 +178,14 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     assert int(info2.obj) == int(ids[b]), (int(info2.obj), np.asarray(info2.top_parts))
     # the recognised object's pose is the origin, where it was scanned
     assert np.linalg.norm(np.asarray(info2.T_world_obj)[:3, 3]) < 0.01
-    # without the part memory the particles are ranked and the memory stays empty
+    # the balanced draws (fitting.balance, traced: the same program) still name it
     import dataclasses
+    n_prog = f._cache_size()
+    bal = dataclasses.replace(SMALL_REC, fitting=dataclasses.replace(SMALL_REC.fitting, balance=1.0))
+    _, info_b = f(part_db, bal, jax.random.key(1), slots, *args)
+    assert f._cache_size() == n_prog
+    assert int(info_b.obj) == int(ids[b]), (int(info_b.obj), np.asarray(info_b.top_parts))
+    # without the part memory the particles are ranked and the memory stays empty
     no_mem = dataclasses.replace(SMALL_REC, part_memory=False)
     s0 = init_slots(no_mem, part_db.part_object.shape[0])
     slots_n, info_n = f(part_db, no_mem, jax.random.key(0), s0, *args)    # part_memory is static: a new program
