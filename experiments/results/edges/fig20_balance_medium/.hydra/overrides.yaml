@@ -1,0 +1,7 @@
+- experiment=fig20
+- scale=medium
+- experiment.n_runs=3
+- experiment.n_steps=10
+- experiment.chunk=3
+- estimator.fitting.balance=1.0
+- estimator.fitting.distinct_weight=1.0
