@@ -257,8 +257,8 @@ def load_part_statistics(part_db, out=None, n_points: int = 160, progress: bool 
     """:func:`with_part_statistics` of ``part_db`` from its cached fit matrix
     (:func:`load_part_fit`). Returns (part_db, a report: classes per object, their total, the
     mean distinctiveness)."""
-    R, T = load_part_fit(part_db, out, n_points, progress)
-    out_db, _ = with_part_statistics(part_db, R, T)
+    R, _ = load_part_fit(part_db, out, n_points, progress)
+    out_db = with_part_statistics(part_db, R)              # the placements are not needed here
     classes = out_db.classes_per_object()
     return out_db, {"classes": classes, "n_classes": int(sum(classes.values())),
                     "mean_distinctiveness": float(np.asarray(out_db.evidence).mean())}
