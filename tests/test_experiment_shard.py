@@ -38,7 +38,8 @@ def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
     chunk of 4, one run per device)."""
     a, b = tmp_path / "one", tmp_path / "four"
     tj.run_experiment(tj.experiment_from_config(SHARD), a, db=db45, progress=False, devices=jax.devices()[:1])
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    flags = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    env = {**os.environ, "XLA_FLAGS": flags, "JAX_PLATFORMS": "cpu"}
     subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(b), json.dumps(SHARD)], env=env,
                    check=True, cwd=ROOT, timeout=1800)
     ta, tb = records_table(a / "runs.csv"), records_table(b / "runs.csv")
