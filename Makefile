@@ -43,9 +43,13 @@ figures: $(STAMP)
 # the bad-input table and the notebooks on the shared tiny configuration. make test-slow: the expensive
 # acceptance checks (all 45 objects, 1 vs 4 devices, the figure commands at scale=small), marked slow.
 # pytest exits 5 when it collects no test: that is not a failure of the suite itself.
+# make test compiles at LLVM's lowest optimisation level: its tiny configuration is compile-bound,
+# and the CPU programs compile much faster while its short runs barely slow down (measured in
+# experiments/results/compile.md). test-slow's paper-sized runs, and users' programs, keep XLA's
+# default. Subprocesses of the tests inherit the flag.
 PYTEST = $(PY) -m pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder
 test: $(STAMP)
-	$(PYTEST) -m "not slow"; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
+	XLA_FLAGS="$(strip $(XLA_FLAGS) --xla_backend_optimization_level=0)" $(PYTEST) -m "not slow"; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
 
 test-slow: $(STAMP)
 	$(PYTEST) -m slow; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc

@@ -11,11 +11,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# The suite is compile-bound: LLVM's lowest optimisation level compiles the CPU programs much
-# faster and the tiny configuration's runs are short, so the suite finishes sooner (measured in
-# experiments/results/compile.md). Users' programs keep XLA's default; subprocesses inherit this.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 # one cache folder for the databases and (under xla/) the compiled programs; subprocesses inherit it
 os.environ.setdefault("TACTILE_JAX_CACHE", str(ROOT / ".cache" / "tactile_jax"))
 
