@@ -30,7 +30,8 @@ Recognition by parts (§5): simulate_parts_run(key, part_db, world, profile, obj
     ``tj.analysis``: the congruence of parts (part_fit_matrix, part_ambiguity, tie_chance);
     ``tj.estimation``: part fitting (Algorithms 2-3, eq. 11-12) and parts_step.
 Metrics (§6.1.3): pose_error (capped at 4 cm, only for the right object), pose_error_symmetric
-    (ADD-S), pose_hit, rate_ci (Wilson), mean_ci (Student t), confusion_matrix.
+    (ADD-S), pose_hit, rate_ci (Wilson), mean_ci (Student t), confusion_matrix,
+    explored_at_first_match (recognition by parts).
 
 Only the names in ``__all__`` are the top-level API; everything else is reached through its
 stage's namespace (``tj.geometry``, ``tj.objects``, ``tj.sensing``, ``tj.exploration``,
@@ -54,7 +55,8 @@ from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
 from .runs import PartsRunConfig, PartsRunResult, RunConfig, RunResult, simulate_parts_run, simulate_run
 from .exploration import PartScanParams, load_part_database
-from .metrics import confusion_matrix, mean_ci, pose_error, pose_error_symmetric, pose_hit, rate_ci
+from .metrics import (confusion_matrix, explored_at_first_match, mean_ci, pose_error, pose_error_symmetric,
+                      pose_hit, rate_ci)
 from .config import ConfigError, from_dict, static_part, to_dict, traced
 from .compile_cache import compilation_cache_dir, enable_compilation_cache
 from .files import FolderBusy
@@ -90,6 +92,7 @@ __all__ = [
     "ConfigError", "from_dict", "to_dict", "static_part", "traced",
     # metrics (§6.1.3)
     "pose_error", "pose_error_symmetric", "pose_hit", "rate_ci", "mean_ci", "confusion_matrix",
+    "explored_at_first_match",
     # the compilation cache
     "compilation_cache_dir", "enable_compilation_cache",
     # the pipeline's stages, as namespaces

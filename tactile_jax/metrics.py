@@ -14,7 +14,8 @@
 * :func:`mean_ci` — a mean with its 95 % Student-t interval over the valid entries (NumPy).
 * :func:`part_recognition_metrics` — Fig. 19's measures of one step of a recognition-by-parts
   run: a correct part among the region's top five (placed or not), and the share of a true part
-  the region covers. JAX, one run.
+  the region covers. JAX, one run. :func:`explored_at_first_match` — over a parts experiment's
+  records, the share of a true part explored when one was first matched (NumPy).
 * :func:`confusion_matrix` — counts of (true object, recognised object), with a last column for
   "no answer" (object −1) (NumPy).
 
@@ -230,6 +231,26 @@ def confusion_matrix(obj_true, obj_est, n_objects: int) -> np.ndarray:
     c = np.zeros((n_objects, n_objects + 1), np.int64)
     np.add.at(c, (t, np.where(e < 0, n_objects, e)), 1)
     return c
+
+
+def explored_at_first_match(part_top5, explored):
+    """Issue 24's measure of whether exploration finishes a part: for each run (rows of the
+    (runs, steps) arrays of a parts experiment's records), the share of a true part explored
+    (``explored``, Fig. 19 right) at the first step whose largest region has a correct part in its
+    top five (``part_top5``, Fig. 19 left), and that step (1-based).
+
+    Returns (share (runs,) float, step (runs,) int); a run that never matched has step 0 and
+    share 0 (this module returns no NaN: ``step > 0`` is the validity mask).
+    """
+    top5 = np.asarray(part_top5, bool)
+    ex = np.asarray(explored, float)
+    if top5.ndim != 2 or ex.shape != top5.shape:
+        raise ValueError(f"explored_at_first_match: part_top5 {top5.shape} and explored {ex.shape} must "
+                         "both be (runs, steps)")
+    matched = top5.any(1)
+    first = np.argmax(top5, axis=1)
+    share = np.where(matched, ex[np.arange(len(ex)), first], 0.0)
+    return share, np.where(matched, first + 1, 0)
 
 
 def part_recognition_metrics(obj: jax.Array, T_world_obj: jax.Array, top_parts: jax.Array,

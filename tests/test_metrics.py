@@ -184,3 +184,20 @@ def test_strided_adds_is_exact_on_its_sample_and_close_to_the_full_mean(db45, rn
         assert abs(es[i] - exact) <= max(0.03 * exact, 2e-5), (db45.names[i], es[i], exact)
         rel.append(abs(es[i] - exact) / exact)
     assert max(rel) > 0                                   # the sample is a sample for the large ones
+
+
+def test_explored_at_first_match_against_a_loop(rng):
+    """The share explored at each run's first matched step, by a plain loop over runs and steps;
+    a run that never matched has step 0 (the validity mask) and share 0, never NaN."""
+    from tactile_jax.metrics import explored_at_first_match
+    top5 = rng.random((40, 12)) < 0.15
+    top5[3] = False
+    explored = rng.random((40, 12))
+    share, step = explored_at_first_match(top5, explored)
+    for i in range(40):
+        hits = [s for s in range(12) if top5[i, s]]
+        assert step[i] == (hits[0] + 1 if hits else 0)
+        assert share[i] == (explored[i, hits[0]] if hits else 0.0)
+    assert step[3] == 0 and np.isfinite(share).all()
+    with pytest.raises(ValueError, match=r"part_top5 \(40, 12\) and explored \(40, 11\)"):
+        explored_at_first_match(top5, explored[:, :11])

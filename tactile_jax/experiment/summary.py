@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import write_atomic, write_json_atomic, write_text_atomic
-from ..metrics import POSE_ERROR_CAP, confusion_matrix, mean_ci, rate_ci
+from ..metrics import POSE_ERROR_CAP, confusion_matrix, explored_at_first_match, mean_ci, rate_ci
 from .records import RECORD_COLUMNS, read_manifest, read_records
 
 
@@ -72,9 +72,15 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                     i, s_ = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
                     top5[i, s_], expl[i, s_] = r["part_top5"] == "1", float(r["explored"])
                 pr, ex = rate_ci(top5, axis=0), mean_ci(expl, np.ones_like(top5), axis=0, bounds=(0.0, 1.0))
+                first_share, first_step = explored_at_first_match(top5, expl)
+                fm = mean_ci(first_share, first_step > 0, bounds=(0.0, 1.0))
                 part = {"part_rate": pr.value.tolist(), "part_rate_lo": pr.lo.tolist(),
                         "part_rate_hi": pr.hi.tolist(), "explored": ex.value.tolist(),
-                        "explored_lo": ex.lo.tolist(), "explored_hi": ex.hi.tolist()}
+                        "explored_lo": ex.lo.tolist(), "explored_hi": ex.hi.tolist(),
+                        # issue 24: how much of a true part had been explored when one was first matched
+                        "explored_at_first_match": [float(fm.value), float(fm.lo), float(fm.hi)],
+                        "runs_matched": int((first_step > 0).sum()),
+                        "first_match_step": float(np.median(first_step[first_step > 0])) if (first_step > 0).any() else None}
             diag = {}
             if not np.isnan(s_true).any():
                 # a wrong answer: search failure where the truth scores higher, else model failure
@@ -161,6 +167,16 @@ def _summary_md(summary: dict, exp: dict) -> str:
                 lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(
                     f"{g['part_rate'][s - 1]:.2f} [{g['part_rate_lo'][s - 1]:.2f}, {g['part_rate_hi'][s - 1]:.2f}]"
                     f" / {g['explored'][s - 1]:.2f}" for s in steps) + " |")
+        lines += ["", "When a correct part was first among the top five (per run): the share of that true part "
+                  "explored then [95 % interval over the runs that matched], and the median step.", "",
+                  "| variant | object | runs matched | explored at first match | median step |",
+                  "|---|---|---:|---:|---:|"]
+        for g in summary["groups"]:
+            if "explored_at_first_match" in g:
+                m, lo, hi = g["explored_at_first_match"]
+                cell = f"{m:.2f} [{lo:.2f}, {hi:.2f}]" if g["runs_matched"] else "—"
+                step = f"{g['first_match_step']:g}" if g["first_match_step"] is not None else "—"
+                lines.append(f"| {g['variant']} | {g['object']} | {g['runs_matched']} of {g['runs']} | {cell} | {step} |")
     diag = [g for g in summary["groups"] if "search_failures" in g]
     if diag:
         lines += ["", "Why runs miss (tactile_jax.estimation.diagnosis): the share of runs whose answer is "
