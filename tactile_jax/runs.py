@@ -25,8 +25,9 @@ from .estimation.part_recognition import PartRecognitionParams, init_slots, part
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .exploration.edge_following import FollowParams, follow_step, init_follow
-from .exploration.edge_scan import PartScanParams, ScanState, command_jump, jump_pose, needs_jump, part_jump
-from .geometry.se3 import check_pose
+from .exploration.edge_scan import (PartScanParams, ScanState, command_jump, finish_jump, jump_pose, needs_jump,
+                                    part_jump)
+from .geometry.se3 import check_pose, inverse
 from .metrics import part_recognition_metrics
 from .sensing.edge_segments import split_at_corners
 from .sensing.fusion import add_points, clearance_at, empty_cloud, free_space_cloud
@@ -169,6 +170,11 @@ class PartsRunConfig:
     cloud (the same settings as the part database's scan); recognition: regions, BRICPPF per
     region, part fitting. explore_recognised: leave a region once part match evaluation accepts
     it, and jump to the best hypothesis's unexplored part (the feedback of Fig. 10).
+    finish_part: when the followed edge ends and its region's match has not passed the quality
+    test, jump to the unexplored side of the region's best part match (the point of it farthest
+    from every contact, :func:`~tactile_jax.exploration.finish_jump`) instead of to a new part:
+    §5's exploration "directed to explore a part until it is successfully recognized". Traced:
+    one compiled program serves both settings. Off by default, as the recorded figures ran.
     """
 
     n_steps: int = 20
@@ -176,6 +182,7 @@ class PartsRunConfig:
     scan: "PartScanParams" = traced_field(None)
     recognition: "PartRecognitionParams" = traced_field(None)
     explore_recognised: bool = True
+    finish_part: bool = traced_field(False)
 
     def __post_init__(self):
         for name, cls in (("follow", FollowParams), ("scan", PartScanParams),
@@ -249,6 +256,15 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         R_j, t_j = part_jump(k_j, st, cloud, T_world_obj, dirs, sp, pi.obj, pi.T_world_obj,
                              part_db.part_object, part_db.T_obj_part, rp.region_radius,
                              config.explore_recognised)
+        # finishing a part (config.finish_part): the edge ended before its region was recognised
+        g = jnp.argmax(on_current)
+        p_g, T_g = pi.top_parts[g, 0], pi.top_T_world_part[g, 0]
+        p0 = jnp.maximum(p_g, 0)
+        use_f, R_f, t_f = finish_jump(cloud, pdb.coarse_points[p0], pdb.coarse_mask[p0], T_g,
+                                      inverse(part_db.T_obj_part[p0]), rp.region_radius, sp.s_obj_max, st.R[:, 0])
+        finish = (config.finish_part & jnp.any(on_current) & ~done_region & ~pi.recognised[g] & pi.region_valid[g]
+                  & (p_g >= 0) & use_f)
+        R_j, t_j = jnp.where(finish, R_f, R_j), jnp.where(finish, t_f, t_j)
         st = command_jump(st, jump, R_j, t_j, sp.s_obj_max)
         # Fig. 19 metrics on the largest region (slot 0)
         top5, top5_placed, explored = part_recognition_metrics(

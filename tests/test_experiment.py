@@ -101,6 +101,11 @@ def test_parts_settings_are_checked():
         tj.experiment_from_config(composed("experiment=fig20", "+estimator.fitting.k_trie=3"))
     with pytest.raises(tj.ConfigError, match=r"db\.parts\.n_step: unknown field"):
         tj.experiment_from_config(composed("experiment=fig20", "+db.parts.n_step=3"))
+    with pytest.raises(tj.ConfigError, match=r"exploration\.finish_part: finishing a part needs exploration\.strategy: edges"):
+        tj.experiment_from_config(composed("+exploration.finish_part=true"))
+    exp = tj.experiment_from_config(composed("experiment=fig20", "exploration.finish_part=true"))
+    assert all(v.run.finish_part for v in exp.variants)
+    assert not any(v.run.finish_part for v in tj.experiment_from_config(composed("experiment=fig20")).variants)
 
 
 def test_estimator_group_carries_the_paper_defaults():

@@ -6,3 +6,5 @@ follow:
   merge_dist: 0.004       # a new edge joins a cumulative edge within this (m)
   stop_compression: 0.0025
   align_iters: 2          # plane fits per press (rotation about the pad's in-plane axes)
+finish_part: false         # true: an edge that ended before its region was recognised sends the next press
+                           # to the unexplored side of the region's best part match (§5), not to a new part

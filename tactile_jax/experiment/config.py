@@ -123,7 +123,8 @@ def sensor_fields() -> tuple[str, ...]:
 
 def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
                          fusion: Mapping | None = None, where: str = "estimator",
-                         follow: Mapping | None = None, scan: "PartScanParams | None" = None):
+                         follow: Mapping | None = None, scan: "PartScanParams | None" = None,
+                         finish_part: bool = False):
     """A :class:`RunConfig` from an ``estimator`` group: ``name`` (bricppf or batch_ransac), an
     optional Batch RANSAC ``case`` (a-d, Fig. 13: sets N and R) and any :class:`BRICPPFParams`
     field (``ransac`` nested). Batch RANSAC alone uses the ``ransac`` fields."""
@@ -135,7 +136,7 @@ def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
     if name == "parts":
         fp = from_dict(FollowParams, follow or {}, "exploration.follow")
         sp = dataclasses.replace(scan or PartScanParams(), follow=fp)
-        return from_dict(PartsRunConfig, dict(n_steps=n_steps, follow=fp, scan=sp,
+        return from_dict(PartsRunConfig, dict(n_steps=n_steps, follow=fp, scan=sp, finish_part=finish_part,
                                               recognition=from_dict(PartRecognitionParams, est, where)), "")
     case = est.pop("case", None)
     if case is not None:
@@ -194,15 +195,21 @@ SensorGroup.__module__ = __name__
 @dataclass(frozen=True)
 class ExplorationGroup:
     """``exploration``: ``strategy`` (random, cone or edges), grasp ``tries`` until an active pad
-    reports contact, and edge following's settings (``follow``, with strategy edges only)."""
+    reports contact, and edge following's settings (``follow``, with strategy edges only);
+    ``finish_part``: recognition by parts goes on exploring a part whose edge ended before its
+    match passed the quality test (:class:`~tactile_jax.PartsRunConfig`, strategy edges only)."""
 
     strategy: str = "random"
     tries: int = 3
     follow: FollowParams | None = None
+    finish_part: bool = False
 
     def __post_init__(self):
         if self.follow is not None and self.strategy != "edges":
             raise ValueError("exploration.follow: edge-following settings need exploration.strategy: edges")
+        if self.finish_part and self.strategy != "edges":
+            raise ValueError("exploration.finish_part: finishing a part needs exploration.strategy: edges "
+                             "(recognition by parts)")
 
 
 @dataclass(frozen=True)
@@ -273,11 +280,12 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
             est = v.estimator or {}
             label = v.label or est.get("name", "bricppf")
             vs.append(Variant(str(label), estimator_run_config(est, *args, f"experiment.variants[{i}].estimator",
-                                                               follow, scan)))
+                                                               follow, scan, explo.finish_part)))
     else:
         est = dict(tree.estimator or {})
         label = est.get("name", "bricppf") + (f" case {est['case']}" if est.get("case") else "")
-        vs = [Variant(label, estimator_run_config(est, *args, follow=follow, scan=scan))]
+        vs = [Variant(label, estimator_run_config(est, *args, follow=follow, scan=scan,
+                                                  finish_part=explo.finish_part))]
     overrides = tuple(sorted((f.name, getattr(sensor, f.name)) for f in dataclasses.fields(sensor)
                              if f.name not in ("profile", "pads") and getattr(sensor, f.name) is not None))
     if not db.folder:

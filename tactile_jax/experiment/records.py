@@ -55,6 +55,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
         for k in ("balance", "distinct_weight"):
             if fit.get(k) == 0.0:
                 fit.pop(k)
+        if run.get("finish_part") is False:           # and exploration.finish_part off (issue 24)
+            run.pop("finish_part")
     return {"format": 1, "experiment": d}
 
 

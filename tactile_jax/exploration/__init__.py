@@ -13,5 +13,5 @@ from .surface_grasp import (GraspPlan, along_z, cone_pad_grasp, line_surface_tar
                             random_pad_grasp, random_surface_targets)
 from .edge_following import (EdgeState, FollowInfo, FollowParams, PadPress, follow_edges, follow_step,
                              init_follow, merge_edges, press, press_aligned)
-from .edge_scan import (PartScanParams, ScanInfo, ScanState, build_part_database, command_jump, jump_pose,
-                        load_part_database, needs_jump, part_jump, scan_by_edges, scan_step)
+from .edge_scan import (PartScanParams, ScanInfo, ScanState, build_part_database, command_jump, finish_jump,
+                        jump_pose, load_part_database, needs_jump, part_jump, scan_by_edges, scan_step)

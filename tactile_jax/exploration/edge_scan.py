@@ -125,6 +125,31 @@ def part_jump(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, 
     return jnp.where(use_part, R_p, R_c), jnp.where(use_part, t_p, t_c)
 
 
+def finish_jump(cloud: ContactCloud, part_coarse_points: jax.Array, part_coarse_mask: jax.Array,
+                T_world_part: jax.Array, T_part_obj: jax.Array, min_gap: jax.Array, s_obj_max: jax.Array,
+                heading: jax.Array):
+    """Where to press next to finish a part (§5: exploration "directed to explore a part until it
+    is successfully recognized"): the point of the matched part (its coarse cloud, placed at
+    ``T_world_part``) farthest from every contact; the pad half ``s_obj_max`` out from it along
+    the line from the part's object centre (``T_world_part @ T_part_obj``), facing it, its x
+    axis near ``heading``.
+
+    Returns (use, R, t): ``use`` is False when every point of the part lies within ``min_gap``
+    of a contact (nothing of it is left to explore) or the cloud is empty.
+    """
+    p_world = part_coarse_points @ T_world_part[:3, :3].T + T_world_part[:3, 3]            # (K, 3)
+    d2 = jnp.sum((p_world[:, None] - cloud.points[None]) ** 2, -1)
+    d = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], d2, jnp.inf), axis=1))                 # (K,)
+    d = jnp.where(part_coarse_mask & jnp.isfinite(d), d, -1.0)
+    k = jnp.argmax(d)
+    use = d[k] > min_gap
+    centre = (T_world_part @ T_part_obj)[:3, 3]
+    out = p_world[k] - centre
+    n = jnp.sqrt(jnp.sum(out ** 2))
+    out = jnp.where(n > 1e-6, out / jnp.where(n > 1e-6, n, 1.0), jnp.array([0.0, 0.0, 1.0]))
+    return use, frame_from_z(-out, heading), p_world[k] + 0.5 * s_obj_max * out
+
+
 def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, params: PartScanParams,
               pad: PadSpec = PAD_324):
     """One scan step: an edge-following step, then a cone jump is commanded if no open end point

@@ -1,14 +1,18 @@
 """The part database (§5.2): scanned by edge following with cone jumps, parts around edges."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 import jax
 import jax.numpy as jnp
 
 import tactile_jax as tj
-from tactile_jax.exploration import PartScanParams, scan_by_edges
+from tactile_jax.exploration import PartScanParams, finish_jump, scan_by_edges
+from tactile_jax.geometry.se3 import inverse
 from tactile_jax.objects import assemble_part_database, parts_from_scan, read_part_database, write_part_database
 
 NAMES = ("cube_6cm", "l_bracket")
@@ -124,6 +128,7 @@ def test_scanned_cube_edges_split_at_corners(db45, scanned):
 from tactile_jax.estimation.part_recognition import (PartRecognitionParams, init_slots, parts_step,
                                                      segment_regions)
 from tactile_jax.estimation.part_fitting import PartFittingParams
+from tactile_jax.sensing.fusion import ContactCloud
 
 SMALL_REC = PartRecognitionParams(
     n_regions=3,
@@ -179,7 +184,6 @@ def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     # the recognised object's pose is the origin, where it was scanned
     assert np.linalg.norm(np.asarray(info2.T_world_obj)[:3, 3]) < 0.01
     # the balanced draws (fitting.balance, traced: the same program) still name it
-    import dataclasses
     n_prog = f._cache_size()
     bal = dataclasses.replace(SMALL_REC, fitting=dataclasses.replace(SMALL_REC.fitting, balance=1.0))
     _, info_b = f(part_db, bal, jax.random.key(1), slots, *args)
@@ -204,10 +208,14 @@ def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     o = jnp.int32(db45.index("l_bracket"))
     T = jnp.asarray(tj.true_poses(0, int(o), 3, 0.05))
     keys = jnp.stack([jax.random.key(3), jax.random.key(4), jax.random.key(5)])
-    run = lambda pdb, w, k, T_: tj.simulate_parts_run(k, pdb, w, tj.GROUND, o, T_, cfg)
-    batch = jax.jit(jax.vmap(run, in_axes=(None, None, 0, 0)))
-    rb = batch(part_db, true45, keys[:2], T[:2])
-    other = batch(part_db, true45, keys[jnp.array([2, 1])], T[jnp.array([2, 1])])   # run 0 replaced
+    run = lambda pdb, w, c, k, T_: tj.simulate_parts_run(k, pdb, w, tj.GROUND, o, T_, c)
+    batch = jax.jit(jax.vmap(run, in_axes=(None, None, None, 0, 0)))
+    rb = batch(part_db, true45, cfg, keys[:2], T[:2])
+    other = batch(part_db, true45, cfg, keys[jnp.array([2, 1])], T[jnp.array([2, 1])])   # run 0 replaced
+    # finishing a part (exploration.finish_part) is traced: the same program, a finite run
+    fin = batch(part_db, true45, dataclasses.replace(cfg, finish_part=True), keys[:2], T[:2])
+    assert batch._cache_size() == 1
+    assert np.isfinite(np.asarray(fin.T_world_obj)).all() and bool(fin.contact.all())
     r1 = jax.tree.map(lambda a: a[1], other)
     for name in ("T_world_obj", "score", "explored"):
         assert np.isfinite(np.asarray(getattr(rb, name), float)).all(), name
@@ -234,7 +242,6 @@ def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
     stored pose, its best particle and its best Batch RANSAC hypothesis (each picked by its own
     score), by eq. 6 on the region's points; a part never proposed stays unseen at −inf; vmap
     over slots equals single calls."""
-    import dataclasses
     from tactile_jax.estimation.batch_ransac import Hypotheses
     from tactile_jax.estimation.part_recognition import update_part_memory
     _, st, _ = scanned
@@ -307,3 +314,46 @@ def test_part_memory_keeps_each_parts_best_pose(part_db, scanned):
     np.testing.assert_allclose(np.asarray(sb[1]), np.asarray(s_out), rtol=1e-6)
     np.testing.assert_array_equal(np.asarray(seenb[0]), np.asarray(seen_out))
     np.testing.assert_allclose(np.asarray(Tb[1]), np.asarray(T_out), atol=1e-6)
+
+
+def test_finish_jump_aims_at_the_part_point_farthest_from_the_contacts(rng):
+    """finish_jump against cKDTree: the masked part point farthest from every contact, the pad
+    half s_obj_max out from it along the line from the part's object centre, facing it; nothing
+    to finish when the contacts cover the part or there are none; vmap equals single calls."""
+    g = np.stack(np.meshgrid(np.linspace(0, 0.05, 10), np.linspace(0, 0.03, 10)), -1).reshape(-1, 2)
+    pts = np.zeros((128, 3), np.float32)
+    pts[:100, :2] = g
+    pmask = np.arange(128) < 100
+    T_wp = np.eye(4, dtype=np.float32)
+    T_wp[:3, :3], T_wp[:3, 3] = Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.05
+    T_op = np.eye(4, dtype=np.float32)
+    T_op[:3, 3] = [0.02, 0.01, 0.04]                        # T_obj_part: the part sits off its object's centre
+    world = pts[:100] @ T_wp[:3, :3].T + T_wp[:3, 3]
+    clouds = []
+    for covered in (g[:, 0] < 0.025, np.ones(100, bool), np.zeros(100, bool)):
+        c = np.zeros((256, 3), np.float32)
+        c[:covered.sum()] = world[covered] + rng.normal(size=(covered.sum(), 3)) * 1e-4
+        clouds.append(ContactCloud(jnp.asarray(c), jnp.asarray((np.arange(256) < covered.sum()).astype(np.float32)),
+                                   jnp.array(False)))
+    T_po = inverse(jnp.asarray(T_op))
+    heading = jnp.asarray([1.0, 0.0, 0.0])
+    f = jax.jit(lambda cl: finish_jump(cl, jnp.asarray(pts), jnp.asarray(pmask), jnp.asarray(T_wp), T_po,
+                                       0.01, 0.08, heading))
+    use, R, t = f(clouds[0])
+    half = clouds[0].points[:int(clouds[0].mask.sum())]
+    d, _ = cKDTree(np.asarray(half)).query(world)
+    centre = (T_wp @ np.linalg.inv(T_op))[:3, 3]                # T_world_obj = T_world_part T_part_obj
+    out = (world - centre) / np.linalg.norm(world - centre, axis=1, keepdims=True)
+    # the far column of the grid ties up to the contacts' 0.1 mm noise: any of the farthest
+    far = np.flatnonzero(d >= d.max() - 5e-4)
+    k = far[np.argmin(np.linalg.norm(world[far] + 0.04 * out[far] - np.asarray(t), axis=1))]
+    assert bool(use) and d[k] > 0.01 and len(far) < 20
+    np.testing.assert_allclose(np.asarray(t), world[k] + 0.04 * out[k], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(R)[:, 2], -out[k], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(R).T @ np.asarray(R), np.eye(3), atol=1e-5)
+    assert not bool(f(clouds[1])[0]) and not bool(f(clouds[2])[0])      # covered / no contacts
+    batch = jax.vmap(f)(jax.tree.map(lambda *a: jnp.stack(a), *clouds))
+    for i, cl in enumerate(clouds):
+        for a, b in zip(batch, f(cl)):
+            np.testing.assert_allclose(np.asarray(a[i]), np.asarray(b), atol=1e-6)
+    assert np.isfinite(np.asarray(batch[1])).all() and np.isfinite(np.asarray(batch[2])).all()
