@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 from pathlib import Path
 from typing import IO, Any, Callable
 
 __all__ = ["write_atomic", "write_text_atomic", "write_json_atomic", "check_writable_dir", "FolderBusy",
-           "folder_lock"]
+           "folder_lock", "set_aside"]
 
 
 def write_atomic(path: str | os.PathLike, write: Callable[[IO], Any], mode: str = "wb") -> Path:
@@ -66,6 +67,21 @@ def _remove_orphans(path: Path) -> None:
         pid = t.name[len(path.name) + 2:-4]
         if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
             t.unlink(missing_ok=True)
+
+
+def set_aside(*paths: str | os.PathLike, what: str, why: object, then: str = "building it again") -> list[Path]:
+    """A cache entry that cannot be used is moved aside, never deleted: each of ``paths`` that
+    exists becomes ``<name>.damaged`` (replacing an older one), with one warning naming ``what``
+    it was, the first path, ``why`` and what happens ``then``. Returns the new paths."""
+    moved = []
+    for p in map(Path, paths):
+        if p.exists():
+            dest = p.with_name(p.name + ".damaged")
+            os.replace(p, dest)
+            moved.append(dest)
+    logging.getLogger("tactile_jax").warning("%s %s cannot be used (%s); moved it to %s and %s", what, Path(paths[0]),
+                                             why, ", ".join(d.name for d in moved) or "nowhere (gone)", then)
+    return moved
 
 
 def check_writable_dir(path: str | os.PathLike, what: str) -> Path:

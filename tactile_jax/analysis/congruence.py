@@ -22,15 +22,22 @@ Fig. 19 would measure if part matching were perfect up to congruence.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 from math import comb
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from ..estimation.icp import icp
 from ..estimation.likelihood import log_contact_likelihood
+from ..files import set_aside, write_atomic
 from ..geometry.se3 import make_pose
+from ..objects.database import default_cache_dir
 
 _FLIPS = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], np.float32)
 _QUARTER_X = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float32)      # 90° about x
@@ -153,8 +160,6 @@ def congruent_classes(residual: np.ndarray, part_object: np.ndarray, tol: float 
     entries of :func:`part_fit_matrix`, since one way alone also holds for a short edge on a
     long one); classes are the connected components of that relation (scipy). Parts of different
     objects are never merged: a class is a shape of one object, placed there once per member."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
 
     po = np.asarray(part_object)
     r = np.asarray(residual)
@@ -201,7 +206,6 @@ def with_part_statistics(part_db, residual: np.ndarray, poses: np.ndarray | None
     (:func:`distinctiveness`) set, from its fit matrix ``residual`` (:func:`part_fit_matrix`).
     With ``poses``, also the class placements (:func:`class_placements`) as a third return
     value; the part database itself keeps each part's own T_obj_part."""
-    import dataclasses
 
     po = np.asarray(part_db.part_object)
     pc = congruent_classes(residual, po, congruent_tol)
@@ -219,13 +223,7 @@ def load_part_fit(part_db, out=None, n_points: int = 160, progress: bool = True)
     ``$TACTILE_JAX_CACHE``), the key a hash of the parts' clouds and ``n_points``. A cache entry
     of the wrong shape, non-finite or unreadable is set aside as ``.damaged`` (nothing is deleted)
     and computed again."""
-    import hashlib
-    import logging
-    import os
-    from pathlib import Path
 
-    from ..files import write_atomic
-    from ..objects.database import default_cache_dir
 
     d = part_db.parts
     P = len(d.names)
@@ -242,9 +240,7 @@ def load_part_fit(part_db, out=None, n_points: int = 160, progress: bool = True)
                 raise ValueError(f"shapes {R.shape}, {T.shape} for {P} parts, or non-finite residuals")
             return R, T
         except Exception as e:
-            os.replace(path, path.with_name(path.name + ".damaged"))
-            logging.getLogger(__name__).warning("part fit cache %s cannot be used (%s); moved it aside "
-                                                "and computing it again", path, e)
+            set_aside(path, what="part fit cache", why=e, then="computing it again")
     if progress:
         print(f"registering every part onto every part ({P * P} pairs) ...", flush=True)
     R, T = part_fit_matrix(part_db, n_points=n_points, progress=progress, poses=True)

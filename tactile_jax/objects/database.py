@@ -41,7 +41,7 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
-from ..files import check_writable_dir, write_atomic, write_json_atomic
+from ..files import check_writable_dir, set_aside, write_atomic, write_json_atomic
 from ..geometry.distance_field import DistanceField, build_distance_field
 from ..geometry.fpfh import FPFH_DIM, fpfh
 from ..geometry.neighbors import radius_neighbors_kdtree
@@ -340,9 +340,7 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
             try:
                 return load_cached(npz)        # a read-only cache that holds the entry is fine
             except ValueError as e:
-                damaged = npz.with_name(npz.name + ".damaged")
-                os.replace(npz, damaged)
-                log.warning("%s; moved it to %s and building the database again", e, damaged)
+                set_aside(npz, what="database cache", why=e, then="building the database again")
         # checked before the build, not at the end of it
         check_writable_dir(out, "the database cache folder ($TACTILE_JAX_CACHE, or --out)")
         return _build(meshes, params, label, key, npz, js, progress)

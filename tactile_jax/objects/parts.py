@@ -22,7 +22,6 @@ import dataclasses
 import hashlib
 import json
 import logging
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,7 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..config import to_dict
-from ..files import write_atomic, write_json_atomic
+from ..files import set_aside, write_atomic, write_json_atomic
 from ..geometry import build_distance_field
 from .database import assemble_arrays, database_from_arrays
 
@@ -202,10 +201,7 @@ def read_part_database(out, key: str, db) -> tuple[PartDatabase, dict] | None:
                             tuple(db.names), jnp.asarray(extra["n_points"]),
                             jnp.arange(P, dtype=jnp.int32), jnp.ones(P, jnp.float32)), meta["report"]
     except Exception as e:          # damaged: set it aside (nothing is deleted) and build again
-        for f in (npz, js):
-            os.replace(f, f.with_name(f.name + ".damaged"))
-        log.warning("part database cache %s cannot be read (%s: %s); moved it to %s.damaged and "
-                    "building it again", npz, type(e).__name__, e, npz.name)
+        set_aside(npz, js, what="part database cache", why=f"{type(e).__name__}: {e}")
         return None
 
 
