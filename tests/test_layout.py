@@ -108,7 +108,7 @@ ROOMS_MAY_IMPORT = {
     "sensing": {"config", "files", "geometry"},
     "estimation": {"config", "files", "geometry"},
     "exploration": {"config", "files", "geometry", "objects", "sensing"},
-    "analysis": {"config", "geometry", "objects", "estimation"},
+    "analysis": {"config", "files", "geometry", "objects", "estimation"},     # files: the part fit cache
     "metrics": {"estimation"},
     "runs": {"config", "geometry", "sensing", "exploration", "estimation", "metrics"},
     "experiment": {"config", "files", "objects", "sensing", "exploration", "estimation", "metrics", "runs"},
