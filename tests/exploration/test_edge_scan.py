@@ -210,12 +210,12 @@ def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     keys = jnp.stack([jax.random.key(3), jax.random.key(4), jax.random.key(5)])
     run = lambda pdb, w, c, k, T_: tj.simulate_parts_run(k, pdb, w, tj.GROUND, o, T_, c)
     batch = jax.jit(jax.vmap(run, in_axes=(None, None, None, 0, 0)))
+    # with exploration.finish_part on (traced: the figure tests of make test-slow run it off in
+    # the same kind of program), so that its jumps run here without a third whole-run call
+    cfg = dataclasses.replace(cfg, finish_part=True)
     rb = batch(part_db, true45, cfg, keys[:2], T[:2])
     other = batch(part_db, true45, cfg, keys[jnp.array([2, 1])], T[jnp.array([2, 1])])   # run 0 replaced
-    # finishing a part (exploration.finish_part) is traced: the same program, a finite run
-    fin = batch(part_db, true45, dataclasses.replace(cfg, finish_part=True), keys[:2], T[:2])
     assert batch._cache_size() == 1
-    assert np.isfinite(np.asarray(fin.T_world_obj)).all() and bool(fin.contact.all())
     r1 = jax.tree.map(lambda a: a[1], other)
     for name in ("T_world_obj", "score", "explored"):
         assert np.isfinite(np.asarray(getattr(rb, name), float)).all(), name
