@@ -160,7 +160,6 @@ def congruent_classes(residual: np.ndarray, part_object: np.ndarray, tol: float 
     entries of :func:`part_fit_matrix`, since one way alone also holds for a short edge on a
     long one); classes are the connected components of that relation (scipy). Parts of different
     objects are never merged: a class is a shape of one object, placed there once per member."""
-
     po = np.asarray(part_object)
     r = np.asarray(residual)
     if r.shape != (len(po), len(po)):
@@ -206,7 +205,6 @@ def with_part_statistics(part_db, residual: np.ndarray, poses: np.ndarray | None
     (:func:`distinctiveness`) set, from its fit matrix ``residual`` (:func:`part_fit_matrix`).
     With ``poses``, also the class placements (:func:`class_placements`) as a third return
     value; the part database itself keeps each part's own T_obj_part."""
-
     po = np.asarray(part_db.part_object)
     pc = congruent_classes(residual, po, congruent_tol)
     e = distinctiveness(residual, po, distinct_tol)
@@ -223,8 +221,6 @@ def load_part_fit(part_db, out=None, n_points: int = 160, progress: bool = True)
     ``$TACTILE_JAX_CACHE``), the key a hash of the parts' clouds and ``n_points``. A cache entry
     of the wrong shape, non-finite or unreadable is set aside as ``.damaged`` (nothing is deleted)
     and computed again."""
-
-
     d = part_db.parts
     P = len(d.names)
     h = hashlib.sha256(b"tactile_jax-partfit-v1")
