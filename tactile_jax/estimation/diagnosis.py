@@ -41,9 +41,11 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
                    max_iter=params.icp_iter, max_translation=params.icp_max_translation,
                    max_rotation=params.icp_max_rotation)
     T_icp = jnp.where(jnp.all(jnp.isfinite(T_icp)), T_icp, T_true)
-    s_true = contact_free_weight(db, params, obj_true, T_icp, pc, mc, obs)
+    # both scores from one copy of the weight in the program (vmapped over the pair): the whole-run
+    # program's compile time follows its size
     answered = obj_answer >= 0
-    s_answer = contact_free_weight(db, params, jnp.maximum(obj_answer, 0), T_answer, pc, mc, obs)
+    s_true, s_answer = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs))(
+        jnp.stack([obj_true, jnp.maximum(obj_answer, 0)]), jnp.stack([T_icp, T_answer]))
     s_answer = jnp.where(answered & jnp.isfinite(s_answer), s_answer, -jnp.inf)
     return jnp.where(jnp.isfinite(s_true), s_true, -jnp.inf), s_answer
 

@@ -202,18 +202,21 @@ def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int):
         k_plan, k_meas = jax.random.split(jax.random.fold_in(key, i))
         return measure_fn(k_meas, plan_fn(k_plan))
 
-    first = attempt(0)
+    # one copy of the measurement in the program: a while loop from an empty placeholder (tries
+    # 0), not a first try followed by a loop (each copy is a full closing and tactile image, and
+    # the program's size is what its compile time follows). Most grasps touch at the first try,
+    # and the later tries then cost nothing; under vmap the loop runs while any run of the batch
+    # still lacks contact.
+    shape = jax.eval_shape(attempt, jnp.asarray(0))
+    empty = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shape)
 
-    # a while loop, not a scan over all tries: most grasps touch at the first try, and the later
-    # tries (each a full closing and tactile image) then cost nothing; under vmap the loop runs
-    # while any run of the batch still lacks contact.
     def cond(carry):
         best, tries = carry
-        return (tries < n_tries) & ~jnp.any(best.valid)
+        return (tries == 0) | ((tries < n_tries) & ~jnp.any(best.valid))
 
     def body(carry):
         _, tries = carry
         return attempt(tries), tries + 1
 
-    best, tries = jax.lax.while_loop(cond, body, (first, jnp.asarray(1)))
+    best, tries = jax.lax.while_loop(cond, body, (empty, jnp.asarray(0)))
     return best, tries
