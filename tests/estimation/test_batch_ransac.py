@@ -9,6 +9,7 @@ from scipy.stats import chisquare
 from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, hashed_choice, prune,
                                                  sample_triplet)
 
+from ..programs import RUN_BOUND
 from .clouds import partial_view
 
 
@@ -64,7 +65,7 @@ def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
         c, m, T, _, _ = partial_view(db45, o, rng, 0.6, M)                 # 40 % of the points
         clouds.append(c), masks.append(m), T_true.append(T)
     run = jax.jit(lambda db, ks, cs, ms: jax.lax.map(lambda a: best(batch_ransac(a[0], db, a[1], a[2], params)),
-                                                     (ks, cs, ms)))
+                                                     (ks, cs, ms)), compiler_options=RUN_BOUND)
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(2), i))(jnp.arange(len(objs)))
     o_est, T_est, _ = map(np.asarray, run(db45, keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
     fine, fmask = np.asarray(db45.fine_points), np.asarray(db45.fine_mask)

@@ -15,6 +15,8 @@ from tactile_jax.exploration import PartScanParams, finish_jump, scan_by_edges
 from tactile_jax.geometry.se3 import inverse
 from tactile_jax.objects import assemble_part_database, parts_from_scan, read_part_database, write_part_database
 
+from ..programs import RUN_BOUND
+
 NAMES = ("cube_6cm", "l_bracket")
 PARAMS = PartScanParams(n_steps=40)
 
@@ -33,7 +35,8 @@ def _sharp_edge_points(mesh, angle=np.radians(30), step=0.001):
 def scanned(db45, true45):
     ids = jnp.asarray([db45.index(n) for n in NAMES], jnp.int32)
     # the geometry is an argument, not a constant folded into the program
-    run = jax.jit(jax.vmap(lambda w, k, o: scan_by_edges(k, w, o, tj.GROUND, PARAMS), in_axes=(None, 0, 0)))
+    run = jax.jit(jax.vmap(lambda w, k, o: scan_by_edges(k, w, o, tj.GROUND, PARAMS), in_axes=(None, 0, 0)),
+                  compiler_options=RUN_BOUND)
     st, info = run(true45, jax.vmap(lambda i: jax.random.fold_in(jax.random.key(0), i))(ids), ids)
     return ids, st, info
 
@@ -209,7 +212,7 @@ def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     T = jnp.asarray(tj.true_poses(0, int(o), 3, 0.05))
     keys = jnp.stack([jax.random.key(3), jax.random.key(4), jax.random.key(5)])
     run = lambda pdb, w, c, k, T_: tj.simulate_parts_run(k, pdb, w, tj.GROUND, o, T_, c)
-    batch = jax.jit(jax.vmap(run, in_axes=(None, None, None, 0, 0)))
+    batch = jax.jit(jax.vmap(run, in_axes=(None, None, None, 0, 0)), compiler_options=RUN_BOUND)
     # with exploration.finish_part on (traced: the figure tests of make test-slow run it off in
     # the same kind of program), so that its jumps run here without a third whole-run call
     cfg = dataclasses.replace(cfg, finish_part=True)
