@@ -1,6 +1,6 @@
 """Command line for the object database.
 
-    python -m tactile_jax.db build --objects paper45          # or --folder PATH
+    python -m tactile_jax.db build --objects paper45          # or --folder PATH, or both (mixed)
     python -m tactile_jax.db info  --objects paper45 --json
     python -m tactile_jax.db show  --objects paper45 --png gallery.png
     python -m tactile_jax.db parts --objects edges20 --scan-steps 300   # the part database (§5.2)
@@ -28,10 +28,11 @@ def _parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    src = common.add_mutually_exclusive_group()
-    src.add_argument("--objects", default="paper45",
-                     help=f"catalog subset: {', '.join(catalog.SUBSETS)} or all (default paper45)")
-    src.add_argument("--folder", type=Path, help="a folder of OBJ/STL/PLY/OFF/GLB meshes instead")
+    common.add_argument("--objects", default=None,
+                        help=f"catalog subset: {', '.join(catalog.SUBSETS)} or all (default paper45, "
+                             "none with --folder; both given: one mixed database)")
+    common.add_argument("--folder", type=Path, help="a folder of OBJ/STL/PLY/OFF/GLB meshes "
+                                                    "(instead of the catalog, or with --objects beside it)")
     common.add_argument("--out", type=Path, default=None,
                         help=f"cache folder (default {default_cache_dir()})")
     common.add_argument("--scale", type=float, default=1.0, help="user meshes: coordinate scale (mm: 0.001)")

@@ -69,7 +69,7 @@ WEIGHTS = {  # make test
            # make test-slow
            "tests/test_experiment_parts.py": 700, "tests/test_experiment_figures.py": 500,
            "tests/test_experiment_fig13.py": 350, "tests/sensing/test_sensing_all_objects.py": 240,
-           "tests/test_experiment_shard.py": 110}
+           "tests/test_experiment_shard.py": 110, "tests/test_experiment_mixed.py": 75}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -149,6 +149,23 @@ def test_command_line_overrides_win_over_the_scale():
     assert exp.n_runs == 3 and exp.n_steps == 3
 
 
+def test_a_folder_beside_the_catalog_subset_is_one_mixed_database(monkeypatch, tmp_path):
+    """``db.folder=PATH`` with the default ``db.objects=paper45`` asks for one mixed database (it
+    used to load the folder alone, dropping the subset without a word); ``db=folder`` keeps the
+    folder alone. What reaches load_database is recorded (the build is tested in
+    tests/objects/test_database.py)."""
+    import tactile_jax.experiment.config as config
+    calls = []
+    monkeypatch.setattr(config, "load_database", lambda objects=None, **kw: calls.append((objects, kw["folder"])))
+    mixed = tj.experiment_from_config(composed("experiment=demo", f"db.folder={tmp_path}"))
+    alone = tj.experiment_from_config(composed("experiment=demo", "db=folder", f"db.folder={tmp_path}"))
+    assert (mixed.db, mixed.db_folder) == ("paper45", str(tmp_path))
+    assert (alone.db, alone.db_folder) == ("folder", str(tmp_path))
+    for exp in (mixed, alone):
+        tj.load_experiment_database(exp, progress=False)
+    assert calls == [("paper45", str(tmp_path)), (None, str(tmp_path))]
+
+
 def test_batch_ransac_case_is_checked():
     with pytest.raises(tj.ConfigError, match=r"estimator\.case: 'e'"):
         tj.experiment_from_config(composed("estimator=batch_ransac", "estimator.case=e"))

@@ -1,4 +1,6 @@
 # A folder of user meshes (OBJ/STL/PLY/OFF/GLB). Set db.folder=/path/to/meshes on the command line.
+# Add db.objects=paper45 (any catalog subset) for one mixed database: the subset's objects, then
+# the folder's (names must be unique; the loading options below apply to the folder's meshes).
 objects: null
 folder: ???
 scale: 1.0            # coordinate scale, e.g. 0.001 for millimetres

@@ -1,6 +1,6 @@
 # The built-in 'paper45' subset of the catalog (tactile_jax.objects.catalog.SUBSETS).
 objects: paper45
-folder: null
+folder: null             # a folder of meshes here adds them: one mixed database
 params:
   fine_res: 0.0025        # fine cloud voxel (m): the cloud contacts are scored against (eq. 5)
   coarse_res: 0.0045      # coarse cloud voxel (m): the feature points

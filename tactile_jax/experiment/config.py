@@ -40,7 +40,8 @@ class ExperimentConfig:
     """A whole experiment (hashable, static). See the module docstring.
 
     name: the experiment (``fig14``); title: the figure's title. db: a catalog subset
-    (``paper45``, ``paper5``, ``edges20``) unless ``db_folder`` names a folder of meshes.
+    (``paper45``, ``paper5``, ``edges20``), or ``folder`` when ``db_folder`` names a folder of
+    meshes alone; a subset with ``db_folder`` is one mixed database (the subset, then the folder).
     profile: ``ground`` or ``underwater``; pads: 72 or 324 sensels; sensor: ``(field, value)``
     pairs that replace real values of that profile (``sensor.sigma_sensel=0.01``: σ_sensel of eq. 2,
     ``sensor.eef_sigma_pos``, ``sensor.gain``, ... any real field of :class:`SensorProfile`). They
@@ -157,7 +158,8 @@ def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
 
 @dataclass(frozen=True)
 class DbGroup:
-    """``db``: a catalog subset (``objects``) or a ``folder`` of meshes with its loading options
+    """``db``: a catalog subset (``objects``), a ``folder`` of meshes, or both (one mixed
+    database: the subset's objects, then the folder's; names unique), with the folder's loading options
     (:class:`~tactile_jax.LoadOptions`: scale, max_extent, max_size, center), the database's
     build ``params``, ``skip_bad`` (leave out meshes that cannot be loaded), and the settings of
     the part database's scan (``parts``, edges20 experiments)."""
@@ -306,8 +308,9 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
 
 def load_experiment_database(exp: ExperimentConfig, progress: bool = True):
     """The database an experiment matches against (built once, then cached)."""
-    if exp.db_folder:
-        return load_database(folder=exp.db_folder, params=exp.db_params, load_options=exp.db_load,
+    if exp.db_folder:          # a folder of meshes, alone or beside a catalog subset (mixed)
+        return load_database(None if exp.db == "folder" else exp.db, folder=exp.db_folder,
+                             params=exp.db_params, load_options=exp.db_load,
                              skip_bad=exp.db_skip_bad, progress=progress)
     return load_database(exp.db, params=exp.db_params, progress=progress)
 

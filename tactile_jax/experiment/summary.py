@@ -20,6 +20,13 @@ def _steps_shown(n_steps: int) -> list[int]:
     return sorted({s for s in (1, 3, 5, 10, 15, 20, 30, 40, n_steps) if s <= n_steps})
 
 
+def _db_label(exp: dict) -> str:
+    """The database an experiment matched against: a subset, a folder, or both (mixed)."""
+    if not exp.get("db_folder"):
+        return exp["db"]
+    return exp["db_folder"] if exp["db"] == "folder" else f"{exp['db']} + {exp['db_folder']}"
+
+
 def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
     """Write ``runs.csv``, ``summary.json``, ``summary.md`` and the figure of an experiment
     directory from its finished records; returns the summary."""
@@ -37,7 +44,7 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
     for r in rows:
         groups.setdefault((r["variant"], r["object"]), []).append(r)
     summary = {"name": exp["name"], "title": exp.get("title", ""), "n_steps": n_steps,
-               "profile": exp["profile"], "db": exp["db_folder"] or exp["db"], "groups": []}
+               "profile": exp["profile"], "db": _db_label(exp), "groups": []}
     for v in [v["label"] for v in exp["variants"]]:
         for name in exp["objects"] + ["all"]:
             sel = [r for r in rows if r["variant"] == v and (name == "all" or r["object"] == name)]

@@ -393,25 +393,45 @@ def load_cached(path: str | os.PathLike) -> ObjectDatabase:
     return database_from_arrays(arrays, meta["names"], _params_from_json(meta["params"]), info)
 
 
-def load_database(objects: str = "paper45", folder: str | os.PathLike | None = None,
+def load_database(objects: str | None = None, folder: str | os.PathLike | None = None,
                   params: DatabaseParams = DatabaseParams(), out: str | os.PathLike | None = None,
                   load_options: LoadOptions = LoadOptions(), skip_bad: bool = False,
                   progress: bool = True, use_cache: bool = True, rebuild: bool = False) -> ObjectDatabase:
     """The database of a catalog subset (``paper45``, ``paper5``, ``edges20``, ``features9``,
-    ``all``) or of a folder of user meshes; built once, then loaded from the cache
-    (``use_cache``, ``rebuild``: see :func:`build_database`)."""
+    ``all``), of a folder of user meshes, or of both; built once, then loaded from the cache
+    (``use_cache``, ``rebuild``: see :func:`build_database`).
+
+    ``objects`` alone (``paper45`` when neither is given): the catalog subset. ``folder`` alone:
+    its meshes (loaded with ``load_options``; ``skip_bad`` leaves out files that cannot be
+    loaded, and the skip report travels in ``db.info``). Both: a mixed database, the subset's
+    objects first (catalog order), then the folder's (by file name); ``load_options`` apply to the
+    folder's meshes only. Names must be unique across the two: a folder file named like a catalog
+    object is refused before anything is built, naming both, since renaming it silently would
+    change which object a run's ``experiment.objects`` means.
+    """
+    if objects is None and folder is None:
+        objects = "paper45"
+    meshes: dict[str, trimesh.Trimesh] = {}
+    labels: list[str] = []
+    if objects is not None:
+        meshes.update(catalog.make_subset(objects))
+        labels.append(objects)
     skipped: list[tuple[str, str]] = []
     if folder is not None:
-        meshes, report = load_folder(folder, load_options, skip_bad=skip_bad)
+        found, report = load_folder(folder, load_options, skip_bad=skip_bad)
         skipped = report.skipped
         for path, reason in skipped:
             log.warning("skipped %s: %s", path, reason)
-        label = Path(folder).resolve().name or "folder"
-    else:
-        meshes = catalog.make_subset(objects)
-        label = objects
-    db = build_database(meshes, params, label=label, out=out, progress=progress, use_cache=use_cache,
-                        rebuild=rebuild)
+        clash = sorted(set(found) & set(meshes))
+        if clash:
+            raise ValueError(
+                f"db: the folder {str(folder)!r} has a mesh named {clash[0]!r}, which is also an object of "
+                f"the catalog subset {objects!r} ({len(clash)} such name(s): {', '.join(clash[:5])}); names must "
+                "be unique in a mixed database: rename the file (its stem is the object's name)")
+        meshes.update(found)
+        labels.append(Path(folder).resolve().name or "folder")
+    db = build_database(meshes, params, label="+".join(labels), out=out, progress=progress,
+                        use_cache=use_cache, rebuild=rebuild)
     if skipped:   # the skip report of this load travels with the database
         db = dataclasses.replace(db, info=tuple(sorted({**dict(db.info), "skipped": tuple(skipped)}.items())))
     return db

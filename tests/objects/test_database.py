@@ -65,7 +65,7 @@ def test_cache_key_depends_on_meshes_and_parameters():
     assert k != dbmod.database_key(moved, tj.DatabaseParams())
 
 
-def test_user_folder_database(tmp_path):
+def test_user_folder_database(tmp_path, db45):
     d = tmp_path / "my meshes"
     d.mkdir()
     trimesh.creation.box((60.0, 30.0, 20.0)).export(d / "block.stl")                  # millimetres
@@ -83,6 +83,26 @@ def test_user_folder_database(tmp_path):
     np.testing.assert_allclose(np.asarray(db.extents[0]), [0.06, 0.03, 0.02], atol=1e-6)
     assert db.summary()["coarse_points"]["ring"] > 50
     assert "my meshes" in dict(db.info)["cache_file"]
+
+    # one mixed database (issue 25): the catalog subset's objects, then the folder's, each object
+    # the same as in a database of its own source (every object's scan is seeded by its name)
+    mixed = tj.load_database("paper5", folder=d, out=tmp_path / "c", progress=False, skip_bad=True,
+                             load_options=tj.LoadOptions(scale=0.001))
+    assert mixed.names == tj.object_names("paper5") + ("block", "ring")
+    assert "paper5+my meshes" in dict(mixed.info)["cache_file"]
+    assert dict(mixed.info)["skipped"] == dict(db.info)["skipped"]
+    for name in mixed.names:
+        ref = db if name in db.names else db45
+        for cloud in ("fine_cloud", "coarse_cloud"):
+            np.testing.assert_array_equal(getattr(mixed, cloud)(mixed.index(name)),
+                                          getattr(ref, cloud)(ref.index(name)), err_msg=f"{name} {cloud}")
+    # a folder mesh named like a catalog object is refused before anything is built
+    clash = tmp_path / "clash"
+    clash.mkdir()
+    trimesh.creation.box((0.03, 0.03, 0.03)).export(clash / "nut.stl")
+    with pytest.raises(ValueError, match=r"'nut'.*also an object of the catalog subset 'paper5'.*rename the file"):
+        tj.load_database("paper5", folder=clash, out=tmp_path / "c2", progress=False)
+    assert not (tmp_path / "c2").exists() or not any((tmp_path / "c2").iterdir())
 
 
 def test_database_is_a_pytree_usable_under_jit(db45):
