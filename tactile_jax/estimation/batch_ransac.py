@@ -155,9 +155,12 @@ def sample_triplet(key: jax.Array, points: jax.Array, ok: jax.Array, min_spacing
     return jnp.stack([i1, i2, i3]), ok.any() & ok2.any() & ok3.any()
 
 
-def prune(feat_matrix: jax.Array, f: jax.Array, w: int) -> jax.Array:
-    """Rows (W,) of the W nearest features to f (33,) in the index (F, 33) (exact, Euclidean)."""
+def prune(feat_matrix: jax.Array, f: jax.Array, w: int, row_ok: jax.Array | None = None) -> jax.Array:
+    """Rows (W,) of the W nearest features to f (33,) in the index (F, 33) (exact, Euclidean),
+    among the rows where ``row_ok`` (F,) holds (all rows if None)."""
     d2 = jnp.sum(feat_matrix * feat_matrix, 1) - 2.0 * feat_matrix @ f
+    if row_ok is not None:
+        d2 = jnp.where(row_ok, d2, jnp.inf)
     return jax.lax.top_k(-d2, w)[1]
 
 
@@ -241,7 +244,9 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
 
     idx, tri_ok = jax.vmap(lambda k: sample_triplet(k, points, feats.interior, spacing))(
         jax.random.split(k_tri, N))                                      # (N, 3), (N,)
-    rows = jax.vmap(jax.vmap(lambda f: prune(db.feat_matrix, f, W)))(feats.features[idx])   # (N, 3, W)
+    # objects marked unknown (db.known, the open-set protocol) are never candidates
+    row_ok = db.known[db.feat_obj]
+    rows = jax.vmap(jax.vmap(lambda f: prune(db.feat_matrix, f, W, row_ok)))(feats.features[idx])   # (N, 3, W)
     # one triplet's R registrations hold R × W candidate masks: chunk the triplets if asked to
     reg = lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol)
     args = (jax.random.split(k_reg, N), rows, idx)
@@ -251,6 +256,8 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
         obj, T, ok = jax.vmap(reg)(args)
     ok = ok & tri_ok[:, None]
     obj, T, ok = obj.reshape(-1), T.reshape(-1, 4, 4), ok.reshape(-1)
+    # fewer than W known rows: the rest of the W are unknown objects' rows, never hypotheses
+    ok = ok & db.known[obj]
     # an invalid sample (no triplet, no consistent partner) may hold a degenerate pose: mask it
     ok = ok & jnp.all(jnp.isfinite(T), axis=(1, 2))
     T = jnp.where(ok[:, None, None], T, jnp.eye(4, dtype=T.dtype))

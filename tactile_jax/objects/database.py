@@ -117,6 +117,11 @@ class ObjectDatabase:
       extents: (O, 3) bounding-box sides of the meshes.
       mesh_vertices: (O, V, 3), mesh_faces: (O, T, 3) int32 padded with zeros;
         mesh_n_vertices, mesh_n_faces: (O,) int32 counts — the true geometry, for sensing.
+      known: (O,) bool, the objects an estimator may answer (all by default). An object marked
+        unknown (:meth:`without`) stays in every array, so the simulator can still touch it and a
+        run program compiled for this database serves it unchanged (the mask is data), but Batch
+        RANSAC never proposes it, so no BRICPPF particle is ever of it: the database as if the
+        object had not been scanned, for the open-set protocol (leave-one-out).
     Static metadata: names, params, info (build statistics).
     """
 
@@ -139,10 +144,28 @@ class ObjectDatabase:
     names: tuple[str, ...] = dataclasses.field(metadata=dict(static=True))
     params: DatabaseParams = dataclasses.field(metadata=dict(static=True))
     info: tuple = dataclasses.field(default=(), metadata=dict(static=True))
+    known: jax.Array | None = None
+
+    def __post_init__(self):
+        if self.known is None:      # every object answerable; a traced value passes untouched
+            object.__setattr__(self, "known", jnp.ones(len(self.names), bool))
 
     @property
     def n_objects(self) -> int:
         return len(self.names)
+
+    def without(self, *names: str) -> "ObjectDatabase":
+        """This database with the objects ``names`` marked unknown (see ``known``); the others keep
+        their mark. Each name must be one of this database's (a typo would silently leave the
+        object answerable, so it raises :class:`KeyError` naming the known ones)."""
+        idx = [self.index(n) for n in names]
+        return dataclasses.replace(self, known=jnp.asarray(self.known).at[jnp.asarray(idx, int)].set(False)
+                                   if idx else self.known)
+
+    def known_names(self) -> tuple[str, ...]:
+        """The names of the objects an estimator may answer."""
+        k = np.asarray(self.known)
+        return tuple(n for n, ok in zip(self.names, k) if ok)
 
     def index(self, name: str) -> int:
         """Object id of ``name``."""

@@ -21,6 +21,12 @@ def test_prune_is_exact_top_w(db45, rng):
     d = ((F - f) ** 2).sum(1)
     # same set up to ties at the boundary, in float32
     assert np.abs(np.sort(d[got]) - np.sort(d[want])).max() < 1e-2 * d[want].max()
+    # rows of objects marked unknown (the open-set protocol) are never among the W
+    row_ok = np.asarray(db45.without("mug", "pitcher").known)[np.asarray(db45.feat_obj)]
+    got = np.asarray(jax.jit(prune, static_argnums=2)(db45.feat_matrix, jnp.asarray(f), 300, jnp.asarray(row_ok)))
+    want = np.flatnonzero(row_ok)[np.argsort(d[row_ok])[:300]]
+    assert row_ok[got].all()
+    assert np.abs(np.sort(d[got]) - np.sort(d[want])).max() < 1e-2 * d[want].max()
 
 
 def test_hashed_choice_is_uniform_over_the_true_entries(rng):

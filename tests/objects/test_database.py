@@ -113,3 +113,27 @@ def test_database_is_a_pytree_usable_under_jit(db45):
     assert int(n_valid(db45, 3)) == db45.summary()["coarse_points"][db45.names[3]]
     leaves = jax.tree_util.tree_leaves(db45)
     assert all(isinstance(x, jax.Array) for x in leaves)
+
+
+def test_objects_marked_unknown_keep_their_arrays_and_the_program(db45):
+    """db.without (the open-set protocol): the marked objects are unknown, the rest keep their
+    mark, every array is the same object, and a jitted function of the database is not traced
+    again (the mark is data). A name not in the database raises, naming it."""
+    wo = db45.without("mug", "pitcher")
+    k = np.asarray(wo.known)
+    assert k.dtype == bool and k.shape == (db45.n_objects,) and np.asarray(db45.known).all()
+    assert not k[db45.index("mug")] and not k[db45.index("pitcher")] and k.sum() == db45.n_objects - 2
+    assert set(wo.known_names()) == set(db45.names) - {"mug", "pitcher"}
+    assert not np.asarray(wo.without("cup").known)[[db45.index("mug"), db45.index("cup")]].any()
+    assert wo.fine_points is db45.fine_points and wo.field is db45.field
+    traces = []
+
+    @jax.jit
+    def n_known(db):
+        traces.append(1)
+        return jnp.sum(db.known)
+
+    assert int(n_known(db45)) == db45.n_objects and int(n_known(wo)) == db45.n_objects - 2
+    assert len(traces) == 1
+    with pytest.raises(KeyError, match="'mugg' is not in this database"):
+        db45.without("mugg")
