@@ -9,6 +9,7 @@ defaults:
   - sensor: ground
   - exploration: random
   - estimator: bricppf
+  - open_set: default  # before experiment: an experiment file may set experiment.open_set
   - experiment: demo
   - scale: paper       # or small: 2 runs x 3 steps, minutes on a laptop CPU
   - free_space: paper  # or certified (issue 23): conf/free_space/certified.yaml

@@ -55,12 +55,12 @@ from .estimation import init as bricppf_init
 from .estimation import step as bricppf_step
 from .runs import PartsRunConfig, PartsRunResult, RunConfig, RunResult, simulate_parts_run, simulate_run
 from .exploration import PartScanParams, load_part_database
-from .metrics import (confusion_matrix, explored_at_first_match, mean_ci, pose_error, pose_error_symmetric,
-                      pose_hit, rate_ci)
+from .metrics import (auroc, confusion_matrix, explored_at_first_match, mean_ci, pose_error, pose_error_symmetric,
+                      pose_hit, rate_ci, threshold_at_rate)
 from .config import ConfigError, from_dict, static_part, to_dict, traced
 from .compile_cache import compilation_cache_dir, enable_compilation_cache
 from .files import FolderBusy
-from .experiment import (ExperimentConfig, RecordError, Variant, combine_summaries,
+from .experiment import (ExperimentConfig, OpenSetConfig, RecordError, Variant, combine_summaries,
                          experiment_from_config, load_experiment_database, read_records, run_experiment,
                          run_program_stats, summarise, true_poses)
 
@@ -85,14 +85,14 @@ __all__ = [
     "simulate_run", "RunConfig", "RunResult", "simulate_parts_run", "PartsRunConfig", "PartsRunResult",
     "PartScanParams", "load_part_database",
     # experiments
-    "experiment_from_config", "run_experiment", "ExperimentConfig", "Variant", "summarise",
+    "experiment_from_config", "run_experiment", "ExperimentConfig", "Variant", "OpenSetConfig", "summarise",
     "combine_summaries", "read_records", "load_experiment_database", "true_poses", "run_program_stats",
     "RecordError", "FolderBusy",
     # configuration
     "ConfigError", "from_dict", "to_dict", "static_part", "traced",
     # metrics (§6.1.3)
     "pose_error", "pose_error_symmetric", "pose_hit", "rate_ci", "mean_ci", "confusion_matrix",
-    "explored_at_first_match",
+    "explored_at_first_match", "auroc", "threshold_at_rate",
     # the compilation cache
     "compilation_cache_dir", "enable_compilation_cache",
     # the pipeline's stages, as namespaces

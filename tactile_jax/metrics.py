@@ -18,6 +18,8 @@
   records, the share of a true part explored when one was first matched (NumPy).
 * :func:`confusion_matrix` — counts of (true object, recognised object), with a last column for
   "no answer" (object −1) (NumPy).
+* :func:`auroc`, :func:`threshold_at_rate` — how well a score separates objects not in the
+  database from known ones, and a threshold chosen on known objects alone (NumPy; issue 25).
 
 Errors are in metres. Nothing returns NaN: an undefined error comes with ``valid = False`` and the
 value 0, and an empty set gives a rate or mean of 0 with ``n = 0``.
@@ -231,6 +233,37 @@ def confusion_matrix(obj_true, obj_est, n_objects: int) -> np.ndarray:
     c = np.zeros((n_objects, n_objects + 1), np.int64)
     np.add.at(c, (t, np.where(e < 0, n_objects, e)), 1)
     return c
+
+
+def auroc(score_negative, score_positive) -> float:
+    """The area under the ROC curve of a score meant to be higher for positives (NumPy): the
+    probability that a random positive scores above a random negative, ties counted half (the
+    Mann-Whitney U over n_neg · n_pos). ``inf`` is a valid score (an answer-less step's fit
+    residual); NaN is refused. 0.5 is chance; an empty side raises ValueError."""
+    neg = np.asarray(score_negative, float).ravel()
+    pos = np.asarray(score_positive, float).ravel()
+    if not neg.size or not pos.size:
+        raise ValueError(f"auroc: need scores of both sides, got {neg.size} negative and {pos.size} positive")
+    if np.isnan(neg).any() or np.isnan(pos).any():
+        raise ValueError("auroc: a score is NaN")
+    neg = np.sort(neg)
+    below = np.searchsorted(neg, pos, side="left")          # negatives strictly under each positive
+    ties = np.searchsorted(neg, pos, side="right") - below
+    return float((below.sum() + 0.5 * ties.sum()) / (neg.size * pos.size))
+
+
+def threshold_at_rate(score_negative, max_rate: float) -> float:
+    """The smallest threshold τ with at most ``max_rate`` of the negatives scoring above it (a
+    decision "positive if score > τ" chosen on negatives alone, NumPy): the negatives' order
+    statistic at rank ⌈(1 − max_rate)·n⌉. Infinite negatives (answer-less steps) are counted: they
+    are always above τ, and if they alone exceed max_rate τ is +inf."""
+    neg = np.sort(np.asarray(score_negative, float).ravel())
+    if not neg.size:
+        raise ValueError("threshold_at_rate: no negative score to choose a threshold on")
+    if not 0.0 <= max_rate < 1.0:
+        raise ValueError(f"threshold_at_rate: max_rate must lie in [0, 1), got {max_rate}")
+    k = int(np.ceil((1.0 - max_rate) * neg.size)) - 1         # at most floor(max_rate · n) above
+    return float(neg[max(k, 0)])
 
 
 def explored_at_first_match(part_top5, explored):

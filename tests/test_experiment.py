@@ -132,6 +132,11 @@ def test_estimator_group_carries_the_paper_defaults():
     ("+fusion.cloud_cap=3", r"fusion\.cloud_cap: unknown field of FusionConfig"),
     ("+colour=red", r"colour: unknown field of ConfigTree"),
     ("db.params.fine_res=-1", r"db\.params\.fine_res: must be positive"),
+    # the open-set protocol (issue 25)
+    ("experiment.open_set.threshold_mm=0", r"experiment\.open_set\.threshold_mm"),
+    ("experiment.open_set.unknown=[mugg]", r"experiment\.open_set\.unknown: 'mugg' is not in the 'paper45'"),
+    ("experiment.open_set.unknown_folder=true", r"unknown_folder: .*no db\.folder is given"),
+    ("+experiment.open_set.leave_two_out=true", r"experiment\.open_set\.leave_two_out: unknown field"),
 ])
 def test_bad_values_fail_at_start_naming_the_field(override, message):
     with pytest.raises(tj.ConfigError, match=message):
@@ -155,6 +160,8 @@ def test_a_folder_beside_the_catalog_subset_is_one_mixed_database(monkeypatch, t
     folder alone. What reaches load_database is recorded (the build is tested in
     tests/objects/test_database.py)."""
     import tactile_jax.experiment.config as config
+    for n in ("pitcher", "cuboid", "sphere", "nut"):     # the demo's objects, as the folder's own
+        (tmp_path / f"{n}.stl").write_text("")
     calls = []
     monkeypatch.setattr(config, "load_database", lambda objects=None, **kw: calls.append((objects, kw["folder"])))
     mixed = tj.experiment_from_config(composed("experiment=demo", f"db.folder={tmp_path}"))
@@ -164,6 +171,32 @@ def test_a_folder_beside_the_catalog_subset_is_one_mixed_database(monkeypatch, t
     for exp in (mixed, alone):
         tj.load_experiment_database(exp, progress=False)
     assert calls == [("paper45", str(tmp_path)), (None, str(tmp_path))]
+
+
+def test_leave_one_out_runs_every_variant_twice_and_parts_refuse_the_protocol():
+    exp = tj.experiment_from_config(composed("experiment=demo", "experiment.open_set.leave_one_out=true"))
+    assert [(v.label, v.leave_out) for v in exp.variants] == [("bricppf", False), ("bricppf · left out", True)]
+    assert exp.variants[0].run == exp.variants[1].run          # one program serves both
+    assert not any(v.leave_out for v in tj.experiment_from_config(composed("experiment=demo")).variants)
+    with pytest.raises(tj.ConfigError, match="recognition by parts matches a part database"):
+        tj.experiment_from_config(composed("experiment=fig20", "experiment.open_set.leave_one_out=true"))
+
+
+def test_the_open_set_experiment_composes(tmp_path):
+    """conf/experiment/open_set.yaml: paper45 beside a folder (pybullet's objects), the folder's
+    objects unknown, every catalog object also left out; the folder must be given."""
+    for i in range(20):          # the fetched meshes' names (the files are not read here)
+        (tmp_path / f"random_{i:03d}.stl").write_text("")
+    exp = tj.experiment_from_config(composed("experiment=open_set", f"db.folder={tmp_path}"))
+    assert (exp.db, exp.db_folder, exp.profile) == ("paper45", str(tmp_path), "ground")
+    assert exp.open_set.unknown_folder and exp.open_set.leave_one_out and len(exp.variants) == 2
+    assert set(tj.object_names("paper45")) <= set(exp.objects) and "random_000" in exp.objects
+    with pytest.raises(tj.ConfigError, match=r"no db\.folder is given \(add db\.folder="):
+        tj.experiment_from_config(composed("experiment=open_set"))
+    # an object neither in the subset nor among the folder's files: refused before any loading
+    (tmp_path / "random_019.stl").unlink()
+    with pytest.raises(tj.ConfigError, match=r"experiment\.objects: 'random_019' is not in the paper45 \+ "):
+        tj.experiment_from_config(composed("experiment=open_set", f"db.folder={tmp_path}"))
 
 
 def test_batch_ransac_case_is_checked():
@@ -291,6 +324,47 @@ def test_a_run_with_1cm_sensel_noise_stays_finite(tiny_run, db45, tmp_path):
     assert not np.isnan(z["score"]).any() and not (z["score"] == np.inf).any()
     assert ((z["obj"] >= -1) & (z["obj"] < db45.n_objects)).all()
     assert np.isfinite(z["pose_error"]).all() and np.isfinite(z["adds"]).all()
+
+
+def test_objects_left_out_or_unknown_are_never_answered_on_the_same_program(tiny_run, db45, tmp_path):
+    """The open-set protocol (issue 25) on the tiny experiment's BRICPPF program: the pitcher's
+    runs as given and with the pitcher left out of the database, and the mug marked unknown
+    in every run. The mark is data: no new program. A left-out or unknown object is never answered;
+    the runs with the pitcher present are those of the tiny experiment, row for row; and the
+    summary reports each group's fit residual and unknown rate."""
+    import dataclasses
+    exp, out0, *_ = tiny_run
+    v = exp.variants[0]
+    opened = dataclasses.replace(
+        exp, objects=("pitcher", "mug"), n_runs=2,
+        variants=(v, tj.Variant(v.label + " · left out", v.run, leave_out=True)),
+        open_set=tj.OpenSetConfig(threshold_mm=3.0, unknown=("mug",)))
+    before = tj.run_program_stats()
+    out = tj.run_experiment(opened, tmp_path, db=db45, progress=False, plot=False)
+    assert tj.run_program_stats()["programs"] == before["programs"]
+    rows = records_table(out / "runs.csv")
+    left = [r for r in rows if r["variant"].endswith("left out") and r["object"] == "pitcher"]
+    assert left and all(r["answer"] != "pitcher" for r in left)
+    assert all(r["answer"] != "mug" for r in rows)
+    old = {(r["run"], r["step"]): r for r in records_table(out0 / "runs.csv")
+           if r["variant"] == v.label and r["object"] == "pitcher" and int(r["run"]) < 2}
+    kept = [r for r in rows if r["variant"] == v.label and r["object"] == "pitcher"]
+    assert len(kept) == len(old) and all(r == old[(r["run"], r["step"])] for r in kept)
+    for r in rows:              # the fit residual: finite with an answer, inf without
+        assert (float(r["fit_mm"]) < np.inf) == (r["answer"] != ""), r
+    for p in (out / "records").glob("*.npz"):
+        z = np.load(p)
+        assert not z["known"][db45.index("mug")] and z["known"].sum() >= db45.n_objects - 2
+        if p.name.split("__")[1] == "pitcher":       # known, except where its runs leave it out
+            assert z["known"][db45.index("pitcher")] == ("left-out" not in p.name)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["unknown_threshold_mm"] == 3.0
+    for g in s["groups"]:
+        fit = [r for r in rows if r["variant"] == g["variant"] and g["object"] in ("all", r["object"])]
+        for step in range(1, opened.n_steps + 1):
+            at = [float(r["fit_mm"]) for r in fit if int(r["step"]) == step]
+            assert g["unknown_rate"][step - 1] == pytest.approx(np.mean(np.asarray(at) > 3.0))
+    assert "Not in the database?" in (out / "summary.md").read_text()
 
 
 def test_a_recomputed_chunk_is_identical(tiny_run, db45):

@@ -8,6 +8,7 @@ from scipy import stats
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+import tactile_jax as tj
 from tactile_jax.metrics import (POSE_ERROR_CAP, confusion_matrix, mean_ci, pose_error,
                                  pose_error_symmetric, pose_hit, rate_ci)
 
@@ -201,3 +202,36 @@ def test_explored_at_first_match_against_a_loop(rng):
     assert step[3] == 0 and np.isfinite(share).all()
     with pytest.raises(ValueError, match=r"part_top5 \(40, 12\) and explored \(40, 11\)"):
         explored_at_first_match(top5, explored[:, :11])
+
+
+def test_auroc_is_mann_whitney_u_and_counts_ties_and_inf(rng):
+    """The open-set score's AUROC (issue 25) against scipy's Mann-Whitney U / (n_neg · n_pos),
+    with ties (rounded scores) and answer-less steps (inf) on both sides."""
+    from scipy.stats import mannwhitneyu
+    neg = np.round(rng.normal(1.0, 0.5, 300), 1)
+    pos = np.round(rng.normal(1.8, 0.7, 200), 1)
+    neg[:5], pos[:9] = np.inf, np.inf
+    u = mannwhitneyu(pos, neg, alternative="two-sided", method="asymptotic").statistic
+    assert tj.auroc(neg, pos) == pytest.approx(u / (neg.size * pos.size), abs=1e-12)
+    assert tj.auroc([0, 1], [2, 3]) == 1.0 and tj.auroc([2, 3], [0, 1]) == 0.0 and tj.auroc([1], [1]) == 0.5
+    with pytest.raises(ValueError, match="both sides"):
+        tj.auroc([], [1.0])
+    with pytest.raises(ValueError, match="NaN"):
+        tj.auroc([np.nan], [1.0])
+
+
+def test_threshold_at_rate_calls_at_most_that_share_of_negatives_positive(rng):
+    """The threshold chosen on known objects alone: at most max_rate of them lie above it, and
+    no lower threshold keeps that (against a brute-force search over the scores)."""
+    for n in (1, 7, 20, 101, 400):
+        neg = rng.gamma(2.0, 1.0, n)
+        if n > 20:
+            neg[:3] = np.inf                         # answer-less steps are always "above"
+        for rate in (0.0, 0.05, 0.2):
+            tau = tj.threshold_at_rate(neg, rate)
+            assert (neg > tau).mean() <= rate + 1e-12
+            lower = [x for x in np.sort(neg) if x < tau]
+            assert all((neg > x).mean() > rate for x in lower), (n, rate)
+    assert tj.threshold_at_rate([1.0, np.inf], 0.0) == np.inf
+    with pytest.raises(ValueError, match="max_rate"):
+        tj.threshold_at_rate([1.0], 1.0)

@@ -24,17 +24,19 @@ import jax.numpy as jnp
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from .batch_ransac import random_valid_subset
-from .bricppf import BRICPPFParams, Observation, contact_free_weight
+from .bricppf import BRICPPFParams, Observation, contact_and_free_terms, contact_free_weight
 from .icp import icp
 
 
 def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPPFParams, obj_true: jax.Array,
                             T_true: jax.Array, obj_answer: jax.Array, T_answer: jax.Array):
-    """Log weights () of the ICP-polished truth and of the answer, on the same evaluation contacts.
+    """Log weights () of the ICP-polished truth and of the answer, on the same evaluation contacts,
+    and the answer's contact term alone (log eq. 6, the fit quality the open-set decision reads:
+    :func:`fit_residual`).
 
     obj_true, T_true: the true object and T_world_obj; obj_answer, T_answer: the step's answer
     (obj −1: no answer, scored −inf). ``obs``: the step's observation (contacts and PC_free).
-    One run at one step; vmap over runs.
+    One run at one step; vmap over runs. Returns (true, answer, answer_contact).
     """
     pc, mc = random_valid_subset(key, obs.contacts, obs.contact_mask, params.eval_contacts)
     T_icp, _ = icp(db.field, db.fine_points, obj_true, T_true, pc, mc, db.fine_normals,
@@ -44,10 +46,23 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     # both scores from one copy of the weight in the program (vmapped over the pair): the whole-run
     # program's compile time follows its size
     answered = obj_answer >= 0
-    s_true, s_answer = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs))(
+    c, f = jax.vmap(lambda o, T: contact_and_free_terms(db, params, o, T, pc, mc, obs))(
         jnp.stack([obj_true, jnp.maximum(obj_answer, 0)]), jnp.stack([T_icp, T_answer]))
-    s_answer = jnp.where(answered & jnp.isfinite(s_answer), s_answer, -jnp.inf)
-    return jnp.where(jnp.isfinite(s_true), s_true, -jnp.inf), s_answer
+    s_true, s_answer = c + f
+    ok = answered & jnp.isfinite(s_answer)
+    return (jnp.where(jnp.isfinite(s_true), s_true, -jnp.inf), jnp.where(ok, s_answer, -jnp.inf),
+            jnp.where(ok & jnp.isfinite(c[1]), c[1], -jnp.inf))
+
+
+def fit_residual(answer_contact, d_outlier):
+    """The answer's fit residual (m) from its log eq. 6: the RMS distance of the evaluation
+    contacts to the answer's surface, each capped at d_outlier as eq. 5 caps it,
+    d_outlier · sqrt(−log p_cont); +inf without an answer. Unlike the log weight it does not
+    depend on d_outlier's value (below the cap), so one threshold in millimetres reads the same
+    under every estimator setting."""
+    c = jnp.asarray(answer_contact)
+    safe = jnp.where(jnp.isfinite(c), -c, 0.0)
+    return jnp.where(jnp.isfinite(c), d_outlier * jnp.sqrt(jnp.maximum(safe, 0.0)), jnp.inf)
 
 
 def near_truth(db, h_obj: jax.Array, h_T: jax.Array, obj_true: jax.Array, T_true: jax.Array,

@@ -32,7 +32,7 @@ programs, chunks, devices), :mod:`.records` (the folder's files, checked on read
 :mod:`.summary` (tables and figures) and :mod:`.sweeps` (hydra multirun callbacks).
 """
 
-from .config import (PAD_CHOICES, ExperimentConfig, Variant, estimator_run_config, experiment_from_config,
+from .config import (PAD_CHOICES, UNKNOWN_FIT_MM, ExperimentConfig, OpenSetConfig, Variant, estimator_run_config, experiment_from_config,
                      fit_exploration_radius, largest_extent, load_experiment_database, sensor_fields)
 from .records import RECORD_COLUMNS, RecordError, read_chunk, read_records
 from .runner import run_experiment, run_program_stats, true_poses

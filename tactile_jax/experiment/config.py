@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -19,7 +20,7 @@ from ..exploration import FollowParams, PartScanParams
 from ..objects.catalog import object_names
 from ..objects.database import DatabaseParams, load_database
 from ..sensing import PROFILES, SensorProfile
-from ..objects.meshio import LoadOptions
+from ..objects.meshio import MESH_SUFFIXES, LoadOptions
 from ..runs import PartsRunConfig, RunConfig
 from ..sensing.measure import FusionConfig
 
@@ -29,10 +30,60 @@ PAD_CHOICES = (72, 324)
 
 @dataclass(frozen=True)
 class Variant:
-    """One estimator setting of an experiment: a label for tables and plots, and the run config."""
+    """One estimator setting of an experiment: a label for tables and plots, and the run config.
+    leave_out: the run's true object is marked unknown in the database (:meth:`ObjectDatabase.
+    without`), the open-set protocol's leave-one-out (:class:`OpenSetConfig`)."""
 
     label: str
     run: "RunConfig | PartsRunConfig"
+    leave_out: bool = False
+
+
+#: the fit residual (mm) above which an answer is "not in the database", per sensor profile:
+#: chosen on known objects only (the 95th percentile of their residual after 10 grasps, so about
+#: 5 % of known objects are called unknown), measured in experiments/results/open_set.md
+UNKNOWN_FIT_MM = {"ground": None, "underwater": None}
+
+
+@dataclass(frozen=True)
+class OpenSetConfig:
+    """The "not in the database" decision and its protocol (issue 25).
+
+    A step's answer is *unknown* when its fit residual
+    (:func:`~tactile_jax.estimation.diagnosis.fit_residual`: the RMS distance of the contacts to
+    the answer's surface at the answer's pose, eq. 5's distances) exceeds ``threshold_mm``. A
+    known object's contacts lie on its surface up to the sensor's noise once the pose is found;
+    an object that is not in the database leaves contacts that no database object fits, and the
+    more of it is touched the larger the residual. Every summary reports the rate of unknown
+    answers beside top-1.
+
+    threshold_mm: the threshold (mm); None: the sensor profile's calibrated value
+      (:data:`UNKNOWN_FIT_MM`).
+    unknown: database objects no estimator may answer in any run (the database as if they had
+      never been scanned): runs on them ask the open-set question of objects outside the catalog.
+    unknown_folder: every object of ``db.folder`` is unknown (with a catalog subset beside it, a
+      mixed database: the subset is what is known; e.g. pybullet's meshes,
+      :func:`~tactile_jax.objects.fetch_pybullet_objects`).
+    leave_one_out: every variant runs twice on the same runs (keys, poses): as given, and with
+      the run's true object marked unknown, recorded as the variant ``"<label> · left out"``.
+    """
+
+    threshold_mm: float | None = None
+    unknown: tuple[str, ...] = ()
+    unknown_folder: bool = False
+    leave_one_out: bool = False
+
+    def __post_init__(self):
+        if self.threshold_mm is not None:
+            check_number("experiment.open_set.threshold_mm", self.threshold_mm, lo=0, lo_open=True,
+                         why="the fit residual above which an answer is 'not in the database'", error=ConfigError)
+
+    def threshold(self, profile: str) -> float | None:
+        """The threshold in mm: the given one, else the profile's calibrated one (None if none is)."""
+        return self.threshold_mm if self.threshold_mm is not None else UNKNOWN_FIT_MM.get(profile)
+
+
+LEFT_OUT = " · left out"
 
 
 @dataclass(frozen=True)
@@ -69,6 +120,7 @@ class ExperimentConfig:
     db_load: LoadOptions = field(default_factory=LoadOptions)
     db_skip_bad: bool = False
     parts_scan: "PartScanParams | None" = None
+    open_set: OpenSetConfig = field(default_factory=OpenSetConfig)
 
     @property
     def by_parts(self) -> bool:
@@ -98,6 +150,13 @@ class ExperimentConfig:
                      why="the true pose's translation range in metres", error=ConfigError)
         if self.n_runs < 1 or self.chunk < 1:
             raise ConfigError(f"experiment.n_runs and experiment.chunk must be ≥ 1, got {self.n_runs}, {self.chunk}")
+        if self.open_set.unknown_folder and not self.db_folder:
+            raise ConfigError("experiment.open_set.unknown_folder: marks the objects of db.folder unknown, "
+                              "but no db.folder is given")
+        if (self.open_set.unknown or self.open_set.unknown_folder or any(v.leave_out for v in self.variants)) \
+                and self.by_parts:
+            raise ConfigError("experiment.open_set: the open-set protocol marks objects of the object "
+                              "database unknown; recognition by parts matches a part database instead")
         if len({v.run.n_steps for v in self.variants}) != 1:
             raise ConfigError("experiment.variants: all variants must run the same number of steps")
         if self.by_parts:
@@ -115,6 +174,16 @@ class ExperimentConfig:
     def sensor_profile(self):
         """The :class:`SensorProfile` the runs use: ``profile`` with the ``sensor`` overrides."""
         return dataclasses.replace(PROFILES[self.profile], **{k: float(v) for k, v in self.sensor})
+
+
+def unknown_objects(exp: ExperimentConfig, db) -> tuple[str, ...]:
+    """The objects of ``db`` that no run of ``exp`` may answer: ``open_set.unknown``, and with
+    ``open_set.unknown_folder`` every object that is not of the catalog subset (the folder's)."""
+    names = list(exp.open_set.unknown)
+    if exp.open_set.unknown_folder:
+        catalog = set(object_names(exp.db)) if exp.db != "folder" else set()
+        names += [n for n in db.names if n not in catalog and n not in names]
+    return tuple(names)
 
 
 def sensor_fields() -> tuple[str, ...]:
@@ -236,6 +305,7 @@ class ExperimentGroup:
     pose_offset: float = 0.05
     variants: tuple[VariantGroup, ...] | None = None
     paper: tuple[str, ...] = ()
+    open_set: OpenSetConfig = field(default_factory=OpenSetConfig)
 
     def __post_init__(self):
         if self.n_steps < 1:
@@ -288,22 +358,38 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
         label = est.get("name", "bricppf") + (f" case {est['case']}" if est.get("case") else "")
         vs = [Variant(label, estimator_run_config(est, *args, follow=follow, scan=scan,
                                                   finish_part=explo.finish_part))]
+    if exp.open_set.leave_one_out:      # the same runs with the true object present and left out
+        vs = [w for v in vs for w in (v, Variant(v.label + LEFT_OUT, v.run, leave_out=True))]
     overrides = tuple(sorted((f.name, getattr(sensor, f.name)) for f in dataclasses.fields(sensor)
                              if f.name not in ("profile", "pads") and getattr(sensor, f.name) is not None))
-    if not db.folder:
-        try:
-            names = object_names(db.objects)
-        except (KeyError, ValueError) as e:
-            raise ConfigError(f"db.objects: {e}") from None
-        for n in exp.objects:
-            if n not in names:
-                raise ConfigError(f"experiment.objects: {n!r} is not in the {db.objects!r} database")
+    # the database's names, known before anything loads: the subset's, then the folder's file stems
+    # (a file that fails to load later is named then, by run_experiment's own check)
+    try:
+        names = list(object_names(db.objects)) if db.objects else []
+    except (KeyError, ValueError) as e:
+        raise ConfigError(f"db.objects: {e}") from None
+    label = repr(db.objects)
+    if exp.open_set.unknown_folder and not db.folder:
+        raise ConfigError("experiment.open_set.unknown_folder: marks the objects of db.folder unknown, but no "
+                          "db.folder is given (add db.folder=/path/to/meshes)")
+    if db.folder and not Path(db.folder).is_dir():
+        names = None           # loading the folder says what is wrong with it, naming it
+    elif db.folder:
+        folder = Path(db.folder)
+        names += sorted(p.stem for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
+        label = f"{db.objects} + {folder}" if db.objects else repr(str(folder))
+    for n in exp.objects if names is not None else ():
+        if n not in names:
+            raise ConfigError(f"experiment.objects: {n!r} is not in the {label} database")
+    for n in exp.open_set.unknown if names is not None else ():
+        if n not in names:
+            raise ConfigError(f"experiment.open_set.unknown: {n!r} is not in the {label} database")
     return ExperimentConfig(name=exp.name, objects=exp.objects, variants=tuple(vs),
                             db=db.objects or "folder", db_folder=db.folder, profile=sensor.profile,
                             pads=sensor.pads, sensor=overrides, n_runs=exp.n_runs, chunk=exp.chunk,
                             seed=tree.seed, pose_offset=exp.pose_offset, title=exp.title, paper=exp.paper,
                             db_params=db.params, db_load=db_load, db_skip_bad=db.skip_bad,
-                            parts_scan=scan if explo.strategy == "edges" else None)
+                            parts_scan=scan if explo.strategy == "edges" else None, open_set=exp.open_set)
 
 
 def load_experiment_database(exp: ExperimentConfig, progress: bool = True):

@@ -20,10 +20,12 @@ from .config import ExperimentConfig
 
 RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
                   "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile",
-                  "part_top5", "explored", "true_score", "answer_score")
-#: the columns of records written before the diagnosis (true_score, answer_score) existed: they
-#: are read (those two left empty), so that a folder of older results resumes and summarises
-RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-2]
+                  "part_top5", "explored", "true_score", "answer_score", "fit_mm")
+#: the columns of records written before the diagnosis (true_score, answer_score) and before the
+#: open-set fit residual (fit_mm) existed: they are read (the missing ones left empty), so that a
+#: folder of older results resumes and summarises
+RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-3]
+RECORD_COLUMNS_BEFORE_OPEN_SET = RECORD_COLUMNS[:-1]
 
 
 def slug(s: str) -> str:
@@ -39,7 +41,12 @@ def _manifest(exp: ExperimentConfig) -> dict:
             d["db_load"].pop(k)
     # and for the free-space options of issue 23 at their defaults (off): folders written before
     # them resume
+    # and for the open-set protocol (issue 25) at its defaults
+    if d.get("open_set") == {"threshold_mm": None, "unknown": [], "unknown_folder": False, "leave_one_out": False}:
+        d.pop("open_set")
     for v in d.get("variants", []):
+        if v.get("leave_out") is False:
+            v.pop("leave_out")
         run = v.get("run", {})
         fusion, est = run.get("fusion") or {}, run.get("bricppf") or {}
         if fusion.get("approach_free") is False and fusion.get("approach_backoff") == 0.01:
@@ -111,7 +118,7 @@ def read_chunk(csv_path: str | os.PathLike, n_steps: int | None = None) -> list[
         raise RecordError(f"{p}: damaged: not a records file (not UTF-8 text: {e.reason})") from None
     except csv.Error as e:
         raise RecordError(f"{p}: damaged: {e}") from None
-    if header not in (RECORD_COLUMNS, RECORD_COLUMNS_BEFORE_DIAGNOSIS):
+    if header not in (RECORD_COLUMNS, RECORD_COLUMNS_BEFORE_OPEN_SET, RECORD_COLUMNS_BEFORE_DIAGNOSIS):
         raise RecordError(f"{p}: damaged: its header is not the records' columns")
     for i, r in enumerate(rows):
         if None in r or any(v is None for v in r.values()):

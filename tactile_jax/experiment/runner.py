@@ -5,6 +5,7 @@ seed traced), chunks of runs sharded over the local devices, each finished chunk
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 import time
 from pathlib import Path
@@ -17,9 +18,10 @@ import numpy as np
 from ..config import ConfigError, static_part, traced
 from ..files import folder_lock, write_atomic, write_json_atomic
 from ..metrics import ADDS_QUERY_POINTS, pose_error, pose_error_symmetric
+from ..estimation.diagnosis import fit_residual
 from ..estimation.registry import BUILT_IN
 from ..runs import PartsRunConfig, simulate_parts_run, simulate_run
-from .config import ExperimentConfig, fit_exploration_radius, load_experiment_database
+from .config import ExperimentConfig, fit_exploration_radius, load_experiment_database, unknown_objects
 from .records import RECORD_COLUMNS, claim_out_dir, read_records_setting_aside_damaged, slug
 from .summary import summarise
 
@@ -71,8 +73,11 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     static = (static_part(cfg), static_part(profile), gripper.pad, parts and part_db.n_parts)
     cache_key = static + (tuple(mesh.devices.flat),)
     if cache_key not in _RUNNERS:
-        def one(db_, world_, pdb_, cfg_, profile_, base_data, obj, run, T_true):
+        def one(db_, world_, pdb_, cfg_, profile_, base_data, known, obj, run, T_true):
             base = jax.random.wrap_key_data(base_data)    # key data: an exported program takes no typed key
+            # the objects the estimator may answer (the open-set protocol): data, so one program
+            # serves every leave-one-out fold
+            db_ = dataclasses.replace(db_, known=known)
             key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
             if parts:
                 r = simulate_parts_run(key, pdb_, world_, profile_, obj, T_true, cfg_)
@@ -83,7 +88,7 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
                                                                  n_query=ADDS_QUERY_POINTS))(r.obj, r.T_world_obj)
             return r, err, adds, ok
 
-        batched = jax.vmap(one, in_axes=(None,) * 6 + (0, 0, 0))
+        batched = jax.vmap(one, in_axes=(None,) * 7 + (0, 0, 0))
 
         def counted(*a):
             _TRACES[0] += 1                      # Python runs here once per trace
@@ -103,8 +108,11 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     cfg_r, prof_r = jax.device_put(traced(cfg), replicated), jax.device_put(traced(profile), replicated)
     base = jax.device_put(jax.random.key_data(jax.random.key(seed)), replicated)
 
-    def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray):
-        return f(db_r, world_r, pdb_r, cfg_r, prof_r, base,
+    def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray, known: np.ndarray | None = None):
+        """One chunk; ``known`` (O,) bool: the objects the estimator may answer (default the
+        database's own mark, ``db.known``)."""
+        k = jax.device_put(jnp.asarray(db.known if known is None else known, bool), replicated)
+        return f(db_r, world_r, pdb_r, cfg_r, prof_r, base, k,
                  *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
 
     return call
@@ -141,6 +149,10 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
         if n not in db.names:
             raise ConfigError(f"experiment.objects: {n!r} is not in the database {exp.db!r} "
                               f"(it has {', '.join(db.names[:8])}{', ...' if db.n_objects > 8 else ''})")
+    try:        # the objects no run may answer (the open-set protocol's unknowns)
+        known = np.asarray(db.without(*unknown_objects(exp, db)).known)
+    except KeyError as e:
+        raise ConfigError(f"experiment.open_set.unknown: {e.args[0]}") from None
     world = true_geometry_from_database(db)
     gripper = Gripper(PAD_324 if exp.pads == 324 else PAD_72)
     profile = exp.sensor_profile()
@@ -170,15 +182,18 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     todo = []        # chunks of the runs not yet recorded (whatever chunking wrote the others)
     for vi, v in enumerate(exp.variants):
         for name in exp.objects:
+            if v.leave_out and not known[db.index(name)]:
+                continue                # unknown in every run already: leaving it out changes nothing
             left = [r for r in range(exp.n_runs) if (v.label, name, r) not in done]
             for i in range(0, len(left), chunk):
                 todo.append((vi, name, np.asarray(left[i:i + chunk])))
-    total = len(exp.variants) * len(exp.objects) * exp.n_runs
+    total = sum(len(t[2]) for t in todo) + len(done)
     bar = None
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=total, initial=total - sum(len(t[2]) for t in todo), unit="run",
                    desc=exp.name, dynamic_ncols=True)
+    fit_mm_of = lambda c, p: np.asarray(fit_residual(c, p.bricppf.d_outlier)) * 1e3
     runners: dict[int, Any] = {}
     compiled: set = set()
     if max_chunks is not None:
@@ -198,8 +213,11 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
             bar.set_postfix_str(f"{v.label} · {name} · runs {runs[0]}-{runs[-1]}"
                                 + (" (compiling)" if first else ""))
         t0 = time.perf_counter()
-        r, err, adds, ok = runners[vi](np.full(chunk, o, np.int32), pad.astype(np.int32), T_true)
+        known_v = known.copy()
+        known_v[o] &= not v.leave_out
+        r, err, adds, ok = runners[vi](np.full(chunk, o, np.int32), pad.astype(np.int32), T_true, known_v)
         r, err, adds, ok = jax.tree.map(lambda a: np.asarray(a)[:n], (r, err, adds, ok))
+        fit = None if exp.by_parts else fit_mm_of(r.answer_contact, run_cfgs[vi])
         dt = time.perf_counter() - t0
         per = dt / (n * exp.n_steps)
         rows = []
@@ -213,7 +231,8 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
                              int(r.part_top5[i, s]) if exp.by_parts else "",
                              f"{r.explored[i, s]:.4f}" if exp.by_parts else "",
                              "" if exp.by_parts else f"{r.true_score[i, s]:.6g}",
-                             "" if exp.by_parts else f"{r.answer_score[i, s]:.6g}"])
+                             "" if exp.by_parts else f"{r.answer_score[i, s]:.6g}",
+                             "" if exp.by_parts else f"{fit[i, s]:.4f}"])
 
         def write_csv(f):
             w = csv.writer(f)
@@ -225,7 +244,8 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
             T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
             pose_error=err, adds=adds, valid=ok, seconds=dt,
             **({"part_top5": r.part_top5, "part_top5_placed": r.part_top5_placed, "explored": r.explored}
-               if exp.by_parts else {"true_score": r.true_score, "answer_score": r.answer_score})))
+               if exp.by_parts else {"true_score": r.true_score, "answer_score": r.answer_score,
+                                     "answer_contact": r.answer_contact, "fit_mm": fit, "known": known_v})))
         write_atomic(rec_dir / f"{stem}.csv", write_csv, mode="w")   # the csv marks the chunk done
         if bar is not None:
             bar.update(n)

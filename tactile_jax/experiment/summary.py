@@ -13,6 +13,7 @@ import numpy as np
 
 from ..files import write_atomic, write_json_atomic, write_text_atomic
 from ..metrics import POSE_ERROR_CAP, confusion_matrix, explored_at_first_match, mean_ci, rate_ci
+from .config import UNKNOWN_FIT_MM
 from .records import RECORD_COLUMNS, read_manifest, read_records
 
 
@@ -25,6 +26,13 @@ def _db_label(exp: dict) -> str:
     if not exp.get("db_folder"):
         return exp["db"]
     return exp["db_folder"] if exp["db"] == "folder" else f"{exp['db']} + {exp['db_folder']}"
+
+
+def open_set_threshold(exp: dict) -> float | None:
+    """The fit residual (mm) above which an experiment's answers are "not in the database": its
+    ``open_set.threshold_mm``, else the profile's calibrated :data:`~.config.UNKNOWN_FIT_MM`."""
+    t = (exp.get("open_set") or {}).get("threshold_mm")
+    return float(t) if t is not None else UNKNOWN_FIT_MM.get(exp["profile"])
 
 
 def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
@@ -43,8 +51,10 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["variant"], r["object"]), []).append(r)
+    threshold = open_set_threshold(exp)
     summary = {"name": exp["name"], "title": exp.get("title", ""), "n_steps": n_steps,
-               "profile": exp["profile"], "db": _db_label(exp), "groups": []}
+               "profile": exp["profile"], "db": _db_label(exp), "unknown_threshold_mm": threshold,
+               "groups": []}
     for v in [v["label"] for v in exp["variants"]]:
         for name in exp["objects"] + ["all"]:
             sel = [r for r in rows if r["variant"] == v and (name == "all" or r["object"] == name)]
@@ -58,12 +68,15 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
             ok = np.zeros((len(keys), n_steps), bool)
             s_true = np.full((len(keys), n_steps), np.nan)
             s_ans = np.full((len(keys), n_steps), np.nan)
+            fit = np.full((len(keys), n_steps), np.nan)
             sec, sec_compile = [], []
             for r in sel:
                 i, s = idx[(r["object"], int(r["run"]))], int(r["step"]) - 1
                 hit[i, s] = r["correct"] == "1"
                 if r.get("true_score", "") != "":
                     s_true[i, s], s_ans[i, s] = float(r["true_score"]), float(r["answer_score"])
+                if r.get("fit_mm", "") != "":
+                    fit[i, s] = float(r["fit_mm"])
                 if r["pose_error_mm"]:
                     ok[i, s] = True
                     err[i, s], adds[i, s] = float(r["pose_error_mm"]), float(r["adds_mm"])
@@ -94,6 +107,14 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 search = ~hit & (s_true > s_ans)
                 diag = {"search_failures": search.mean(0).tolist(),
                         "model_failures": (~hit & ~search).mean(0).tolist()}
+            open_set = {}
+            if not np.isnan(fit).any():
+                # issue 25: the answer's fit residual, and the rate of "not in the database" answers
+                med = np.median(fit, 0)
+                open_set = {"fit_mm": [float(x) if np.isfinite(x) else None for x in med]}
+                if threshold is not None:
+                    u = rate_ci(fit > threshold, axis=0)
+                    open_set.update(unknown_rate=u.value.tolist(), unknown_lo=u.lo.tolist(), unknown_hi=u.hi.tolist())
             summary["groups"].append({
                 "variant": v, "object": name, "runs": len(keys),
                 "rate": rate.value.tolist(), "rate_lo": rate.lo.tolist(), "rate_hi": rate.hi.tolist(),
@@ -102,7 +123,7 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 "adds_mm": pa.value.tolist(), "adds_lo": pa.lo.tolist(), "adds_hi": pa.hi.tolist(),
                 "sec_per_run_step": float(np.median(sec)) if sec else None,
                 "sec_per_run_step_incl_compile": float(np.median(sec_compile)) if sec_compile else None,
-                **part, **diag})
+                **part, **diag, **open_set})
     summary["confusion"] = _confusion(rows, exp, n_steps)
     write_json_atomic(out / "summary.json", summary)
     write_text_atomic(out / "summary.md", _summary_md(summary, exp))
@@ -195,6 +216,25 @@ def _summary_md(summary: dict, exp: dict) -> str:
         for g in diag:
             lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(
                 f"{g['search_failures'][s - 1]:.2f} / {g['model_failures'][s - 1]:.2f}" for s in steps) + " |")
+    known = [g for g in summary["groups"] if "fit_mm" in g]
+    if known:
+        t = summary.get("unknown_threshold_mm")
+        lines += ["", "Not in the database? The answer's fit residual (the RMS distance of the contacts to the "
+                  "answer's surface, mm; median over the runs)"
+                  + (f", then the rate of answers called unknown (residual over {t:g} mm) "
+                     "[95 % Wilson interval]. A run whose object is in the database should not be called "
+                     "unknown; one whose object is left out of it, or was never in it, should."
+                     if t is not None else "; no threshold is set for this profile (experiment.open_set.threshold_mm)")
+                  + ".", "",
+                  "| variant | object | " + " | ".join(f"step {s}" for s in steps) + " |",
+                  "|---|---|" + "---:|" * len(steps)]
+        for g in known:
+            def cell(i):
+                f = "—" if g["fit_mm"][i] is None else f"{g['fit_mm'][i]:.1f}"
+                if "unknown_rate" not in g:
+                    return f
+                return f"{f} mm: {g['unknown_rate'][i]:.2f} [{g['unknown_lo'][i]:.2f}, {g['unknown_hi'][i]:.2f}]"
+            lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(cell(s - 1) for s in steps) + " |")
     for c in summary.get("confusion", []):
         cols = [j for j, n in enumerate(c["answers"]) if any(row[j] for row in c["counts"])]
         lines += ["", f"Confusion at step {c['step']} ({c['variant']}): true object (rows) against the answer "
