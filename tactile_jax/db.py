@@ -4,6 +4,7 @@
     python -m tactile_jax.db info  --objects paper45 --json
     python -m tactile_jax.db show  --objects paper45 --png gallery.png
     python -m tactile_jax.db parts --objects edges20 --scan-steps 300   # the part database (§5.2)
+    python -m tactile_jax.db fetch --kind random --count 20 --dest DIR # pybullet's public meshes
 
 Every subcommand takes ``--out DIR`` (the cache folder; default ``$TACTILE_JAX_CACHE`` or
 ``~/.cache/tactile_jax``). ``info`` and ``show`` build the database first if it is not cached.
@@ -21,6 +22,7 @@ from pathlib import Path
 from .objects import catalog
 from .objects.database import DatabaseParams, ObjectDatabase, default_cache_dir, load_database
 from .objects.meshio import LoadOptions, MeshLoadError
+from .objects.pybullet_objects import FetchError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -47,6 +49,13 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("--seed", type=int, default=0, help="laser-scanner seed")
     common.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     sub.add_parser("build", parents=[common], help="build (or load) and cache the database")
+    fe = sub.add_parser("fetch", help="write public meshes of pybullet's data folder into a folder "
+                                      "(objects outside the catalog: the open-set protocol, large databases)")
+    fe.add_argument("--kind", choices=("random", "open"), default="random",
+                    help="random: pybullet's 1,000 random objects; open: four open (non-watertight) meshes")
+    fe.add_argument("--count", type=int, default=20, help="random objects to write (default 20)")
+    fe.add_argument("--start", type=int, default=0, help="the first random object (0-999)")
+    fe.add_argument("--dest", type=Path, required=True, help="the folder to write the meshes into")
     i = sub.add_parser("info", parents=[common], help="summarise the database")
     i.add_argument("--json", action="store_true", help="print JSON")
     s = sub.add_parser("show", parents=[common], help="write a PNG gallery of the objects (Fig. 7)")
@@ -98,6 +107,11 @@ def main(argv: list[str] | None = None) -> int:
             db = _load(a)
             print(_table(db) if not a.quiet else "\n".join(f"skipped {p}: {r}" for p, r in db.summary()["skipped"]))
             print(f"database ready in {time.perf_counter() - t0:.1f} s: {dict(db.info).get('cache_file')}")
+        elif a.command == "fetch":
+            from .objects import fetch_pybullet_objects
+            dest = fetch_pybullet_objects(a.dest, a.kind, a.count, a.start)
+            print(f"meshes in {dest} (where they came from: {dest / 'SOURCE.md'}); use them with "
+                  f"--folder {dest} or db.folder={dest}")
         elif a.command == "info":
             db = _load(a)
             print(json.dumps(db.summary(), indent=1) if a.json else _table(db))
@@ -125,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
             db = _load(a)
             path = gallery(db, a.png, clouds=a.clouds)
             print(f"wrote {path}")
-    except (MeshLoadError, KeyError, ValueError, OSError) as e:
+    except (MeshLoadError, FetchError, KeyError, ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0

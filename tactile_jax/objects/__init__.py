@@ -7,5 +7,6 @@ from .database import (DatabaseParams, ObjectDatabase, build_database, default_c
 from .meshio import LoadOptions, LoadReport, MeshLoadError, load_folder, load_mesh
 from .scanner import ScannerConfig, scan_object, widest_unexplored_cone
 from .views import partial_view
+from .pybullet_objects import FetchError, fetch_pybullet_objects
 from .parts import (Part, PartDatabase, assemble_part_database, part_database_key, parts_from_scan,
                     read_part_database, write_part_database)
