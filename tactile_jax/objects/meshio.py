@@ -171,8 +171,10 @@ def load_folder(folder: str | os.PathLike, options: LoadOptions = LoadOptions(),
                 skip_bad: bool = False) -> tuple[dict[str, trimesh.Trimesh], LoadReport]:
     """Load every mesh file (by suffix, sorted by name) in ``folder``.
 
-    Returns the meshes by name (the file stem, made unique) and a :class:`LoadReport`. Without
-    ``skip_bad`` the first bad file raises :class:`MeshLoadError`.
+    Returns the meshes by name (the file stem) and a :class:`LoadReport`. Without ``skip_bad``
+    the first bad file raises :class:`MeshLoadError`. Two files of one stem (``mug.obj`` and
+    ``mug.stl``) are refused before anything loads: the object's name would be ambiguous, and
+    renaming one of them silently would give an object a name its user never chose.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -180,6 +182,15 @@ def load_folder(folder: str | os.PathLike, options: LoadOptions = LoadOptions(),
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
     if not files:
         raise MeshLoadError(folder, f"no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
+    stems: dict[str, list[str]] = {}
+    for p in files:
+        stems.setdefault(p.stem, []).append(p.name)
+    same = {k: v for k, v in stems.items() if len(v) > 1}
+    if same:
+        k, v = next(iter(same.items()))
+        raise MeshLoadError(folder, f"{' and '.join(v)} would both be the object {k!r}: an object's name is "
+                                    "its file's stem; rename or remove one of them"
+                                    + (f" ({len(same) - 1} more such name(s))" if len(same) > 1 else ""))
     meshes: dict[str, trimesh.Trimesh] = {}
     report = LoadReport()
     for p in files:
@@ -190,10 +201,7 @@ def load_folder(folder: str | os.PathLike, options: LoadOptions = LoadOptions(),
                 raise
             report.skipped.append((e.path, e.reason))
             continue
-        name, k = p.stem, 1
-        while name in meshes:
-            k += 1
-            name = f"{p.stem}_{k}"
+        name = p.stem
         m.metadata["name"] = name
         meshes[name] = m
         report.loaded.append(str(p))

@@ -105,3 +105,10 @@ def test_folder_errors(tmp_path):
     (tmp_path / "readme.md").write_text("x")
     with pytest.raises(MeshLoadError, match="no mesh files"):
         load_folder(tmp_path)
+    # two files of one stem: refused before anything loads (no silent "mug_2"), naming both
+    import trimesh
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    box.export(tmp_path / "mug.obj")
+    box.export(tmp_path / "mug.stl")
+    with pytest.raises(MeshLoadError, match=r"mug\.obj and mug\.stl would both be the object 'mug'.*rename"):
+        load_folder(tmp_path, skip_bad=True)
