@@ -328,35 +328,42 @@ def test_a_run_with_1cm_sensel_noise_stays_finite(tiny_run, db45, tmp_path):
 
 def test_objects_left_out_or_unknown_are_never_answered_on_the_same_program(tiny_run, db45, tmp_path):
     """The open-set protocol (issue 25) on the tiny experiment's BRICPPF program: the pitcher's
-    runs as given and with the pitcher left out of the database, and the mug marked unknown
-    in every run. The mark is data: no new program. A left-out or unknown object is never answered;
-    the runs with the pitcher present are those of the tiny experiment, row for row; and the
-    summary reports each group's fit residual and unknown rate."""
+    run as given and with the pitcher left out of the database, and the mug marked unknown in
+    every run. One run per object with chunks of two: a chunk holds both objects' runs. The mark
+    is data and the chunk's shape is the tiny one: no new program. A left-out or unknown object is
+    never answered; the run with the pitcher present is the tiny experiment's, row for row (a
+    run does not depend on the objects beside it); the summary reports each group's fit
+    residual and unknown rate."""
     import dataclasses
     exp, out0, *_ = tiny_run
     v = exp.variants[0]
     opened = dataclasses.replace(
-        exp, objects=("pitcher", "mug"), n_runs=2,
+        exp, objects=("pitcher", "mug"), n_runs=1, chunk=2,
         variants=(v, tj.Variant(v.label + " · left out", v.run, leave_out=True)),
         open_set=tj.OpenSetConfig(threshold_mm=3.0, unknown=("mug",)))
     before = tj.run_program_stats()
     out = tj.run_experiment(opened, tmp_path, db=db45, progress=False, plot=False)
     assert tj.run_program_stats()["programs"] == before["programs"]
+    chunks = sorted(p.name for p in (out / "records").glob("*.csv"))
+    # both objects in one chunk; the mug is unknown in every run, so it is not run again left out
+    assert chunks == ["BRICPPF---left-out__pitcher__00000-00000.csv", "BRICPPF__pitcher--mug__00000-00000.csv"]
     rows = records_table(out / "runs.csv")
-    left = [r for r in rows if r["variant"].endswith("left out") and r["object"] == "pitcher"]
-    assert left and all(r["answer"] != "pitcher" for r in left)
+    left = [r for r in rows if r["variant"].endswith("left out")]
+    assert left and all(r["object"] == "pitcher" and r["answer"] != "pitcher" for r in left)
     assert all(r["answer"] != "mug" for r in rows)
-    old = {(r["run"], r["step"]): r for r in records_table(out0 / "runs.csv")
-           if r["variant"] == v.label and r["object"] == "pitcher" and int(r["run"]) < 2}
+    old = {r["step"]: r for r in records_table(out0 / "runs.csv")
+           if r["variant"] == v.label and r["object"] == "pitcher" and r["run"] == "0"}
     kept = [r for r in rows if r["variant"] == v.label and r["object"] == "pitcher"]
-    assert len(kept) == len(old) and all(r == old[(r["run"], r["step"])] for r in kept)
+    assert len(kept) == len(old) == opened.n_steps and all(r == old[r["step"]] for r in kept)
     for r in rows:              # the fit residual: finite with an answer, inf without
         assert (float(r["fit_mm"]) < np.inf) == (r["answer"] != ""), r
     for p in (out / "records").glob("*.npz"):
         z = np.load(p)
-        assert not z["known"][db45.index("mug")] and z["known"].sum() >= db45.n_objects - 2
-        if p.name.split("__")[1] == "pitcher":       # known, except where its runs leave it out
-            assert z["known"][db45.index("pitcher")] == ("left-out" not in p.name)
+        assert z["known"].shape == (len(z["runs"]), db45.n_objects)
+        assert not z["known"][:, db45.index("mug")].any()
+        for o, k in zip(z["obj_true"], z["known"]):   # the pitcher: known, except where left out
+            if o == db45.index("pitcher"):
+                assert k[o] == ("left-out" not in p.name) and k.sum() == db45.n_objects - 1 - ("left-out" in p.name)
     s = json.loads((out / "summary.json").read_text())
     assert s["unknown_threshold_mm"] == 3.0
     for g in s["groups"]:

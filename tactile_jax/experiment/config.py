@@ -97,7 +97,8 @@ class ExperimentConfig:
     pairs that replace real values of that profile (``sensor.sigma_sensel=0.01``: σ_sensel of eq. 2,
     ``sensor.eef_sigma_pos``, ``sensor.gain``, ... any real field of :class:`SensorProfile`). They
     are traced, so a sweep over them runs on one compiled program. objects: the explored objects.
-    n_runs: runs per object and variant; chunk: runs vmapped at once (per device count);
+    n_runs: runs per object and variant; chunk: runs vmapped at once (per device count; a chunk of
+    at least 2 · n_runs holds the runs of several whole objects of one variant, to fill a GPU);
     pose_offset: the true pose's translation, uniform in ± this (m), its rotation uniform.
     paper: the paper's reported results, one line each, for ``summary.md``.
     """

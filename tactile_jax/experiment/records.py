@@ -136,17 +136,18 @@ def read_chunk(csv_path: str | os.PathLike, n_steps: int | None = None) -> list[
     except Exception as e:                    # zipfile.BadZipFile, a CRC error, a missing key, ...
         raise RecordError(f"{npz}: damaged ({type(e).__name__}: {e})") from None
     try:
-        steps: dict[int, list[int]] = {}
+        steps: dict[tuple[str, int], list[int]] = {}     # per (object, run): a chunk may hold several objects
         for r in rows:
-            steps.setdefault(int(r["run"]), []).append(int(r["step"]))
+            steps.setdefault((r["object"], int(r["run"])), []).append(int(r["step"]))
     except ValueError as e:
         raise RecordError(f"{p}: damaged: {e}") from None
-    if set(steps) != runs:
-        raise RecordError(f"{p}: damaged: its runs {sorted(steps)} are not those of {npz.name} {sorted(runs)}")
+    if {k[1] for k in steps} != runs or len(steps) != len(arrays["runs"]):
+        raise RecordError(f"{p}: damaged: its runs {sorted(k[1] for k in steps)} are not those of {npz.name} "
+                          f"{sorted(int(x) for x in arrays['runs'])}")
     want = list(range(1, (n_steps or max(max(s) for s in steps.values())) + 1)) if steps else []
-    bad = [r for r, s in steps.items() if sorted(s) != want]
+    bad = [k for k, s in steps.items() if sorted(s) != want]
     if bad:
-        raise RecordError(f"{p}: damaged: run {bad[0]} does not have steps 1-{len(want)} once each")
+        raise RecordError(f"{p}: damaged: run {bad[0][1]} of {bad[0][0]} does not have steps 1-{len(want)} once each")
     return rows
 
 

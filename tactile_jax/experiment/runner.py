@@ -88,7 +88,7 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
                                                                  n_query=ADDS_QUERY_POINTS))(r.obj, r.T_world_obj)
             return r, err, adds, ok
 
-        batched = jax.vmap(one, in_axes=(None,) * 7 + (0, 0, 0))
+        batched = jax.vmap(one, in_axes=(None,) * 6 + (0, 0, 0, 0))
 
         def counted(*a):
             _TRACES[0] += 1                      # Python runs here once per trace
@@ -109,11 +109,12 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     base = jax.device_put(jax.random.key_data(jax.random.key(seed)), replicated)
 
     def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray, known: np.ndarray | None = None):
-        """One chunk; ``known`` (O,) bool: the objects the estimator may answer (default the
-        database's own mark, ``db.known``)."""
-        k = jax.device_put(jnp.asarray(db.known if known is None else known, bool), replicated)
-        return f(db_r, world_r, pdb_r, cfg_r, prof_r, base, k,
-                 *[jax.device_put(jnp.asarray(a), runs_axis) for a in (obj, run, T)])
+        """One chunk; ``known`` (chunk, O) bool: per run, the objects its estimator may answer
+        (default the database's own mark, ``db.known``, for every run)."""
+        if known is None:
+            known = np.repeat(np.asarray(db.known)[None], len(obj), 0)
+        return f(db_r, world_r, pdb_r, cfg_r, prof_r, base,
+                 *[jax.device_put(jnp.asarray(a), runs_axis) for a in (jnp.asarray(known, bool), obj, run, T)])
 
     return call
 
@@ -172,56 +173,70 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     devs = list(devices) if devices is not None else jax.local_devices()
     mesh = Mesh(np.array(devs), ("runs",))
     n_dev = len(devs)
-    chunk = -(-min(exp.chunk, exp.n_runs) // n_dev) * n_dev          # a multiple of the devices
+    # a chunk holds part of one object's runs, or (chunk ≥ 2 · n_runs) the runs of several whole
+    # objects of one variant, so that an experiment over many objects fills a large device
+    per_chunk = max(1, exp.chunk // exp.n_runs)
+    size = min(exp.chunk, exp.n_runs) if per_chunk == 1 else per_chunk * exp.n_runs
+    chunk = -(-size // n_dev) * n_dev                                  # a multiple of the devices
 
     rows_done, damaged = read_records_setting_aside_damaged(out, exp.n_steps)
     for msg in damaged:
         import warnings
         warnings.warn(msg, stacklevel=2)
     done = {(r["variant"], r["object"], int(r["run"])) for r in rows_done}
-    todo = []        # chunks of the runs not yet recorded (whatever chunking wrote the others)
+    todo = []        # chunks of (object, run) not yet recorded (whatever chunking wrote the others)
     for vi, v in enumerate(exp.variants):
-        for name in exp.objects:
-            if v.leave_out and not known[db.index(name)]:
-                continue                # unknown in every run already: leaving it out changes nothing
-            left = [r for r in range(exp.n_runs) if (v.label, name, r) not in done]
+        # an object unknown in every run already: leaving it out changes nothing
+        names = [n for n in exp.objects if not (v.leave_out and not known[db.index(n)])]
+        for g in range(0, len(names), per_chunk):
+            left = [(n, r) for n in names[g:g + per_chunk] for r in range(exp.n_runs) if (v.label, n, r) not in done]
             for i in range(0, len(left), chunk):
-                todo.append((vi, name, np.asarray(left[i:i + chunk])))
-    total = sum(len(t[2]) for t in todo) + len(done)
+                todo.append((vi, left[i:i + chunk]))
+    total = sum(len(t[1]) for t in todo) + len(done)
     bar = None
     if progress:
         from tqdm.auto import tqdm
-        bar = tqdm(total=total, initial=total - sum(len(t[2]) for t in todo), unit="run",
+        bar = tqdm(total=total, initial=total - sum(len(t[1]) for t in todo), unit="run",
                    desc=exp.name, dynamic_ncols=True)
     fit_mm_of = lambda c, p: np.asarray(fit_residual(c, p.bricppf.d_outlier)) * 1e3
+    poses = {}
     runners: dict[int, Any] = {}
     compiled: set = set()
     if max_chunks is not None:
         todo = todo[:max_chunks]
-    for vi, name, runs in todo:
+    for vi, pairs in todo:
         v = exp.variants[vi]
-        o = db.index(name)
         if vi not in runners:
             runners[vi] = _runner(db, world, gripper, profile, run_cfgs[vi], exp.seed, mesh, part_db)
         first = vi not in compiled                # this call may compile (or reuse a runner)
         compiled.add(vi)
-        n = len(runs)
-        stem = f"{slug(v.label)}__{slug(name)}__{runs[0]:05d}-{runs[-1]:05d}"
-        pad = np.concatenate([runs, np.full(chunk - n, runs[-1])])   # one compiled chunk size
-        T_true = true_poses(exp.seed, o, exp.n_runs, exp.pose_offset)[pad]
+        n = len(pairs)
+        names = [p[0] for p in pairs]
+        runs = np.asarray([p[1] for p in pairs])
+        objs = np.asarray([db.index(nm) for nm in names])
+        what = slug(names[0]) if names[0] == names[-1] else f"{slug(names[0])}--{slug(names[-1])}"
+        stem = f"{slug(v.label)}__{what}__{runs[0]:05d}-{runs[-1]:05d}"
+        pad = np.concatenate([np.arange(n), np.full(chunk - n, n - 1)])   # one compiled chunk size
+        for o in set(objs.tolist()) - set(poses):
+            poses[o] = true_poses(exp.seed, o, exp.n_runs, exp.pose_offset)
+        T_true = np.stack([poses[o][r] for o, r in zip(objs[pad], runs[pad])])
+        # per run, the objects its estimator may answer: a left-out variant drops the run's own
+        known_v = np.repeat(known[None], n, 0)
+        if v.leave_out:
+            known_v[np.arange(n), objs] = False
         if bar is not None:
-            bar.set_postfix_str(f"{v.label} · {name} · runs {runs[0]}-{runs[-1]}"
-                                + (" (compiling)" if first else ""))
+            span = (f"{names[0]} · runs {runs[0]}-{runs[-1]}" if names[0] == names[-1]
+                    else f"{names[0]} … {names[-1]} ({len(set(names))} objects)")
+            bar.set_postfix_str(f"{v.label} · {span}" + (" (compiling)" if first else ""))
         t0 = time.perf_counter()
-        known_v = known.copy()
-        known_v[o] &= not v.leave_out
-        r, err, adds, ok = runners[vi](np.full(chunk, o, np.int32), pad.astype(np.int32), T_true, known_v)
+        r, err, adds, ok = runners[vi](objs[pad].astype(np.int32), runs[pad].astype(np.int32), T_true, known_v[pad])
         r, err, adds, ok = jax.tree.map(lambda a: np.asarray(a)[:n], (r, err, adds, ok))
         fit = None if exp.by_parts else fit_mm_of(r.answer_contact, run_cfgs[vi])
         dt = time.perf_counter() - t0
         per = dt / (n * exp.n_steps)
         rows = []
-        for i, run in enumerate(runs):
+        for i, (name, run) in enumerate(pairs):
+            o = objs[i]
             for s in range(exp.n_steps):
                 ans = int(r.obj[i, s])
                 rows.append([v.label, name, int(run), s + 1, db.names[ans] if ans >= 0 else "",
@@ -240,12 +255,13 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
             w.writerows(rows)
 
         write_atomic(rec_dir / f"{stem}.npz", lambda f: np.savez_compressed(
-            f, runs=runs, obj_true=np.full(n, o), T_true=T_true[:n], obj=r.obj,
+            f, runs=runs, obj_true=objs, T_true=T_true[:n], obj=r.obj,
             T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
             pose_error=err, adds=adds, valid=ok, seconds=dt,
             **({"part_top5": r.part_top5, "part_top5_placed": r.part_top5_placed, "explored": r.explored}
                if exp.by_parts else {"true_score": r.true_score, "answer_score": r.answer_score,
-                                     "answer_contact": r.answer_contact, "fit_mm": fit, "known": known_v})))
+                                     "answer_contact": r.answer_contact, "fit_mm": fit,
+                                     "known": known_v})))
         write_atomic(rec_dir / f"{stem}.csv", write_csv, mode="w")   # the csv marks the chunk done
         if bar is not None:
             bar.update(n)
