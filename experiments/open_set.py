@@ -47,25 +47,29 @@ def compose(overrides: list[str]) -> dict:
         return OmegaConf.to_container(hcompose("config", overrides=overrides), resolve=True)
 
 
+STATS = {"rms": "fit_mm", "p90": "fit_p90_mm", "max": "fit_max_mm"}
+
+
 def table(rows: list[dict], n_steps: int) -> dict[str, dict]:
-    """(runs, steps) arrays of fit_mm and −answer_score per kind of run: ``known`` (a catalog
-    object, present), ``left_out`` (a catalog object left out), ``never`` (an unknown object),
-    with the object of each run."""
+    """(runs, steps) arrays of each fit statistic and of −answer_score per kind of run: ``known``
+    (a catalog object, present), ``left_out`` (a catalog object left out), ``never`` (an unknown
+    object), with the object of each run."""
     out: dict = {}
     for r in rows:
         kind = ("left_out" if r["variant"].endswith(LEFT_OUT) else
                 "never" if r["object"].startswith("random_") else "known")
         key = (r["variant"], r["object"], int(r["run"]))
         d = out.setdefault(kind, {})
-        e = d.setdefault(key, (np.full(n_steps, np.inf), np.full(n_steps, np.inf)))
+        e = d.setdefault(key, {k: np.full(n_steps, np.inf) for k in (*STATS, "misfit")})
         s = int(r["step"]) - 1
-        e[0][s] = float(r["fit_mm"])
-        e[1][s] = -float(r["answer_score"])
-    return {k: {"object": [key[1] for key in d], "fit": np.stack([v[0] for v in d.values()]),
-                "misfit": np.stack([v[1] for v in d.values()])} for k, d in out.items()}
+        for k, col in STATS.items():
+            e[k][s] = float(r[col])
+        e["misfit"][s] = -float(r["answer_score"])
+    return {kind: {"object": [key[1] for key in d], **{k: np.stack([v[k] for v in d.values()]) for k in (*STATS, "misfit")}}
+            for kind, d in out.items()}
 
 
-def analyse(out: Path, at: int, max_false: float) -> dict:
+def analyse(out: Path, at: int, max_false: float, statistic: str | None = None) -> dict:
     s = json.loads((out / "summary.json").read_text())
     n_steps = s["n_steps"]
     import csv
@@ -73,18 +77,21 @@ def analyse(out: Path, at: int, max_false: float) -> dict:
         rows = list(csv.DictReader(f))
     t = table(rows, n_steps)
     known, unknown = t["known"], {k: t[k] for k in ("left_out", "never") if k in t}
-    both = np.concatenate([u["fit"] for u in unknown.values()])
-    both_m = np.concatenate([u["misfit"] for u in unknown.values()])
-    res = {"profile": s["profile"], "db": s["db"], "n_steps": n_steps, "at": at, "max_false": max_false,
-           "runs": {k: int(len(v["fit"])) for k, v in t.items()},
-           "auroc_fit": [tj.auroc(known["fit"][:, i], both[:, i]) for i in range(n_steps)],
-           "auroc_misfit": [tj.auroc(known["misfit"][:, i], both_m[:, i]) for i in range(n_steps)],
-           "auroc_fit_by_kind": {k: [tj.auroc(known["fit"][:, i], u["fit"][:, i]) for i in range(n_steps)]
-                                 for k, u in unknown.items()}}
     i = at - 1
-    tau = tj.threshold_at_rate(known["fit"][:, i], max_false)
+    res = {"profile": s["profile"], "db": s["db"], "n_steps": n_steps, "at": at, "max_false": max_false,
+           "runs": {k: int(len(v["object"])) for k, v in t.items()},
+           "recognised_known": [float(x) for x in _correct(rows, n_steps)], "auroc": {}, "auroc_by_kind": {}}
+    for k in (*STATS, "misfit"):
+        both = np.concatenate([u[k] for u in unknown.values()])
+        res["auroc"][k] = [tj.auroc(known[k][:, j], both[:, j]) for j in range(n_steps)]
+        res["auroc_by_kind"][k] = {kind: [tj.auroc(known[k][:, j], u[k][:, j]) for j in range(n_steps)]
+                                   for kind, u in unknown.items()}
+    # the decision's statistic: the one asked for, else the one that separates best at step `at`
+    stat = statistic or max(STATS, key=lambda k: res["auroc"][k][i])
+    res["statistic"] = stat
+    tau = tj.threshold_at_rate(known[stat][:, i], max_false)
     res["threshold_mm"] = tau
-    res["rates"] = {k: (v["fit"] > tau).mean(0).tolist() for k, v in t.items()}
+    res["rates"] = {k: (v[stat] > tau).mean(0).tolist() for k, v in t.items()}
     # cross-validated: the threshold chosen on half of the catalog objects, the known rate
     # measured on the other half (and the two halves swapped)
     names = sorted(set(known["object"]))
@@ -92,25 +99,31 @@ def analyse(out: Path, at: int, max_false: float) -> dict:
     obj = np.asarray(known["object"])
     cv = []
     for a, b in (halves, halves[::-1]):
-        tau_a = tj.threshold_at_rate(known["fit"][np.isin(obj, list(a)), i], max_false)
+        tau_a = tj.threshold_at_rate(known[stat][np.isin(obj, list(a)), i], max_false)
         cv.append({"threshold_mm": tau_a,
-                   "known": float((known["fit"][np.isin(obj, list(b)), i] > tau_a).mean()),
-                   **{k: float((u["fit"][:, i] > tau_a).mean()) for k, u in unknown.items()}})
+                   "known": float((known[stat][np.isin(obj, list(b)), i] > tau_a).mean()),
+                   **{k: float((u[stat][:, i] > tau_a).mean()) for k, u in unknown.items()}})
     res["cross_validated"] = cv
     # which catalog objects are hard to leave out: the share of their left-out runs called unknown
     if "left_out" in t:
         lo = t["left_out"]
-        per = {}
-        for n in sorted(set(lo["object"])):
-            sel = np.asarray(lo["object"]) == n
-            per[n] = float((lo["fit"][sel, i] > tau).mean())
-        res["left_out_by_object"] = per
-        kn = {}
-        for n in names:
-            kn[n] = float((known["fit"][obj == n, i] > tau).mean())
-        res["known_by_object"] = kn
+        res["left_out_by_object"] = {n: float((lo[stat][np.asarray(lo["object"]) == n, i] > tau).mean())
+                                     for n in sorted(set(lo["object"]))}
+        res["known_by_object"] = {n: float((known[stat][obj == n, i] > tau).mean()) for n in names}
         res["left_out_answers"] = _answers(rows, at)
     return res
+
+
+def _correct(rows, n_steps):
+    """Top-1 of the known runs per step (the closed-set rate, for reference)."""
+    hit = np.zeros(n_steps)
+    n = np.zeros(n_steps)
+    for r in rows:
+        if not r["variant"].endswith(LEFT_OUT) and not r["object"].startswith("random_"):
+            s = int(r["step"]) - 1
+            hit[s] += r["correct"] == "1"
+            n[s] += 1
+    return hit / np.maximum(n, 1)
 
 
 def _answers(rows, at):
@@ -126,33 +139,34 @@ def figure(res: dict, out: Path, t: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    stat = res["statistic"]
     steps = np.arange(1, res["n_steps"] + 1)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     colours = {"known": "tab:blue", "left_out": "tab:orange", "never": "tab:red"}
     labels = {"known": "in the database", "left_out": "left out of it", "never": "never in it (pybullet)"}
     for k, v in t.items():
-        f = np.where(np.isfinite(v["fit"]), v["fit"], np.nan)
+        f = np.where(np.isfinite(v[stat]), v[stat], np.nan)
         q = np.nanpercentile(f, [25, 50, 75], axis=0)
         ax[0].plot(steps, q[1], color=colours[k], label=f"{labels[k]} ({len(f)} runs)")
         ax[0].fill_between(steps, q[0], q[2], color=colours[k], alpha=0.2)
     ax[0].axhline(res["threshold_mm"], color="k", ls="--", lw=1, label=f"threshold {res['threshold_mm']:.2f} mm")
-    ax[0].set(xlabel="exploration step", ylabel="fit residual of the answer (mm)", yscale="log",
+    ax[0].set(xlabel="exploration step", ylabel=f"answer's fit, {stat} of the contact distances (mm)", yscale="log",
               title=f"Open set, {res['profile']}: median and quartiles")
     ax[0].legend(fontsize=8)
     i = res["at"] - 1
-    kn = t["known"]["fit"][:, i]
+    kn = t["known"][stat][:, i]
     for k in ("left_out", "never"):
         if k not in t:
             continue
-        u = t[k]["fit"][:, i]
+        u = t[k][stat][:, i]
         thr = np.unique(np.concatenate([kn, u, [np.inf]]))
         fpr = [(kn > x).mean() for x in thr]
         tpr = [(u > x).mean() for x in thr]
         ax[1].plot([1.0] + fpr, [1.0] + tpr, color=colours[k],
-                   label=f"{labels[k]}: AUROC {res['auroc_fit_by_kind'][k][i]:.3f}")
+                   label=f"{labels[k]}: AUROC {res['auroc_by_kind'][stat][k][i]:.3f}")
     ax[1].plot([0, 1], [0, 1], color="0.7", lw=0.8)
     ax[1].set(xlabel="known objects called unknown", ylabel="unknown objects called unknown",
-              title=f"ROC of the fit residual at step {res['at']}")
+              title=f"ROC of the fit ({stat}) at step {res['at']}")
     ax[1].legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     fig.savefig(out / "open_set.png", dpi=120)
@@ -162,17 +176,21 @@ def figure(res: dict, out: Path, t: dict) -> None:
 def markdown(res: dict, machine: str) -> str:
     n = res["n_steps"]
     shown = [s for s in (1, 2, 3, 5, 7, 10, 15, 20) if s <= n]
+    row = lambda label, v: f"| {label} | " + " | ".join(f"{v[s - 1]:.3f}" for s in shown) + " |"
+    names = {"rms": "RMS", "p90": "90th percentile", "max": "largest", "misfit": "−log(eq. 6 × eq. 10)"}
     L = [f"## Open set, {res['profile']} profile ({machine})", "",
          f"Database {res['db']}; runs: " + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in res["runs"].items())
-         + f". Threshold chosen on the known runs at step {res['at']} (at most {res['max_false']:.0%} called "
-         f"unknown): **{res['threshold_mm']:.2f} mm**.", "",
+         + f". The decision reads the **{names[res['statistic']]}** of the answer's contact distances; its "
+         f"threshold, chosen on the known runs at step {res['at']} (at most {res['max_false']:.0%} called unknown), "
+         f"is **{res['threshold_mm']:.2f} mm**.", "",
          "| quantity | " + " | ".join(f"step {s}" for s in shown) + " |", "|---|" + "---:|" * len(shown),
-         "| AUROC, fit residual (known vs all unknown) | " + " | ".join(f"{res['auroc_fit'][s - 1]:.3f}" for s in shown) + " |",
-         "| AUROC, −log(eq. 6 × eq. 10) of the answer | " + " | ".join(f"{res['auroc_misfit'][s - 1]:.3f}" for s in shown) + " |"]
-    for k, v in res["auroc_fit_by_kind"].items():
-        L.append(f"| AUROC, fit residual, known vs {k.replace('_', ' ')} | " + " | ".join(f"{v[s - 1]:.3f}" for s in shown) + " |")
+         row("top-1 of the known runs (closed set)", res["recognised_known"])]
+    for k, v in res["auroc"].items():
+        L.append(row(f"AUROC, {names[k]} (known vs all unknown)", v))
+    for k, v in res["auroc_by_kind"][res["statistic"]].items():
+        L.append(row(f"AUROC, {names[res['statistic']]}, known vs {k.replace('_', ' ')}", v))
     for k, v in res["rates"].items():
-        L.append(f"| {k.replace('_', ' ')} called unknown at the threshold | " + " | ".join(f"{v[s - 1]:.2f}" for s in shown) + " |")
+        L.append(row(f"{k.replace('_', ' ')} called unknown at the threshold", v))
     L += ["", f"Cross-validated at step {res['at']} (threshold chosen on half of the catalog objects, rates on the other half):", "",
           "| threshold (mm) | known called unknown | " + " | ".join(f"{k.replace('_', ' ')} called unknown" for k in res["cross_validated"][0] if k not in ("threshold_mm", "known")) + " |",
           "|---:|---:|" + "---:|" * (len(res["cross_validated"][0]) - 2)]
@@ -197,6 +215,8 @@ def main(argv: list[str]) -> int:
     p.add_argument("--results", type=Path, default=None)
     p.add_argument("--count", type=int, default=20)
     p.add_argument("--analyse-only", action="store_true", help="read an existing --out folder")
+    p.add_argument("--statistic", choices=tuple(STATS), default=None,
+                   help="the fit statistic of the decision (default: the one of the best AUROC at --at)")
     a, overrides = p.parse_known_args(argv)
     if not a.analyse_only:
         folder = tj.objects.fetch_pybullet_objects(tj.objects.default_cache_dir() / "pybullet" / f"random_000-{a.count - 1:03d}",
@@ -207,7 +227,7 @@ def main(argv: list[str]) -> int:
         tj.run_experiment(exp, out)
     else:
         out = a.out
-    res = analyse(Path(out), a.at, a.max_false)
+    res = analyse(Path(out), a.at, a.max_false, a.statistic)
     import csv
     with open(Path(out) / "runs.csv", newline="") as f:
         t = table(list(csv.DictReader(f)), res["n_steps"])

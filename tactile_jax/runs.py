@@ -75,9 +75,10 @@ class RunResult(NamedTuple):
     (:mod:`~tactile_jax.estimation.diagnosis`): true_score, the log of eq. 6 × eq. 10 of the true
     object at its true pose polished by ICP, and answer_score, the answer's under the same model
     and contacts (−inf without an answer). A wrong answer with true_score > answer_score is a
-    search failure, otherwise a model failure. answer_contact: the answer's contact term alone
-    (log eq. 6), from which :func:`~tactile_jax.estimation.diagnosis.fit_residual` reads the
-    open-set decision's fit residual."""
+    search failure, otherwise a model failure. answer_fit: (n_steps, 3) how far the contacts lie
+    from the answer's surface (m): RMS, 90th percentile, maximum
+    (:func:`~tactile_jax.estimation.diagnosis.answer_fit`; +inf without an answer), which the
+    open-set decision reads."""
 
     obj: jax.Array
     T_world_obj: jax.Array
@@ -86,7 +87,7 @@ class RunResult(NamedTuple):
     cloud_size: jax.Array
     true_score: jax.Array
     answer_score: jax.Array
-    answer_contact: jax.Array
+    answer_fit: jax.Array
 
 
 def observe(key: jax.Array, fused, geom, gripper, profile, obj: jax.Array, T_world_obj: jax.Array,
@@ -151,10 +152,10 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
         fused, obs, touched, k_e = observe(k, fused, geom, gripper, profile, obj, T_world_obj, config, dirs)
         state, info = est.step(k_e, state, obs, db, p)
         # the diagnosis draws from a key of its own: the estimator's streams are unchanged
-        s_true, s_ans, c_ans = truth_and_answer_scores(jax.random.fold_in(k_e, 1), db, obs, p, obj, T_world_obj,
+        s_true, s_ans, fit = truth_and_answer_scores(jax.random.fold_in(k_e, 1), db, obs, p, obj, T_world_obj,
                                                        info.obj, info.T_world_obj)
         return (fused, state), (info.obj, info.T_world_obj, info.score, touched, fused.cloud.mask.sum(),
-                                s_true, s_ans, c_ans)
+                                s_true, s_ans, fit)
 
     carry = (init_fused(T_world_obj[:3, 3], config.fusion), est.init(jax.random.fold_in(key, config.n_steps), db, p))
     # one scan body for all steps: sensing and the estimator compile once

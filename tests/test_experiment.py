@@ -137,6 +137,7 @@ def test_estimator_group_carries_the_paper_defaults():
     ("experiment.open_set.unknown=[mugg]", r"experiment\.open_set\.unknown: 'mugg' is not in the 'paper45'"),
     ("experiment.open_set.unknown_folder=true", r"unknown_folder: .*no db\.folder is given"),
     ("+experiment.open_set.leave_two_out=true", r"experiment\.open_set\.leave_two_out: unknown field"),
+    ("experiment.open_set.statistic=mean", r"experiment\.open_set\.statistic: 'mean' is not one of"),
 ])
 def test_bad_values_fail_at_start_naming_the_field(override, message):
     with pytest.raises(tj.ConfigError, match=message):
@@ -355,8 +356,10 @@ def test_objects_left_out_or_unknown_are_never_answered_on_the_same_program(tiny
            if r["variant"] == v.label and r["object"] == "pitcher" and r["run"] == "0"}
     kept = [r for r in rows if r["variant"] == v.label and r["object"] == "pitcher"]
     assert len(kept) == len(old) == opened.n_steps and all(r == old[r["step"]] for r in kept)
-    for r in rows:              # the fit residual: finite with an answer, inf without
-        assert (float(r["fit_mm"]) < np.inf) == (r["answer"] != ""), r
+    for r in rows:              # the answer's fit: finite with an answer, inf without; RMS, p90 ≤ max
+        fit = [float(r[k]) for k in ("fit_mm", "fit_p90_mm", "fit_max_mm")]
+        assert (max(fit) < np.inf) == (r["answer"] != ""), r
+        assert r["answer"] == "" or max(fit[:2]) <= fit[2], r
     for p in (out / "records").glob("*.npz"):
         z = np.load(p)
         assert z["known"].shape == (len(z["runs"]), db45.n_objects)
@@ -365,11 +368,11 @@ def test_objects_left_out_or_unknown_are_never_answered_on_the_same_program(tiny
             if o == db45.index("pitcher"):
                 assert k[o] == ("left-out" not in p.name) and k.sum() == db45.n_objects - 1 - ("left-out" in p.name)
     s = json.loads((out / "summary.json").read_text())
-    assert s["unknown_threshold_mm"] == 3.0
+    assert s["unknown_threshold_mm"] == 3.0 and s["unknown_statistic"] == "p90"   # the default statistic
     for g in s["groups"]:
         fit = [r for r in rows if r["variant"] == g["variant"] and g["object"] in ("all", r["object"])]
         for step in range(1, opened.n_steps + 1):
-            at = [float(r["fit_mm"]) for r in fit if int(r["step"]) == step]
+            at = [float(r["fit_p90_mm"]) for r in fit if int(r["step"]) == step]
             assert g["unknown_rate"][step - 1] == pytest.approx(np.mean(np.asarray(at) > 3.0))
     assert "Not in the database?" in (out / "summary.md").read_text()
 

@@ -24,7 +24,9 @@ def edges20(cache_dir):
 def test_parts_figures_at_small_scale(fig, edges20, cache_dir, tmp_path, monkeypatch):
     # the part database is cached next to the object database, in the session's cache
     monkeypatch.setenv("TACTILE_JAX_CACHE", str(cache_dir))
-    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
+    # one run per object: the figure command end to end at half the small scale's run time (the
+    # parts runs are run-bound on 2 cores, about 6 s per run-step)
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", "experiment.n_runs=1"))
     assert exp.by_parts and exp.db == "edges20" and exp.parts_scan.n_steps == 24
     tj.run_experiment(exp, tmp_path, db=edges20, progress=False)
 

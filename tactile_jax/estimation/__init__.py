@@ -4,7 +4,7 @@
 from .batch_ransac import PAPER_CASES, Hypotheses, RansacParams, batch_ransac, best, cloud_features
 from .bricppf import (BRICPPFParams, Observation, ParticleState, StepInfo, contact_free_weight, contact_weight,
                       dead_state, init, step, step_with_hypotheses)
-from .diagnosis import fit_residual, truth_and_answer_scores
+from .diagnosis import FIT_STATISTICS, answer_fit, truth_and_answer_scores
 from .icp import ICPInfo, icp
 from .likelihood import (contact_error, free_error, log_contact_likelihood, log_free_likelihood,
                          log_likelihood)

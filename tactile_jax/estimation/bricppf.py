@@ -142,20 +142,13 @@ class StepInfo(NamedTuple):
     icp_iterations: jax.Array
 
 
-def contact_and_free_terms(db, params, obj, T, pc, mc, obs: Observation):
-    """The two terms of :func:`contact_free_weight`: (log eq. 6 of the evaluation contacts
-    ``pc``/``mc``, log eq. 10 of ``obs.free``)."""
-    d_thresh = params.d_thresh if obs.free_clearance is None else jnp.minimum(params.d_thresh, obs.free_clearance)
-    return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier),
-            log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, d_thresh, params.lam,
-                                (db.fine_points, db.fine_normals, params.inside_margin) if params.free_inside else None))
-
-
 def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
     """The particle weight of Algorithm 1: log of eq. 6 × eq. 10, the contact likelihood of the
     step's evaluation contacts ``pc``/``mc`` and the free-space likelihood of ``obs.free``."""
-    c, f = contact_and_free_terms(db, params, obj, T, pc, mc, obs)
-    return c + f
+    d_thresh = params.d_thresh if obs.free_clearance is None else jnp.minimum(params.d_thresh, obs.free_clearance)
+    return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
+            + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, d_thresh, params.lam,
+                                  (db.fine_points, db.fine_normals, params.inside_margin) if params.free_inside else None))
 
 
 def contact_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:

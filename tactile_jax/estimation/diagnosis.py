@@ -24,19 +24,18 @@ import jax.numpy as jnp
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from .batch_ransac import random_valid_subset
-from .bricppf import BRICPPFParams, Observation, contact_and_free_terms, contact_free_weight
+from .bricppf import BRICPPFParams, Observation, contact_free_weight
 from .icp import icp
 
 
 def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPPFParams, obj_true: jax.Array,
                             T_true: jax.Array, obj_answer: jax.Array, T_answer: jax.Array):
     """Log weights () of the ICP-polished truth and of the answer, on the same evaluation contacts,
-    and the answer's contact term alone (log eq. 6, the fit quality the open-set decision reads:
-    :func:`fit_residual`).
+    and the answer's fit (:func:`answer_fit`), which the open-set decision reads.
 
     obj_true, T_true: the true object and T_world_obj; obj_answer, T_answer: the step's answer
-    (obj −1: no answer, scored −inf). ``obs``: the step's observation (contacts and PC_free).
-    One run at one step; vmap over runs. Returns (true, answer, answer_contact).
+    (obj −1: no answer, scored −inf, fit +inf). ``obs``: the step's observation (contacts and
+    PC_free). One run at one step; vmap over runs. Returns (true, answer, fit (3,)).
     """
     pc, mc = random_valid_subset(key, obs.contacts, obs.contact_mask, params.eval_contacts)
     T_icp, _ = icp(db.field, db.fine_points, obj_true, T_true, pc, mc, db.fine_normals,
@@ -46,23 +45,35 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     # both scores from one copy of the weight in the program (vmapped over the pair): the whole-run
     # program's compile time follows its size
     answered = obj_answer >= 0
-    c, f = jax.vmap(lambda o, T: contact_and_free_terms(db, params, o, T, pc, mc, obs))(
+    s_true, s_answer = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs))(
         jnp.stack([obj_true, jnp.maximum(obj_answer, 0)]), jnp.stack([T_icp, T_answer]))
-    s_true, s_answer = c + f
     ok = answered & jnp.isfinite(s_answer)
+    fit = answer_fit(db, jnp.maximum(obj_answer, 0), T_answer, pc, mc, params.d_outlier)
     return (jnp.where(jnp.isfinite(s_true), s_true, -jnp.inf), jnp.where(ok, s_answer, -jnp.inf),
-            jnp.where(ok & jnp.isfinite(c[1]), c[1], -jnp.inf))
+            jnp.where(ok & jnp.all(jnp.isfinite(fit)), fit, jnp.inf))
 
 
-def fit_residual(answer_contact, d_outlier):
-    """The answer's fit residual (m) from its log eq. 6: the RMS distance of the evaluation
-    contacts to the answer's surface, each capped at d_outlier as eq. 5 caps it,
-    d_outlier · sqrt(−log p_cont); +inf without an answer. Unlike the log weight it does not
-    depend on d_outlier's value (below the cap), so one threshold in millimetres reads the same
-    under every estimator setting."""
-    c = jnp.asarray(answer_contact)
-    safe = jnp.where(jnp.isfinite(c), -c, 0.0)
-    return jnp.where(jnp.isfinite(c), d_outlier * jnp.sqrt(jnp.maximum(safe, 0.0)), jnp.inf)
+#: the statistics of :func:`answer_fit`, in its order
+FIT_STATISTICS = ("rms", "p90", "max")
+
+
+def answer_fit(db, obj: jax.Array, T_world_obj: jax.Array, contacts: jax.Array, mask: jax.Array,
+               d_outlier) -> jax.Array:
+    """How well an answer fits the contacts (M, 3) world with mask (M,): (3,) distances (m) of the
+    contacts to the answer's surface at its pose (its distance field, each capped at d_outlier as
+    eq. 5 caps it): their RMS (d_outlier · sqrt(−log eq. 6)), 90th percentile and maximum; +inf
+    with no valid contact. A known object's contacts lie on its surface up to the sensor's
+    noise once the pose is found; an object that is not in the database leaves contacts that
+    its stand-in does not reach, often only some of them (a face beyond the stand-in's extent),
+    which the upper statistics see and the RMS dilutes."""
+    p_obj = transform(inverse(T_world_obj), contacts)
+    d = jnp.minimum(jax.vmap(lambda q: field_distance(db.field, q, obj))(p_obj), d_outlier)
+    n = jnp.sum(mask)
+    s = jnp.sort(jnp.where(mask, d, jnp.inf))
+    p90 = s[jnp.clip(jnp.ceil(0.9 * n).astype(jnp.int32) - 1, 0, d.shape[0] - 1)]
+    rms = jnp.sqrt(jnp.sum(jnp.where(mask, d * d, 0.0)) / jnp.maximum(n, 1))
+    top = jnp.max(jnp.where(mask, d, -jnp.inf))
+    return jnp.where(n > 0, jnp.stack([rms, p90, top]), jnp.inf)
 
 
 def near_truth(db, h_obj: jax.Array, h_T: jax.Array, obj_true: jax.Array, T_true: jax.Array,

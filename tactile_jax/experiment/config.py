@@ -15,6 +15,7 @@ import numpy as np
 from ..config import ConfigError, check_number, from_dict, to_dict
 from ..estimation.batch_ransac import PAPER_CASES
 from ..estimation.bricppf import BRICPPFParams
+from ..estimation.diagnosis import FIT_STATISTICS
 from ..estimation.part_recognition import PartRecognitionParams
 from ..exploration import FollowParams, PartScanParams
 from ..objects.catalog import object_names
@@ -43,22 +44,25 @@ class Variant:
 #: chosen on known objects only (the 95th percentile of their residual after 10 grasps, so about
 #: 5 % of known objects are called unknown), measured in experiments/results/open_set.md
 UNKNOWN_FIT_MM = {"ground": None, "underwater": None}
+#: the fit statistic the calibrated thresholds are of
+DEFAULT_FIT_STATISTIC = "p90"
 
 
 @dataclass(frozen=True)
 class OpenSetConfig:
     """The "not in the database" decision and its protocol (issue 25).
 
-    A step's answer is *unknown* when its fit residual
-    (:func:`~tactile_jax.estimation.diagnosis.fit_residual`: the RMS distance of the contacts to
-    the answer's surface at the answer's pose, eq. 5's distances) exceeds ``threshold_mm``. A
-    known object's contacts lie on its surface up to the sensor's noise once the pose is found;
-    an object that is not in the database leaves contacts that no database object fits, and the
-    more of it is touched the larger the residual. Every summary reports the rate of unknown
-    answers beside top-1.
+    A step's answer is *unknown* when its fit (:func:`~tactile_jax.estimation.diagnosis.
+    answer_fit`: how far the contacts lie from the answer's surface at the answer's pose, eq. 5's
+    distances; ``statistic`` picks the RMS, the 90th percentile or the maximum) exceeds
+    ``threshold_mm``. A known object's contacts lie on its surface up to the sensor's noise once
+    the pose is found; an object that is not in the database leaves contacts that no database
+    object fits, and the more of it is touched the larger the misfit. Every summary reports the
+    rate of unknown answers beside top-1.
 
-    threshold_mm: the threshold (mm); None: the sensor profile's calibrated value
-      (:data:`UNKNOWN_FIT_MM`).
+    statistic: ``rms``, ``p90`` or ``max`` (records keep all three: fit_mm, fit_p90_mm, fit_max_mm).
+    threshold_mm: the threshold (mm); None: the sensor profile's calibrated value for the
+      default statistic (:data:`UNKNOWN_FIT_MM`; with another statistic, give one).
     unknown: database objects no estimator may answer in any run (the database as if they had
       never been scanned): runs on them ask the open-set question of objects outside the catalog.
     unknown_folder: every object of ``db.folder`` is unknown (with a catalog subset beside it, a
@@ -69,18 +73,24 @@ class OpenSetConfig:
     """
 
     threshold_mm: float | None = None
+    statistic: str = DEFAULT_FIT_STATISTIC
     unknown: tuple[str, ...] = ()
     unknown_folder: bool = False
     leave_one_out: bool = False
 
     def __post_init__(self):
+        if self.statistic not in FIT_STATISTICS:
+            raise ConfigError(f"experiment.open_set.statistic: {self.statistic!r} is not one of {FIT_STATISTICS}")
         if self.threshold_mm is not None:
             check_number("experiment.open_set.threshold_mm", self.threshold_mm, lo=0, lo_open=True,
                          why="the fit residual above which an answer is 'not in the database'", error=ConfigError)
 
     def threshold(self, profile: str) -> float | None:
-        """The threshold in mm: the given one, else the profile's calibrated one (None if none is)."""
-        return self.threshold_mm if self.threshold_mm is not None else UNKNOWN_FIT_MM.get(profile)
+        """The threshold in mm: the given one, else the profile's calibrated one for the default
+        statistic (None if there is none)."""
+        if self.threshold_mm is not None:
+            return self.threshold_mm
+        return UNKNOWN_FIT_MM.get(profile) if self.statistic == DEFAULT_FIT_STATISTIC else None
 
 
 LEFT_OUT = " · left out"

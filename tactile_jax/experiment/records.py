@@ -20,12 +20,12 @@ from .config import ExperimentConfig
 
 RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
                   "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile",
-                  "part_top5", "explored", "true_score", "answer_score", "fit_mm")
+                  "part_top5", "explored", "true_score", "answer_score", "fit_mm", "fit_p90_mm", "fit_max_mm")
 #: the columns of records written before the diagnosis (true_score, answer_score) and before the
-#: open-set fit residual (fit_mm) existed: they are read (the missing ones left empty), so that a
-#: folder of older results resumes and summarises
-RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-3]
-RECORD_COLUMNS_BEFORE_OPEN_SET = RECORD_COLUMNS[:-1]
+#: open-set fit statistics (fit_mm, fit_p90_mm, fit_max_mm) existed: they are read (the missing
+#: ones left empty), so that a folder of older results resumes and summarises
+RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-5]
+RECORD_COLUMNS_BEFORE_OPEN_SET = RECORD_COLUMNS[:-3]
 
 
 def slug(s: str) -> str:
@@ -42,7 +42,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
     # and for the free-space options of issue 23 at their defaults (off): folders written before
     # them resume
     # and for the open-set protocol (issue 25) at its defaults
-    if d.get("open_set") == {"threshold_mm": None, "unknown": [], "unknown_folder": False, "leave_one_out": False}:
+    if d.get("open_set") == {"threshold_mm": None, "statistic": "p90", "unknown": [], "unknown_folder": False,
+                             "leave_one_out": False}:
         d.pop("open_set")
     for v in d.get("variants", []):
         if v.get("leave_out") is False:

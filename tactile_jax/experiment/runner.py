@@ -18,7 +18,6 @@ import numpy as np
 from ..config import ConfigError, static_part, traced
 from ..files import folder_lock, write_atomic, write_json_atomic
 from ..metrics import ADDS_QUERY_POINTS, pose_error, pose_error_symmetric
-from ..estimation.diagnosis import fit_residual
 from ..estimation.registry import BUILT_IN
 from ..runs import PartsRunConfig, simulate_parts_run, simulate_run
 from .config import ExperimentConfig, fit_exploration_radius, load_experiment_database, unknown_objects
@@ -198,7 +197,6 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
         from tqdm.auto import tqdm
         bar = tqdm(total=total, initial=total - sum(len(t[1]) for t in todo), unit="run",
                    desc=exp.name, dynamic_ncols=True)
-    fit_mm_of = lambda c, p: np.asarray(fit_residual(c, p.bricppf.d_outlier)) * 1e3
     poses = {}
     runners: dict[int, Any] = {}
     compiled: set = set()
@@ -231,7 +229,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
         t0 = time.perf_counter()
         r, err, adds, ok = runners[vi](objs[pad].astype(np.int32), runs[pad].astype(np.int32), T_true, known_v[pad])
         r, err, adds, ok = jax.tree.map(lambda a: np.asarray(a)[:n], (r, err, adds, ok))
-        fit = None if exp.by_parts else fit_mm_of(r.answer_contact, run_cfgs[vi])
+        fit = None if exp.by_parts else np.asarray(r.answer_fit) * 1e3       # mm
         dt = time.perf_counter() - t0
         per = dt / (n * exp.n_steps)
         rows = []
@@ -247,7 +245,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
                              f"{r.explored[i, s]:.4f}" if exp.by_parts else "",
                              "" if exp.by_parts else f"{r.true_score[i, s]:.6g}",
                              "" if exp.by_parts else f"{r.answer_score[i, s]:.6g}",
-                             "" if exp.by_parts else f"{fit[i, s]:.4f}"])
+                             *([""] * 3 if exp.by_parts else [f"{x:.4f}" for x in fit[i, s]])])
 
         def write_csv(f):
             w = csv.writer(f)
@@ -260,7 +258,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
             pose_error=err, adds=adds, valid=ok, seconds=dt,
             **({"part_top5": r.part_top5, "part_top5_placed": r.part_top5_placed, "explored": r.explored}
                if exp.by_parts else {"true_score": r.true_score, "answer_score": r.answer_score,
-                                     "answer_contact": r.answer_contact, "fit_mm": fit,
+                                     "fit_mm": fit,
                                      "known": known_v})))
         write_atomic(rec_dir / f"{stem}.csv", write_csv, mode="w")   # the csv marks the chunk done
         if bar is not None:

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..files import write_atomic, write_json_atomic, write_text_atomic
 from ..metrics import POSE_ERROR_CAP, confusion_matrix, explored_at_first_match, mean_ci, rate_ci
-from .config import UNKNOWN_FIT_MM
+from .config import DEFAULT_FIT_STATISTIC, OpenSetConfig
 from .records import RECORD_COLUMNS, read_manifest, read_records
 
 
@@ -28,11 +28,12 @@ def _db_label(exp: dict) -> str:
     return exp["db_folder"] if exp["db"] == "folder" else f"{exp['db']} + {exp['db_folder']}"
 
 
-def open_set_threshold(exp: dict) -> float | None:
-    """The fit residual (mm) above which an experiment's answers are "not in the database": its
-    ``open_set.threshold_mm``, else the profile's calibrated :data:`~.config.UNKNOWN_FIT_MM`."""
-    t = (exp.get("open_set") or {}).get("threshold_mm")
-    return float(t) if t is not None else UNKNOWN_FIT_MM.get(exp["profile"])
+def open_set_threshold(exp: dict) -> tuple[str, float | None]:
+    """The fit statistic and the threshold (mm) above which an experiment's answers are "not in
+    the database" (:class:`~.config.OpenSetConfig`, read from the folder's experiment.json)."""
+    o = exp.get("open_set") or {}
+    return OpenSetConfig(threshold_mm=o.get("threshold_mm"), statistic=o.get("statistic", DEFAULT_FIT_STATISTIC)) \
+        .threshold(exp["profile"]), o.get("statistic", DEFAULT_FIT_STATISTIC)
 
 
 def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
@@ -51,9 +52,11 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["variant"], r["object"]), []).append(r)
-    threshold = open_set_threshold(exp)
+    threshold, statistic = open_set_threshold(exp)
+    column = {"rms": "fit_mm", "p90": "fit_p90_mm", "max": "fit_max_mm"}[statistic]
     summary = {"name": exp["name"], "title": exp.get("title", ""), "n_steps": n_steps,
-               "profile": exp["profile"], "db": _db_label(exp), "unknown_threshold_mm": threshold,
+               "profile": exp["profile"], "db": _db_label(exp), "unknown_statistic": statistic,
+               "unknown_threshold_mm": threshold,
                "groups": []}
     for v in [v["label"] for v in exp["variants"]]:
         for name in exp["objects"] + ["all"]:
@@ -75,8 +78,8 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 hit[i, s] = r["correct"] == "1"
                 if r.get("true_score", "") != "":
                     s_true[i, s], s_ans[i, s] = float(r["true_score"]), float(r["answer_score"])
-                if r.get("fit_mm", "") != "":
-                    fit[i, s] = float(r["fit_mm"])
+                if r.get(column, "") != "":
+                    fit[i, s] = float(r[column])
                 if r["pose_error_mm"]:
                     ok[i, s] = True
                     err[i, s], adds[i, s] = float(r["pose_error_mm"]), float(r["adds_mm"])
@@ -111,7 +114,7 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
             if not np.isnan(fit).any():
                 # issue 25: the answer's fit residual, and the rate of "not in the database" answers
                 med = np.median(fit, 0)
-                open_set = {"fit_mm": [float(x) if np.isfinite(x) else None for x in med]}
+                open_set = {"unknown_fit_mm": [float(x) if np.isfinite(x) else None for x in med]}
                 if threshold is not None:
                     u = rate_ci(fit > threshold, axis=0)
                     open_set.update(unknown_rate=u.value.tolist(), unknown_lo=u.lo.tolist(), unknown_hi=u.hi.tolist())
@@ -216,12 +219,13 @@ def _summary_md(summary: dict, exp: dict) -> str:
         for g in diag:
             lines.append(f"| {g['variant']} | {g['object']} | " + " | ".join(
                 f"{g['search_failures'][s - 1]:.2f} / {g['model_failures'][s - 1]:.2f}" for s in steps) + " |")
-    known = [g for g in summary["groups"] if "fit_mm" in g]
+    known = [g for g in summary["groups"] if "unknown_fit_mm" in g]
     if known:
         t = summary.get("unknown_threshold_mm")
-        lines += ["", "Not in the database? The answer's fit residual (the RMS distance of the contacts to the "
+        stat = {"rms": "RMS", "p90": "90th percentile", "max": "largest"}[summary.get("unknown_statistic", "rms")]
+        lines += ["", f"Not in the database? The answer's fit (the {stat} distance of the contacts to the "
                   "answer's surface, mm; median over the runs)"
-                  + (f", then the rate of answers called unknown (residual over {t:g} mm) "
+                  + (f", then the rate of answers called unknown (fit over {t:g} mm) "
                      "[95 % Wilson interval]. A run whose object is in the database should not be called "
                      "unknown; one whose object is left out of it, or was never in it, should."
                      if t is not None else "; no threshold is set for this profile (experiment.open_set.threshold_mm)")
@@ -230,7 +234,7 @@ def _summary_md(summary: dict, exp: dict) -> str:
                   "|---|---|" + "---:|" * len(steps)]
         for g in known:
             def cell(i):
-                f = "—" if g["fit_mm"][i] is None else f"{g['fit_mm'][i]:.1f}"
+                f = "—" if g["unknown_fit_mm"][i] is None else f"{g['unknown_fit_mm'][i]:.1f}"
                 if "unknown_rate" not in g:
                     return f
                 return f"{f} mm: {g['unknown_rate'][i]:.2f} [{g['unknown_lo'][i]:.2f}, {g['unknown_hi'][i]:.2f}]"

@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from tactile_jax.estimation import Observation
 from tactile_jax.estimation.batch_ransac import random_valid_subset
 from tactile_jax.estimation import Hypotheses
-from tactile_jax.estimation.diagnosis import fit_residual, near_truth, proposal_ranks, truth_and_answer_scores
+from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks, truth_and_answer_scores
 from tactile_jax.estimation.reference import ReferenceDB, icp_np, log_likelihood_np
 
 from .clouds import PARAMS, M, Q, partial_view
@@ -54,24 +54,26 @@ def test_truth_and_answer_scores_match_the_numpy_reference(db45, rng):
     T_off = T @ np.linalg.inv(_pose(rng, 0.0))                       # the right object, a wrong pose
     wrong = db45.index("pitcher")
     for o_a, T_a in ((o, T_off), (wrong, T), (-1, T)):
-        s_true, s_ans, c_ans = (float(x) for x in diagnose(db45, key, obs, o, jnp.asarray(T, jnp.float32),
-                                                           o_a, jnp.asarray(T_a, jnp.float32)))
+        s_true, s_ans, fit = diagnose(db45, key, obs, o, jnp.asarray(T, jnp.float32), o_a, jnp.asarray(T_a, jnp.float32))
+        s_true, s_ans, fit = float(s_true), float(s_ans), np.asarray(fit)
         want_true, pc, mc = _reference(ref, key, obs, o, T, PARAMS)
         # the field's distances are within a few mm of the cKDTree's near the surface: 0.03 in log weight
         assert s_true == pytest.approx(want_true, abs=0.03), (o_a, s_true, want_true)
         if o_a < 0:
-            assert s_ans == -np.inf and c_ans == -np.inf             # no answer: scored −inf
-            assert float(fit_residual(c_ans, PARAMS.d_outlier)) == np.inf
+            assert s_ans == -np.inf and (fit == np.inf).all()        # no answer: scored −inf, fit +inf
             continue
         c, f = log_likelihood_np(ref, o_a, T_a, pc, mc, np.asarray(obs.free), np.asarray(obs.free_mask),
                                  PARAMS.d_outlier, PARAMS.d_thresh, PARAMS.lam)
         assert s_ans == pytest.approx(c + f, abs=0.03), (o_a, s_ans, c + f)
-        assert c_ans == pytest.approx(c, abs=0.01), (o_a, c_ans, c)
-        # the fit residual is the RMS of the capped contact distances (cKDTree of the fine cloud)
+        # the answer's fit: RMS (d_outlier · sqrt(−log eq. 6)), 90th percentile and maximum of the
+        # capped contact distances (cKDTree of the fine cloud; the field is within a cell of it)
         T_obj = np.linalg.inv(T_a)
         p_obj = np.asarray(pc)[np.asarray(mc)] @ T_obj[:3, :3].T + T_obj[:3, 3]
         d = np.minimum(cKDTree(np.asarray(ref.fine[o_a])).query(p_obj)[0], PARAMS.d_outlier)
-        assert float(fit_residual(c_ans, PARAMS.d_outlier)) == pytest.approx(np.sqrt(np.mean(d ** 2)), abs=0.002)
+        want = [np.sqrt(np.mean(d ** 2)), np.quantile(d, 0.9, method="inverted_cdf"), d.max()]
+        np.testing.assert_allclose(fit, want, atol=0.002)
+        assert fit[0] == pytest.approx(PARAMS.d_outlier * np.sqrt(-c), abs=0.002)
+        assert fit[0] <= fit[2] and fit[1] <= fit[2]
         # the truth fits its own noisy view better than a wrong object or a wrong pose: a miss here
         # would be a search failure
         assert s_true > s_ans
@@ -84,11 +86,12 @@ def test_diagnosis_vmaps_over_runs_like_single_calls(db45, rng):
     o = jnp.asarray([c[0] for c in cases])
     T = jnp.asarray(np.stack([c[1] for c in cases]), jnp.float32)
     batched = jax.jit(jax.vmap(lambda k, ob, ot, Tt: truth_and_answer_scores(k, db45, ob, PARAMS, ot, Tt, ot, Tt)))
-    got = np.asarray(batched(keys, obs, o, T))
+    got = [np.asarray(x) for x in batched(keys, obs, o, T)]
     for b in range(2):
         one = diagnose(db45, keys[b], jax.tree.map(lambda a: a[b], obs), o[b], T[b], o[b], T[b])
-        np.testing.assert_allclose(got[:, b], np.asarray(one), rtol=1e-5, atol=1e-5)
-    assert np.isfinite(got).all()
+        for g, x in zip(got, one):
+            np.testing.assert_allclose(g[b], np.asarray(x), rtol=1e-5, atol=1e-5)
+    assert all(np.isfinite(g).all() for g in got)
 
 
 def _hypotheses(db, rng, o, T):

@@ -24,7 +24,7 @@ def _chunk(folder, stem, runs, columns=RECORD_COLUMNS):
         w.writerow(columns)
         for r in runs:
             for s in range(1, N_STEPS + 1):
-                w.writerow(["v", "mug", r, s, "mug", 1, "1.0", "0.5", 10, 1, "0.1", 0, "", "", "-3.5", "-4.25", "1.5"]
+                w.writerow(["v", "mug", r, s, "mug", 1, "1.0", "0.5", 10, 1, "0.1", 0, "", "", "-3.5", "-4.25", "1.5", "2.5", "4.0"]
                            [: len(columns)])
     return rec / f"{stem}.csv"
 
