@@ -20,7 +20,8 @@
    the same Markdown there too.
 
 Options (before the hydra overrides): ``--out DIR`` (default outputs/open_set/<profile>),
-``--at STEP``, ``--max-false RATE`` (0.05), ``--results FILE``, ``--count N`` (random objects).
+``--at STEP``, ``--max-false RATE`` (0.05), ``--results FILE``, ``--count N`` (random objects;
+0: leave-one-out over the catalog alone), ``--statistic rms|p90|max``.
 """
 
 from __future__ import annotations
@@ -219,9 +220,13 @@ def main(argv: list[str]) -> int:
                    help="the fit statistic of the decision (default: the one of the best AUROC at --at)")
     a, overrides = p.parse_known_args(argv)
     if not a.analyse_only:
-        folder = tj.objects.fetch_pybullet_objects(tj.objects.default_cache_dir() / "pybullet" / f"random_000-{a.count - 1:03d}",
-                                                   "random", a.count)
-        cfg = compose(["experiment=open_set", f"db.folder={folder}"] + overrides)
+        if a.count > 0:
+            folder = tj.objects.fetch_pybullet_objects(
+                tj.objects.default_cache_dir() / "pybullet" / f"random_000-{a.count - 1:03d}", "random", a.count)
+            cfg = compose(["experiment=open_set", f"db.folder={folder}"] + overrides)
+        else:           # leave-one-out over the catalog alone: no objects from outside it
+            cfg = compose(["experiment=open_set", "experiment.open_set.unknown_folder=false"] + overrides)
+            cfg["experiment"]["objects"] = [n for n in cfg["experiment"]["objects"] if not n.startswith("random_")]
         exp = tj.experiment_from_config(cfg)
         out = a.out or ROOT / "outputs" / "open_set" / exp.profile
         tj.run_experiment(exp, out)
