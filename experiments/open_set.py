@@ -153,6 +153,9 @@ def figure(res: dict, out: Path, t: dict) -> None:
     ax[0].axhline(res["threshold_mm"], color="k", ls="--", lw=1, label=f"threshold {res['threshold_mm']:.2f} mm")
     ax[0].set(xlabel="exploration step", ylabel=f"answer's fit, {stat} of the contact distances (mm)", yscale="log",
               title=f"Open set, {res['profile']}: median and quartiles")
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+    ax[0].yaxis.set_major_formatter(ScalarFormatter())
+    ax[0].yaxis.set_minor_formatter(NullFormatter())
     ax[0].legend(fontsize=8)
     i = res["at"] - 1
     kn = t["known"][stat][:, i]

@@ -368,11 +368,11 @@ def test_objects_left_out_or_unknown_are_never_answered_on_the_same_program(tiny
             if o == db45.index("pitcher"):
                 assert k[o] == ("left-out" not in p.name) and k.sum() == db45.n_objects - 1 - ("left-out" in p.name)
     s = json.loads((out / "summary.json").read_text())
-    assert s["unknown_threshold_mm"] == 3.0 and s["unknown_statistic"] == "p90"   # the default statistic
+    assert s["unknown_threshold_mm"] == 3.0 and s["unknown_statistic"] == "rms"   # the default statistic
     for g in s["groups"]:
         fit = [r for r in rows if r["variant"] == g["variant"] and g["object"] in ("all", r["object"])]
         for step in range(1, opened.n_steps + 1):
-            at = [float(r["fit_p90_mm"]) for r in fit if int(r["step"]) == step]
+            at = [float(r["fit_mm"]) for r in fit if int(r["step"]) == step]
             assert g["unknown_rate"][step - 1] == pytest.approx(np.mean(np.asarray(at) > 3.0))
     assert "Not in the database?" in (out / "summary.md").read_text()
 

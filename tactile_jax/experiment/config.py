@@ -40,12 +40,14 @@ class Variant:
     leave_out: bool = False
 
 
-#: the fit residual (mm) above which an answer is "not in the database", per sensor profile:
-#: chosen on known objects only (the 95th percentile of their residual after 10 grasps, so about
-#: 5 % of known objects are called unknown), measured in experiments/results/open_set.md
-UNKNOWN_FIT_MM = {"ground": None, "underwater": None}
-#: the fit statistic the calibrated thresholds are of
-DEFAULT_FIT_STATISTIC = "p90"
+#: the fit (mm) above which an answer is "not in the database", per sensor profile: chosen on
+#: known objects only, so that at most 5 % of their runs are called unknown after 10 grasps
+#: (experiments/open_set.py; experiments/results/open_set.md: ground from 24 known runs of 12
+#: catalog objects on a CPU, a thin calibration). None: not calibrated, no decision by default.
+UNKNOWN_FIT_MM = {"ground": 4.07, "underwater": None}
+#: the fit statistic the calibrated thresholds are of: the RMS, whose AUROC was the best of the
+#: three by a hair (0.874 against 0.869 and 0.866 at step 10, open_set.md)
+DEFAULT_FIT_STATISTIC = "rms"
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ def _manifest(exp: ExperimentConfig) -> dict:
     # and for the free-space options of issue 23 at their defaults (off): folders written before
     # them resume
     # and for the open-set protocol (issue 25) at its defaults
-    if d.get("open_set") == {"threshold_mm": None, "statistic": "p90", "unknown": [], "unknown_folder": False,
+    if d.get("open_set") == {"threshold_mm": None, "statistic": "rms", "unknown": [], "unknown_folder": False,
                              "leave_one_out": False}:
         d.pop("open_set")
     for v in d.get("variants", []):
