@@ -133,7 +133,7 @@ def _answers(rows, at):
     for r in rows:
         if r["variant"].endswith(LEFT_OUT) and int(r["step"]) == at:
             out.setdefault(r["object"], []).append(r["answer"] or "—")
-    return {k: sorted(set(v), key=v.count, reverse=True)[:3] for k, v in out.items()}
+    return {k: sorted(set(v), key=lambda a: (-v.count(a), a))[:3] for k, v in out.items()}
 
 
 def figure(res: dict, out: Path, t: dict) -> None:
@@ -153,8 +153,10 @@ def figure(res: dict, out: Path, t: dict) -> None:
     ax[0].axhline(res["threshold_mm"], color="k", ls="--", lw=1, label=f"threshold {res['threshold_mm']:.2f} mm")
     ax[0].set(xlabel="exploration step", ylabel=f"answer's fit, {stat} of the contact distances (mm)", yscale="log",
               title=f"Open set, {res['profile']}: median and quartiles")
-    from matplotlib.ticker import NullFormatter, ScalarFormatter
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator, ScalarFormatter
+    ax[0].yaxis.set_major_locator(FixedLocator([0.5, 1, 1.5, 2, 3, 4, 6, 8, 12, 16, 24, 32]))
     ax[0].yaxis.set_major_formatter(ScalarFormatter())
+    ax[0].yaxis.set_minor_locator(NullLocator())
     ax[0].yaxis.set_minor_formatter(NullFormatter())
     ax[0].legend(fontsize=8)
     i = res["at"] - 1
