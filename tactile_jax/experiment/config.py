@@ -43,7 +43,8 @@ class Variant:
 #: the fit (mm) above which an answer is "not in the database", per sensor profile: chosen on
 #: known objects only, so that at most 5 % of their runs are called unknown after 10 grasps
 #: (experiments/open_set.py; experiments/results/open_set.md: ground from 24 known runs of 12
-#: catalog objects on a CPU, a thin calibration). None: not calibrated, no decision by default.
+#: catalog objects on a CPU, a thin calibration). None: no decision by default; underwater the
+#: known runs were recognised at 0.17 after 10 grasps and the fit did not separate (AUROC 0.48).
 UNKNOWN_FIT_MM = {"ground": 4.07, "underwater": None}
 #: the fit statistic the calibrated thresholds are of: the RMS, whose AUROC was the best of the
 #: three by a hair (0.874 against 0.869 and 0.866 at step 10, open_set.md)
