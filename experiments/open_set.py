@@ -39,6 +39,7 @@ sys.path.insert(0, str(ROOT))
 
 import tactile_jax as tj  # noqa: E402
 from tactile_jax.experiment.config import LEFT_OUT  # noqa: E402
+from tactile_jax.experiment.records import FIT_COLUMNS  # noqa: E402
 
 
 def compose(overrides: list[str]) -> dict:
@@ -48,7 +49,7 @@ def compose(overrides: list[str]) -> dict:
         return OmegaConf.to_container(hcompose("config", overrides=overrides), resolve=True)
 
 
-STATS = {"rms": "fit_mm", "p90": "fit_p90_mm", "max": "fit_max_mm"}
+STATS = FIT_COLUMNS
 
 
 def table(rows: list[dict], n_steps: int) -> dict[str, dict]:

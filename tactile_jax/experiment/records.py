@@ -15,7 +15,8 @@ import numpy as np
 from ..config import ConfigError, to_dict
 from ..files import write_json_atomic
 from ..objects.meshio import LoadOptions
-from .config import ExperimentConfig
+from ..estimation.diagnosis import FIT_STATISTICS
+from .config import ExperimentConfig, OpenSetConfig
 
 
 RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
@@ -26,6 +27,8 @@ RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose
 #: ones left empty), so that a folder of older results resumes and summarises
 RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-5]
 RECORD_COLUMNS_BEFORE_OPEN_SET = RECORD_COLUMNS[:-3]
+#: the record column of each fit statistic (:data:`~tactile_jax.estimation.FIT_STATISTICS`)
+FIT_COLUMNS = dict(zip(FIT_STATISTICS, RECORD_COLUMNS[-3:]))
 
 
 def slug(s: str) -> str:
@@ -42,8 +45,7 @@ def _manifest(exp: ExperimentConfig) -> dict:
     # and for the free-space options of issue 23 at their defaults (off): folders written before
     # them resume
     # and for the open-set protocol (issue 25) at its defaults
-    if d.get("open_set") == {"threshold_mm": None, "statistic": "rms", "unknown": [], "unknown_folder": False,
-                             "leave_one_out": False}:
+    if d.get("open_set") == to_dict(OpenSetConfig()):
         d.pop("open_set")
     for v in d.get("variants", []):
         if v.get("leave_out") is False:

@@ -107,13 +107,10 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     cfg_r, prof_r = jax.device_put(traced(cfg), replicated), jax.device_put(traced(profile), replicated)
     base = jax.device_put(jax.random.key_data(jax.random.key(seed)), replicated)
 
-    def call(obj: np.ndarray, run: np.ndarray, T: np.ndarray, known: np.ndarray | None = None):
-        """One chunk; ``known`` (chunk, O) bool: per run, the objects its estimator may answer
-        (default the database's own mark, ``db.known``, for every run)."""
-        if known is None:
-            known = np.repeat(np.asarray(db.known)[None], len(obj), 0)
+    def call(known: np.ndarray, obj: np.ndarray, run: np.ndarray, T: np.ndarray):
+        """One chunk; ``known`` (chunk, O) bool: per run, the objects its estimator may answer."""
         return f(db_r, world_r, pdb_r, cfg_r, prof_r, base,
-                 *[jax.device_put(jnp.asarray(a), runs_axis) for a in (jnp.asarray(known, bool), obj, run, T)])
+                 *[jax.device_put(jnp.asarray(a), runs_axis) for a in (known, obj, run, T)])
 
     return call
 
@@ -227,7 +224,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
                     else f"{names[0]} … {names[-1]} ({len(set(names))} objects)")
             bar.set_postfix_str(f"{v.label} · {span}" + (" (compiling)" if first else ""))
         t0 = time.perf_counter()
-        r, err, adds, ok = runners[vi](objs[pad].astype(np.int32), runs[pad].astype(np.int32), T_true, known_v[pad])
+        r, err, adds, ok = runners[vi](known_v[pad], objs[pad].astype(np.int32), runs[pad].astype(np.int32), T_true)
         r, err, adds, ok = jax.tree.map(lambda a: np.asarray(a)[:n], (r, err, adds, ok))
         fit = None if exp.by_parts else np.asarray(r.answer_fit) * 1e3       # mm
         dt = time.perf_counter() - t0

@@ -14,7 +14,7 @@ import numpy as np
 from ..files import write_atomic, write_json_atomic, write_text_atomic
 from ..metrics import POSE_ERROR_CAP, confusion_matrix, explored_at_first_match, mean_ci, rate_ci
 from .config import DEFAULT_FIT_STATISTIC, OpenSetConfig
-from .records import RECORD_COLUMNS, read_manifest, read_records
+from .records import FIT_COLUMNS, RECORD_COLUMNS, read_manifest, read_records
 
 
 def _steps_shown(n_steps: int) -> list[int]:
@@ -28,12 +28,12 @@ def _db_label(exp: dict) -> str:
     return exp["db_folder"] if exp["db"] == "folder" else f"{exp['db']} + {exp['db_folder']}"
 
 
-def open_set_threshold(exp: dict) -> tuple[str, float | None]:
-    """The fit statistic and the threshold (mm) above which an experiment's answers are "not in
-    the database" (:class:`~.config.OpenSetConfig`, read from the folder's experiment.json)."""
+def open_set_threshold(exp: dict) -> tuple[float | None, str]:
+    """The threshold (mm) above which an experiment's answers are "not in the database", and the
+    fit statistic it is of (:class:`~.config.OpenSetConfig`, read from the folder's experiment.json)."""
     o = exp.get("open_set") or {}
-    return OpenSetConfig(threshold_mm=o.get("threshold_mm"), statistic=o.get("statistic", DEFAULT_FIT_STATISTIC)) \
-        .threshold(exp["profile"]), o.get("statistic", DEFAULT_FIT_STATISTIC)
+    cfg = OpenSetConfig(threshold_mm=o.get("threshold_mm"), statistic=o.get("statistic", DEFAULT_FIT_STATISTIC))
+    return cfg.threshold(exp["profile"]), cfg.statistic
 
 
 def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
@@ -53,7 +53,7 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
     for r in rows:
         groups.setdefault((r["variant"], r["object"]), []).append(r)
     threshold, statistic = open_set_threshold(exp)
-    column = {"rms": "fit_mm", "p90": "fit_p90_mm", "max": "fit_max_mm"}[statistic]
+    column = FIT_COLUMNS[statistic]
     summary = {"name": exp["name"], "title": exp.get("title", ""), "n_steps": n_steps,
                "profile": exp["profile"], "db": _db_label(exp), "unknown_statistic": statistic,
                "unknown_threshold_mm": threshold,
