@@ -61,11 +61,15 @@ GROUPS = {
 }
 # measured seconds of the heaviest units on the 2-core machine: the longest are handed out first
 # (longest-processing-time order), so the two workers finish close together
-WEIGHTS = {  # make test
-           "tiny-experiment": 360, "tests/exploration/test_edge_scan.py": 190, "tests/estimation/test_reference.py": 90,
-           "estimator-programs": 110, "tests/test_runs.py": 85, "tests/estimation/test_batch_ransac.py": 60,
-           "tests/sensing/test_tactile.py": 42, "tests/test_sense_cli.py": 41, "tests/test_metrics.py": 31,
-           "tests/reliability/test_fuzz_loader.py": 25,
+WEIGHTS = {  # make test (fresh clone, 2026-12-18; the tiny experiment's includes the paper45 build)
+           "tiny-experiment": 650, "tests/exploration/test_edge_scan.py": 260, "tests/estimation/test_reference.py": 185,
+           "estimator-programs": 115, "tests/test_runs.py": 85, "tests/estimation/test_diagnosis.py": 72,
+           "tests/estimation/test_batch_ransac.py": 62, "tests/sensing/test_tactile.py": 60,
+           "tests/estimation/test_likelihood_icp.py": 60, "tests/test_metrics.py": 58,
+           "tests/geometry/test_distance_field.py": 50, "tests/analysis/test_congruence.py": 41,
+           "tests/geometry/test_fpfh.py": 38, "tests/estimation/test_part_fitting.py": 36,
+           "tests/sensing/test_fusion.py": 32, "tests/objects/test_database.py": 28,
+           "tests/test_sense_cli.py": 25, "tests/reliability/test_fuzz_loader.py": 23,
            # make test-slow
            "tests/test_experiment_parts.py": 700, "tests/test_experiment_figures.py": 500,
            "tests/test_experiment_fig13.py": 350, "tests/sensing/test_sensing_all_objects.py": 240,
@@ -77,12 +81,19 @@ def pytest_collection_modifyitems(config, items):
         path = item.nodeid.split("::")[0]
         return GROUPS.get(path, path)
 
+    # pytest's -m selection runs after this hook: rank only what `make test` (-m "not slow") or
+    # `make test-slow` (-m slow) will run, or the heaviest deselected unit would take the first
+    # place and the database build would start only when both workers run out of other work
+    expr = (config.getoption("markexpr") or "").strip()
+    kept = {"slow": lambda i: i.get_closest_marker("slow") is not None,
+            "not slow": lambda i: i.get_closest_marker("slow") is None}.get(expr, lambda i: True)
     needs_db: dict[str, bool] = {}
     for item in items:
         item.add_marker(pytest.mark.xdist_group(unit(item)))
-        u = unit(item)
-        needs_db[u] = needs_db.get(u, False) or "db45" in item.fixturenames   # the closure: true45, ...
-    first = max(needs_db, key=lambda u: WEIGHTS.get(u, 0)) if needs_db else None
+        if kept(item):
+            u = unit(item)
+            needs_db[u] = needs_db.get(u, False) or "db45" in item.fixturenames   # the closure: true45, ...
+    first = max((u for u in needs_db if needs_db[u]), key=lambda u: WEIGHTS.get(u, 0), default=None)
 
     # The heaviest unit first (its worker builds db45 and its true geometry, about 110 s, under a
     # file lock); then the units that need no db45, so that the other worker has work instead
@@ -90,6 +101,6 @@ def pytest_collection_modifyitems(config, items):
     # order within a unit.
     def rank(item):
         u = unit(item)
-        return (0 if u == first else 1 if not needs_db[u] else 2, -WEIGHTS.get(u, 0))
+        return (0 if u == first else 1 if not needs_db.get(u, False) else 2, -WEIGHTS.get(u, 0))
 
     items.sort(key=rank)
