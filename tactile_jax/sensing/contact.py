@@ -79,11 +79,15 @@ def finger_penetration(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, q) 
     return jnp.maximum(pen[0::2], pen[1::2])
 
 
-def _bisect(deep_at, lo: jax.Array, hi: jax.Array, n: int):
+def _bisect(deep_at, lo: jax.Array, hi: jax.Array, n: int, active: jax.Array | None = None):
     """Shrink [lo, hi] ``n`` times around where ``deep_at`` turns True; ``lo`` stays short of it.
 
     ``deep_at`` maps a parameter of the shape of ``lo`` to a boolean of the same shape, so the
-    three fingers (or one approach distance) are bisected at once.
+    three fingers (or one approach distance) are bisected at once. With ``active`` (a boolean),
+    the loop is skipped where no entry is active: under vmap a while loop runs while any run of
+    the batch needs it, so a rare back-off (an exact image's overshoot) costs nothing in a batch
+    that has none, instead of ``n`` full ray casts per grasp. Where it runs, it runs the same
+    ``n`` steps, so the result (kept by the caller only where active) is the same.
     """
 
     def body(_, lohi):
@@ -92,7 +96,21 @@ def _bisect(deep_at, lo: jax.Array, hi: jax.Array, n: int):
         deep = deep_at(mid)
         return jnp.where(deep, lo, mid), jnp.where(deep, mid, hi)
 
-    return jax.lax.fori_loop(0, n, body, (lo, hi))
+    if active is None:
+        return jax.lax.fori_loop(0, n, body, (lo, hi))
+    need = jnp.any(active)
+    i, lo, hi = jax.lax.while_loop(lambda c: need & (c[0] < n), lambda c: (c[0] + 1, *body(c[0], c[1:])),
+                                   (jnp.asarray(0), lo, hi))
+    return lo, hi
+
+
+def _again_if(need: jax.Array, f, value):
+    """``f()`` where ``need`` (a () boolean), else ``value``: a while loop of at most one pass, so
+    that under vmap it is computed only when some run of the batch needs it (a ``lax.cond``
+    under vmap computes both branches)."""
+    def body(c):
+        return False, f()
+    return jax.lax.while_loop(lambda c: c[0], body, (need, value))[1]
 
 
 def _palm_probes(gripper: Gripper) -> np.ndarray:
@@ -198,7 +216,7 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
 
     over = exact_max(d) > 2.0 * stop_compression
 
-    lo2, _ = _bisect(lambda d_: exact_max(d_) >= stop_compression, jnp.zeros(()), d, n_bisect)
+    lo2, _ = _bisect(lambda d_: exact_max(d_) >= stop_compression, jnp.zeros(()), d, n_bisect, active=over)
     d = jnp.where(over, lo2, d)
     return T_world_eef.at[:3, 3].add(d * axis_w), touched & (k > 0)
 
@@ -356,11 +374,13 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     # Then the pads: where the exact images show an overshoot, back the finger off by bisection
     # on the exact compression (the open hand starts clear: the approach checks it).
     limit = 2.0 * stop_compression if max_compression is None else max_compression
-    over = exact(s)[0] > limit
-    lo2, _ = _bisect(lambda s_: exact(s_)[0] >= stop_compression, jnp.zeros(3), s, n_backoff)
+    at_s = exact(s)
+    over = at_s[0] > limit
+    lo2, _ = _bisect(lambda s_: exact(s_)[0] >= stop_compression, jnp.zeros(3), s, n_backoff, active=over)
     s = jnp.where(over, lo2, s)
     q = closing_q(gripper, s)
-    _, compression, overflow, R_w, t_w = exact(s)
+    # the images where the fingers stopped: those already computed, unless a finger backed off
+    _, compression, overflow, R_w, t_w = _again_if(jnp.any(over), lambda: exact(s), at_s)
 
     sw_R = jnp.einsum("ij,sljk->slik", T_world_eef[:3, :3], swept[2])
     sw_t = swept[3] @ T_world_eef[:3, :3].T + T_world_eef[:3, 3]
