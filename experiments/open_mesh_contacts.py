@@ -31,9 +31,12 @@ import tactile_jax as tj  # noqa: E402
 
 
 def measure_contacts(db, geom, n_grasps: int, seed: int = 0):
-    """Contacts (O·n, 6, n_sensels, 3) and validity of ``n_grasps`` pad-first grasps per object."""
+    """Contacts (O·n, 6·n_sensels, 3), their validity, and per sensel the exact compression and
+    the signed field at the sensel's base (both (O·n, 6·n_sensels)) of ``n_grasps`` pad-first
+    grasps per object."""
     g = tj.Gripper()
     prof = tj.GROUND.noiseless()
+    base_pad = jnp.asarray(g.sensels_pad(), jnp.float32)
 
     @jax.jit
     @jax.vmap
@@ -41,25 +44,37 @@ def measure_contacts(db, geom, n_grasps: int, seed: int = 0):
         m, _ = tj.steer_until_contact(
             key, lambda k: tj.random_pad_grasp(k, g, geom, obj, jnp.eye(4), prof.lead_pad),
             lambda k, plan: tj.measure(k, g, geom, prof, obj, jnp.eye(4), plan), 3)
-        return m.points, m.valid
+        base = jnp.einsum("lij,nj->lni", m.grasp.pad_R, base_pad) + m.grasp.pad_t[:, None]   # world = object
+        sd = jax.vmap(jax.vmap(lambda p: tj.sensing.sdf(geom, obj, p)))(base)
+        return m.points, m.valid, m.grasp.compression.reshape(-1), sd.reshape(-1)
 
     objs = np.repeat(np.arange(db.n_objects), n_grasps)
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(seed), i))(jnp.arange(len(objs)))
-    pts, valid = grasp(keys, jnp.asarray(objs))
-    return objs, np.asarray(pts), np.asarray(valid)
+    pts, valid, comp, sd = (np.asarray(a) for a in grasp(keys, jnp.asarray(objs)))
+    return objs, pts, valid, comp, sd
 
 
-def table(db, objs, pts, valid) -> list[dict]:
+def table(db, objs, pts, valid, comp, sd, foam: float, peak: float, off_mm: float = 1.0) -> list[dict]:
+    """Per object: the distance statistics, and the contacts more than ``off_mm`` off the mesh by
+    what the sensel read: a base inside the object by the signed field (read as fully
+    compressed), a compression beyond the signal peak (eq. 1 misreads it), or neither."""
     rows = []
     for o in range(db.n_objects):
         mesh = db.mesh(o)
         sel = objs == o
-        P = pts[sel][valid[sel]]
+        v = valid[sel]
+        P = pts[sel][v]
         row = {"object": db.names[o], "watertight": bool(mesh.is_watertight),
-               "contact": float(valid[sel].reshape(sel.sum(), -1).any(1).mean()), "points": int(len(P))}
+               "contact": float(v.reshape(sel.sum(), -1).any(1).mean()), "points": int(len(P))}
         if len(P):
             d = trimesh.proximity.closest_point(mesh, P)[1] * 1e3
-            row.update(median=float(np.median(d)), p95=float(np.percentile(d, 95)), max=float(d.max()))
+            c, b = comp[sel][v], sd[sel][v]
+            off = d > off_mm
+            inside = b < -0.5 * foam
+            row.update(median=float(np.median(d)), p95=float(np.percentile(d, 95)), max=float(d.max()),
+                       off=int(off.sum()), off_inside=int((off & inside).sum()),
+                       off_beyond_peak=int((off & ~inside & (c > peak)).sum()),
+                       off_other=int((off & ~inside & (c <= peak)).sum()))
         rows.append(row)
     return rows
 
@@ -67,10 +82,15 @@ def table(db, objs, pts, valid) -> list[dict]:
 def markdown(rows, machine, n) -> str:
     L = [f"Contact points of {n} pad-first grasps per object (ground profile, noise off) against the true mesh "
          f"({machine}): unsigned distance in mm.", "",
-         "| object | watertight | contact rate | points | median | 95th pct | max |", "|---|---|---:|---:|---:|---:|---:|"]
+         "| object | watertight | contact rate | points | median | 95th pct | max | > 1 mm off | base inside | beyond peak | other |",
+         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         L.append(f"| {r['object']} | {'yes' if r['watertight'] else 'no'} | {r['contact']:.2f} | {r['points']} | "
-                 + (f"{r['median']:.2f} | {r['p95']:.2f} | {r['max']:.2f} |" if r["points"] else "— | — | — |"))
+                 + (f"{r['median']:.2f} | {r['p95']:.2f} | {r['max']:.2f} | {r['off']} | {r['off_inside']} | "
+                    f"{r['off_beyond_peak']} | {r['off_other']} |" if r["points"] else "— | — | — | — | — | — | — |"))
+    L += ["", "The last four columns split the contacts more than 1 mm off the mesh by what their sensel read: its base "
+          "inside the object by the signed field (read as fully compressed), a compression beyond the signal peak "
+          "(eq. 1 misreads it), or neither."]
     return "\n".join(L) + "\n"
 
 
@@ -95,8 +115,9 @@ def main(argv) -> int:
     else:
         db = tj.load_database(folder=folder)
     geom = tj.true_geometry_from_database(db)
-    objs, pts, valid = measure_contacts(db, geom, a.grasps)
-    rows = table(db, objs, pts, valid)
+    objs, pts, valid, comp, sd = measure_contacts(db, geom, a.grasps)
+    g = tj.Gripper()
+    rows = table(db, objs, pts, valid, comp, sd, g.pad.foam, tj.GROUND.peak_frac * g.pad.foam)
     d = jax.devices()[0]
     md = markdown(rows, f"{d.platform}, {os.cpu_count()} CPU cores, {time.perf_counter() - t0:.0f} s", a.grasps)
     print(md)

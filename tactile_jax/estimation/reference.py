@@ -225,15 +225,18 @@ def cloud_features_np(points: np.ndarray, params):
 
 
 def batch_ransac_np(rng: np.random.Generator, ref: ReferenceDB, points: np.ndarray, mask: np.ndarray,
-                    params, distance: str = "kdtree"):
-    """All N·R hypotheses of §4.3.2: (obj (H,), T_world_obj (H, 4, 4), log_w (H,); −inf invalid)."""
+                    params, distance: str = "kdtree", features=None):
+    """All N·R hypotheses of §4.3.2: (obj (H,), T_world_obj (H, 4, 4), log_w (H,); −inf invalid).
+
+    ``features``: :func:`cloud_features_np` of the masked cloud, to reuse over several draws on
+    one cloud (they depend on the cloud alone; computing them is most of a call's time)."""
     pts = np.asarray(points, np.float64)[np.asarray(mask, bool)]
     N, R = params.n_triplets, params.n_registrations
     W = min(params.w_prune, len(ref.feat_matrix))
     objs, Ts, log_w = np.zeros(N * R, int), np.tile(np.eye(4), (N * R, 1, 1)), np.full(N * R, -np.inf)
     if len(pts) < 3:
         return objs, Ts, log_w
-    _, feats, interior = cloud_features_np(pts, params)
+    _, feats, interior = cloud_features_np(pts, params) if features is None else features
     spacing = max(min(params.min_spacing, 0.3 * float(np.max(pts.max(0) - pts.min(0)))),
                   0.25 * params.min_spacing)
     fm2 = np.sum(ref.feat_matrix ** 2, 1)

@@ -141,6 +141,7 @@ def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> 
     if not good.any():
         raise MeshLoadError(path, "only degenerate faces (zero area)")
     mesh.update_faces(good)
+    _orient(mesh, path)
     mesh.remove_unreferenced_vertices()
     mesh.apply_scale(options.scale)
     if options.max_extent is not None:
@@ -165,6 +166,30 @@ def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> 
     mesh.metadata["name"] = path.stem
     mesh.metadata["source"] = str(path)
     return mesh
+
+
+def _orient(mesh: trimesh.Trimesh, path: Path) -> None:
+    """Make one consistent, outward face orientation, in place, saying what changed.
+
+    The simulator's signed field takes its sign, on a mesh that is not watertight, from the side
+    of the closest surface sample's face normal. Two exports break that without any gap in the
+    surface: a double-sided mesh (every triangle listed twice, once per side, so half the normals
+    point in) and faces wound against their neighbours. Measured on pybullet's double-sided toy
+    cube: contacts up to 30 mm off the mesh (experiments/results/open_mesh_contacts.md). The
+    geometry is unchanged: a duplicated triangle is dropped (same three vertices), and a face
+    keeps its vertices in another order.
+    """
+    n = len(mesh.faces)
+    mesh.update_faces(mesh.unique_faces())
+    if len(mesh.faces) < n:
+        log.warning("%s: %d of %d faces repeat another face's three vertices (a double-sided export?); "
+                    "one copy of each kept", path, n - len(mesh.faces), n)
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+        log.warning("%s: faces wound against their neighbours; turned to one consistent winding", path)
+    if mesh.is_watertight and mesh.volume < 0:
+        mesh.invert()
+        log.warning("%s: the faces' normals pointed inwards; turned outwards", path)
 
 
 def load_folder(folder: str | os.PathLike, options: LoadOptions = LoadOptions(),

@@ -11,8 +11,8 @@ from tactile_jax.estimation.batch_ransac import RansacParams, batch_ransac, best
 from tactile_jax.estimation.bricppf import BRICPPFParams, Observation, ParticleState, step, temper
 from tactile_jax.estimation.icp import icp
 from tactile_jax.estimation.likelihood import log_contact_likelihood, log_free_likelihood
-from tactile_jax.estimation.reference import (ReferenceDB, batch_ransac_np, bricppf_step_np, icp_np,
-                                              kabsch_np, log_likelihood_np, temper_np)
+from tactile_jax.estimation.reference import (ReferenceDB, batch_ransac_np, bricppf_step_np, cloud_features_np,
+                                              icp_np, kabsch_np, log_likelihood_np, temper_np)
 from tactile_jax.geometry.se3 import kabsch
 
 from .clouds import partial_view
@@ -119,8 +119,10 @@ def test_batch_ransac_reference_and_jax_find_the_same_answer(db45, ref45):
                 if int(o_jax) == o:
                     jax_right += 1
                     assert _adds(P, np.asarray(T_jax), T) < 5e-3, name
+            feats = cloud_features_np(np.asarray(c, np.float64)[np.asarray(m, bool)], params)
             for k in range(2):
-                ho, hT, hw = batch_ransac_np(np.random.default_rng(100 * i + 10 * v + k), ref45, c, m, params)
+                ho, hT, hw = batch_ransac_np(np.random.default_rng(100 * i + 10 * v + k), ref45, c, m, params,
+                                             features=feats)
                 b = int(np.argmax(hw))
                 if ho[b] == o:
                     np_right += 1

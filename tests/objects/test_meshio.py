@@ -112,3 +112,30 @@ def test_folder_errors(tmp_path):
     box.export(tmp_path / "mug.stl")
     with pytest.raises(MeshLoadError, match=r"mug\.obj and mug\.stl would both be the object 'mug'.*rename"):
         load_folder(tmp_path, skip_bad=True)
+
+
+def test_double_sided_and_misoriented_faces_load_as_one_outward_surface(tmp_path, caplog):
+    """A double-sided export (every triangle once per side) and faces wound against their
+    neighbours load as the single outward surface, each change named in the log; the geometry
+    (vertices, the set of triangles) is what the file holds."""
+    box = trimesh.creation.box((0.05, 0.04, 0.03))
+    v, f = np.asarray(box.vertices), np.asarray(box.faces)
+    flipped = f.copy()
+    flipped[::3] = flipped[::3, ::-1]                                      # 4 faces wound the other way
+    inward = f[:, ::-1]                                                    # every normal pointing in
+    cases = {"double": np.concatenate([f, f[:, ::-1]]), "flipped": flipped, "inward": inward}
+    for name, faces in cases.items():
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="tactile_jax.objects.meshio"):
+            m = load_mesh(_write_obj(tmp_path / f"{name}.obj", v, faces), LoadOptions(center=False))
+        assert len(m.faces) == 12 and m.is_watertight and m.is_winding_consistent, name
+        assert m.volume == pytest.approx(0.05 * 0.04 * 0.03, rel=1e-9), name          # outward: positive
+        # the same triangles (as vertex sets) as the box's
+        key = lambda vv, ff: sorted(tuple(sorted(map(tuple, np.round(vv[t], 9)))) for t in ff)
+        assert key(np.asarray(m.vertices), np.asarray(m.faces)) == key(v, f), name
+        assert caplog.records and all(str(tmp_path / f"{name}.obj") in r.getMessage() for r in caplog.records), name
+    # a clean mesh loads without any such message
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="tactile_jax.objects.meshio"):
+        load_mesh(_write_obj(tmp_path / "clean.obj", v, f))
+    assert not caplog.records
