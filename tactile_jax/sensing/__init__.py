@@ -5,7 +5,7 @@ contacts and free space."""
 from .gripper import FINGERS, LINKS, PAD_72, PAD_324, Gripper, PadSpec
 from .sensor_model import (GROUND, PROFILES, UNDERWATER, UNDERWATER6, SensorProfile, contact_points_pad,
                            contact_points_world, read_pads, signal)
-from .contact import Grasp, approach, close_fingers, pad_compression
+from .contact import Grasp, approach, close_fingers, pad_compression, sensels_inside
 from .world import TrueGeometry, build_true_geometry, sdf, true_geometry_from_database
 from .fusion import ContactCloud, Occupancy, free_space_cloud
 from .edges import (EdgeImage, EdgeParams, PadEdges, canny, edge_endpoints, hysteresis, non_max_suppression,

@@ -392,6 +392,20 @@ def close_fingers(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_
     return Grasp(q, s, any_hit, compression, R_w, t_w, sw_R, sw_t, mask, overflow, link_overflow)
 
 
+def _bases_inside(gripper: Gripper, geom: TrueGeometry, obj, base_obj: jax.Array) -> jax.Array:
+    """(n,) sensel bases (object frame) deeper inside the object than half the foam, by the
+    signed field: a sensel there reads as fully compressed."""
+    return jax.vmap(lambda p: sdf(geom, obj, p))(base_obj) < -0.5 * gripper.pad.foam
+
+
+def sensels_inside(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_R_w, pad_t_w) -> jax.Array:
+    """(6, n) sensels whose base lies inside the object (deeper than half the foam): the pad is
+    behind the surface, not pressed on it, so the hand passes through the object."""
+    base_w = jnp.einsum("lij,nj->lni", pad_R_w, jnp.asarray(gripper.sensels_pad(), jnp.float32)) + pad_t_w[:, None]
+    base_obj = transform(inverse(T_world_obj), base_w.reshape(-1, 3))
+    return _bases_inside(gripper, geom, obj, base_obj).reshape(base_w.shape[:2])
+
+
 def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_R_w, pad_t_w,
                     k_triangles: int = 384, return_overflow: bool = False):
     """(6, n) exact foam compression of every sensel (ray casting along the pad normals).
@@ -428,7 +442,7 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
         base = transform(T_obj_world, sensels @ R_w.T + t_w)
         normal = T_obj_world[:3, :3] @ R_w[:, 2]
         t, _ = jax.vmap(lambda o: ray_cast(sub, o, normal))(base)
-        inside = jax.vmap(lambda p: sdf(geom, obj, p))(base) < -0.5 * foam
+        inside = _bases_inside(gripper, geom, obj, base)
         c = jnp.clip(foam - jnp.where(jnp.isfinite(t), t, 2 * foam), 0.0, foam)
         return jnp.where(inside, foam, c), jnp.sum(gap <= 0) > k
 

@@ -19,7 +19,8 @@ from ..geometry.se3 import check_pose, se3_exp_unit_axis
 from .fusion import (OCCUPIED, ContactCloud, Occupancy, add_points, box_samples, empty_cloud,
                      empty_occupancy, mark, mark_swept_links, mark_swept_prisms)
 from .gripper import Gripper
-from .contact import Grasp, approach, close_fingers, open_hand_boxes, open_hand_surface_probes
+from .contact import (Grasp, approach, close_fingers, open_hand_boxes, open_hand_surface_probes,
+                      sensels_inside)
 from .sensor_model import SensorProfile, contact_points_pad, contact_points_world, read_pads
 from .world import TrueGeometry, check_object_index
 
@@ -110,7 +111,8 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     and finite, is refused (IndexError / ValueError). A traced ``obj`` (inside jit or vmap)
     outside them gives a measurement of nothing: no valid contact and ``touched`` False, so a
     run on it answers "no object" (−1) instead of sensing the object a gather would clamp it
-    to. A traced pose is the caller's to check.
+    to. A traced pose is the caller's to check. A grasp whose hand ends partly inside the object
+    (a sensel's base deeper than half the foam) is likewise a measurement of nothing.
     """
     check_object_index(obj, geom.sdf.shape[0])
     check_pose(T_world_obj, "T_world_obj")
@@ -142,13 +144,20 @@ def measure(key: jax.Array, gripper: Gripper, geom: TrueGeometry, profile: Senso
     swept_R = jnp.einsum("ij,sljk->slik", to_meas[:3, :3], g.swept_R)
     swept_t = g.swept_t @ to_meas[:3, :3].T + to_meas[:3, 3]
     g = g._replace(swept_R=swept_R, swept_t=swept_t)       # swept volume as measured
+    # A hand that passes through the object (a link, or a pad's back, inside it: the planner's
+    # and the approach's probes are sparse along the links) reads sensels as fully compressed
+    # from inside, and their contacts lie millimetres to centimetres off the surface (measured:
+    # experiments/results/open_mesh_contacts.md). No robot makes such a grasp: it gives no
+    # contact and no free space, and steer_until_contact tries another plan.
+    through = jnp.any(sensels_inside(gripper, geom, obj, T_world_obj, g.pad_R, g.pad_t))
+    g = g._replace(swept_mask=g.swept_mask & ~through)
     # a traced index past the objects: a gather would have read the last object; sense nothing
-    in_range = (obj >= 0) & (obj < geom.sdf.shape[0])
+    sensed = (obj >= 0) & (obj < geom.sdf.shape[0]) & ~through
     moved = T_true[:3, 3] - T_start[:3, 3]
     length = jnp.sqrt(jnp.sum(moved * moved))
     axis_meas = to_meas[:3, :3] @ (moved / jnp.maximum(length, 1e-9))
-    return Measurement(pts.reshape(-1, 3), valid.reshape(-1) & in_range, T_meas, touched & in_range, g, e,
-                       axis_meas, jnp.where(in_range, length, 0.0))
+    return Measurement(pts.reshape(-1, 3), valid.reshape(-1) & sensed, T_meas, touched & sensed, g, e,
+                       axis_meas, jnp.where(sensed, length, 0.0))
 
 
 def fuse(fused: Fused, m: Measurement, gripper: Gripper, config: FusionConfig = FusionConfig()) -> Fused:

@@ -10,6 +10,7 @@ import trimesh
 
 from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
 from tactile_jax.sensing import GROUND, UNDERWATER, Gripper
+from tactile_jax.sensing.contact import sensels_inside
 from tactile_jax.sensing.fusion import FREE, free_space_cloud
 from tactile_jax.sensing.measure import FusionConfig, fuse, init_fused, measure
 
@@ -103,20 +104,38 @@ def test_free_space_never_inside_an_object(db45, true45):
 
 def test_pad_first_grasps_make_contact_on_all_objects(db45, true45):
     """Acceptance: ≥ 90 % of grasps make contact, here for the hardest case (underwater: only the
-    middle distal pad reports, 5 mm / 1° wrist error), two grasps per object."""
+    middle distal pad reports, 5 mm / 1° wrist error), two grasps per object. Then, on the same
+    program (the profile is traced), the ground profile with its noise off: no reported contact
+    comes from a hand partly inside the object, and the contacts lie on the mesh (within 0.5 mm,
+    but for the sensels pressed beyond the signal peak, which eq. 1 reads as less pressed: by at
+    most what a fully pressed sensel is misread by, (foam − peak) + drop · peak)."""
     g = Gripper()
-    prof = UNDERWATER
 
-    def grasp(key, obj):
+    def grasp(key, obj, prof):
         m, tries = steer_until_contact(
             key, lambda k: random_pad_grasp(k, g, true45, obj, jnp.eye(4), prof.lead_pad),
             lambda k, plan: measure(k, g, true45, prof, obj, jnp.eye(4), plan), 3)
-        return m.valid.any(), m.valid.reshape(6, -1).any(1), tries
+        inside = sensels_inside(g, true45, obj, jnp.eye(4), m.grasp.pad_R, m.grasp.pad_t)
+        return m.valid.any(), m.valid.reshape(6, -1).any(1), tries, m.points, m.valid, inside, m.grasp.compression
 
     n = 2 * db45.n_objects
+    objs = jnp.arange(n) % db45.n_objects
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(3), i))(jnp.arange(n))
-    hit, per_pad, tries = map(np.asarray, jax.jit(jax.vmap(grasp))(keys, jnp.arange(n) % db45.n_objects))
+    f = jax.jit(jax.vmap(grasp, in_axes=(0, 0, None)))
+    hit, per_pad, tries, *_ = map(np.asarray, f(keys, objs, UNDERWATER))
     print(f"\nunderwater pad-first contact rate: {hit.mean():.3f}, mean tries {tries.mean():.2f}")
     assert hit.mean() >= 0.9
     assert not per_pad[:, [0, 2, 3, 4, 5]].any()             # only the middle distal pad reports
     assert (tries >= 1).all() and (tries <= 3).all()
+
+    hit, _, _, pts, valid, inside, comp = map(np.asarray, f(keys, objs, GROUND.noiseless()))
+    assert hit.mean() >= 0.9
+    assert not (inside.reshape(n, -1) & valid).any()
+    peak = GROUND.peak_frac * g.pad.foam
+    for k in range(n):
+        mesh = db45.mesh(int(objs[k]))
+        P, c = pts[k][valid[k]], comp[k].reshape(-1)[valid[k]]
+        if len(P):
+            d = trimesh.proximity.closest_point(mesh, P)[1]
+            assert d[c <= peak].max(initial=0) < 5e-4, (db45.names[int(objs[k])], d[c <= peak].max())
+            assert d.max() < (g.pad.foam - peak) + GROUND.drop * peak + 5e-4, (db45.names[int(objs[k])], d.max())

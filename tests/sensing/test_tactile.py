@@ -7,6 +7,7 @@ import trimesh
 
 import tactile_jax as tj
 from tactile_jax.exploration import random_wrist_pose
+from tactile_jax.objects import load_mesh
 from tactile_jax.sensing import (GROUND, UNDERWATER, Gripper, approach, build_true_geometry,
                                  close_fingers, contact_points_pad, contact_points_world,
                                  read_pads, signal)
@@ -43,9 +44,23 @@ def test_noise_is_applied_and_keyed():
 
 
 @pytest.fixture(scope="module")
-def world():
+def world(tmp_path_factory):
+    """Eight catalog objects and two open meshes as a user folder gives them: a tray (a box
+    without its top) and a double-sided box (every triangle once per side, as some exports
+    write them), both through the mesh loader."""
     names = ["sphere", "cuboid", "teapot", "nut", "mug", "wrench", "torus", "martini_glass"]
     meshes = [tj.make_object(n) for n in names]
+    d = tmp_path_factory.mktemp("open_meshes")
+    tray = trimesh.creation.box((0.12, 0.09, 0.06))
+    tray.update_faces(tray.face_normals[:, 2] < 0.5)                    # no top: open, not watertight
+    tray.export(d / "tray.obj")
+    box = trimesh.creation.box((0.08, 0.06, 0.1))
+    trimesh.Trimesh(box.vertices, np.concatenate([box.faces, box.faces[:, ::-1]]), process=False).export(
+        d / "double_sided_box.obj")
+    for n in ("tray", "double_sided_box"):
+        names.append(n)
+        meshes.append(load_mesh(d / f"{n}.obj"))
+    assert not meshes[-2].is_watertight and meshes[-1].is_watertight
     return names, meshes, build_true_geometry(meshes), Gripper()
 
 
@@ -72,7 +87,7 @@ def test_grasps_compression_matches_trimesh_and_contacts_lie_on_surface(world):
     names, meshes, geom, gripper = world
     chex.clear_trace_counter()
     run = _grasp_fn(gripper, geom, GROUND.noiseless())
-    n = 48
+    n = 60
     keys = jax.random.split(jax.random.key(7), n)
     objs = jnp.arange(n) % len(names)
     pw, valid, touched, g = run(keys, objs)
