@@ -32,11 +32,10 @@ import tactile_jax as tj  # noqa: E402
 
 def measure_contacts(db, geom, n_grasps: int, seed: int = 0):
     """Contacts (O·n, 6·n_sensels, 3), their validity, and per sensel the exact compression and
-    the signed field at the sensel's base (both (O·n, 6·n_sensels)) of ``n_grasps`` pad-first
-    grasps per object."""
+    whether its base lies inside the object (:func:`tactile_jax.sensing.sensels_inside`; both
+    (O·n, 6·n_sensels)) of ``n_grasps`` pad-first grasps per object."""
     g = tj.Gripper()
     prof = tj.GROUND.noiseless()
-    base_pad = jnp.asarray(g.sensels_pad(), jnp.float32)
 
     @jax.jit
     @jax.vmap
@@ -44,17 +43,16 @@ def measure_contacts(db, geom, n_grasps: int, seed: int = 0):
         m, _ = tj.steer_until_contact(
             key, lambda k: tj.random_pad_grasp(k, g, geom, obj, jnp.eye(4), prof.lead_pad),
             lambda k, plan: tj.measure(k, g, geom, prof, obj, jnp.eye(4), plan), 3)
-        base = jnp.einsum("lij,nj->lni", m.grasp.pad_R, base_pad) + m.grasp.pad_t[:, None]   # world = object
-        sd = jax.vmap(jax.vmap(lambda p: tj.sensing.sdf(geom, obj, p)))(base)
-        return m.points, m.valid, m.grasp.compression.reshape(-1), sd.reshape(-1)
+        inside = tj.sensing.sensels_inside(g, geom, obj, jnp.eye(4), m.grasp.pad_R, m.grasp.pad_t)
+        return m.points, m.valid, m.grasp.compression.reshape(-1), inside.reshape(-1)
 
     objs = np.repeat(np.arange(db.n_objects), n_grasps)
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(seed), i))(jnp.arange(len(objs)))
-    pts, valid, comp, sd = (np.asarray(a) for a in grasp(keys, jnp.asarray(objs)))
-    return objs, pts, valid, comp, sd
+    pts, valid, comp, inside = (np.asarray(a) for a in grasp(keys, jnp.asarray(objs)))
+    return objs, pts, valid, comp, inside
 
 
-def table(db, objs, pts, valid, comp, sd, foam: float, peak: float, off_mm: float = 1.0) -> list[dict]:
+def table(db, objs, pts, valid, comp, inside, peak: float, off_mm: float = 1.0) -> list[dict]:
     """Per object: the distance statistics, and the contacts more than ``off_mm`` off the mesh by
     what the sensel read: a base inside the object by the signed field (read as fully
     compressed), a compression beyond the signal peak (eq. 1 misreads it), or neither."""
@@ -68,13 +66,12 @@ def table(db, objs, pts, valid, comp, sd, foam: float, peak: float, off_mm: floa
                "contact": float(v.reshape(sel.sum(), -1).any(1).mean()), "points": int(len(P))}
         if len(P):
             d = trimesh.proximity.closest_point(mesh, P)[1] * 1e3
-            c, b = comp[sel][v], sd[sel][v]
+            c, b = comp[sel][v], inside[sel][v]
             off = d > off_mm
-            inside = b < -0.5 * foam
             row.update(median=float(np.median(d)), p95=float(np.percentile(d, 95)), max=float(d.max()),
-                       off=int(off.sum()), off_inside=int((off & inside).sum()),
-                       off_beyond_peak=int((off & ~inside & (c > peak)).sum()),
-                       off_other=int((off & ~inside & (c <= peak)).sum()))
+                       off=int(off.sum()), off_inside=int((off & b).sum()),
+                       off_beyond_peak=int((off & ~b & (c > peak)).sum()),
+                       off_other=int((off & ~b & (c <= peak)).sum()))
         rows.append(row)
     return rows
 
@@ -115,9 +112,8 @@ def main(argv) -> int:
     else:
         db = tj.load_database(folder=folder)
     geom = tj.true_geometry_from_database(db)
-    objs, pts, valid, comp, sd = measure_contacts(db, geom, a.grasps)
-    g = tj.Gripper()
-    rows = table(db, objs, pts, valid, comp, sd, g.pad.foam, tj.GROUND.peak_frac * g.pad.foam)
+    objs, pts, valid, comp, inside = measure_contacts(db, geom, a.grasps)
+    rows = table(db, objs, pts, valid, comp, inside, tj.GROUND.peak_frac * tj.Gripper().pad.foam)
     d = jax.devices()[0]
     md = markdown(rows, f"{d.platform}, {os.cpu_count()} CPU cores, {time.perf_counter() - t0:.0f} s", a.grasps)
     print(md)

@@ -99,7 +99,7 @@ def _bisect(deep_at, lo: jax.Array, hi: jax.Array, n: int, active: jax.Array | N
     if active is None:
         return jax.lax.fori_loop(0, n, body, (lo, hi))
     need = jnp.any(active)
-    i, lo, hi = jax.lax.while_loop(lambda c: need & (c[0] < n), lambda c: (c[0] + 1, *body(c[0], c[1:])),
+    _, lo, hi = jax.lax.while_loop(lambda c: need & (c[0] < n), lambda c: (c[0] + 1, *body(c[0], c[1:])),
                                    (jnp.asarray(0), lo, hi))
     return lo, hi
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import trimesh
 
+import tactile_jax as tj
 from tactile_jax.exploration import random_pad_grasp, random_wrist_pose, steer_until_contact
-from tactile_jax.sensing import GROUND, UNDERWATER, Gripper
-from tactile_jax.sensing.contact import sensels_inside
+from tactile_jax.sensing import GROUND, UNDERWATER, Gripper, sensels_inside
 from tactile_jax.sensing.fusion import FREE, free_space_cloud
 from tactile_jax.sensing.measure import FusionConfig, fuse, init_fused, measure
 
@@ -122,13 +122,15 @@ def test_pad_first_grasps_make_contact_on_all_objects(db45, true45):
     objs = jnp.arange(n) % db45.n_objects
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(3), i))(jnp.arange(n))
     f = jax.jit(jax.vmap(grasp, in_axes=(0, 0, None)))
-    hit, per_pad, tries, *_ = map(np.asarray, f(keys, objs, UNDERWATER))
+    # the profiles as traced leaves of one dtype each (tj.traced): one compiled program serves both
+    hit, per_pad, tries, *_ = map(np.asarray, f(keys, objs, tj.traced(UNDERWATER)))
     print(f"\nunderwater pad-first contact rate: {hit.mean():.3f}, mean tries {tries.mean():.2f}")
     assert hit.mean() >= 0.9
     assert not per_pad[:, [0, 2, 3, 4, 5]].any()             # only the middle distal pad reports
     assert (tries >= 1).all() and (tries <= 3).all()
 
-    hit, _, _, pts, valid, inside, comp = map(np.asarray, f(keys, objs, GROUND.noiseless()))
+    hit, _, _, pts, valid, inside, comp = map(np.asarray, f(keys, objs, tj.traced(GROUND.noiseless())))
+    assert f._cache_size() == 1
     assert hit.mean() >= 0.9
     assert not (inside.reshape(n, -1) & valid).any()
     peak = GROUND.peak_frac * g.pad.foam
