@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .estimation.part_fitting import check_part_placement, overlap_fraction
+from .geometry.neighbors import sq_distances
 
 #: The paper's cap on the pose error (§6.1.3).
 POSE_ERROR_CAP = 0.04
@@ -77,8 +78,9 @@ def pose_error_symmetric(db, obj_true: jax.Array, T_true: jax.Array, obj_est: ja
     through its (spatially ordered) fine points, each still matched against *every* point of the
     estimated cloud (static; None: all points, exact). The brute force costs Nf² distances per
     call; the paper45 database has up to 20,786 fine points, so exact ADD-S of one run-step is
-    0.43 G distances, 1.5 s on two CPU cores, more than the run-step itself. The experiments use
-    1,024 query points (:data:`ADDS_QUERY_POINTS`, 20× cheaper); an object with fewer fine points
+    0.43 G distances, 0.16 s on two CPU cores (the pitcher; 2.3 s with the distances summed over
+    a trailing axis of 3). The experiments use 1,024 query points (:data:`ADDS_QUERY_POINTS`,
+    20× cheaper: 9 ms); an object with fewer fine points
     than ``n_query`` is exact, and for a larger one this is a systematic sample of the mean
     (measured on the 45 objects a few mm off: within 2.7 % of the exact value, 0.1 mm at 4 mm;
     tests/test_metrics.py).
@@ -91,9 +93,13 @@ def pose_error_symmetric(db, obj_true: jax.Array, T_true: jax.Array, obj_est: ja
         idx = jnp.where(n <= n_query, k, (k * n) // n_query)
         a, qm = a[idx], k < n
 
+    # the masked points moved 1,000 km away rather than a select over every distance; with
+    # geometry.sq_distances the brute force ran 15× faster on the CPU (the same distances up to
+    # float rounding, 5e-10 m)
+    b = jnp.where(m[:, None], b, 1e6)
+
     def nearest(p):
-        d2 = jnp.sum((b - p) ** 2, -1)
-        return jnp.sqrt(jnp.min(jnp.where(m, d2, jnp.inf)) + 1e-30)
+        return jnp.sqrt(jnp.min(sq_distances(p[None], b)[0]) + 1e-30)
 
     d = jax.lax.map(nearest, a, batch_size=256)
     e = jnp.sum(jnp.where(qm, d, 0.0)) / jnp.maximum(jnp.sum(qm), 1)

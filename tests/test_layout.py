@@ -109,7 +109,7 @@ ROOMS_MAY_IMPORT = {
     "estimation": {"config", "files", "geometry"},
     "exploration": {"config", "files", "geometry", "objects", "sensing"},
     "analysis": {"config", "files", "geometry", "objects", "estimation"},     # files: the part fit cache
-    "metrics": {"estimation"},
+    "metrics": {"geometry", "estimation"},
     "runs": {"config", "geometry", "sensing", "exploration", "estimation", "metrics"},
     "experiment": {"config", "files", "objects", "sensing", "exploration", "estimation", "metrics", "runs"},
     "db": {"objects"}, "sense": {"tactile_jax", "objects", "sensing", "exploration", "viz"}, "viz": {"objects"},

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..config import param_tree
 from ..geometry.se3 import inverse, so3_log
+from ..geometry.neighbors import sq_distances
 
 
 @param_tree
@@ -344,7 +345,7 @@ def overlap_fraction(part_points: jax.Array, part_mask: jax.Array, T_world_part:
     """n_overlap / N of §5.3: the share of the part's points (moved by T_world_part) that have a
     region point within ``dist``. part_points (N, 3) in the part frame, region (M, 3) world."""
     p = part_points @ T_world_part[:3, :3].T + T_world_part[:3, 3]
-    d2 = jnp.sum((p[:, None] - region[None]) ** 2, -1)
+    d2 = sq_distances(p, region)
     near = jnp.any((d2 < dist * dist) & region_mask[None], axis=1) & part_mask
     return jnp.sum(near) / jnp.maximum(jnp.sum(part_mask), 1)
 

@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from ..config import param_tree
+from ..geometry.neighbors import sq_distances
 from .batch_ransac import random_valid_subset
 from .bricppf import BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood
@@ -137,7 +138,7 @@ def segment_regions(edge_points, edge_label, contacts, contact_mask, params: Par
                                  num_segments=max_labels + 1)[:max_labels]
     c, lab = jax.lax.top_k(counts, G)
     lab = jnp.where(c > 0, lab, -1).astype(jnp.int32)
-    d2 = jnp.sum((contacts[:, None] - edge_points[None]) ** 2, -1)                # (M, C)
+    d2 = sq_distances(contacts, edge_points)                                      # (M, C)
     r2 = params.region_radius ** 2
 
     def region(l):

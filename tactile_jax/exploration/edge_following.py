@@ -37,6 +37,7 @@ import jax.numpy as jnp
 from ..config import param_tree
 from ..geometry.raycast import Triangles, ray_cast
 from ..geometry.se3 import frame_from_z
+from ..geometry.neighbors import sq_distances
 from ..sensing.gripper import PAD_324, PadSpec
 from ..sensing.sensor_model import SensorProfile, contact_points_pad, signal
 from ..sensing.world import TrueGeometry
@@ -248,7 +249,7 @@ def merge_edges(state: EdgeState, e: PadEdges, params: FollowParams) -> tuple[Ed
     """
     L = params.max_labels
     stored = state.label >= 0
-    d = jnp.linalg.norm(e.points[:, None] - state.points[None], axis=-1)            # (n, C)
+    d = jnp.sqrt(sq_distances(e.points, state.points))                               # (n, C)
     near = (d < params.merge_dist) & e.mask[:, None] & stored[None]
     touched = jnp.zeros(L, bool).at[jnp.where(near, state.label[None], L)].set(True, mode="drop")
     has_new = jnp.any(e.mask)
@@ -290,7 +291,7 @@ def explored_ends(state: EdgeState, R: jax.Array, t: jax.Array, contact: jax.Arr
               & (jnp.abs(loc[:, 1]) <= pad.size_y / 2 - params.margin)
               & (jnp.abs(loc[:, 2] - pad.foam) <= pad.foam + params.merge_dist))
     # ... or where the cumulative edge already continues (an earlier image reached past it)
-    d = jnp.linalg.norm(probe[:, None] - state.points[None], axis=-1)
+    d = jnp.sqrt(sq_distances(probe, state.points))
     known = jnp.any((d < params.merge_dist) & (state.label[None] >= 0), axis=1)
     return state.end_open & (state.end_label >= 0) & ~(inside & contact) & ~known
 

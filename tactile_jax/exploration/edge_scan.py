@@ -23,6 +23,7 @@ import numpy as np
 
 from ..config import param_tree
 from ..geometry.se3 import frame_from_z
+from ..geometry.neighbors import sq_distances
 from ..files import check_writable_dir
 from ..objects.database import default_cache_dir
 from ..objects.parts import (PartDatabase, assemble_part_database, part_database_key, parts_from_scan,
@@ -112,7 +113,7 @@ def part_jump(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, 
     widest-cone jump (:func:`jump_pose`). ``part_object``, ``T_obj_part``: the part database's
     object index and pose of every part."""
     centres = jnp.einsum("ij,pjk->pik", T_world_hyp, T_obj_part)[:, :3, 3]                  # (P, 3)
-    d_c = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], jnp.sum((centres[:, None] - cloud.points[None]) ** 2, -1),
+    d_c = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], sq_distances(centres, cloud.points),
                                      1e6), axis=1))
     mine = (part_object == hyp_obj) & (hyp_obj >= 0)
     far = jnp.where(mine, d_c, -1.0)
@@ -138,7 +139,7 @@ def finish_jump(cloud: ContactCloud, part_coarse_points: jax.Array, part_coarse_
     of a contact (nothing of it is left to explore) or the cloud is empty.
     """
     p_world = part_coarse_points @ T_world_part[:3, :3].T + T_world_part[:3, 3]            # (K, 3)
-    d2 = jnp.sum((p_world[:, None] - cloud.points[None]) ** 2, -1)
+    d2 = sq_distances(p_world, cloud.points)
     d = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None], d2, jnp.inf), axis=1))                 # (K,)
     d = jnp.where(part_coarse_mask & jnp.isfinite(d), d, -1.0)
     k = jnp.argmax(d)

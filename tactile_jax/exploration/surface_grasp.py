@@ -29,6 +29,7 @@ import jax.numpy as jnp
 
 from ..geometry.raycast import ray_cast
 from ..geometry.se3 import frame_from_z_unit
+from ..geometry.neighbors import sq_distances
 from ..sensing.gripper import Gripper
 from ..sensing.contact import closing_q, hand_penetration
 from ..sensing.world import TrueGeometry, object_triangles
@@ -87,7 +88,7 @@ def line_surface_targets(geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Ar
     closest = pts[jnp.argmin(off)]
     hit = jnp.isfinite(hit_t)
     p_obj = jnp.where(hit, o_obj + jnp.where(hit, hit_t, 0.0) * d_obj, closest)
-    _, near = jax.lax.top_k(-jnp.sum((pts - p_obj) ** 2, -1), n - 1)
+    _, near = jax.lax.top_k(-sq_distances(p_obj[None], pts)[0], n - 1)
     cands = jnp.concatenate([p_obj[None], pts[near]])
     return cands @ R.T + t
 

@@ -3,7 +3,7 @@
 from .distance_field import DistanceField, build_distance_field, field_distance, field_inside, field_nearest
 from .descriptors import PFH_DIM, SPIN_DIM, pfh, spin_image
 from .fpfh import FPFH_DIM, fpfh, spfh
-from .neighbors import radius_neighbors, radius_neighbors_kdtree
+from .neighbors import radius_neighbors, radius_neighbors_kdtree, sq_distances
 from .normals import estimate_normals, orient_normals
 from .raycast import Triangles, ray_cast, ray_cast_many, triangles_from_mesh
 from . import se3

@@ -45,6 +45,8 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .neighbors import sq_distances
+
 
 K_CLOSEST = 6
 
@@ -210,7 +212,7 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
     c = i0 + _CORNERS                                                  # (8, 3)
     cand = _at(field.closest, obj, c[:, 0], c[:, 1], c[:, 2]).reshape(-1).astype(jnp.int32)
     pts = cloud[cand] if obj is None else cloud[obj, cand]
-    d = _safe_sqrt(jnp.sum((pts - p) ** 2, axis=-1))
+    d = _safe_sqrt(sq_distances(p[None], pts)[0])
     j = jnp.argmin(d)
     return d[j], cand[j]
 

@@ -7,6 +7,9 @@ padded with the query's own index and ``mask=False``. Two producers fill the sam
 * :func:`radius_neighbors` — brute force in JAX, jit-able, for the small clouds seen while
   estimating (tactile contact clouds of a few thousand points at most).
 * :func:`radius_neighbors_kdtree` — SciPy cKDTree, for the large offline database clouds.
+
+:func:`sq_distances` is the brute force's pairwise kernel, shared by every stage that compares two
+point sets.
 """
 
 from __future__ import annotations
@@ -17,6 +20,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
+
+
+def sq_distances(a: jax.Array, b: jax.Array) -> jax.Array:
+    """(M, N) squared distances between the points a (M, 3) and b (N, 3).
+
+    Summed coordinate by coordinate over rows of the transposed clouds, not as
+    ``jnp.sum((a[:, None] - b[None]) ** 2, -1)``: XLA's CPU backend does not vectorise a sum over
+    a trailing axis of 3, and this form ran 10-17× faster on two cores (1,024 × 4,096 points:
+    183 → 10.5 ms; ``experiments/results/compile.md``). The values agree up to float rounding
+    (the order of the three terms).
+    """
+    A, B = a.T, b.T
+    return (A[0][:, None] - B[0]) ** 2 + (A[1][:, None] - B[1]) ** 2 + (A[2][:, None] - B[2]) ** 2
 
 
 @partial(jax.jit, static_argnames=("k", "include_self"))
@@ -36,7 +52,7 @@ def radius_neighbors(points: jax.Array, mask: jax.Array, radius: float | jax.Arr
     k_eff = min(k, n)
 
     def one(i, p):
-        d2 = jnp.sum((points - p) ** 2, axis=-1)
+        d2 = sq_distances(p[None], points)[0]
         ok = mask & (d2 <= radius * radius)
         if not include_self:
             ok = ok & (jnp.arange(n) != i)

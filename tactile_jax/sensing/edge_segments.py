@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 
 from ..config import param_tree
+from ..geometry.neighbors import sq_distances
 
 
 @param_tree
@@ -73,7 +74,7 @@ class EdgeSplitParams:
 def _pairs(points: jax.Array, label: jax.Array):
     """Squared distances (C, C) and the same-label mask (C, C) of valid slots."""
     ok = label >= 0
-    d2 = jnp.sum((points[:, None] - points[None]) ** 2, -1)
+    d2 = sq_distances(points, points)
     return d2, (label[:, None] == label[None]) & ok[:, None] & ok[None]
 
 
