@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .estimation.part_fitting import check_part_placement, overlap_fraction
-from .geometry.neighbors import sq_distances
+from .geometry.vec import sq_distances
 
 #: The paper's cap on the pose error (§6.1.3).
 POSE_ERROR_CAP = 0.04

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..config import param_tree
 from ..geometry.se3 import inverse, so3_log
-from ..geometry.neighbors import sq_distances
+from ..geometry.vec import sq_distances
 
 
 @param_tree

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from ..config import param_tree
-from ..geometry.neighbors import sq_distances
+from ..geometry.vec import sq_distances
 from .batch_ransac import random_valid_subset
 from .bricppf import BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 from ..config import param_tree
 from ..geometry.raycast import Triangles, ray_cast
 from ..geometry.se3 import frame_from_z
-from ..geometry.neighbors import sq_distances
+from ..geometry.vec import sq_distances
 from ..sensing.gripper import PAD_324, PadSpec
 from ..sensing.sensor_model import SensorProfile, contact_points_pad, signal
 from ..sensing.world import TrueGeometry

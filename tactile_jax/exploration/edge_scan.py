@@ -23,7 +23,7 @@ import numpy as np
 
 from ..config import param_tree
 from ..geometry.se3 import frame_from_z
-from ..geometry.neighbors import sq_distances
+from ..geometry.vec import sq_distances
 from ..files import check_writable_dir
 from ..objects.database import default_cache_dir
 from ..objects.parts import (PartDatabase, assemble_part_database, part_database_key, parts_from_scan,

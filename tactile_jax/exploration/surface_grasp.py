@@ -29,7 +29,7 @@ import jax.numpy as jnp
 
 from ..geometry.raycast import ray_cast
 from ..geometry.se3 import frame_from_z_unit
-from ..geometry.neighbors import sq_distances
+from ..geometry.vec import sq_distances
 from ..sensing.gripper import Gripper
 from ..sensing.contact import closing_q, hand_penetration
 from ..sensing.world import TrueGeometry, object_triangles

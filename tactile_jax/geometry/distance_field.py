@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .neighbors import sq_distances
+from .vec import sq_distances
 
 
 K_CLOSEST = 6
@@ -133,6 +133,7 @@ def _leaf(a: jax.Array, obj):
 
 
 _CORNERS = np.array([[dx, dy, dz] for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)], np.int32)   # (8, 3)
+_CX, _CY, _CZ = (_CORNERS[:, i] == 1 for i in range(3))
 
 
 def trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
@@ -148,12 +149,16 @@ def trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
     f = u - i0
     c = i0 + _CORNERS                                                    # (8, 3)
     node = _at(grid, obj, c[:, 0], c[:, 1], c[:, 2])                     # (8,)
-    w = jnp.prod(jnp.where(_CORNERS == 1, f, 1.0 - f), axis=-1)          # (8,)
+    # per axis, not a product or sum over a trailing axis of 3 (geometry.vec: it vectorises)
+    fx, fy, fz = f[0], f[1], f[2]
+    w = (jnp.where(_CX, fx, 1.0 - fx) * jnp.where(_CY, fy, 1.0 - fy)
+         * jnp.where(_CZ, fz, 1.0 - fz))                                # (8,)
     val = jnp.sum(w * node)
     if cell is None:
         return val
-    off = (f - _CORNERS) * cell                                          # (8, 3)
-    lower = jnp.max(node - _safe_sqrt(jnp.sum(off * off, axis=-1)))
+    off2 = ((fx - _CORNERS[:, 0]) * cell) ** 2 + ((fy - _CORNERS[:, 1]) * cell) ** 2 \
+        + ((fz - _CORNERS[:, 2]) * cell) ** 2                            # (8,)
+    lower = jnp.max(node - _safe_sqrt(off2))
     return val, jnp.maximum(lower, 0.0)
 
 

@@ -8,8 +8,7 @@ padded with the query's own index and ``mask=False``. Two producers fill the sam
   estimating (tactile contact clouds of a few thousand points at most).
 * :func:`radius_neighbors_kdtree` — SciPy cKDTree, for the large offline database clouds.
 
-:func:`sq_distances` is the brute force's pairwise kernel, shared by every stage that compares two
-point sets.
+The brute force's pairwise kernel is :func:`~tactile_jax.geometry.vec.sq_distances`.
 """
 
 from __future__ import annotations
@@ -21,18 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
-
-def sq_distances(a: jax.Array, b: jax.Array) -> jax.Array:
-    """(M, N) squared distances between the points a (M, 3) and b (N, 3).
-
-    Summed coordinate by coordinate over rows of the transposed clouds, not as
-    ``jnp.sum((a[:, None] - b[None]) ** 2, -1)``: XLA's CPU backend does not vectorise a sum over
-    a trailing axis of 3, and this form ran 10-17× faster on two cores (1,024 × 4,096 points:
-    183 → 10.5 ms; ``experiments/results/compile.md``). The values agree up to float rounding
-    (the order of the three terms).
-    """
-    A, B = a.T, b.T
-    return (A[0][:, None] - B[0]) ** 2 + (A[1][:, None] - B[1]) ** 2 + (A[2][:, None] - B[2]) ** 2
+from .vec import sq_distances
 
 
 @partial(jax.jit, static_argnames=("k", "include_self"))

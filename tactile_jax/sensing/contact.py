@@ -16,6 +16,7 @@ import numpy as np
 
 from ..geometry.raycast import Triangles, ray_cast
 from ..geometry.se3 import inverse, transform
+from ..geometry.vec import cross, dot, xyz
 from .fusion import box_samples
 from .gripper import Gripper
 from .world import TrueGeometry, sdf
@@ -224,9 +225,9 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
 def _triangle_spheres(tris: Triangles) -> tuple[jax.Array, jax.Array]:
     """Bounding spheres of the triangles: centroids (F, 3) and radii (F,), for culling."""
     centroid = tris.v0 + (tris.e1 + tris.e2) / 3.0
-    radius = jnp.max(jnp.stack([jnp.linalg.norm(centroid - tris.v0, axis=-1),
-                                jnp.linalg.norm(centroid - tris.v0 - tris.e1, axis=-1),
-                                jnp.linalg.norm(centroid - tris.v0 - tris.e2, axis=-1)]), 0)
+    c, e1, e2 = xyz(centroid - tris.v0), xyz(tris.e1), xyz(tris.e2)
+    r2 = [dot(d, d) for d in (c, tuple(a - b for a, b in zip(c, e1)), tuple(a - b for a, b in zip(c, e2)))]
+    radius = jnp.sqrt(jnp.maximum(jnp.maximum(r2[0], r2[1]), r2[2]))
     return centroid, radius
 
 
@@ -237,23 +238,29 @@ def box_overlaps_triangles(tris: Triangles, centre: jax.Array, R: jax.Array, hal
       tris: triangles in the frame of ``centre``/``R`` (F of them; masked slots never overlap).
       centre: (3,) box centre; R: (3, 3) box axes as columns; half: (3,) half sizes.
     """
-    v0 = (tris.v0 - centre) @ R
-    v1 = v0 + tris.e1 @ R
-    v2 = v0 + tris.e2 @ R
-    u = jnp.stack([v0, v1, v2], 1)                                        # (F, 3 vertices, 3)
+    # per coordinate (geometry.vec): the vertices in the box frame as (F,) columns
+    to_box = lambda x: tuple(x[0] * R[0, k] + x[1] * R[1, k] + x[2] * R[2, k] for k in range(3))
+    v0 = to_box(tuple(a - c for a, c in zip(xyz(tris.v0), xyz(centre))))
+    e1, e2 = to_box(xyz(tris.e1)), to_box(xyz(tris.e2))
+    v1 = tuple(a + b for a, b in zip(v0, e1))
+    v2 = tuple(a + b for a, b in zip(v0, e2))
 
-    def separated(axis):                                                  # axis (F, 3)
-        p = jnp.einsum("fkj,fj->fk", u, axis)
-        r = jnp.abs(axis) @ half
-        return (jnp.max(p, 1) < -r) | (jnp.min(p, 1) > r)
+    def separated(axis):                                                  # axis: (F,) × 3
+        p0, p1, p2 = dot(v0, axis), dot(v1, axis), dot(v2, axis)
+        r = jnp.abs(axis[0]) * half[0] + jnp.abs(axis[1]) * half[1] + jnp.abs(axis[2]) * half[2]
+        return (jnp.maximum(jnp.maximum(p0, p1), p2) < -r) | (jnp.minimum(jnp.minimum(p0, p1), p2) > r)
 
-    sep = jnp.any((jnp.min(u, 1) > half) | (jnp.max(u, 1) < -half), -1)  # the box's own axes
-    edges = (v1 - v0, v2 - v1, v0 - v2)
-    sep = sep | separated(jnp.cross(edges[0], edges[1]))                 # the triangle's normal
-    zero = jnp.zeros_like(v0[:, 0])
+    sep = jnp.zeros_like(v0[0], bool)
+    for k in range(3):                                                    # the box's own axes
+        lo = jnp.minimum(jnp.minimum(v0[k], v1[k]), v2[k])
+        hi = jnp.maximum(jnp.maximum(v0[k], v1[k]), v2[k])
+        sep = sep | (lo > half[k]) | (hi < -half[k])
+    edges = (tuple(b - a for a, b in zip(v0, v1)), tuple(b - a for a, b in zip(v1, v2)),
+             tuple(b - a for a, b in zip(v2, v0)))
+    sep = sep | separated(cross(edges[0], edges[1]))                     # the triangle's normal
+    zero = jnp.zeros_like(v0[0])
     for f in edges:                                                       # box axis × edge
-        for a in (jnp.stack([zero, -f[:, 2], f[:, 1]], -1), jnp.stack([f[:, 2], zero, -f[:, 0]], -1),
-                  jnp.stack([-f[:, 1], f[:, 0], zero], -1)):
+        for a in ((zero, -f[2], f[1]), (f[2], zero, -f[0]), (-f[1], f[0], zero)):
             sep = sep | separated(a)
     return tris.mask & ~sep
 
@@ -296,9 +303,15 @@ def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid,
 
         def one_window(args):
             R_s, t_s, u_s = args                                                 # (W, 3, 3), (W, 3), (W,)
-            local = jnp.einsum("fj,wjk->wfk", centroid, R_s) - jnp.einsum("wj,wjk->wk", t_s, R_s)[:, None]
-            out = jnp.maximum(jnp.abs(local) - half_l, 0.0)
-            gap = jnp.sqrt(jnp.sum(out * out, -1)) - radius                       # (W, F)
+            # the centroids in each box's frame, per coordinate (geometry.vec): (W, F) each
+            t_box = jnp.einsum("wj,wjk->wk", t_s, R_s)                           # (W, 3)
+            c = xyz(centroid)
+            out2 = 0.0
+            for ax in range(3):
+                local = (c[0][None] * R_s[:, 0, ax, None] + c[1][None] * R_s[:, 1, ax, None]
+                         + c[2][None] * R_s[:, 2, ax, None]) - t_box[:, ax, None]
+                out2 = out2 + jnp.maximum(jnp.abs(local) - half_l[ax], 0.0) ** 2
+            gap = jnp.sqrt(out2) - radius                                        # (W, F)
             gap = jnp.where(u_s[:, None] & tris.mask[None], gap, jnp.inf).min(0)   # (F,)
             _, near = jax.lax.top_k(-gap, k)
             sub = Triangles(*(a[near] for a in tris))
@@ -430,12 +443,18 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
         # rank triangles by a lower bound of their distance to the pad's foam box (pad frame)
         R_o = T_obj_world[:3, :3] @ R_w
         centre = transform(T_obj_world, t_w[None])[0] + R_o[:, 2] * (foam / 2)
-        c_pad = (centroid - centre) @ R_o                                       # (F, 3)
-        sphere_gap = jnp.linalg.norm(c_pad - jnp.clip(c_pad, -half, half), axis=-1) - radius
+        # per coordinate (geometry.vec): (F,) columns in the pad frame
+        rel = tuple(a - c for a, c in zip(xyz(centroid), xyz(centre)))
+        nrm = xyz(tris.normal)
+        out2, extent = 0.0, 0.0
+        for ax in range(3):
+            c_ax = rel[0] * R_o[0, ax] + rel[1] * R_o[1, ax] + rel[2] * R_o[2, ax]
+            out2 = out2 + (c_ax - jnp.clip(c_ax, -half[ax], half[ax])) ** 2
+            extent = extent + jnp.abs(nrm[0] * R_o[0, ax] + nrm[1] * R_o[1, ax] + nrm[2] * R_o[2, ax]) * half[ax]
+        sphere_gap = jnp.sqrt(out2) - radius
         # the plane of a long sliver triangle can stay far from the box even when its bounding
         # sphere does not: the larger of the two lower bounds ranks the triangles
-        extent = jnp.abs(tris.normal @ R_o) @ half
-        plane_gap = jnp.abs(jnp.sum((centre - tris.v0) * tris.normal, -1)) - extent
+        plane_gap = jnp.abs(dot(tuple(c - v for c, v in zip(xyz(centre), xyz(tris.v0))), nrm)) - extent
         gap = jnp.maximum(sphere_gap, plane_gap)
         _, near = jax.lax.top_k(jnp.where(tris.mask, -gap, -jnp.inf), k)
         sub = Triangles(*(a[near] for a in tris))

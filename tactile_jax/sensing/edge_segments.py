@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 
 from ..config import param_tree
-from ..geometry.neighbors import sq_distances
+from ..geometry.vec import sq_distances
 
 
 @param_tree
