@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .estimation.part_fitting import check_part_placement, overlap_fraction
-from .geometry.vec import sq_distances
+from .geometry.vec import dot, sq_distances, xyz
 
 #: The paper's cap on the pose error (§6.1.3).
 POSE_ERROR_CAP = 0.04
@@ -63,7 +63,8 @@ def pose_error(db, obj_true: jax.Array, T_true: jax.Array, obj_est: jax.Array, T
     object's fine points, and whether it is defined (the recognised object is the true one).
     """
     a, b, m = _clouds(db, obj_true, T_true, T_est)
-    d = jnp.sqrt(jnp.sum((a - b) ** 2, -1) + 1e-30)
+    diff = xyz(a - b)
+    d = jnp.sqrt(dot(diff, diff) + 1e-30)
     e = jnp.sum(jnp.where(m, d, 0.0)) / jnp.maximum(jnp.sum(m), 1)
     valid = obj_est == obj_true
     return jnp.where(valid, jnp.minimum(e, cap), 0.0), valid

@@ -218,13 +218,27 @@ def _bucket(n: int, b: int = 1024) -> int:
     return max(b, -(-n // b) * b)
 
 
+def _padded_neighbourhoods(points: np.ndarray, idx: np.ndarray, valid: np.ndarray, cap: int):
+    """A cloud and its (N, K) neighbourhoods padded to ``cap`` rows: padding points at the
+    origin, each its own (invalid) neighbour."""
+    n, k = idx.shape
+    own = np.arange(cap, dtype=np.int32)[:, None]
+    return (np.pad(points, ((0, cap - n), (0, 0))), np.concatenate([idx, np.broadcast_to(own[n:], (cap - n, k))]),
+            np.pad(valid, ((0, cap - n), (0, 0))))
+
+
 def build_object(mesh: trimesh.Trimesh, params: DatabaseParams, rng: np.random.Generator) -> dict:
     """Scan one mesh and compute its clouds, features and distance field (NumPy out)."""
     scan = scan_object(mesh, params.scanner, rng)
     fine, scan_n = voxel_filter(scan.points, params.fine_res, scan.normals)
     idx, valid = radius_neighbors_kdtree(fine, params.normal_radius, params.normal_k)
-    n_pca, _ = estimate_normals(jnp.asarray(fine, jnp.float32), jnp.asarray(idx), jnp.asarray(valid))
-    fine_n = np.asarray(orient_normals(n_pca, jnp.asarray(scan_n, jnp.float32)), np.float64)
+    # padded to a multiple of 4,096 points: one compiled program per bucket, not one per object
+    # (the 45 objects' fine clouds compiled 45 programs, 10 s of a 80 s build)
+    n = len(fine)
+    p, ii, vv = _padded_neighbourhoods(fine, idx, valid, _bucket(n, 4096))
+    ref = np.pad(scan_n, ((0, len(p) - n), (0, 0)))
+    n_pca, _ = estimate_normals(jnp.asarray(p, jnp.float32), jnp.asarray(ii), jnp.asarray(vv))
+    fine_n = np.asarray(orient_normals(n_pca, jnp.asarray(ref, jnp.float32)), np.float64)[:n]
     coarse, coarse_n = voxel_filter(fine, params.coarse_res, fine_n)
     feats = compute_features(coarse, coarse_n, params.feature_radius, params.feature_k)
     fld = build_distance_field(fine, params.field_resolution, params.field_margin,
@@ -237,13 +251,8 @@ def compute_features(points: np.ndarray, normals: np.ndarray, radius: float, k: 
     """FPFH of a cloud (NumPy in/out): cKDTree neighbourhoods, JAX kernel, bucketed padding."""
     n = len(points)
     idx, valid = radius_neighbors_kdtree(points, radius, k)
-    cap = _bucket(n)
-    pad = cap - n
-    p = np.pad(points, ((0, pad), (0, 0)))
-    nr = np.pad(normals, ((0, pad), (0, 0)))
-    own = np.arange(cap, dtype=np.int32)[:, None]
-    ii = np.concatenate([idx, np.broadcast_to(own[n:], (pad, k))])
-    vv = np.pad(valid, ((0, pad), (0, 0)))
+    p, ii, vv = _padded_neighbourhoods(points, idx, valid, _bucket(n))
+    nr = np.pad(normals, ((0, len(p) - n), (0, 0)))
     out = fpfh(jnp.asarray(p, jnp.float32), jnp.asarray(nr, jnp.float32), jnp.asarray(ii), jnp.asarray(vv))
     return np.asarray(out)[:n]
 

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import trimesh
+from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
 from ..files import write_atomic
@@ -74,7 +75,17 @@ def signed_distance_grid(mesh: trimesh.Trimesh, resolution: int = 64, margin: fl
     # exact-ish near the surface (dense sample), coarse far from it (a k-d tree query of a far
     # point in a dense tree is slow, and far values only need to be positive and roughly right)
     band = 4 * h
-    dist, idx = cKDTree(pts).query(nodes, distance_upper_bound=band, workers=-1)
+    # Only nodes that can lie within the band are queried (the others returned inf, and querying
+    # them was 2/3 of the query time): a sample q in grid cell c is at least (|m - c| - √3) h
+    # from node m, so a node whose index lies farther than band/h + √3 from every occupied cell
+    # has no sample within the band. The same result as querying every node.
+    cells = np.zeros((resolution,) * 3, bool)
+    c = np.clip(np.floor((pts - origin) / h).astype(np.int64), 0, resolution - 1)
+    cells[c[:, 0], c[:, 1], c[:, 2]] = True
+    maybe = (distance_transform_edt(~cells) <= band / h + np.sqrt(3.0) + 1e-6).reshape(-1)
+    dist = np.full(len(nodes), np.inf)
+    idx = np.full(len(nodes), len(pts))
+    dist[maybe], idx[maybe] = cKDTree(pts).query(nodes[maybe], distance_upper_bound=band, workers=-1)
     far = ~np.isfinite(dist)
     sub = np.random.default_rng(seed).choice(len(pts), min(len(pts), 4000), replace=False)
     d_far, i_far = cKDTree(pts[sub]).query(nodes[far], workers=-1)
