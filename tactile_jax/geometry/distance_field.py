@@ -123,9 +123,35 @@ def _safe_sqrt(x: jax.Array) -> jax.Array:
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
 
 
+def _flat_index(grid: jax.Array, obj, i, j, k):
+    """The row of node (i, j, k) (of object ``obj`` in a stack) in the grid flattened over its
+    three node axes (and the object axis), and that flattened grid.
+
+    One gather from the flattened grid ran 2.7× faster on the CPU than the 4-D gather
+    ``grid[obj, i, j, k]`` (1.4× at LLVM level 0). The callers clip i, j, k into the grid; ``obj``
+    gets the stacked gather's semantics (negative from the end, clamped into the stack)."""
+    if obj is None:
+        (a, b, c), lead = grid.shape[:3], 0
+        trail = grid.shape[3:]
+    else:
+        n, a, b, c = grid.shape[:4]
+        trail = grid.shape[4:]
+        o = jnp.asarray(obj, jnp.int32)
+        lead = jnp.clip(jnp.where(o < 0, o + n, o), 0, n - 1) * a
+    return ((lead + i) * b + j) * c + k, grid.reshape((-1,) + trail)
+
+
 def _at(grid: jax.Array, obj, i, j, k):
-    """grid[i, j, k] of one field, or grid[obj, i, j, k] of a stack: a scalar gather either way."""
-    return grid[i, j, k] if obj is None else grid[obj, i, j, k]
+    """grid[i, j, k] of one field, or grid[obj, i, j, k] of a stack: one gather either way."""
+    row, flat = _flat_index(grid, obj, i, j, k)
+    return flat[row]
+
+
+def _corners(grid: jax.Array, obj, i0: jax.Array):
+    """The values (8, ...) of the 8 nodes i0 + _CORNERS: one gather at constant offsets."""
+    row, flat = _flat_index(grid, obj, i0[0], i0[1], i0[2])
+    _, b, c = grid.shape[:3] if obj is None else grid.shape[1:4]
+    return flat[row + (_CORNERS[:, 0] * b + _CORNERS[:, 1]) * c + _CORNERS[:, 2]]
 
 
 def _leaf(a: jax.Array, obj):
@@ -147,8 +173,7 @@ def trilinear(grid: jax.Array, u: jax.Array, obj=None, cell=None):
     g = grid.shape[-1]
     i0 = jnp.clip(jnp.floor(u), 0, g - 2).astype(jnp.int32)
     f = u - i0
-    c = i0 + _CORNERS                                                    # (8, 3)
-    node = _at(grid, obj, c[:, 0], c[:, 1], c[:, 2])                     # (8,)
+    node = _corners(grid, obj, i0)                                       # (8,)
     # per axis, not a product or sum over a trailing axis of 3 (geometry.vec: it vectorises)
     fx, fy, fz = f[0], f[1], f[2]
     w = (jnp.where(_CX, fx, 1.0 - fx) * jnp.where(_CY, fy, 1.0 - fy)
@@ -214,12 +239,11 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
     g = field.dist.shape[-1]
     uq, _ = _project(p, _leaf(field.origin, obj), _leaf(field.cell, obj), g)
     i0 = jnp.clip(jnp.floor(uq), 0, g - 2).astype(jnp.int32)
-    c = i0 + _CORNERS                                                  # (8, 3)
-    cand = _at(field.closest, obj, c[:, 0], c[:, 1], c[:, 2]).reshape(-1).astype(jnp.int32)
+    cand = _corners(field.closest, obj, i0).reshape(-1).astype(jnp.int32)
     pts = cloud[cand] if obj is None else cloud[obj, cand]
-    d = _safe_sqrt(sq_distances(p[None], pts)[0])
-    j = jnp.argmin(d)
-    return d[j], cand[j]
+    d2 = sq_distances(p[None], pts)[0]
+    j = jnp.argmin(d2)                                   # sqrt is monotonic: one, of the nearest
+    return _safe_sqrt(d2[j]), cand[j]
 
 
 def field_inside(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: jax.Array,
