@@ -1,6 +1,6 @@
 # tactile-jax: two commands on a fresh machine.
 #   make demo      creates .venv, installs, builds the paper45 database, runs a short BRICPPF
-#                  experiment (4 objects x 8 runs x 10 steps, ~8.5 min on 2 CPU cores), prints the
+#                  experiment (4 objects x 8 runs x 10 steps, ~7 min on 2 CPU cores), prints the
 #                  recognition table and writes the figure to outputs/demo
 #   make test      creates .venv, installs, runs the test suite (the tiny configuration, minutes)
 #   make test-slow the expensive acceptance checks (45 objects, figure commands at scale=small)

@@ -1,6 +1,6 @@
 # @package _global_
 # The default experiment (make demo): BRICPPF on four objects of the 45-object database, ground
-# profile, random grasps; 8 runs x 10 steps per object (about 8.5 min on a 2-core CPU, install included).
+# profile, random grasps; 8 runs x 10 steps per object (about 7 min on a 2-core CPU, install included).
 experiment:
   name: demo
   title: "BRICPPF, ground, 45-object database"
