@@ -75,7 +75,7 @@ def ray_cast(tris: Triangles, origin: jax.Array, direction: jax.Array) -> tuple[
     denom = dot(nrm, d)
     ok = (jnp.abs(det) > _EPS_DET) & (jnp.abs(denom) > 1e-9)
     inv = 1.0 / jnp.where(ok, det, 1.0)                       # double-where: no inf/NaN
-    tvec = tuple(o - v for o, v in zip(xyz(origin), xyz(tris.v0)))
+    tvec = xyz(origin - tris.v0)
     u = dot(tvec, pvec) * inv
     qvec = cross(tvec, e1)
     v = dot(d, qvec) * inv

@@ -32,6 +32,12 @@ def cross(a, b) -> tuple[jax.Array, jax.Array, jax.Array]:
     return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
 
 
+def in_frame(a, R) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The coordinates of the tuple a in the frame whose axes are the columns of R: a · R[:, k]
+    for k = 0, 1, 2. R is (3, 3, ...); its trailing axes broadcast against a's arrays."""
+    return tuple(a[0] * R[0, k] + a[1] * R[1, k] + a[2] * R[2, k] for k in range(3))
+
+
 def sq_distances(a: jax.Array, b: jax.Array) -> jax.Array:
     """(M, N) squared distances between the points a (M, 3) and b (N, 3)."""
     A, B = a.T, b.T

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..geometry.raycast import Triangles, ray_cast
 from ..geometry.se3 import inverse, transform
-from ..geometry.vec import cross, dot, xyz
+from ..geometry.vec import cross, dot, in_frame, xyz
 from .fusion import box_samples
 from .gripper import Gripper
 from .world import TrueGeometry, sdf
@@ -225,8 +225,8 @@ def approach(gripper: Gripper, geom: TrueGeometry, obj: jax.Array, T_world_obj: 
 def _triangle_spheres(tris: Triangles) -> tuple[jax.Array, jax.Array]:
     """Bounding spheres of the triangles: centroids (F, 3) and radii (F,), for culling."""
     centroid = tris.v0 + (tris.e1 + tris.e2) / 3.0
-    c, e1, e2 = xyz(centroid - tris.v0), xyz(tris.e1), xyz(tris.e2)
-    r2 = [dot(d, d) for d in (c, tuple(a - b for a, b in zip(c, e1)), tuple(a - b for a, b in zip(c, e2)))]
+    r2 = [dot(d, d) for d in map(xyz, (centroid - tris.v0, centroid - tris.v0 - tris.e1,
+                                        centroid - tris.v0 - tris.e2))]
     radius = jnp.sqrt(jnp.maximum(jnp.maximum(r2[0], r2[1]), r2[2]))
     return centroid, radius
 
@@ -239,9 +239,8 @@ def box_overlaps_triangles(tris: Triangles, centre: jax.Array, R: jax.Array, hal
       centre: (3,) box centre; R: (3, 3) box axes as columns; half: (3,) half sizes.
     """
     # per coordinate (geometry.vec): the vertices in the box frame as (F,) columns
-    to_box = lambda x: tuple(x[0] * R[0, k] + x[1] * R[1, k] + x[2] * R[2, k] for k in range(3))
-    v0 = to_box(tuple(a - c for a, c in zip(xyz(tris.v0), xyz(centre))))
-    e1, e2 = to_box(xyz(tris.e1)), to_box(xyz(tris.e2))
+    v0 = in_frame(xyz(tris.v0 - centre), R)
+    e1, e2 = in_frame(xyz(tris.e1), R), in_frame(xyz(tris.e2), R)
     v1 = tuple(a + b for a, b in zip(v0, e1))
     v2 = tuple(a + b for a, b in zip(v0, e2))
 
@@ -305,12 +304,10 @@ def _first_link_hits(gripper: Gripper, geom: TrueGeometry, obj, T_obj_eef, grid,
             R_s, t_s, u_s = args                                                 # (W, 3, 3), (W, 3), (W,)
             # the centroids in each box's frame, per coordinate (geometry.vec): (W, F) each
             t_box = jnp.einsum("wj,wjk->wk", t_s, R_s)                           # (W, 3)
-            c = xyz(centroid)
+            local = in_frame(xyz(centroid), jnp.moveaxis(R_s, 0, -1)[..., None])  # (W, 1) axes
             out2 = 0.0
             for ax in range(3):
-                local = (c[0][None] * R_s[:, 0, ax, None] + c[1][None] * R_s[:, 1, ax, None]
-                         + c[2][None] * R_s[:, 2, ax, None]) - t_box[:, ax, None]
-                out2 = out2 + jnp.maximum(jnp.abs(local) - half_l[ax], 0.0) ** 2
+                out2 = out2 + jnp.maximum(jnp.abs(local[ax] - t_box[:, ax, None]) - half_l[ax], 0.0) ** 2
             gap = jnp.sqrt(out2) - radius                                        # (W, F)
             gap = jnp.where(u_s[:, None] & tris.mask[None], gap, jnp.inf).min(0)   # (F,)
             _, near = jax.lax.top_k(-gap, k)
@@ -444,17 +441,16 @@ def pad_compression(gripper: Gripper, geom: TrueGeometry, obj, T_world_obj, pad_
         R_o = T_obj_world[:3, :3] @ R_w
         centre = transform(T_obj_world, t_w[None])[0] + R_o[:, 2] * (foam / 2)
         # per coordinate (geometry.vec): (F,) columns in the pad frame
-        rel = tuple(a - c for a, c in zip(xyz(centroid), xyz(centre)))
         nrm = xyz(tris.normal)
+        c_pad, n_pad = in_frame(xyz(centroid - centre), R_o), in_frame(nrm, R_o)
         out2, extent = 0.0, 0.0
         for ax in range(3):
-            c_ax = rel[0] * R_o[0, ax] + rel[1] * R_o[1, ax] + rel[2] * R_o[2, ax]
-            out2 = out2 + (c_ax - jnp.clip(c_ax, -half[ax], half[ax])) ** 2
-            extent = extent + jnp.abs(nrm[0] * R_o[0, ax] + nrm[1] * R_o[1, ax] + nrm[2] * R_o[2, ax]) * half[ax]
+            out2 = out2 + (c_pad[ax] - jnp.clip(c_pad[ax], -half[ax], half[ax])) ** 2
+            extent = extent + jnp.abs(n_pad[ax]) * half[ax]
         sphere_gap = jnp.sqrt(out2) - radius
         # the plane of a long sliver triangle can stay far from the box even when its bounding
         # sphere does not: the larger of the two lower bounds ranks the triangles
-        plane_gap = jnp.abs(dot(tuple(c - v for c, v in zip(xyz(centre), xyz(tris.v0))), nrm)) - extent
+        plane_gap = jnp.abs(dot(xyz(centre - tris.v0), nrm)) - extent
         gap = jnp.maximum(sphere_gap, plane_gap)
         _, near = jax.lax.top_k(jnp.where(tris.mask, -gap, -jnp.inf), k)
         sub = Triangles(*(a[near] for a in tris))

@@ -8,7 +8,7 @@ from scipy.spatial.distance import cdist
 from tactile_jax.geometry import vec
 
 
-def test_dot_cross_and_sq_distances_match_numpy_and_scipy(rng):
+def test_dot_cross_in_frame_and_sq_distances_match_numpy_and_scipy(rng):
     a = rng.normal(size=(7, 50, 3)).astype(np.float32)
     b = rng.normal(size=(7, 50, 3)).astype(np.float32)
     c = rng.normal(size=(7, 80, 3)).astype(np.float32)
@@ -17,6 +17,9 @@ def test_dot_cross_and_sq_distances_match_numpy_and_scipy(rng):
     sq = jax.jit(jax.vmap(vec.sq_distances))
     np.testing.assert_allclose(dot(a, b), np.einsum("...i,...i", a.astype(np.float64), b), rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(cross(a, b), np.cross(a.astype(np.float64), b), rtol=1e-5, atol=1e-5)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0].astype(np.float32)
+    in_frame = jax.jit(lambda x, R: jnp.stack(vec.in_frame(vec.xyz(x), R), -1))
+    np.testing.assert_allclose(in_frame(a, R), a.astype(np.float64) @ R, rtol=1e-5, atol=1e-5)
     d2 = np.asarray(sq(a, c))
     assert d2.shape == (7, 50, 80)
     for i in range(7):
