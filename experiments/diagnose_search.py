@@ -15,7 +15,9 @@ their best rank by the weight the filter draws them with (eq. 6) and by the part
 * **drawing**: a hypothesis near the truth, but no particle kept it;
 * **answer**: a particle near the truth, but another one scored higher (the model's choice).
 
-Prints a table per step (shares over the runs) and appends it to ``--out``.
+Prints a table per step (shares over the runs) and appends it to ``--out``, then the recall of
+Batch RANSAC's feature pruning for the same triplets (``triplet_recall``): whether each triplet
+point's true correspondence survives the top-W, and its rank by feature distance.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from omegaconf import OmegaConf
 import tactile_jax as tj
 from benchlib import emit_table
 from tactile_jax.estimation.bricppf import step_with_hypotheses
-from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks
+from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks, triplet_recall
 from tactile_jax.estimation.registry import get_estimator
 from tactile_jax.experiment.config import fit_exploration_radius
 
@@ -77,7 +79,10 @@ def main() -> None:
             n_near, r_c, r_f = proposal_ranks(jax.random.fold_in(k_e, 2), db, obs, p, h, obj, T_true, a.tol)
             kept = (near_truth(db, state.obj, state.T_world_obj, obj, T_true, a.tol) & jnp.isfinite(state.score)).sum()
             ans_near = near_truth(db, info.obj[None], info.T_world_obj[None], obj, T_true, a.tol)[0]
-            return (fused, state), (info.obj, ans_near, n_near, r_c, r_f, kept)
+            # the step's own Batch RANSAC key (step_with_hypotheses splits k_e into five)
+            k_ransac = jax.random.split(k_e, 5)[3]
+            rec = triplet_recall(k_ransac, db, obs.contacts, obs.contact_mask, p.ransac, obj, T_true, a.tol)
+            return (fused, state), (info.obj, ans_near, n_near, r_c, r_f, kept, rec)
 
         carry = (tj.init_fused(T_true[:3, 3], rc.fusion), est.init(jax.random.fold_in(key, n_steps), db, p))
         return jax.lax.scan(body, carry, jax.random.split(key, n_steps))[1]
@@ -91,10 +96,19 @@ def main() -> None:
                                        jnp.asarray(T)))
         outs.append((name, o, r))
         print(f"{name}: done", flush=True)
-    rows = []
+    rows, rec_rows = [], []
+    for s in range(n_steps):
+        found, n_true, kept_w, rank = (np.concatenate([r[-1][i][:, s] for _, _, r in outs]) for i in range(4))
+        ok = found[:, :, None] & (n_true > 0)                              # (runs, N, 3) a true row exists
+        pts = ok.sum()
+        rec_rows.append([str(s + 1), f"{found.mean():.2f}", f"{ok.sum() / max(found.sum() * 3, 1):.2f}",
+                         f"{np.median(rank[ok]):.0f}" if pts else "—",
+                         f"{(kept_w[ok] > 0).mean():.2f}" if pts else "—",
+                         f"{np.mean(np.all(kept_w > 0, axis=2) & found):.3f}",
+                         f"{np.mean(np.all(kept_w > 0, axis=2)[found]) if found.any() else 0:.3f}"])
     for s in range(n_steps):
         cols = {k: [] for k in ("right", "near_h", "rc", "rf", "kept", "proposal", "drawing", "answer")}
-        for name, o, (obj, ans_near, n_near, r_c, r_f, kept) in outs:
+        for name, o, (obj, ans_near, n_near, r_c, r_f, kept, _) in outs:
             right = (obj[:, s] == o) & ans_near[:, s]
             cols["right"] += list(right)
             cols["near_h"] += list(n_near[:, s] > 0)
@@ -114,6 +128,13 @@ def main() -> None:
                ["step", "right (object and pose)", "a hypothesis near the truth", "its rank by eq. 6 (median)",
                 "by eq. 6 × eq. 10", "a particle near the truth", "wrong: proposal", "wrong: drawing",
                 "wrong: answer"], rows, a.out)
+    W = min(p.ransac.w_prune, db.feat_matrix.shape[0])
+    emit_table(f"Feature pruning of the same runs' triplets (N = {p.ransac.n_triplets} per step, W = {W} of "
+               f"{db.feat_matrix.shape[0]} index rows; a point's true row: the true object's coarse point within "
+               f"{a.tol * 1000:.0f} mm of its correspondence)",
+               ["step", "triplets found", "points with a true row", "rank of the best true row (median)",
+                "points whose true row is kept", "triplets with all three kept (of all)", "(of those found)"],
+               rec_rows, a.out)
 
 
 if __name__ == "__main__":

@@ -63,6 +63,12 @@ class RansacParams:
     runs share a GPU.
     refine_top: best hypotheses polished by ICP (point-to-plane, ``refine_iter`` iterations) and
     re-scored; 0 turns it off (the paper's plain Batch RANSAC).
+    prune_per_object: stage 3 keeps the W // O nearest rows *of each* of the O objects instead of
+    the W nearest of the whole index (static; off: the paper's exact top-W). On a patch without
+    distinctive features (a flat face, a sphere's constant curvature) the global top-W is a
+    draw among thousands of equally near rows, so the objects with the most such rows fill it;
+    a quota per object keeps every object's best-matching rows in play
+    (:func:`prune_per_object`).
     """
 
     n_triplets: int = 15
@@ -83,6 +89,7 @@ class RansacParams:
     triplet_batch: int = 0
     refine_top: int = 16
     refine_iter: int = 15
+    prune_per_object: bool = False
 
     def __post_init__(self):
         for name in ("n_triplets", "n_registrations", "w_prune", "eval_points", "screen_points",
@@ -164,6 +171,22 @@ def prune(feat_matrix: jax.Array, f: jax.Array, w: int, row_ok: jax.Array | None
     return jax.lax.top_k(-d2, w)[1]
 
 
+def prune_per_object(db, f: jax.Array, w: int) -> tuple[jax.Array, jax.Array]:
+    """Rows (O·k,) of the k = max(1, W // O) nearest features to f (33,) of each of the O objects
+    (the database's per-object features (O, Nc, 33)), and which of them are real (O·k,): a slot
+    is not where its object has fewer than k coarse points or is marked unknown."""
+    O, Nc = db.coarse_mask.shape
+    k = max(1, min(w // O, Nc))
+    d2 = jnp.sum(db.features * db.features, -1) - 2.0 * db.features @ f            # (O, Nc)
+    ok = db.coarse_mask & db.known[:, None]
+    _, idx = jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)                        # (O, k)
+    real = jnp.take_along_axis(ok, idx, 1)
+    # rows are object by object, each object's valid coarse points first (assemble_arrays)
+    count = jnp.sum(db.coarse_mask, 1)
+    offset = jnp.cumsum(count) - count
+    return (offset[:, None] + idx).reshape(-1).astype(jnp.int32), real.reshape(-1)
+
+
 def _mix32(x: jax.Array) -> jax.Array:
     """The murmur3 32-bit finaliser: a bijective integer hash with full avalanche."""
     x = x ^ (x >> 16)
@@ -186,8 +209,10 @@ def hashed_choice(seed: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.argmax(jnp.where(mask, rank, jnp.uint32(0)))
 
 
-def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n: int, dist_tol: float):
-    """R = ``n`` registrations of one cloud triplet p_world (3, 3) against pruned rows (3, W).
+def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n: int, dist_tol: float,
+                     rows_ok: jax.Array | None = None):
+    """R = ``n`` registrations of one cloud triplet p_world (3, 3) against pruned rows (3, W),
+    of which only those where ``rows_ok`` (3, W) holds are candidates (all if None).
 
     Returns obj (n,), T_world_obj (n, 4, 4) and validity (n,).
     """
@@ -200,16 +225,22 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
 
     def one(k):
         u = jax.random.bits(k, (3,), jnp.uint32)
-        a = (u[0] % W).astype(jnp.int32)
+        if rows_ok is None:
+            a, a_ok = (u[0] % W).astype(jnp.int32), True
+        else:
+            a = hashed_choice(u[0], rows_ok[0])
+            a_ok = rows_ok[0, a]
         o, qa = obj[0, a], q[0, a]
         ok_b = (obj[1] == o) & (jnp.abs(jnp.linalg.norm(q[1] - qa, axis=-1) - d12) < dist_tol)
+        ok_b = ok_b if rows_ok is None else ok_b & rows_ok[1]
         b = hashed_choice(u[1], ok_b)
         qb = q[1, b]
         ok_c = ((obj[2] == o) & (jnp.abs(jnp.linalg.norm(q[2] - qa, axis=-1) - d13) < dist_tol)
                 & (jnp.abs(jnp.linalg.norm(q[2] - qb, axis=-1) - d23) < dist_tol))
+        ok_c = ok_c if rows_ok is None else ok_c & rows_ok[2]
         c = hashed_choice(u[2], ok_c)
         T = kabsch(jnp.stack([qa, qb, q[2, c]]), p_world)
-        return o, T, ok_b.any() & ok_c.any()
+        return o, T, a_ok & ok_b.any() & ok_c.any()
 
     return jax.vmap(one)(jax.random.split(key, n))
 
@@ -222,6 +253,48 @@ def random_valid_subset(key: jax.Array, points: jax.Array, mask: jax.Array, n: i
     return points[order], mask[order]
 
 
+class Triplets(NamedTuple):
+    """Stages 1-3 of Batch RANSAC for one cloud: the reduced cloud (P, 3) and its mask (P,), its
+    features, the N triplets' point indices (N, 3), whether each was found (N,), the W pruned
+    index rows of each triplet point (N, 3, W), and which of them are candidates (N, 3, W; all
+    but a per-object prune's empty slots, :func:`prune_per_object`)."""
+
+    points: jax.Array
+    mask: jax.Array
+    features: CloudFeatures
+    idx: jax.Array
+    ok: jax.Array
+    rows: jax.Array
+    rows_ok: jax.Array
+
+
+def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
+                     params: RansacParams = RansacParams()) -> Triplets:
+    """Stages 1-3 (cloud features, triplet sampling, feature pruning) with the sub-keys
+    :func:`batch_ransac` draws from ``key``, so a diagnosis sees the very triplets a step used."""
+    k_sub, k_tri, _, _ = jax.random.split(key, 4)
+    points, mask = random_valid_subset(k_sub, points, mask, params.cloud_points)
+    feats = cloud_features(points, mask, params)
+    big = 1e6
+    lo = jnp.min(jnp.where(mask[:, None], points, big), 0)
+    hi = jnp.max(jnp.where(mask[:, None], points, -big), 0)
+    extent = jnp.max(jnp.where(mask.any(), hi - lo, 0.0))
+    # a first small patch still yields triplets, but never closer than a quarter of min_spacing
+    spacing = jnp.maximum(jnp.minimum(params.min_spacing, 0.3 * extent), 0.25 * params.min_spacing)
+    N, W = params.n_triplets, min(params.w_prune, db.feat_matrix.shape[0])
+    idx, tri_ok = jax.vmap(lambda k: sample_triplet(k, points, feats.interior, spacing))(
+        jax.random.split(k_tri, N))                                      # (N, 3), (N,)
+    # objects marked unknown (db.known, the open-set protocol) are never candidates
+    f = feats.features[idx]                                              # (N, 3, 33)
+    if params.prune_per_object:
+        rows, rows_ok = jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W)))(f)
+    else:
+        row_ok = db.known[db.feat_obj]
+        rows = jax.vmap(jax.vmap(lambda f_: prune(db.feat_matrix, f_, W, row_ok)))(f)   # (N, 3, W)
+        rows_ok = jnp.ones(rows.shape, bool)
+    return Triplets(points, mask, feats, idx, tri_ok, rows, rows_ok)
+
+
 def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
                  params: RansacParams = RansacParams()) -> Hypotheses:
     """All N·R weighted hypotheses of Batch RANSAC for one cloud (M, 3) world with mask (M,).
@@ -231,25 +304,13 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
       db: the :class:`~tactile_jax.ObjectDatabase`.
     """
     points, mask = masked_cloud(points, mask, "batch_ransac: points")
-    k_sub, k_tri, k_reg, k_eval = jax.random.split(key, 4)
-    points, mask = random_valid_subset(k_sub, points, mask, params.cloud_points)
-    feats = cloud_features(points, mask, params)
-    big = 1e6
-    lo = jnp.min(jnp.where(mask[:, None], points, big), 0)
-    hi = jnp.max(jnp.where(mask[:, None], points, -big), 0)
-    extent = jnp.max(jnp.where(mask.any(), hi - lo, 0.0))
-    # a first small patch still yields triplets, but never closer than a quarter of min_spacing
-    spacing = jnp.maximum(jnp.minimum(params.min_spacing, 0.3 * extent), 0.25 * params.min_spacing)
-    N, R, W = params.n_triplets, params.n_registrations, min(params.w_prune, db.feat_matrix.shape[0])
-
-    idx, tri_ok = jax.vmap(lambda k: sample_triplet(k, points, feats.interior, spacing))(
-        jax.random.split(k_tri, N))                                      # (N, 3), (N,)
-    # objects marked unknown (db.known, the open-set protocol) are never candidates
-    row_ok = db.known[db.feat_obj]
-    rows = jax.vmap(jax.vmap(lambda f: prune(db.feat_matrix, f, W, row_ok)))(feats.features[idx])   # (N, 3, W)
+    _, _, k_reg, k_eval = jax.random.split(key, 4)
+    points, mask, feats, idx, tri_ok, rows, rows_ok = propose_triplets(key, db, points, mask, params)
+    N, R = params.n_triplets, params.n_registrations
     # one triplet's R registrations hold R × W candidate masks: chunk the triplets if asked to
-    reg = lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol)
-    args = (jax.random.split(k_reg, N), rows, idx)
+    reg = lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol,
+                                     a[3] if params.prune_per_object else None)
+    args = (jax.random.split(k_reg, N), rows, idx, rows_ok)
     if 0 < params.triplet_batch < N:
         obj, T, ok = jax.lax.map(reg, args, batch_size=params.triplet_batch)
     else:

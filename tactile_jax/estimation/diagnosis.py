@@ -23,7 +23,8 @@ import jax.numpy as jnp
 
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
-from .batch_ransac import random_valid_subset
+from ..geometry.vec import sq_distances
+from .batch_ransac import RansacParams, propose_triplets, random_valid_subset
 from .bricppf import BRICPPFParams, Observation, contact_free_weight
 from .icp import icp
 
@@ -120,3 +121,32 @@ def proposal_ranks(key: jax.Array, db, obs: Observation, params: BRICPPFParams, 
         return jnp.where(near.any(), jnp.min(jnp.where(near, r, H)), -1)
 
     return near.sum(), rank(h.log_w), rank(full)
+
+
+def triplet_recall(key: jax.Array, db, points: jax.Array, mask: jax.Array, params: RansacParams,
+                   obj_true: jax.Array, T_true: jax.Array, tol: float = 0.005):
+    """Whether Batch RANSAC's feature pruning (stage 3) keeps the truth, for the very triplets a
+    step with ``key`` drew (:func:`~.batch_ransac.propose_triplets`). A triplet point's *true
+    rows* are the index rows of the true object whose coarse point lies within ``tol`` of the
+    point carried into the object frame by the true pose T_true (its correspondence; a symmetric
+    object's other equivalent rows are not counted).
+
+    Returns, per triplet: found (N,) (the triplet exists); n_true (N, 3), true rows in the whole
+    index; kept (N, 3), true rows among the W pruned; rank (N, 3), the feature-distance rank
+    (0: nearest) of the best true row among the rows an estimator may answer (−1: no true row).
+    Registration (stage 4) can find the truth only for a triplet whose three points all keep a
+    true row, and then draws one of the ``kept[0]`` rows as its first of R draws with chance
+    kept[0] / W each."""
+    t = propose_triplets(key, db, points, mask, params)
+    p_obj = transform(inverse(T_true), t.points[t.idx].reshape(-1, 3))                      # (3N, 3)
+    q = db.coarse_points[db.feat_obj, db.feat_point]                                          # (F, 3)
+    is_true = (db.feat_obj == obj_true)[None, :] & (sq_distances(p_obj, q) < tol * tol)       # (3N, F)
+    f = t.features.features[t.idx].reshape(-1, db.feat_matrix.shape[1])                       # (3N, 33)
+    # the distance prune ranks rows by (its |f|² dropped: the same order)
+    d2 = jnp.sum(db.feat_matrix * db.feat_matrix, 1)[None, :] - 2.0 * f @ db.feat_matrix.T    # (3N, F)
+    d2 = jnp.where(db.known[db.feat_obj][None, :], d2, jnp.inf)
+    best_true = jnp.min(jnp.where(is_true, d2, jnp.inf), axis=1)
+    rank = jnp.where(jnp.isfinite(best_true), jnp.sum(d2 < best_true[:, None], axis=1), -1)
+    N = t.idx.shape[0]
+    kept = (jnp.take_along_axis(is_true, t.rows.reshape(3 * N, -1), axis=1) & t.rows_ok.reshape(3 * N, -1)).sum(1)
+    return t.ok, is_true.sum(1).reshape(N, 3), kept.reshape(N, 3), rank.reshape(N, 3)
