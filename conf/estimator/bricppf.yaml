@@ -16,3 +16,8 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   n_triplets: 15
   n_registrations: 200
   w_prune: 3000       # W
+  # stage 3 keeps W // O rows of each of the O objects instead of the W nearest of the whole
+  # index (an addition to the paper): on one pad's featureless patches underwater the global
+  # top-W is a draw among thousands of equally near rows (experiments/results/diagnosis.md);
+  # false: the paper's exact top-W
+  prune_per_object: true

@@ -45,7 +45,10 @@ class BRICPPFParams:
 
     n_particles: n_p (100); psi: Ψ (0.8); lam: λ of eq. 10 (0.02); res_free: 4 cm, d_thresh is
     res_free / 2; d_outlier: eq. 5 (20 cm); sigma_pos, sigma_rot: motion noise per axis (1 cm,
-    5°). ransac: Batch RANSAC inside the filter (N·R = 15 · 200 = 3000 samples).
+    5°). ransac: Batch RANSAC inside the filter (N·R = 15 · 200 = 3000 samples), its feature
+    pruning by a quota per object (``prune_per_object``, an addition to the paper: underwater it
+    lifted Fig. 15 from 0.20 to 0.73 at step 10 at medium scale, experiments/results/diagnosis.md;
+    ``RansacParams(prune_per_object=False)`` is the paper's exact top-W).
     icp_iter, icp_max_translation, icp_max_rotation: ICP per particle (§4.4.4 "Role of ICP").
     eval_contacts: contact points used for ICP and scoring.
     ess_frac: adaptive tempering of the resampling weights (an addition to the paper; 0 turns it
@@ -71,7 +74,7 @@ class BRICPPFParams:
     d_outlier: float = 0.2
     sigma_pos: float = 0.01
     sigma_rot: float = float(np.radians(5.0))
-    ransac: RansacParams = field(default_factory=RansacParams)
+    ransac: RansacParams = field(default_factory=lambda: RansacParams(prune_per_object=True))
     icp_iter: int = 10
     icp_max_translation: float = 0.03
     icp_max_rotation: float = float(np.radians(15.0))

@@ -7,7 +7,7 @@ import numpy as np
 from scipy.stats import chisquare
 
 from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, hashed_choice, prune,
-                                                 sample_triplet)
+                                                 prune_per_object, sample_triplet)
 
 from ..programs import RUN_BOUND
 from .clouds import partial_view
@@ -27,6 +27,29 @@ def test_prune_is_exact_top_w(db45, rng):
     want = np.flatnonzero(row_ok)[np.argsort(d[row_ok])[:300]]
     assert row_ok[got].all()
     assert np.abs(np.sort(d[got]) - np.sort(d[want])).max() < 1e-2 * d[want].max()
+
+
+def test_prune_per_object_keeps_each_objects_nearest_rows(db45, rng):
+    F, m = np.asarray(db45.features), np.asarray(db45.coarse_mask)
+    feat_obj, feat_point = np.asarray(db45.feat_obj), np.asarray(db45.feat_point)
+    f = F[3, 10] + rng.normal(size=33).astype(np.float32)
+    O, k = m.shape[0], 3000 // m.shape[0]
+    db = db45.without("mug")
+    rows, real = (np.asarray(a) for a in jax.jit(prune_per_object, static_argnums=2)(db, jnp.asarray(f), 3000))
+    assert rows.shape == real.shape == (O * k,)
+    # each slot's row is of its own object, at the coarse point the per-object top-k names
+    np.testing.assert_array_equal(feat_obj[rows], np.repeat(np.arange(O), k))
+    d = ((F - f) ** 2).sum(-1)
+    d[~m] = np.inf
+    for o in range(O):
+        got = feat_point[rows[o * k:(o + 1) * k]]
+        if db.names[o] == "mug":                               # unknown: no slot is a candidate
+            assert not real[o * k:(o + 1) * k].any()
+            continue
+        assert real[o * k:(o + 1) * k].all()
+        want = np.sort(d[o])[:k]
+        # the same set up to float32 ties at the boundary
+        assert np.abs(np.sort(d[o, got]) - want).max() < 1e-2 * want.max()
 
 
 def test_hashed_choice_is_uniform_over_the_true_entries(rng):

@@ -12,9 +12,9 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from tactile_jax.estimation import Observation
-from tactile_jax.estimation.batch_ransac import random_valid_subset
+from tactile_jax.estimation.batch_ransac import propose_triplets, random_valid_subset
 from tactile_jax.estimation import Hypotheses
-from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks, truth_and_answer_scores
+from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks, triplet_recall, truth_and_answer_scores
 from tactile_jax.estimation.reference import ReferenceDB, icp_np, log_likelihood_np
 
 from .clouds import PARAMS, M, Q, partial_view
@@ -156,3 +156,36 @@ def test_near_truth_and_proposal_ranks_match_numpy(db45, rng, name):
     # no hypothesis near the truth: ranks −1
     far = h._replace(obj=jnp.full(8, (o + 1) % db45.n_objects, jnp.int32))
     assert [int(x) for x in proposal_ranks(key, db45, obs, PARAMS, far, o, T, 0.005)] == [0, -1, -1]
+
+
+def test_triplet_recall_matches_numpy(db45, rng):
+    """The true rows of each triplet point (cKDTree of the true object's coarse points at the true
+    pose), how many survive the pruning, and the feature rank of the best one (float64)."""
+    o, T, obs = _case(db45, rng, "mug")
+    p, key = PARAMS.ransac, jax.random.key(3)
+    recall = jax.jit(lambda db, k, c, m, t: triplet_recall(k, db, c, m, p, o, t, 0.005))
+    found, n_true, kept, rank = map(np.asarray, recall(db45, key, obs.contacts, obs.contact_mask,
+                                                       jnp.asarray(T, jnp.float32)))
+    t = propose_triplets(key, db45, obs.contacts, obs.contact_mask, p)
+    np.testing.assert_array_equal(found, np.asarray(t.ok))
+    P = np.asarray(t.points, np.float64)[np.asarray(t.idx)]                        # (N, 3, 3) world
+    p_obj = (P - T[:3, 3]) @ T[:3, :3]
+    feat_obj, feat_point = np.asarray(db45.feat_obj), np.asarray(db45.feat_point)
+    own = np.flatnonzero(feat_obj == o)
+    tree = cKDTree(np.asarray(db45.coarse_points, np.float64)[o][feat_point[own]])
+    Fm = np.asarray(db45.feat_matrix, np.float64)
+    feats = np.asarray(t.features.features, np.float64)[np.asarray(t.idx)]        # (N, 3, 33)
+    rows = np.asarray(t.rows)
+    for n in range(rows.shape[0]):
+        for j in range(3):
+            true_rows = own[tree.query_ball_point(p_obj[n, j], 0.005 - 1e-6)]
+            assert abs(n_true[n, j] - len(true_rows)) <= 1                          # a float32 boundary
+            assert abs(kept[n, j] - np.isin(rows[n, j], true_rows).sum()) <= 1
+            if len(true_rows) == 0:
+                assert rank[n, j] == -1
+                continue
+            d = ((Fm - feats[n, j]) ** 2).sum(1)
+            want = int(np.sum(d < d[true_rows].min()))
+            assert abs(rank[n, j] - want) <= max(2, 0.001 * want), (rank[n, j], want)
+    assert (n_true > 0).mean() > 0.9                  # 1 mm noise, no EEF error: the truth is there
+    assert (kept <= n_true).all() and (kept > 0).any()
