@@ -4,15 +4,9 @@
 # 1. Fig. 17 at paper scale twice, in two processes: the second reads the first's compiled
 #    programs from the persistent cache (issue 20: first call vs second call).
 # 2. Fig. 15 at paper scale with certified free space, with Batch RANSAC's feature pruning by a
-#    quota per object (issue 23, point 3), then without it.
+#    quota per object (issue 23, point 3; BRICPPF's default), then with the paper's top-W.
 # Every step has its own time limit, so what finished comes back when a later step runs out.
-set -uo pipefail
-: "${OUT:?set OUT to a folder for the results}"
-pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true
-export PYTHONPATH=/tmp/site:$PWD TACTILE_JAX_CACHE=/tmp/tjc PYTHONUNBUFFERED=1
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/card.txt"
-stamp() { echo "$1: $(( $(date +%s) - $2 )) s" | tee -a "$OUT/timings.txt"; }
-t0=$(date +%s); python3 -m tactile_jax.db build --objects paper45 -q > "$OUT/db.log" 2>&1; stamp "db build paper45" $t0
+source experiments/gpu/common.sh
 run() {  # name, time limit, overrides...
   local name=$1 limit=$2; shift 2
   local t0=$(date +%s)
@@ -22,6 +16,7 @@ run() {  # name, time limit, overrides...
 }
 run fig17_pass1 ${T_FIG:-150} experiment=fig17 scale=paper experiment.chunk=60
 run fig17_pass2 ${T_FIG:-150} experiment=fig17 scale=paper experiment.chunk=60
-run fig15_ppo ${T_15:-150} experiment=fig15 scale=paper free_space=certified +estimator.ransac.prune_per_object=true experiment.chunk=60
-run fig15_base ${T_15:-150} experiment=fig15 scale=paper free_space=certified experiment.chunk=60
+run fig15_ppo ${T_15:-150} experiment=fig15 scale=paper free_space=certified experiment.chunk=60
+run fig15_base ${T_15:-150} experiment=fig15 scale=paper free_space=certified \
+  estimator.ransac.prune_per_object=false experiment.chunk=60
 true

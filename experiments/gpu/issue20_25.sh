@@ -6,13 +6,7 @@
 # 2. The open-set protocol on the ground profile (issue 25, point 3), RUNS_OS runs per object,
 #    leave-one-out over paper45 at Fig. 17's shapes.
 # Every step has its own time limit, so what finished comes back when a later step runs out.
-set -uo pipefail
-: "${OUT:?set OUT to a folder for the results}"
-pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true
-export PYTHONPATH=/tmp/site:$PWD TACTILE_JAX_CACHE=/tmp/tjc PYTHONUNBUFFERED=1
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/card.txt"
-stamp() { echo "$1: $(( $(date +%s) - $2 )) s" | tee -a "$OUT/timings.txt"; }
-t0=$(date +%s); python3 -m tactile_jax.db build --objects paper45 -q > "$OUT/db.log" 2>&1; stamp "db build paper45" $t0
+source experiments/gpu/common.sh
 for pass in 1 2; do
   t0=$(date +%s)
   timeout ${T_FIG:-200} python3 -m experiments.run experiment=fig17 scale=paper experiment.chunk=60 \
