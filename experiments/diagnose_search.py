@@ -129,8 +129,11 @@ def main() -> None:
                 "by eq. 6 × eq. 10", "a particle near the truth", "wrong: proposal", "wrong: drawing",
                 "wrong: answer"], rows, a.out)
     W = min(p.ransac.w_prune, db.feat_matrix.shape[0])
-    emit_table(f"Feature pruning of the same runs' triplets (N = {p.ransac.n_triplets} per step, W = {W} of "
-               f"{db.feat_matrix.shape[0]} index rows; a point's true row: the true object's coarse point within "
+    O = db.coarse_mask.shape[0]
+    kept_what = (f"the {max(1, W // O)} nearest rows of each of {O} objects" if p.ransac.prune_per_object
+                 else f"W = {W} of {db.feat_matrix.shape[0]} index rows")
+    emit_table(f"Feature pruning of the same runs' triplets (N = {p.ransac.n_triplets} per step, {kept_what}; "
+               f"a point's true row: the true object's coarse point within "
                f"{a.tol * 1000:.0f} mm of its correspondence)",
                ["step", "triplets found", "points with a true row", "rank of the best true row (median)",
                 "points whose true row is kept", "triplets with all three kept (of all)", "(of those found)"],

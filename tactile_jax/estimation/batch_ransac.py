@@ -8,7 +8,9 @@
 2. *Triplet sampling*: three interior points, each at least ``min_spacing`` from the others (capped
    at 0.3 × the cloud's extent so a first small patch still yields triplets, but at least
    ``min_spacing / 4``), and not collinear.
-3. *Feature pruning*: the W nearest rows of the cumulative feature index (exact ``top_k``).
+3. *Feature pruning*: the W nearest rows of the cumulative feature index (exact ``top_k``), or,
+   with ``prune_per_object`` (BRICPPF's default, an addition to the paper), the W // O nearest
+   rows of each of the O objects.
 4. *Triplet registration*, R times per triplet: one candidate from each pruned set, from the same
    object, with inter-point distances within ``dist_tol`` of the cloud triplet's; the first is drawn
    uniformly, the others uniformly among the consistent ones. The pose is a closed-form Kabsch.
