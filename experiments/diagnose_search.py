@@ -34,7 +34,7 @@ from omegaconf import OmegaConf
 
 import tactile_jax as tj
 from benchlib import emit_table
-from tactile_jax.estimation.bricppf import step_with_hypotheses
+from tactile_jax.estimation.bricppf import step_keys, step_with_hypotheses
 from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks, triplet_recall
 from tactile_jax.estimation.registry import get_estimator
 from tactile_jax.experiment.config import fit_exploration_radius
@@ -79,9 +79,8 @@ def main() -> None:
             n_near, r_c, r_f = proposal_ranks(jax.random.fold_in(k_e, 2), db, obs, p, h, obj, T_true, a.tol)
             kept = (near_truth(db, state.obj, state.T_world_obj, obj, T_true, a.tol) & jnp.isfinite(state.score)).sum()
             ans_near = near_truth(db, info.obj[None], info.T_world_obj[None], obj, T_true, a.tol)[0]
-            # the step's own Batch RANSAC key (step_with_hypotheses splits k_e into five)
-            k_ransac = jax.random.split(k_e, 5)[3]
-            rec = triplet_recall(k_ransac, db, obs.contacts, obs.contact_mask, p.ransac, obj, T_true, a.tol)
+            # the step's own Batch RANSAC key: the very triplets it drew
+            rec = triplet_recall(step_keys(k_e).ransac, db, obs.contacts, obs.contact_mask, p.ransac, obj, T_true, a.tol)
             return (fused, state), (info.obj, ans_near, n_near, r_c, r_f, kept, rec)
 
         carry = (tj.init_fused(T_true[:3, 3], rc.fusion), est.init(jax.random.fold_in(key, n_steps), db, p))
@@ -101,7 +100,7 @@ def main() -> None:
         found, n_true, kept_w, rank = (np.concatenate([r[-1][i][:, s] for _, _, r in outs]) for i in range(4))
         ok = found[:, :, None] & (n_true > 0)                              # (runs, N, 3) a true row exists
         pts = ok.sum()
-        rec_rows.append([str(s + 1), f"{found.mean():.2f}", f"{ok.sum() / max(found.sum() * 3, 1):.2f}",
+        rec_rows.append([str(s + 1), f"{found.mean():.2f}", f"{pts / max(found.sum() * 3, 1):.2f}",
                          f"{np.median(rank[ok]):.0f}" if pts else "—",
                          f"{(kept_w[ok] > 0).mean():.2f}" if pts else "—",
                          f"{np.mean(np.all(kept_w > 0, axis=2) & found):.3f}",

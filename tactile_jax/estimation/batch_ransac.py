@@ -164,10 +164,16 @@ def sample_triplet(key: jax.Array, points: jax.Array, ok: jax.Array, min_spacing
     return jnp.stack([i1, i2, i3]), ok.any() & ok2.any() & ok3.any()
 
 
+def feature_sq_distances(features: jax.Array, f: jax.Array) -> jax.Array:
+    """Squared Euclidean distances of the rows of ``features`` (..., 33) to f (33,), less the
+    constant |f|²: the order stage 3 ranks rows by. (...,)"""
+    return jnp.sum(features * features, -1) - 2.0 * features @ f
+
+
 def prune(feat_matrix: jax.Array, f: jax.Array, w: int, row_ok: jax.Array | None = None) -> jax.Array:
     """Rows (W,) of the W nearest features to f (33,) in the index (F, 33) (exact, Euclidean),
     among the rows where ``row_ok`` (F,) holds (all rows if None)."""
-    d2 = jnp.sum(feat_matrix * feat_matrix, 1) - 2.0 * feat_matrix @ f
+    d2 = feature_sq_distances(feat_matrix, f)
     if row_ok is not None:
         d2 = jnp.where(row_ok, d2, jnp.inf)
     return jax.lax.top_k(-d2, w)[1]
@@ -179,7 +185,7 @@ def prune_per_object(db, f: jax.Array, w: int) -> tuple[jax.Array, jax.Array]:
     is not where its object has fewer than k coarse points or is marked unknown."""
     O, Nc = db.coarse_mask.shape
     k = max(1, min(w // O, Nc))
-    d2 = jnp.sum(db.features * db.features, -1) - 2.0 * db.features @ f            # (O, Nc)
+    d2 = feature_sq_distances(db.features, f)                                      # (O, Nc)
     ok = db.coarse_mask & db.known[:, None]
     _, idx = jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)                        # (O, k)
     real = jnp.take_along_axis(ok, idx, 1)

@@ -145,6 +145,23 @@ class StepInfo(NamedTuple):
     icp_iterations: jax.Array
 
 
+class StepKeys(NamedTuple):
+    """The sub-keys one :func:`step` draws from its key: the motion noise, the evaluation
+    contacts, the kept particles, Batch RANSAC (lines 11-14) and the RANSAC draws. A diagnosis
+    that replays a step's Batch RANSAC takes ``step_keys(key).ransac``."""
+
+    motion: jax.Array
+    subset: jax.Array
+    keep: jax.Array
+    ransac: jax.Array
+    draw: jax.Array
+
+
+def step_keys(key: jax.Array) -> StepKeys:
+    """:class:`StepKeys` of a step's key."""
+    return StepKeys(*jax.random.split(key, 5))
+
+
 def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
     """The particle weight of Algorithm 1: log of eq. 6 × eq. 10, the contact likelihood of the
     step's evaluation contacts ``pc``/``mc`` and the free-space likelihood of ``obs.free``."""
@@ -230,7 +247,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     obs = Observation(*masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts"), *free,
                       *((clear,) if clear is not None else ()))
     n, n_keep = params.n_particles, params.n_keep
-    k_motion, k_sub, k_keep, k_ransac, k_draw = jax.random.split(key, 5)
+    k_motion, k_sub, k_keep, k_ransac, k_draw = step_keys(key)
     pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
 
     # lines 3-7: motion update, ICP, measurement update, for every particle

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
-from .batch_ransac import RansacParams, propose_triplets, random_valid_subset
+from .batch_ransac import RansacParams, feature_sq_distances, propose_triplets, random_valid_subset
 from .bricppf import BRICPPFParams, Observation, contact_free_weight
 from .icp import icp
 
@@ -142,8 +142,7 @@ def triplet_recall(key: jax.Array, db, points: jax.Array, mask: jax.Array, param
     q = db.coarse_points[db.feat_obj, db.feat_point]                                          # (F, 3)
     is_true = (db.feat_obj == obj_true)[None, :] & (sq_distances(p_obj, q) < tol * tol)       # (3N, F)
     f = t.features.features[t.idx].reshape(-1, db.feat_matrix.shape[1])                       # (3N, 33)
-    # the distance prune ranks rows by (its |f|² dropped: the same order)
-    d2 = jnp.sum(db.feat_matrix * db.feat_matrix, 1)[None, :] - 2.0 * f @ db.feat_matrix.T    # (3N, F)
+    d2 = jax.vmap(lambda g: feature_sq_distances(db.feat_matrix, g))(f)                      # (3N, F)
     d2 = jnp.where(db.known[db.feat_obj][None, :], d2, jnp.inf)
     best_true = jnp.min(jnp.where(is_true, d2, jnp.inf), axis=1)
     rank = jnp.where(jnp.isfinite(best_true), jnp.sum(d2 < best_true[:, None], axis=1), -1)
