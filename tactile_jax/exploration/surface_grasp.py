@@ -9,10 +9,14 @@ simulated operator that does so:
 1. a target point on the true surface (a random surface sample, or where a straight line meets the
    object) and the direction the lead pad should face;
 2. ``n_candidates`` pre-grasps, vmapped: the lead finger's closing parameter s_c, the roll of the
-   pad about its normal, a small tilt and an offset along the pad are drawn at random; the wrist
-   pose puts the lead pad (at s_c) just short of the target, facing it;
-3. the first candidate whose hand stays clear of the object (on the SDF) while open and while the
-   lead finger closes to s_c is kept (the least-penetrating one when none is clear);
+   pad about its normal, an offset along the pad (and optionally a tilt, off by default) are drawn
+   at random; the wrist pose puts the lead pad (at s_c) just short of the target, facing it;
+3. the first candidate whose hand stays clear of the object (on the SDF) along the whole motion
+   is kept (the least-penetrating one when none is clear): the open hand along the approach, from
+   the start ``back`` metres behind the planned pose to it, and the lead finger closing to s_c
+   there. The approach matters on a round object: the other fingers reach around it, so backing
+   the hand away along the pad normal can draw them into the surface; a grasp planned from such
+   a start stops at once with those pads inside the object and senses nothing;
 4. the plan starts the wrist ``back`` metres away and approaches along the pad normal until first
    contact; Close Fingers then closes every finger.
 
@@ -96,8 +100,8 @@ def line_surface_targets(geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Ar
 def plan_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: jax.Array,
                    T_world_obj: jax.Array, p_world: jax.Array, facing_world: jax.Array,
                    lead_pad: int, s_range: tuple[float, float] = (0.1, 1.0),
-                   max_tilt: float = 0.5, max_offset: float = 0.01, standoff: float = 0.003,
-                   back: float = 0.01, n_path: int = 4) -> GraspPlan:
+                   max_tilt: float = 0.0, max_offset: float = 0.01, standoff: float = 0.003,
+                   back: float = 0.01, n_path: int = 4, n_approach: int = 2) -> GraspPlan:
     """Plan a grasp whose ``lead_pad`` meets one of the targets ``p_world`` facing along
     ``facing_world``; the first candidate (in order) with a clear hand wins.
 
@@ -108,11 +112,16 @@ def plan_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: ja
         minus the outward surface normal, or the motion direction).
       lead_pad: static pad index (0 middle proximal, 1 middle distal, ...).
       s_range: range of the lead finger's closing parameter at contact.
-      max_tilt: largest tilt (rad) of the pad normal away from ``facing_world``.
+      max_tilt: largest tilt (rad) of the pad normal away from ``facing_world``. 0 by default: a
+        pad tilted on the surface stops at the closing's compression on one edge (a line of 2-7
+        sensels, no interior point for Batch RANSAC); facing it, the pad gives a patch
+        (experiments/results/contact_rates.md: underwater, 8 → 23 sensels per touching grasp).
       max_offset: largest shift (m) of the target along the pad's length.
       standoff: gap (m) between the lead pad's foam and the target at the planned pose.
       back: how far (m) before the planned pose the approach starts, along the pad normal.
       n_path: samples of the lead finger's closing path checked for collisions.
+      n_approach: samples of the open hand's approach checked for collisions (static), from the
+        start to just before the planned pose (which the closing path's first sample checks).
     """
     finger = lead_pad // 2
     foam = gripper.pad.foam
@@ -143,7 +152,12 @@ def plan_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: ja
         path = jnp.linspace(0.0, 1.0, n_path) * s_c
         pen = jax.vmap(lambda s: hand_penetration(
             gripper, geom, obj, T_obj_eef, closing_q(gripper, jnp.zeros(3).at[finger].set(s))))(path)
-        return T_obj_eef, z, jnp.max(pen)
+        # and the open hand on its way in, from ``back`` behind the planned pose
+        q_open = jnp.asarray(gripper.q_open, jnp.float32)
+        behind = back * jnp.arange(n_approach, 0, -1) / n_approach
+        pen_in = jax.vmap(lambda d: hand_penetration(
+            gripper, geom, obj, T_obj_eef.at[:3, 3].add(-d * z), q_open))(behind)
+        return T_obj_eef, z, jnp.maximum(jnp.max(pen), jnp.max(pen_in, initial=0.0))
 
     T_obj_eef, z_obj, pen = jax.vmap(candidate)(jax.random.split(key, p_world.shape[0]), p_all, f_all)
     clear = pen <= 0.0
@@ -156,11 +170,16 @@ def plan_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: ja
 
 
 def random_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: jax.Array,
-                     T_world_obj: jax.Array, lead_pad: int, n_candidates: int = 32,
+                     T_world_obj: jax.Array, lead_pad: int, n_candidates: int = 256,
                      **kwargs) -> GraspPlan:
     """A random data-collection grasp (§6.1.1-6.1.2): ``lead_pad`` onto a random surface point
     that the hand can reach (the first of ``n_candidates`` random points with a clear
-    pre-grasp), facing against its normal."""
+    pre-grasp), facing against its normal.
+
+    256 candidates, not fewer: on a large or hollow object (the pitcher: 40 % of its surface is
+    the inside of its wall) few random pre-grasps are clear, and with 32 of them most plans were
+    the least-penetrating of none clear, whose first contact is a link or a pad's edge
+    (experiments/results/contact_rates.md)."""
     k_target, k_plan = jax.random.split(key)
     p, n = random_surface_targets(k_target, geom, obj, T_world_obj, n_candidates)
     return plan_pad_grasp(k_plan, gripper, geom, obj, T_world_obj, p, -n, lead_pad, **kwargs)

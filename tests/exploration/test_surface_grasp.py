@@ -84,3 +84,31 @@ def test_steer_until_contact_vmapped_equals_single_calls():
     for (m, t) in singles:
         if not bool(m.valid[0]):
             assert int(t) == 3                             # none touched: the last try is kept
+
+
+def test_a_clear_plan_starts_clear_on_a_round_object():
+    """The planner checks the open hand along the approach too (from the start, ``back`` behind
+    the planned pose): on a ball the other fingers reach around it, so a start backed off along
+    the pad normal can hold them inside the surface, and the approach then stops at once and the
+    grasp senses nothing. Checked with the approach's own stopping test (the open hand's
+    penetration, :func:`hand_penetration`) at each plan's start: without the approach check
+    (``n_approach=0``) plans called clear start up to 8 mm deep in an 8 cm ball; with it none."""
+    from tactile_jax.sensing.contact import hand_penetration
+    g = Gripper()
+    geom = _geom(trimesh.creation.icosphere(4, radius=0.04))
+    q_open = jnp.asarray(g.q_open, jnp.float32)
+
+    def start_penetration(n_approach):
+        def one(k):
+            k_t, k_p = jax.random.split(k)
+            p, n = random_surface_targets(k_t, geom, 0, jnp.eye(4), 64)
+            plan = plan_pad_grasp(k_p, g, geom, 0, jnp.eye(4), p, -n, 1, n_approach=n_approach)
+            return hand_penetration(g, geom, 0, plan.T_eef, q_open), plan.clear
+        pen, clear = jax.jit(jax.vmap(one))(jax.random.split(jax.random.key(3), 24))
+        return np.asarray(pen), np.asarray(clear)
+
+    pen_old, clear_old = start_penetration(0)
+    pen_new, clear_new = start_penetration(2)
+    assert clear_old.mean() > 0.8 and clear_new.mean() > 0.8
+    assert pen_old[clear_old].max() > 0.003                  # the case exists without the check
+    assert pen_new[clear_new].max() <= 0.0, pen_new[clear_new]
