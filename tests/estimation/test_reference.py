@@ -95,8 +95,8 @@ def test_icp_agrees_with_the_ckdtree_reference(db45, ref45, rng):
 
 
 def test_batch_ransac_reference_and_jax_find_the_same_answer(db45, ref45):
-    """Both implementations recognise 50 % views of each object in at least half of their draws,
-    and every right answer lies at the true pose (ADD-S < 5 mm).
+    """Both implementations recognise 50 % views of each object in at least half of their draws:
+    the right object at the true pose (ADD-S < 5 mm).
 
     The cuboid is not among the objects: with this small search (10 x 100) a 50 % view of it (two
     faces and their edge) also fits the triangular prism's right-angle edges: measured on four
@@ -107,8 +107,7 @@ def test_batch_ransac_reference_and_jax_find_the_same_answer(db45, ref45):
     at a larger search (N = 50, R = 200). The mug is left out for the same reason: a 50 % view of
     its side ties with the pitcher (the best log weights of both within 1e-3), and on one machine
     (2026-12-18) the NumPy side was right in 1 of its 4 draws at commits where it had been right
-    in at least 2 before (in 8 draws: JAX 3 of 6, NumPy 3 of 8). A draw is right when it names
-    the object at the true pose (ADD-S < 5 mm).
+    in at least 2 before (in 8 draws: JAX 3 of 6, NumPy 3 of 8).
     """
     # the ICP polish of the best triplet poses is what makes 4.5 mm coarse matches precise
     params = RansacParams(n_triplets=10, n_registrations=100, refine_top=16)
