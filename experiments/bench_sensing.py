@@ -3,7 +3,7 @@
     python experiments/bench_sensing.py [--sizes 64,256,1024] [--chunk 1024] [--strategies pad,palm]
                                         [--out results.md]
 
-Each grasp on one of the 45 objects (ground profile): ``pad`` — a pad-first random grasp (32
+Each grasp on one of the 45 objects (ground profile): ``pad`` — a pad-first random grasp (256
 candidate pre-grasps checked on the SDF, up to 3 tries until a pad reports contact, as the
 experiments run it); ``palm`` — one palm-first random wrist pose. Then approach until contact,
 Close Fingers (with the exact link sweep), tactile images of the six 72-sensel pads, contact
