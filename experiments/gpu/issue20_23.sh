@@ -7,16 +7,9 @@
 #    quota per object (issue 23, point 3; BRICPPF's default), then with the paper's top-W.
 # Every step has its own time limit, so what finished comes back when a later step runs out.
 source experiments/gpu/common.sh
-run() {  # name, time limit, overrides...
-  local name=$1 limit=$2; shift 2
-  local t0=$(date +%s)
-  timeout "$limit" python3 -m experiments.run "$@" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
-  stamp "$name (rc $?)" $t0
-  rm -rf "$OUT/$name/records" "$OUT/$name/.hydra"
-}
-run fig17_pass1 ${T_FIG:-150} experiment=fig17 scale=paper experiment.chunk=60
-run fig17_pass2 ${T_FIG:-150} experiment=fig17 scale=paper experiment.chunk=60
-run fig15_ppo ${T_15:-150} experiment=fig15 scale=paper free_space=certified experiment.chunk=60
-run fig15_base ${T_15:-150} experiment=fig15 scale=paper free_space=certified \
+run_figure fig17_pass1 ${T_FIG:-150} experiment=fig17 scale=paper experiment.chunk=60
+run_figure fig17_pass2 ${T_FIG:-150} experiment=fig17 scale=paper experiment.chunk=60
+run_figure fig15_ppo ${T_15:-150} experiment=fig15 scale=paper free_space=certified experiment.chunk=60
+run_figure fig15_base ${T_15:-150} experiment=fig15 scale=paper free_space=certified \
   estimator.ransac.prune_per_object=false experiment.chunk=60
 true

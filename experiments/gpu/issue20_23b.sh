@@ -7,16 +7,9 @@
 # Every step has its own time limit (T_17, T_17B, T_18, T_16, T_15 seconds), so what finished
 # comes back when a later step runs out.
 source experiments/gpu/common.sh
-run() {  # name, time limit, overrides...
-  local name=$1 limit=$2; shift 2
-  local t0=$(date +%s)
-  timeout "$limit" python3 -m experiments.run "$@" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
-  stamp "$name (rc $?)" $t0
-  rm -rf "$OUT/$name/records" "$OUT/$name/.hydra"
-}
-run fig17_pass1 ${T_17:-110} experiment=fig17 scale=paper experiment.chunk=60
-run fig17_pass2 ${T_17B:-80} experiment=fig17 scale=paper experiment.chunk=60
-run fig18 ${T_18:-90} experiment=fig18 scale=paper experiment.chunk=60
-run fig16 ${T_16:-90} experiment=fig16 scale=paper experiment.chunk=60
-run fig15_certified ${T_15:-110} experiment=fig15 scale=paper free_space=certified experiment.chunk=60
+run_figure fig17_pass1 ${T_17:-110} experiment=fig17 scale=paper experiment.chunk=60
+run_figure fig17_pass2 ${T_17B:-80} experiment=fig17 scale=paper experiment.chunk=60
+run_figure fig18 ${T_18:-90} experiment=fig18 scale=paper experiment.chunk=60
+run_figure fig16 ${T_16:-90} experiment=fig16 scale=paper experiment.chunk=60
+run_figure fig15_certified ${T_15:-110} experiment=fig15 scale=paper free_space=certified experiment.chunk=60
 true
