@@ -34,6 +34,7 @@ from omegaconf import OmegaConf
 
 import tactile_jax as tj
 from benchlib import emit_table
+from tactile_jax.estimation.batch_ransac import per_object_quota
 from tactile_jax.estimation.bricppf import step_keys, step_with_hypotheses
 from tactile_jax.estimation.diagnosis import near_truth, proposal_ranks, triplet_recall
 from tactile_jax.estimation.registry import get_estimator
@@ -128,8 +129,8 @@ def main() -> None:
                 "by eq. 6 × eq. 10", "a particle near the truth", "wrong: proposal", "wrong: drawing",
                 "wrong: answer"], rows, a.out)
     W = min(p.ransac.w_prune, db.feat_matrix.shape[0])
-    O = db.coarse_mask.shape[0]
-    kept_what = (f"the {max(1, W // O)} nearest rows of each of {O} objects" if p.ransac.prune_per_object
+    O, Nc = db.coarse_mask.shape
+    kept_what = (f"the {per_object_quota(W, O, Nc)} nearest rows of each of {O} objects" if p.ransac.prune_per_object
                  else f"W = {W} of {db.feat_matrix.shape[0]} index rows")
     emit_table(f"Feature pruning of the same runs' triplets (N = {p.ransac.n_triplets} per step, {kept_what}; "
                f"a point's true row: the true object's coarse point within "

@@ -8,11 +8,7 @@
 # Every step has its own time limit, so what finished comes back when a later step runs out.
 source experiments/gpu/common.sh
 for pass in 1 2; do
-  t0=$(date +%s)
-  timeout ${T_FIG:-200} python3 -m experiments.run experiment=fig17 scale=paper experiment.chunk=60 \
-    hydra.run.dir="$OUT/fig17_pass$pass" > "$OUT/fig17_pass$pass.log" 2>&1
-  stamp "fig17 pass $pass (rc $?)" $t0
-  rm -rf "$OUT/fig17_pass$pass/records" "$OUT/fig17_pass$pass/.hydra"
+  run_figure fig17_pass$pass ${T_FIG:-200} experiment=fig17 scale=paper experiment.chunk=60
 done
 # the open set by leave-one-out over paper45 alone, at Fig. 17's shapes (20 steps, chunks of 60):
 # the program of step 1 serves it, so nothing compiles; the pybullet unknowns need a database of

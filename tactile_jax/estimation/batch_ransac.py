@@ -179,12 +179,18 @@ def prune(feat_matrix: jax.Array, f: jax.Array, w: int, row_ok: jax.Array | None
     return jax.lax.top_k(-d2, w)[1]
 
 
+def per_object_quota(w: int, n_objects: int, n_coarse: int) -> int:
+    """k of :func:`prune_per_object`: the rows it keeps per object, max(1, W // O), at most the
+    Nc coarse slots an object has (static)."""
+    return max(1, min(w // n_objects, n_coarse))
+
+
 def prune_per_object(db, f: jax.Array, w: int) -> tuple[jax.Array, jax.Array]:
-    """Rows (O·k,) of the k = max(1, W // O) nearest features to f (33,) of each of the O objects
-    (the database's per-object features (O, Nc, 33)), and which of them are real (O·k,): a slot
-    is not where its object has fewer than k coarse points or is marked unknown."""
+    """Rows (O·k,) of the k = :func:`per_object_quota` nearest features to f (33,) of each of the
+    O objects (the database's per-object features (O, Nc, 33)), and which of them are real (O·k,):
+    a slot is not where its object has fewer than k coarse points or is marked unknown."""
     O, Nc = db.coarse_mask.shape
-    k = max(1, min(w // O, Nc))
+    k = per_object_quota(w, O, Nc)
     d2 = feature_sq_distances(db.features, f)                                      # (O, Nc)
     ok = db.coarse_mask & db.known[:, None]
     _, idx = jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)                        # (O, k)

@@ -8,7 +8,7 @@ import trimesh
 from tactile_jax.exploration import (line_surface_targets, plan_pad_grasp, random_surface_targets,
                                      steer_until_contact)
 from tactile_jax.sensing import Gripper, build_true_geometry
-from tactile_jax.sensing.contact import closing_q
+from tactile_jax.sensing.contact import closing_q, hand_penetration
 
 
 def _geom(mesh):
@@ -93,7 +93,6 @@ def test_a_clear_plan_starts_clear_on_a_round_object():
     grasp senses nothing. Checked with the approach's own stopping test (the open hand's
     penetration, :func:`hand_penetration`) at each plan's start: without the approach check
     (``n_approach=0``) plans called clear start up to 8 mm deep in an 8 cm ball; with it none."""
-    from tactile_jax.sensing.contact import hand_penetration
     g = Gripper()
     geom = _geom(trimesh.creation.icosphere(4, radius=0.04))
     q_open = jnp.asarray(g.q_open, jnp.float32)
