@@ -54,6 +54,10 @@ def main(argv=None, geom=None) -> list[tuple]:
     ap.add_argument("--max-tilt", type=float, default=None, help="the planner's largest pad tilt (rad)")
     ap.add_argument("--candidates", type=int, default=None, help="the planner's pre-grasp candidates")
     a = ap.parse_args(argv)
+    if a.candidates is not None and a.candidates < 1:
+        ap.error(f"--candidates must be at least 1, got {a.candidates}")
+    if a.max_tilt is not None and not 0.0 <= a.max_tilt < 1.5708:
+        ap.error(f"--max-tilt must be in [0, π/2) rad, got {a.max_tilt}")
     planner = {k: v for k, v in (("max_tilt", a.max_tilt), ("n_candidates", a.candidates)) if v is not None}
     db = tj.load_database(a.objects, progress=False)
     if geom is None:

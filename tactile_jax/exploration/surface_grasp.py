@@ -180,6 +180,8 @@ def random_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: 
     the inside of its wall) few random pre-grasps are clear, and with 32 of them most plans were
     the least-penetrating of none clear, whose first contact is a link or a pad's edge
     (experiments/results/contact_rates.md)."""
+    if n_candidates < 1:
+        raise ValueError(f"random_pad_grasp: n_candidates must be ≥ 1, got {n_candidates}")
     k_target, k_plan = jax.random.split(key)
     p, n = random_surface_targets(k_target, geom, obj, T_world_obj, n_candidates)
     return plan_pad_grasp(k_plan, gripper, geom, obj, T_world_obj, p, -n, lead_pad, **kwargs)

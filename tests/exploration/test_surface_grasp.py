@@ -3,9 +3,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 import trimesh
 
-from tactile_jax.exploration import (line_surface_targets, plan_pad_grasp, random_surface_targets,
+from tactile_jax.exploration import (line_surface_targets, plan_pad_grasp, random_pad_grasp, random_surface_targets,
                                      steer_until_contact)
 from tactile_jax.sensing import Gripper, build_true_geometry
 from tactile_jax.sensing.contact import closing_q, hand_penetration
@@ -111,3 +112,9 @@ def test_a_clear_plan_starts_clear_on_a_round_object():
     assert clear_old.mean() > 0.8 and clear_new.mean() > 0.8
     assert pen_old[clear_old].max() > 0.003                  # the case exists without the check
     assert pen_new[clear_new].max() <= 0.0, pen_new[clear_new]
+
+
+def test_random_pad_grasp_refuses_no_candidates():
+    geom = _geom(trimesh.creation.icosphere(2, radius=0.03))
+    with pytest.raises(ValueError, match="n_candidates"):
+        random_pad_grasp(jax.random.key(0), Gripper(), geom, 0, jnp.eye(4), 1, n_candidates=0)
