@@ -47,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="user meshes: skip files that cannot be used and report them")
     common.add_argument("--rebuild", action="store_true", help="build again and replace the cache entry")
     common.add_argument("--seed", type=int, default=0, help="laser-scanner seed")
+    common.add_argument("--jobs", type=int, default=1,
+                        help="objects built at once, each in a CPU process (0: one per CPU; default 1)")
     common.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     sub.add_parser("build", parents=[common], help="build (or load) and cache the database")
     fe = sub.add_parser("fetch", help="write public meshes of pybullet's data folder into a folder "
@@ -83,7 +85,7 @@ def _load(a) -> ObjectDatabase:
     opts = LoadOptions(scale=a.scale, max_extent=a.max_extent, center=not a.no_center, max_size=a.max_size)
     return load_database(a.objects, folder=a.folder, params=DatabaseParams(seed=a.seed), out=a.out,
                          load_options=opts, skip_bad=a.skip_bad, progress=not a.quiet,
-                         rebuild=a.rebuild)
+                         rebuild=a.rebuild, jobs=a.jobs)
 
 
 def _table(db: ObjectDatabase) -> str:

@@ -103,9 +103,9 @@ def _module_imports():
 
 #: which rooms a room may import at module level: the pipeline's stages, bottom up
 ROOMS_MAY_IMPORT = {
-    "config": set(), "files": set(), "compile_cache": {"files"}, "geometry": {"config"},
-    "objects": {"config", "files", "geometry"},
-    "sensing": {"config", "files", "geometry"},
+    "config": set(), "files": set(), "workers": set(), "compile_cache": {"files"}, "geometry": {"config"},
+    "objects": {"config", "files", "workers", "geometry"},
+    "sensing": {"config", "files", "workers", "geometry"},
     "estimation": {"config", "files", "geometry"},
     "exploration": {"config", "files", "geometry", "objects", "sensing"},
     "analysis": {"config", "files", "geometry", "objects", "estimation"},     # files: the part fit cache

@@ -8,6 +8,7 @@ max_extent: null      # or normalise the longest side to this many metres
 max_size: 1.0         # a longest side over this many metres is refused (the unit is likely wrong)
 center: true
 skip_bad: false
+jobs: 1                  # objects built at once in CPU processes (0: one per CPU); results are the same
 params:
   fine_res: 0.0025
   coarse_res: 0.0045

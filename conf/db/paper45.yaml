@@ -1,6 +1,7 @@
 # The built-in 'paper45' subset of the catalog (tactile_jax.objects.catalog.SUBSETS).
 objects: paper45
 folder: null             # a folder of meshes here adds them: one mixed database
+jobs: 1                  # objects built at once in CPU processes (0: one per CPU); results are the same
 params:
   fine_res: 0.0025        # fine cloud voxel (m): the cloud contacts are scored against (eq. 5)
   coarse_res: 0.0045      # coarse cloud voxel (m): the feature points

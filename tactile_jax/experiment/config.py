@@ -114,6 +114,8 @@ class ExperimentConfig:
     at least 2 · n_runs holds the runs of several whole objects of one variant, to fill a GPU);
     pose_offset: the true pose's translation, uniform in ± this (m), its rotation uniform.
     paper: the paper's reported results, one line each, for ``summary.md``.
+    db_jobs: CPU processes for the database's and the true geometry's build (``db.jobs``); not
+    written in the manifest, since it does not change them.
     """
 
     name: str
@@ -135,6 +137,7 @@ class ExperimentConfig:
     db_skip_bad: bool = False
     parts_scan: "PartScanParams | None" = None
     open_set: OpenSetConfig = field(default_factory=OpenSetConfig)
+    db_jobs: int = 1
 
     @property
     def by_parts(self) -> bool:
@@ -244,8 +247,10 @@ class DbGroup:
     """``db``: a catalog subset (``objects``), a ``folder`` of meshes, or both (one mixed
     database: the subset's objects, then the folder's; names unique), with the folder's loading options
     (:class:`~tactile_jax.LoadOptions`: scale, max_extent, max_size, center), the database's
-    build ``params``, ``skip_bad`` (leave out meshes that cannot be loaded), and the settings of
-    the part database's scan (``parts``, edges20 experiments)."""
+    build ``params``, ``skip_bad`` (leave out meshes that cannot be loaded), the settings of
+    the part database's scan (``parts``, edges20 experiments), and ``jobs``: objects built at once
+    in CPU processes, for the database and the true geometry (0: one per CPU; the same arrays as
+    a serial build, so it is no part of the experiment's identity)."""
 
     objects: str | None = None
     folder: str | None = None
@@ -256,8 +261,12 @@ class DbGroup:
     center: bool = LoadOptions.center
     skip_bad: bool = False
     parts: PartScanParams = field(default_factory=PartScanParams)
+    jobs: int = 1
 
     def __post_init__(self):
+        if not isinstance(self.jobs, int) or self.jobs < 0:
+            raise ValueError(f"db.jobs: the objects built at once in CPU processes, an integer ≥ 0 "
+                             f"(0: one per CPU), got {self.jobs!r}")
         if self.folder == "???":           # hydra's mark of a value nobody gave (conf/db/folder.yaml)
             raise ValueError("db.folder: db=folder needs the folder of meshes: add db.folder=/path/to/meshes")
         if not self.objects and not self.folder:
@@ -403,7 +412,8 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
                             pads=sensor.pads, sensor=overrides, n_runs=exp.n_runs, chunk=exp.chunk,
                             seed=tree.seed, pose_offset=exp.pose_offset, title=exp.title, paper=exp.paper,
                             db_params=db.params, db_load=db_load, db_skip_bad=db.skip_bad,
-                            parts_scan=scan if explo.strategy == "edges" else None, open_set=exp.open_set)
+                            parts_scan=scan if explo.strategy == "edges" else None, open_set=exp.open_set,
+                            db_jobs=db.jobs)
 
 
 def load_experiment_database(exp: ExperimentConfig, progress: bool = True):
@@ -411,8 +421,8 @@ def load_experiment_database(exp: ExperimentConfig, progress: bool = True):
     if exp.db_folder:          # a folder of meshes, alone or beside a catalog subset (mixed)
         return load_database(None if exp.db == "folder" else exp.db, folder=exp.db_folder,
                              params=exp.db_params, load_options=exp.db_load,
-                             skip_bad=exp.db_skip_bad, progress=progress)
-    return load_database(exp.db, params=exp.db_params, progress=progress)
+                             skip_bad=exp.db_skip_bad, progress=progress, jobs=exp.db_jobs)
+    return load_database(exp.db, params=exp.db_params, progress=progress, jobs=exp.db_jobs)
 
 
 def largest_extent(db) -> float:

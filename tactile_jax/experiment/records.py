@@ -37,6 +37,7 @@ def slug(s: str) -> str:
 
 def _manifest(exp: ExperimentConfig) -> dict:
     d = to_dict(exp)
+    d.pop("db_jobs", None)             # how the database is built, not what it is: no part of the identity
     if not d.get("sensor"):
         d.pop("sensor", None)          # as written before sensor overrides existed: those resume
     for k in ("min_size", "max_size"):  # likewise for the size limits of user meshes, at their defaults

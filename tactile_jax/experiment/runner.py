@@ -150,7 +150,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
         known = np.asarray(db.without(*unknown_objects(exp, db)).known)
     except KeyError as e:
         raise ConfigError(f"experiment.open_set.unknown: {e.args[0]}") from None
-    world = true_geometry_from_database(db)
+    world = true_geometry_from_database(db, jobs=exp.db_jobs)
     gripper = Gripper(PAD_324 if exp.pads == 324 else PAD_72)
     profile = exp.sensor_profile()
     run_cfgs, parts_scan = fit_exploration_radius(db, [v.run for v in exp.variants], exp.parts_scan)

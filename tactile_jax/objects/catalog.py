@@ -11,12 +11,19 @@ extrude_polygon` and boolean unions/differences with the manifold3d engine, so t
 watertight. Several shapes are deliberately similar (cube/cuboid/box, nut/hex prism/washer,
 cup/mug, cans/cylinders, martini/wine glass, cones), as in the paper's database.
 
+Beyond the paper, large databases (issue 25) need many objects: every ``paper45`` object has
+procedural *variants* of other proportions (``cuboid_v03``: :func:`variant_stretch`), and the
+subsets ``variants100`` and ``variants500`` are paper45 followed by its first 55 and 455 variants.
+
 Public entry points: :data:`SUBSETS`, :func:`object_names`, :func:`make_object`,
-:func:`make_subset`.
+:func:`make_subset`, :func:`variant_stretch`.
 """
 
 from __future__ import annotations
 
+import functools
+import re
+import zlib
 from collections.abc import Callable
 
 import numpy as np
@@ -359,6 +366,56 @@ _FACTORIES: dict[str, tuple[str, Callable[[], trimesh.Trimesh]]] = {
 
 _PAPER45 = tuple(n for n in _FACTORIES if not n.startswith("a1_"))
 
+#: Largest object extent of the paper's database (s_obj_max, §4.1.2), metres.
+S_OBJ_MAX = 0.20
+
+# ------------------------------------------------------------------ procedural variants (issue 25)
+#: variants per paper45 object (``<name>_v01`` … ``<name>_v16``)
+N_VARIANTS = 16
+#: each axis is stretched by a factor in [1 / VARIANT_RANGE, VARIANT_RANGE] (log-uniform) ...
+VARIANT_RANGE = 1.4
+#: ... and at least one axis by VARIANT_MIN_CHANGE or more (or its inverse), so that no variant
+#: is a near-copy of its object
+VARIANT_MIN_CHANGE = 1.15
+_VARIANT = re.compile(r"^(?P<base>.+)_v(?P<j>\d{2})$")
+
+
+def variant_stretch(name: str, j: int) -> np.ndarray:
+    """The (3,) axis factors of variant ``j`` (1 … :data:`N_VARIANTS`) of the paper45 object
+    ``name``: a deterministic draw (seeded by the name and j), each factor log-uniform in
+    [1/1.4, 1.4], kept only if one factor differs from 1 by at least 15 % (either way) and the
+    stretched object's longest side stays within s_obj_max (0.20 m, the paper's largest object);
+    otherwise drawn again. The stretch is along the object frame's axes, about its centre, so a
+    variant of a watertight object is watertight, and a round object becomes an elliptic one."""
+    if name not in _PAPER45:
+        raise KeyError(f"variants exist for the paper45 objects only, not {name!r}")
+    if not 1 <= j <= N_VARIANTS:
+        raise ValueError(f"variant number must be 1..{N_VARIANTS}, got {j}")
+    ext = np.ptp(_built(name)[0], axis=0)
+    rng = np.random.default_rng([zlib.crc32(name.encode()), j])
+    lo = np.log(VARIANT_RANGE)
+    for _ in range(1000):
+        f = np.exp(rng.uniform(-lo, lo, 3))
+        if np.abs(np.log(f)).max() >= np.log(VARIANT_MIN_CHANGE) and (ext * f).max() <= S_OBJ_MAX:
+            return f
+    raise RuntimeError(f"no admissible stretch found for {name!r} variant {j}")  # pragma: no cover
+
+
+def _variant_names(n: int) -> tuple[str, ...]:
+    """The first n variants, round robin: variant 1 of every paper45 object, then variant 2, ..."""
+    out = [f"{b}_v{j:02d}" for j in range(1, N_VARIANTS + 1) for b in _PAPER45]
+    if n > len(out):
+        raise ValueError(f"only {len(out)} variants exist, {n} asked for")
+    return tuple(out[:n])
+
+
+def _parse_variant(name: str) -> tuple[str, int] | None:
+    m = _VARIANT.match(name)
+    if m and m["base"] in _PAPER45 and 1 <= int(m["j"]) <= N_VARIANTS:
+        return m["base"], int(m["j"])
+    return None
+
+
 #: Named subsets of the catalog.
 SUBSETS: dict[str, tuple[str, ...]] = {
     "paper45": _PAPER45,
@@ -368,10 +425,10 @@ SUBSETS: dict[str, tuple[str, ...]] = {
                 "l_bracket", "u_channel", "i_beam", "wrench", "bolt", "hammer", "pyramid",
                 "octahedron"),
     "features9": tuple(n for n in _FACTORIES if n.startswith("a1_")),
+    # large databases (issue 25): paper45, then its procedural variants
+    "variants100": _PAPER45 + _variant_names(55),
+    "variants500": _PAPER45 + _variant_names(455),
 }
-
-#: Largest object extent of the paper's database (s_obj_max, §4.1.2), metres.
-S_OBJ_MAX = 0.20
 
 
 def object_names(subset: str = "paper45") -> tuple[str, ...]:
@@ -384,20 +441,39 @@ def object_names(subset: str = "paper45") -> tuple[str, ...]:
 
 
 def display_name(name: str) -> str:
-    """The human-readable name of a catalog object, e.g. ``'Martini glass'``."""
+    """The human-readable name of a catalog object, e.g. ``'Martini glass'``, ``'Cuboid (variant 3)'``."""
+    v = _parse_variant(name)
+    if v is not None:
+        return f"{_FACTORIES[v[0]][0]} (variant {v[1]})"
     return _FACTORIES[name][0]
 
 
-def make_object(name: str) -> trimesh.Trimesh:
-    """Build one catalog object: watertight, metres, origin at its bounding-box centre."""
-    if name not in _FACTORIES:
-        raise KeyError(f"unknown catalog object {name!r}; known: {', '.join(_FACTORIES)}")
+@functools.lru_cache(maxsize=None)
+def _built(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of a catalog object (built once per process: the variants reuse it)."""
     mesh = _FACTORIES[name][1]()
     mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)
     mesh.merge_vertices()
     if mesh.volume < 0:  # a profile revolved the other way round
         mesh.invert()
     mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    v.flags.writeable = False
+    f.flags.writeable = False
+    return v, f
+
+
+def make_object(name: str) -> trimesh.Trimesh:
+    """Build one catalog object: watertight, metres, origin at its bounding-box centre. A
+    variant (``<name>_vNN``) is its object stretched by :func:`variant_stretch` about the centre."""
+    v = _parse_variant(name)
+    if name not in _FACTORIES and v is None:
+        raise KeyError(f"unknown catalog object {name!r}; known: {', '.join(_FACTORIES)} and their "
+                       f"variants <name>_v01 … _v{N_VARIANTS:02d} (paper45 objects only)")
+    vert, faces = _built(v[0] if v else name)
+    if v is not None:
+        vert = vert * variant_stretch(*v)
+    mesh = trimesh.Trimesh(vert.copy(), faces.copy(), process=False)
     mesh.metadata["name"] = name
     return mesh
 

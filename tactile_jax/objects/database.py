@@ -39,9 +39,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import trimesh
-from tqdm.auto import tqdm
 
 from ..files import check_writable_dir, set_aside, write_atomic, write_json_atomic
+from ..workers import map_objects
 from ..geometry.distance_field import DistanceField, build_distance_field
 from ..geometry.fpfh import FPFH_DIM, fpfh
 from ..geometry.neighbors import radius_neighbors_kdtree
@@ -179,7 +179,9 @@ class ObjectDatabase:
         i = self.index(i) if isinstance(i, str) else int(i)
         v = np.asarray(self.mesh_vertices[i][: int(self.mesh_n_vertices[i])])
         f = np.asarray(self.mesh_faces[i][: int(self.mesh_n_faces[i])])
-        return trimesh.Trimesh(v, f, process=False)
+        mesh = trimesh.Trimesh(v, f, process=False)
+        mesh.metadata["name"] = self.names[i]
+        return mesh
 
     def fine_cloud(self, i: int) -> np.ndarray:
         return np.asarray(self.fine_points[i])[np.asarray(self.fine_mask[i])]
@@ -347,7 +349,7 @@ def _cache_paths(out: Path, label: str, key: str) -> tuple[Path, Path]:
 
 def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = DatabaseParams(),
                    label: str = "custom", out: str | os.PathLike | None = None, use_cache: bool = True,
-                   progress: bool = True, rebuild: bool = False) -> ObjectDatabase:
+                   progress: bool = True, rebuild: bool = False, jobs: int = 1) -> ObjectDatabase:
     """Build (or load from the cache) the database of ``meshes`` (name -> mesh, object frame).
 
     Args:
@@ -356,17 +358,22 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
         folder before the build starts, so a build is never thrown away at the end.
       use_cache: ``False`` builds in memory and reads and writes nothing.
       rebuild: build again and replace the cache entry.
+      jobs: objects built at once, each in its own CPU process (``0``: one per CPU;
+        :func:`tactile_jax.workers.map_objects`). The result is the same array for array: an
+        object's scan is seeded by its name, not by its place in the build.
 
     A cache entry that cannot be read (damaged, truncated, another format) is moved aside to
     ``<name>.damaged`` with a warning naming it, and the database is built again.
     """
     if not meshes:
         raise ValueError("build_database needs at least one mesh")
+    if not isinstance(jobs, int) or jobs < 0:
+        raise ValueError(f"build_database: jobs must be an integer ≥ 0 (0: one process per CPU), got {jobs!r}")
     out = Path(out) if out is not None else default_cache_dir()
     key = database_key(meshes, params)
     npz, js = _cache_paths(out, label, key)
     if not use_cache:
-        return _build(meshes, params, label, key, None, None, progress)
+        return _build(meshes, params, label, key, None, None, progress, jobs)
     with cache_lock(npz):                      # parallel processes (pytest workers) wait for one build
         if npz.is_file() and not rebuild:
             try:
@@ -375,19 +382,29 @@ def build_database(meshes: dict[str, trimesh.Trimesh], params: DatabaseParams = 
                 set_aside(npz, what="database cache", why=e, then="building the database again")
         # checked before the build, not at the end of it
         check_writable_dir(out, "the database cache folder ($TACTILE_JAX_CACHE, or --out)")
-        return _build(meshes, params, label, key, npz, js, progress)
+        return _build(meshes, params, label, key, npz, js, progress, jobs)
 
 
-def _build(meshes, params, label, key, npz, js, progress) -> ObjectDatabase:
+def _build_one(job) -> dict:
+    """One object's build: ``(name, mesh, params)``, or ``(name, (vertices, faces), params)`` in
+    a worker process (NumPy in and out, so that it pickles)."""
+    name, mesh, params = job
+    if isinstance(mesh, tuple):
+        mesh = trimesh.Trimesh(*mesh, process=False)
+    b = build_object(mesh, params, _object_seed(params.seed, name))
+    b["field"] = DistanceField(*(np.asarray(a) for a in b["field"]))
+    return b
+
+
+def _build(meshes, params, label, key, npz, js, progress, jobs=1) -> ObjectDatabase:
     """Build the database; write it to ``npz``/``js`` unless they are None."""
     names = list(meshes)
     t0 = time.perf_counter()
-    built = []
-    for name in tqdm(names, desc=f"building database {label}", unit="obj", disable=not progress):
-        try:
-            built.append(build_object(meshes[name], params, _object_seed(params.seed, name)))
-        except Exception as e:
-            raise RuntimeError(f"building object {name!r} failed: {e}") from e
+    serial = jobs == 1 or len(names) == 1
+    todo = [(n, meshes[n] if serial else (np.asarray(meshes[n].vertices), np.asarray(meshes[n].faces)), params)
+            for n in names]
+    built = map_objects(_build_one, todo, names, 1 if serial else jobs, desc=f"building database {label}",
+                        progress=progress)
     info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
                 scans={n: b["n_scans"] for n, b in zip(names, built)})
     arrays = assemble_arrays(names, meshes, built)
@@ -428,10 +445,11 @@ def load_cached(path: str | os.PathLike) -> ObjectDatabase:
 def load_database(objects: str | None = None, folder: str | os.PathLike | None = None,
                   params: DatabaseParams = DatabaseParams(), out: str | os.PathLike | None = None,
                   load_options: LoadOptions = LoadOptions(), skip_bad: bool = False,
-                  progress: bool = True, use_cache: bool = True, rebuild: bool = False) -> ObjectDatabase:
+                  progress: bool = True, use_cache: bool = True, rebuild: bool = False,
+                  jobs: int = 1) -> ObjectDatabase:
     """The database of a catalog subset (``paper45``, ``paper5``, ``edges20``, ``features9``,
     ``all``), of a folder of user meshes, or of both; built once, then loaded from the cache
-    (``use_cache``, ``rebuild``: see :func:`build_database`).
+    (``use_cache``, ``rebuild``, ``jobs``: see :func:`build_database`).
 
     ``objects`` alone (``paper45`` when neither is given): the catalog subset. ``folder`` alone:
     its meshes (loaded with ``load_options``; ``skip_bad`` leaves out files that cannot be
@@ -463,7 +481,7 @@ def load_database(objects: str | None = None, folder: str | os.PathLike | None =
         meshes.update(found)
         labels.append(Path(folder).resolve().name or "folder")
     db = build_database(meshes, params, label="+".join(labels), out=out, progress=progress,
-                        use_cache=use_cache, rebuild=rebuild)
+                        use_cache=use_cache, rebuild=rebuild, jobs=jobs)
     if skipped:   # the skip report of this load travels with the database
         db = dataclasses.replace(db, info=tuple(sorted({**dict(db.info), "skipped": tuple(skipped)}.items())))
     return db

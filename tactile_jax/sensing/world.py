@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 from ..files import write_atomic
 from ..geometry.distance_field import trilinear
 from ..geometry.raycast import Triangles, triangles_from_mesh
+from ..workers import map_objects
 
 
 class TrueGeometry(NamedTuple):
@@ -103,11 +104,28 @@ def surface_sample(mesh: trimesh.Trimesh, n: int = 4096, seed: int = 0):
     return pts.astype(np.float32), mesh.face_normals[face].astype(np.float32)
 
 
+def _object_geometry(job):
+    """One mesh's SDF grid and surface sample (a worker process's task: NumPy in and out)."""
+    mesh, resolution, margin, n_surface = job
+    if isinstance(mesh, tuple):
+        mesh = trimesh.Trimesh(*mesh, process=False)
+    grid = tuple(np.asarray(a) for a in signed_distance_grid(mesh, resolution, margin))
+    return grid, surface_sample(mesh, n_surface)
+
+
 def build_true_geometry(meshes: list[trimesh.Trimesh], resolution: int = 64, margin: float = 0.03,
-                        tri_capacity: int | None = None, n_surface: int = 4096) -> TrueGeometry:
-    """Stack the SDFs, triangle buffers and surface samples of ``meshes`` (in database order)."""
-    grids = [signed_distance_grid(m, resolution, margin) for m in meshes]
-    surf = [surface_sample(m, n_surface) for m in meshes]
+                        tri_capacity: int | None = None, n_surface: int = 4096, jobs: int = 1,
+                        progress: bool = False) -> TrueGeometry:
+    """Stack the SDFs, triangle buffers and surface samples of ``meshes`` (in database order).
+    ``jobs``: meshes done at once, each in its own CPU process (0: one per CPU; the same arrays
+    as one after another, :func:`tactile_jax.workers.map_objects`)."""
+    serial = jobs == 1 or len(meshes) == 1
+    todo = [(m if serial else (np.asarray(m.vertices), np.asarray(m.faces)), resolution, margin, n_surface)
+            for m in meshes]
+    names = [str(m.metadata.get("name", i)) for i, m in enumerate(meshes)]
+    done = map_objects(_object_geometry, todo, names, 1 if serial else jobs, desc="true geometry",
+                       progress=progress)
+    grids, surf = [d[0] for d in done], [d[1] for d in done]
     cap = tri_capacity or max(512, -(-max(len(m.faces) for m in meshes) // 512) * 512)
     tris = [triangles_from_mesh(m.vertices, m.faces, capacity=cap) for m in meshes]
     stack = lambda xs: jnp.stack([jnp.asarray(x) for x in xs])
@@ -151,33 +169,34 @@ def _read_world(path, n_objects: int, resolution: int) -> TrueGeometry | None:
 
 
 def true_geometry_from_database(db, resolution: int = 64, margin: float = 0.03, n_surface: int = 4096,
-                                cache: bool = True) -> TrueGeometry:
+                                cache: bool = True, jobs: int = 1) -> TrueGeometry:
     """The true geometry of every object of an :class:`~tactile_jax.ObjectDatabase`.
 
     Building it takes about 45 s for the 45 objects on two CPU cores (300k-point distance fields),
     so it is kept: in memory for the process, and on disk under the cache folder
     (``<cache>/world/world-<hash>.npz``, keyed by a hash of the true meshes and the settings,
     written atomically and checked on read; a bad file is rebuilt). ``cache=False`` always builds.
+    ``jobs``: meshes built at once in CPU processes (0: one per CPU), for large databases.
     """
     if not cache:
         return build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin,
-                                   n_surface=n_surface)
+                                   n_surface=n_surface, jobs=jobs)
     key = _world_key(db, resolution, margin, n_surface)
     if key in _WORLDS:
         return _WORLDS[key]
     from ..objects.database import cache_lock, default_cache_dir
     path = default_cache_dir() / "world" / f"world-{key}.npz"
     with cache_lock(path):                   # parallel processes wait for one build
-        g = _build_or_read(db, path, resolution, margin, n_surface)
+        g = _build_or_read(db, path, resolution, margin, n_surface, jobs)
     _WORLDS[key] = g
     return g
 
 
-def _build_or_read(db, path, resolution, margin, n_surface) -> TrueGeometry:
+def _build_or_read(db, path, resolution, margin, n_surface, jobs=1) -> TrueGeometry:
     g = _read_world(path, db.n_objects, resolution) if path.exists() else None
     if g is None:
         g = build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin,
-                                n_surface=n_surface)
+                                n_surface=n_surface, jobs=jobs, progress=db.n_objects > 100)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             arrays = {"format": np.int32(WORLD_FORMAT), "sdf": g.sdf, "origin": g.origin, "cell": g.cell,

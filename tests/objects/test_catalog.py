@@ -63,3 +63,37 @@ def test_catalog_is_deterministic():
     a, b = catalog.make_object("teapot"), catalog.make_object("teapot")
     np.testing.assert_array_equal(a.vertices, b.vertices)
     np.testing.assert_array_equal(a.faces, b.faces)
+
+
+def test_variants_are_stretched_copies_within_the_papers_size():
+    """Every variant is its object scaled per axis (trimesh's own scaling as the oracle), watertight,
+    at most s_obj_max long, at least 15 % off in one axis, and the same on every call."""
+    base_names = catalog.object_names("paper45")
+    for j in range(1, catalog.N_VARIANTS + 1):
+        for b in base_names:
+            f = catalog.variant_stretch(b, j)
+            assert np.all((f >= 1 / 1.4 - 1e-12) & (f <= 1.4 + 1e-12)), (b, j, f)
+            assert np.abs(np.log(f)).max() >= np.log(1.15) - 1e-12, (b, j, f)
+            v = catalog.make_object(f"{b}_v{j:02d}")
+            ref = catalog.make_object(b)
+            ref.apply_transform(np.diag(np.append(f, 1.0)))
+            np.testing.assert_allclose(v.vertices, ref.vertices, atol=1e-12)
+            assert v.is_watertight and v.volume > 0 and v.extents.max() <= catalog.S_OBJ_MAX + 1e-9, (b, j)
+    np.testing.assert_array_equal(catalog.variant_stretch("teapot", 3), catalog.variant_stretch("teapot", 3))
+    assert not np.allclose(catalog.variant_stretch("teapot", 3), catalog.variant_stretch("teapot", 4))
+
+
+def test_variant_subsets_and_names():
+    p45 = catalog.object_names("paper45")
+    v100, v500 = catalog.object_names("variants100"), catalog.object_names("variants500")
+    assert len(v100) == 100 == len(set(v100)) and len(v500) == 500 == len(set(v500))
+    assert v100[:45] == p45 and v500[:100] == v100
+    assert v100[45:90] == tuple(f"{b}_v01" for b in p45) and v100[90] == "pitcher_v02"
+    assert catalog.display_name("cuboid_v03") == "Cuboid (variant 3)"
+    for bad in ("cuboid_v17", "cuboid_v00", "a1_cube_5cm_v01", "spaceship_v01"):
+        with pytest.raises(KeyError, match="unknown catalog object"):
+            catalog.make_object(bad)
+    with pytest.raises(KeyError, match="paper45 objects only"):
+        catalog.variant_stretch("a1_cube_5cm", 1)
+    with pytest.raises(ValueError, match="1..16"):
+        catalog.variant_stretch("cuboid", 0)

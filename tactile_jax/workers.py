@@ -1,0 +1,87 @@
+"""Per-object work in parallel processes: the database build and the true geometry of large
+databases (issue 25: 1,000 objects take about 25 minutes one after another on one core).
+
+Each object's build is independent (its laser-scanner seed comes from its name), so the objects
+are handed to a pool of ``jobs`` processes and the results come back in input order, equal to a
+serial build's. The processes are *spawned* (not forked: a forked JAX runtime is not safe) and
+compute on the CPU (``JAX_PLATFORMS=cpu``), so that on a GPU machine they neither take device
+memory nor contend for the device; the parent keeps the device for the runs. Each process pays
+its start (importing JAX, about 3 s) and compiles its own programs once (the persistent
+compilation cache shares them between processes), so a few objects are faster built serially.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
+__all__ = ["map_objects", "default_jobs"]
+
+
+def default_jobs() -> int:
+    """The processes a large build uses when asked for ``jobs=0``: the CPUs this process may
+    run on (``os.sched_getaffinity``, else ``os.cpu_count``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:                                   # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _cpu_only() -> None:
+    # before the worker's first JAX call (the module imports do not start a backend)
+    os.environ["JAX_PLATFORMS"] = "cpu"
+
+
+def map_objects(fn: Callable[[Any], Any], items: Sequence[Any], names: Sequence[str], jobs: int = 1,
+                desc: str = "", progress: bool = True) -> list:
+    """``[fn(x) for x in items]``, in ``jobs`` spawned CPU processes when ``jobs > 1`` (``0``:
+    :func:`default_jobs`), with a progress bar over the objects. ``fn`` must be a module-level
+    function and the items picklable. ``names`` (one per item) name the object in the error
+    when ``fn`` fails: ``RuntimeError("<desc>: object 'x' failed: ...")``, raised after the other
+    processes are stopped."""
+    from tqdm.auto import tqdm
+    if len(names) != len(items):
+        raise ValueError(f"map_objects: {len(items)} items but {len(names)} names")
+    jobs = default_jobs() if jobs == 0 else jobs
+    if jobs < 0:
+        raise ValueError(f"jobs must be ≥ 0 (0: one process per CPU), got {jobs}")
+    jobs = min(jobs, len(items))
+    bar = tqdm(total=len(items), desc=desc, unit="obj", disable=not progress)
+    out: list = [None] * len(items)
+    try:
+        if jobs <= 1:
+            for i, x in enumerate(items):
+                out[i] = _named(fn, x, names[i], desc)
+                bar.update()
+            return out
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+        from concurrent.futures.process import BrokenProcessPool
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_cpu_only) as pool:
+            futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for f in done:
+                    i = futures[f]
+                    e = f.exception()
+                    if e is not None:
+                        for g in pending:
+                            g.cancel()
+                        hint = ("; a worker process stopped: if this runs from a script, put its top level "
+                                "under `if __name__ == \"__main__\":` (worker processes import the main "
+                                "module again), or build with jobs=1" if isinstance(e, BrokenProcessPool) else "")
+                        raise RuntimeError(f"{desc}: object {names[i]!r} failed: {e}{hint}") from e
+                    out[i] = f.result()
+                    bar.update()
+        return out
+    finally:
+        bar.close()
+
+
+def _named(fn, x, name, desc):
+    try:
+        return fn(x)
+    except Exception as e:
+        raise RuntimeError(f"{desc}: object {name!r} failed: {e}") from e

@@ -1,0 +1,48 @@
+"""Per-object work in processes (tactile_jax.workers): the same results in the same order as a
+serial loop, errors that name the object, and the database and true geometry built in two
+processes equal, array for array, to a serial build."""
+
+import dataclasses
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from tactile_jax.objects import catalog
+from tactile_jax.objects.database import DatabaseParams, build_database
+from tactile_jax.sensing import build_true_geometry
+from tactile_jax.workers import default_jobs, map_objects
+
+
+def test_map_objects_keeps_order_and_names_the_failing_object():
+    xs = [9.0, 1.0, 4.0, 16.0, 25.0]
+    names = list("abcde")
+    assert map_objects(math.sqrt, xs, names, jobs=1, progress=False) == [3.0, 1.0, 2.0, 4.0, 5.0]
+    assert map_objects(math.sqrt, xs, names, jobs=2, progress=False) == [3.0, 1.0, 2.0, 4.0, 5.0]
+    for jobs in (1, 2):
+        with pytest.raises(RuntimeError, match="roots: object 'c' failed: math domain error"):
+            map_objects(math.sqrt, [1.0, 4.0, -1.0], ["a", "b", "c"], jobs=jobs, desc="roots", progress=False)
+    with pytest.raises(ValueError, match="jobs must be ≥ 0"):
+        map_objects(math.sqrt, xs, names, jobs=-1)
+    with pytest.raises(ValueError, match="5 items but 2 names"):
+        map_objects(math.sqrt, xs, ["a", "b"])
+    assert default_jobs() >= 1
+    with pytest.raises(ValueError, match="jobs must be an integer"):
+        build_database({"cube_6cm": catalog.make_object("cube_6cm")}, use_cache=False, jobs=-2)
+
+
+def test_two_processes_build_the_same_database_and_true_geometry():
+    meshes = {n: catalog.make_object(n) for n in ("cube_6cm", "sphere_v01")}
+    small = DatabaseParams(fine_res=0.004, coarse_res=0.008, field_resolution=24, far_resolution=16)
+    serial = build_database(meshes, small, use_cache=False, progress=False)
+    par = build_database(meshes, small, use_cache=False, progress=False, jobs=2)
+    assert serial.names == par.names
+    for f in dataclasses.fields(serial):
+        if f.name not in ("info", "names", "params"):
+            same = jax.tree.map(lambda a, b: bool(np.array_equal(np.asarray(a), np.asarray(b))),
+                                getattr(serial, f.name), getattr(par, f.name))
+            assert jax.tree.all(same), f.name
+    ms = [serial.mesh(i) for i in range(serial.n_objects)]
+    g1, g2 = build_true_geometry(ms, resolution=24, n_surface=512), build_true_geometry(ms, resolution=24, n_surface=512, jobs=2)
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(np.asarray(a), np.asarray(b))), g1, g2))
