@@ -21,3 +21,6 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # top-W is a draw among thousands of equally near rows (experiments/results/diagnosis.md);
   # false: the paper's exact top-W
   prune_per_object: true
+  # large databases (issue 25): > 0 keeps that quota only for the M objects nearest to each
+  # triplet, W // M rows each (0: every object, W // O rows each; at 1,000 objects that is 3)
+  object_shortlist: 0

@@ -10,7 +10,8 @@
    ``min_spacing / 4``), and not collinear.
 3. *Feature pruning*: the W nearest rows of the cumulative feature index (exact ``top_k``), or,
    with ``prune_per_object`` (BRICPPF's default, an addition to the paper), the W // O nearest
-   rows of each of the O objects.
+   rows of each of the O objects, or, with ``object_shortlist`` M as well (large databases), the
+   W // M nearest rows of each of the M objects nearest to the triplet.
 4. *Triplet registration*, R times per triplet: one candidate from each pruned set, from the same
    object, with inter-point distances within ``dist_tol`` of the cloud triplet's; the first is drawn
    uniformly, the others uniformly among the consistent ones. The pose is a closed-form Kabsch.
@@ -71,6 +72,13 @@ class RansacParams:
     draw among thousands of equally near rows, so the objects with the most such rows fill it;
     a quota per object keeps every object's best-matching rows in play
     (:func:`prune_per_object`).
+    object_shortlist: with ``prune_per_object``, M > 0 keeps the quota for only the M objects
+    nearest to each triplet (the sum over its three points of each point's nearest feature
+    distance in the object) and gives each of them W // M rows (static; 0, the default: every
+    object, W // O rows each). For large databases (an addition to the paper, issue 25): at
+    O = 1,000 the plain quota is 3 rows per object, so a triplet's candidates almost never hold
+    three consistent rows of the true object; a shortlist of M = 45 keeps the 66 rows per object
+    that the 45-object database has (:func:`prune_shortlist`). M ≥ O is the plain quota.
     """
 
     n_triplets: int = 15
@@ -92,14 +100,19 @@ class RansacParams:
     refine_top: int = 16
     refine_iter: int = 15
     prune_per_object: bool = False
+    object_shortlist: int = 0
 
     def __post_init__(self):
         for name in ("n_triplets", "n_registrations", "w_prune", "eval_points", "screen_points",
                      "cloud_points"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ransac.{name}: must be ≥ 1, got {getattr(self, name)}")
-        if self.screen_keep < 0 or self.refine_top < 0 or self.triplet_batch < 0:
-            raise ValueError("ransac.screen_keep, ransac.refine_top and ransac.triplet_batch must be ≥ 0")
+        if self.screen_keep < 0 or self.refine_top < 0 or self.triplet_batch < 0 or self.object_shortlist < 0:
+            raise ValueError("ransac.screen_keep, ransac.refine_top, ransac.triplet_batch and "
+                             "ransac.object_shortlist must be ≥ 0")
+        if self.object_shortlist > 0 and not self.prune_per_object:
+            raise ValueError("ransac.object_shortlist: shortlists the objects of the per-object prune; set "
+                             "ransac.prune_per_object=true as well (or object_shortlist=0)")
         check_number("ransac.d_outlier", self.d_outlier, lo=0, lo_open=True,
                      why="eq. 5 divides by it: 0 makes every distance an outlier")
         for name in ("dist_tol", "normal_radius", "feature_radius"):
@@ -201,6 +214,28 @@ def prune_per_object(db, f: jax.Array, w: int) -> tuple[jax.Array, jax.Array]:
     return (offset[:, None] + idx).reshape(-1).astype(jnp.int32), real.reshape(-1)
 
 
+def prune_shortlist(db, f3: jax.Array, w: int, m: int) -> tuple[jax.Array, jax.Array]:
+    """Rows (3, M·k) and which are real (3, M·k) for one triplet's features f3 (3, 33): the
+    M = min(m, O) objects whose nearest features lie nearest to the triplet (score: the sum
+    over its three points of the point's nearest squared feature distance in the object; a
+    triplet needs all three in one object), then the k = :func:`per_object_quota` (W, M) nearest
+    rows of each of those objects, for each point. Objects marked unknown, or with no coarse
+    point, score +inf and are never candidates (their slots are not real)."""
+    O, Nc = db.coarse_mask.shape
+    M = min(m, O)
+    k = per_object_quota(w, M, Nc)
+    ok = db.coarse_mask & db.known[:, None]                                       # (O, Nc)
+    d2 = jnp.where(ok, jax.vmap(lambda f: feature_sq_distances(db.features, f))(f3), jnp.inf)  # (3, O, Nc)
+    neg, idx = jax.lax.top_k(-d2, k)                                              # (3, O, k)
+    score = -jnp.sum(neg[..., 0], 0)                                              # (O,)
+    _, objs = jax.lax.top_k(-score, M)                                            # (M,)
+    idx = idx[:, objs]                                                            # (3, M, k)
+    real = jnp.isfinite(neg[:, objs])                                             # (3, M, k)
+    count = jnp.sum(db.coarse_mask, 1)
+    offset = (jnp.cumsum(count) - count)[objs]
+    return (offset[None, :, None] + idx).reshape(3, -1).astype(jnp.int32), real.reshape(3, -1)
+
+
 def _mix32(x: jax.Array) -> jax.Array:
     """The murmur3 32-bit finaliser: a bijective integer hash with full avalanche."""
     x = x ^ (x >> 16)
@@ -300,7 +335,12 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
         jax.random.split(k_tri, N))                                      # (N, 3), (N,)
     # objects marked unknown (db.known, the open-set protocol) are never candidates
     f = feats.features[idx]                                              # (N, 3, 33)
-    if params.prune_per_object:
+    O = db.coarse_mask.shape[0]
+    if params.prune_per_object and 0 < params.object_shortlist < O:
+        # one triplet at a time: the (3, O, Nc) distances of all N at once would hold N times
+        # the memory, which a 1,000-object index cannot spare per run
+        rows, rows_ok = jax.lax.map(lambda f3: prune_shortlist(db, f3, W, params.object_shortlist), f)
+    elif params.prune_per_object:
         rows, rows_ok = jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W)))(f)
     else:
         row_ok = db.known[db.feat_obj]

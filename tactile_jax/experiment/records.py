@@ -68,6 +68,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
                 fit.pop(k)
         if run.get("finish_part") is False:           # and exploration.finish_part off (issue 24)
             run.pop("finish_part")
+        if (est.get("ransac") or {}).get("object_shortlist") == 0:    # and no object shortlist (issue 25)
+            est["ransac"].pop("object_shortlist")
     return {"format": 1, "experiment": d}
 
 

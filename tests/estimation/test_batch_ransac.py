@@ -3,11 +3,12 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from scipy.stats import chisquare
 
 from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, hashed_choice, prune,
-                                                 prune_per_object, sample_triplet)
+                                                 prune_per_object, prune_shortlist, sample_triplet)
 
 from ..programs import RUN_BOUND
 from .clouds import partial_view
@@ -50,6 +51,35 @@ def test_prune_per_object_keeps_each_objects_nearest_rows(db45, rng):
         want = np.sort(d[o])[:k]
         # the same set up to float32 ties at the boundary
         assert np.abs(np.sort(d[o, got]) - want).max() < 1e-2 * want.max()
+
+
+def test_prune_shortlist_keeps_the_quota_of_the_objects_nearest_to_the_triplet(db45, rng):
+    """The M objects of least summed nearest feature distance (NumPy oracle), W // M rows each,
+    per point; an unknown object is never shortlisted; M = O is the plain per-object prune."""
+    F, m = np.asarray(db45.features), np.asarray(db45.coarse_mask)
+    feat_obj, feat_point = np.asarray(db45.feat_obj), np.asarray(db45.feat_point)
+    mug = db45.index("mug")
+    f3 = (F[mug, [10, 50, 90]] + 0.3 * rng.normal(size=(3, 33))).astype(np.float32)
+    d = ((F[None] - f3[:, None, None]) ** 2).sum(-1)                     # (3, O, Nc)
+    d[:, ~m] = np.inf
+    assert np.argmin(d.min(-1).sum(0)) == mug                           # the mug would lead the list
+    db = db45.without("mug")
+    M, k = 10, 3000 // 10
+    rows, real = (np.asarray(a) for a in jax.jit(prune_shortlist, static_argnums=(2, 3))(db, jnp.asarray(f3), 3000, M))
+    assert rows.shape == real.shape == (3, M * k) and real.all()
+    d[:, mug] = np.inf
+    want_objs = np.argsort(d.min(-1).sum(0), kind="stable")[:M]
+    for i in range(3):
+        for j, o in enumerate(want_objs):
+            sl = rows[i, j * k:(j + 1) * k]
+            np.testing.assert_array_equal(feat_obj[sl], o)
+            want = np.sort(d[i, o])[:k]
+            assert np.abs(np.sort(d[i, o, feat_point[sl]]) - want).max() < 1e-2 * want.max()
+    full, _ = jax.jit(prune_shortlist, static_argnums=(2, 3))(db45, jnp.asarray(f3), 3000, 45)
+    plain = np.stack([np.asarray(prune_per_object(db45, jnp.asarray(f), 3000)[0]) for f in f3])
+    np.testing.assert_array_equal(np.sort(np.asarray(full), 1), np.sort(plain, 1))
+    with pytest.raises(ValueError, match="prune_per_object=true as well"):
+        RansacParams(object_shortlist=10)
 
 
 def test_hashed_choice_is_uniform_over_the_true_entries(rng):
