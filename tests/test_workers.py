@@ -32,6 +32,7 @@ def test_map_objects_keeps_order_and_names_the_failing_object():
         build_database({"cube_6cm": catalog.make_object("cube_6cm")}, use_cache=False, jobs=-2)
 
 
+@pytest.mark.slow      # 12 s of process starts and builds (make test-slow)
 def test_two_processes_build_the_same_database_and_true_geometry():
     meshes = {n: catalog.make_object(n) for n in ("cube_6cm", "sphere_v01")}
     small = DatabaseParams(fine_res=0.004, coarse_res=0.008, field_resolution=24, far_resolution=16)

@@ -16,4 +16,4 @@ run_figure() {  # name, time limit (s), overrides...: one experiment with its ow
   stamp "$name (rc $?)" $t0
   rm -rf "$OUT/$name/records" "$OUT/$name/.hydra"
 }
-t0=$(date +%s); python3 -m tactile_jax.db build --objects paper45 -q > "$OUT/db.log" 2>&1; stamp "db build paper45" $t0
+t0=$(date +%s); python3 -m tactile_jax.db build --objects paper45 --jobs 0 -q > "$OUT/db.log" 2>&1; stamp "db build paper45" $t0

@@ -225,15 +225,16 @@ def prune_shortlist(db, f3: jax.Array, w: int, m: int) -> tuple[jax.Array, jax.A
     M = min(m, O)
     k = per_object_quota(w, M, Nc)
     ok = db.coarse_mask & db.known[:, None]                                       # (O, Nc)
-    d2 = jnp.where(ok, jax.vmap(lambda f: feature_sq_distances(db.features, f))(f3), jnp.inf)  # (3, O, Nc)
-    neg, idx = jax.lax.top_k(-d2, k)                                              # (3, O, k)
-    score = -jnp.sum(neg[..., 0], 0)                                              # (O,)
-    _, objs = jax.lax.top_k(-score, M)                                            # (M,)
-    idx = idx[:, objs]                                                            # (3, M, k)
-    real = jnp.isfinite(neg[:, objs])                                             # (3, M, k)
+    # the score needs only each object's nearest row (a min over all O · Nc rows); the top-k
+    # (a sort) runs on the M shortlisted objects only
+    near = jax.vmap(lambda f: jnp.min(jnp.where(ok, feature_sq_distances(db.features, f), jnp.inf), 1))(f3)
+    _, objs = jax.lax.top_k(-jnp.sum(near, 0), M)                                 # (M,)
+    ok_m = ok[objs]                                                               # (M, Nc)
+    d2 = jax.vmap(lambda f: jnp.where(ok_m, feature_sq_distances(db.features[objs], f), jnp.inf))(f3)
+    neg, idx = jax.lax.top_k(-d2, k)                                              # (3, M, k)
     count = jnp.sum(db.coarse_mask, 1)
     offset = (jnp.cumsum(count) - count)[objs]
-    return (offset[None, :, None] + idx).reshape(3, -1).astype(jnp.int32), real.reshape(3, -1)
+    return (offset[None, :, None] + idx).reshape(3, -1).astype(jnp.int32), jnp.isfinite(neg).reshape(3, -1)
 
 
 def _mix32(x: jax.Array) -> jax.Array:
