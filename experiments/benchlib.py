@@ -1,10 +1,12 @@
-"""Shared bits of the benchmark scripts: the machine label and the Markdown table they print."""
+"""Shared bits of the benchmark and study scripts: the machine label, the Markdown table they print,
+the composed hydra config of ``conf/``, and where a report goes."""
 
 from __future__ import annotations
 
 import dataclasses
 import os
 import platform
+from pathlib import Path
 
 import jax
 
@@ -42,3 +44,21 @@ def with_triplet_batch(cfg, triplet_batch: int):
     p = cfg.bricppf
     return dataclasses.replace(cfg, bricppf=dataclasses.replace(
         p, ransac=dataclasses.replace(p.ransac, triplet_batch=triplet_batch)))
+
+
+def compose_config(overrides: list[str]) -> dict:
+    """The hydra config of ``conf/`` (as ``python -m experiments.run`` composes it) with
+    ``overrides``, as plain containers."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        return OmegaConf.to_container(compose("config", overrides=overrides), resolve=True)
+
+
+def publish(md: str, results: Path | None) -> None:
+    """Print a report, and write it to ``results`` as well when given (the folder is made)."""
+    if results:
+        results.parent.mkdir(parents=True, exist_ok=True)
+        results.write_text(md)
+    print(md)

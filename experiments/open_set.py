@@ -38,15 +38,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import tactile_jax as tj  # noqa: E402
+from benchlib import compose_config, publish  # noqa: E402
 from tactile_jax.experiment.config import LEFT_OUT  # noqa: E402
 from tactile_jax.experiment.records import FIT_COLUMNS  # noqa: E402
-
-
-def compose(overrides: list[str]) -> dict:
-    from hydra import compose as hcompose, initialize_config_dir
-    from omegaconf import OmegaConf
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return OmegaConf.to_container(hcompose("config", overrides=overrides), resolve=True)
 
 
 STATS = FIT_COLUMNS
@@ -229,9 +223,9 @@ def main(argv: list[str]) -> int:
         if a.count > 0:
             folder = tj.objects.fetch_pybullet_objects(
                 tj.objects.default_cache_dir() / "pybullet" / f"random_000-{a.count - 1:03d}", "random", a.count)
-            cfg = compose(["experiment=open_set", f"db.folder={folder}"] + overrides)
+            cfg = compose_config(["experiment=open_set", f"db.folder={folder}"] + overrides)
         else:           # leave-one-out over the catalog alone: no objects from outside it
-            cfg = compose(["experiment=open_set", "experiment.open_set.unknown_folder=false"] + overrides)
+            cfg = compose_config(["experiment=open_set", "experiment.open_set.unknown_folder=false"] + overrides)
             cfg["experiment"]["objects"] = [n for n in cfg["experiment"]["objects"] if not n.startswith("random_")]
         exp = tj.experiment_from_config(cfg)
         out = a.out or ROOT / "outputs" / "open_set" / exp.profile
@@ -249,10 +243,7 @@ def main(argv: list[str]) -> int:
     md = markdown(res, machine)
     (Path(out) / "open_set.md").write_text(md)
     (Path(out) / "open_set.json").write_text(json.dumps(res, indent=1))
-    if a.results:
-        a.results.parent.mkdir(parents=True, exist_ok=True)
-        a.results.write_text(md)
-    print(md)
+    publish(md, a.results)
     return 0
 
 

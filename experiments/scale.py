@@ -8,8 +8,9 @@ The databases (the same recognition task in a growing haystack):
   200    ``variants100`` (paper45 and 55 procedural variants of other proportions) + pybullet's random
          objects 0-99;
   1000   ``variants500`` (paper45 and 455 variants) + pybullet's random objects 0-499.
-Other sizes N ≥ 90 split the same way: N/2 catalog objects (paper45 first), N/2 random ones. The
-random objects are fetched into the cache (``tactile_jax.objects.fetch_pybullet_objects``).
+(100 and 500: the variants alone.) The random objects are fetched into the cache
+(``tactile_jax.objects.fetch_pybullet_objects``); one the loader refuses (``random_168`` has NaN
+vertices) is left out and named in the table, so "1000" has 999 objects.
 
 For every size it measures the build (database and true geometry: wall seconds, or "cached";
 ``--jobs`` CPU processes), the cache file's size, the bytes of the database's and the true
@@ -41,7 +42,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import tactile_jax as tj  # noqa: E402
-from tactile_jax.estimation.batch_ransac import per_object_quota, prune, prune_per_object  # noqa: E402
+from benchlib import compose_config, publish  # noqa: E402
+from tactile_jax.estimation.batch_ransac import (per_object_quota, prune, prune_per_object,  # noqa: E402
+                                                 prune_shortlist)
 
 STEPS_REPORTED = (5, 10, 20)
 
@@ -57,29 +60,26 @@ def database_spec(n: int) -> tuple[str, int]:
     raise SystemExit(f"--sizes: {n} objects has no database here; use 45, 100, 200, 500 or 1000")
 
 
-def compose(overrides: list[str]) -> dict:
-    from hydra import compose as hcompose, initialize_config_dir
-    from omegaconf import OmegaConf
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return OmegaConf.to_container(hcompose("config", overrides=overrides), resolve=True)
-
-
 def nbytes(tree) -> int:
     import jax
     return int(sum(np.asarray(x).nbytes for x in jax.tree.leaves(tree) if hasattr(x, "shape")))
 
 
-def time_pruning(db, n_triplets: int, w: int, per_object: bool, repeats: int = 5) -> float:
+def time_pruning(db, p, repeats: int = 5) -> float:
     """Seconds of stage 3 for one run-step: 3·N query features (drawn from the index itself)
-    against the whole index, as BRICPPF's Batch RANSAC prunes (median of ``repeats``)."""
+    against the whole index, pruned as the run's Batch RANSAC prunes (``p``: its RansacParams;
+    median of ``repeats``)."""
     import jax
     import jax.numpy as jnp
     rng = np.random.default_rng(0)
-    q = jnp.asarray(np.asarray(db.feat_matrix)[rng.integers(0, db.feat_matrix.shape[0], 3 * n_triplets)])
-    if per_object:
-        f = jax.jit(jax.vmap(lambda x: prune_per_object(db, x, w)[0]))
+    q = jnp.asarray(np.asarray(db.feat_matrix)[rng.integers(0, db.feat_matrix.shape[0], 3 * p.n_triplets)])
+    q = q.reshape(p.n_triplets, 3, -1)
+    if p.prune_per_object and 0 < p.object_shortlist < db.n_objects:
+        f = jax.jit(lambda x: jax.lax.map(lambda f3: prune_shortlist(db, f3, p.w_prune, p.object_shortlist)[0], x))
+    elif p.prune_per_object:
+        f = jax.jit(jax.vmap(jax.vmap(lambda x: prune_per_object(db, x, p.w_prune)[0])))
     else:
-        f = jax.jit(jax.vmap(lambda x: prune(db.feat_matrix, x, w)))
+        f = jax.jit(jax.vmap(jax.vmap(lambda x: prune(db.feat_matrix, x, p.w_prune))))
     jax.block_until_ready(f(q))
     ts = []
     for _ in range(repeats):
@@ -97,7 +97,8 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
         folder = tj.objects.fetch_pybullet_objects(
             tj.objects.default_cache_dir() / "pybullet" / f"random_000-{n_random - 1:03d}", "random", n_random)
     t0 = time.perf_counter()
-    db = tj.load_database(subset, folder=folder, jobs=a.jobs, progress=not a.quiet)
+    # a random object that cannot be used (random_168 has NaN vertices) is left out and reported
+    db = tj.load_database(subset, folder=folder, jobs=a.jobs, progress=not a.quiet, skip_bad=True)
     t_db = time.perf_counter() - t0
     info = dict(db.info)
     built = "build_seconds" in info and t_db > 0.5 * float(info["build_seconds"])
@@ -109,8 +110,9 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
                db_seconds=round(t_db, 1), db_built=built, world_seconds=round(t_world, 1),
                cache_mib=round(cache_file.stat().st_size / 2 ** 20, 1) if cache_file and cache_file.exists() else None,
                db_mib=round(nbytes(db) / 2 ** 20, 1), world_mib=round(nbytes(world) / 2 ** 20, 1),
-               feature_rows=int(db.feat_matrix.shape[0]))
-    cfg = compose(["experiment=fig17", f"db.objects={subset}"] + ([f"db.folder={folder}"] if folder else [])
+               feature_rows=int(db.feat_matrix.shape[0]),
+               skipped=[f"{Path(p_).name}: {why}" for p_, why in info.get("skipped", ())])
+    cfg = compose_config(["experiment=fig17", f"db.objects={subset}"] + ([f"db.folder={folder}", "++db.skip_bad=true"] if folder else [])
                   + [f"experiment.objects=[{','.join(objects)}]", f"experiment.n_runs={a.runs}",
                      f"experiment.n_steps={a.steps}", f"experiment.name=scale{n}",
                      f"experiment.title=BRICPPF with a {db.n_objects}-object database",
@@ -119,9 +121,11 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
     est = exp.variants[0].run
     p = est.bricppf.ransac if hasattr(est, "bricppf") else None
     if p is not None:
-        row["prune_ms"] = round(1e3 * time_pruning(db, p.n_triplets, p.w_prune, p.prune_per_object), 2)
+        row["prune_ms"] = round(1e3 * time_pruning(db, p), 2)
         row["prune_per_object"] = bool(p.prune_per_object)
-        row["quota"] = per_object_quota(p.w_prune, db.n_objects, db.coarse_mask.shape[1]) \
+        shortlist = p.object_shortlist if 0 < p.object_shortlist < db.n_objects else db.n_objects
+        row["shortlist"] = shortlist
+        row["quota"] = per_object_quota(p.w_prune, shortlist, db.coarse_mask.shape[1]) \
             if p.prune_per_object else None
     out = a.out / f"db{n}"
     t0 = time.perf_counter()
@@ -143,6 +147,13 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
     return row
 
 
+def _quota(r: dict) -> str:
+    if not r.get("quota"):
+        return ""
+    m = r.get("shortlist", r["objects"])
+    return f" ({r['quota']} rows × {m} objects{' shortlisted' if m < r['objects'] else ''})"
+
+
 def markdown(rows: list[dict], machine: str, a) -> str:
     lines = [f"### Database size: {a.n_objects} objects × {a.runs} runs × {a.steps} steps, BRICPPF (paper parameters), "
              f"ground, random pad-first grasps — {machine}", "",
@@ -159,13 +170,15 @@ def markdown(rows: list[dict], machine: str, a) -> str:
         lines.append(
             f"| {r['objects']} | {name} | {r['db_seconds'] if r['db_built'] else 'cached'} | {r['world_seconds']} "
             f"| {r['cache_mib']} | {r['db_mib']} / {r['world_mib']} | {r['feature_rows']} "
-            f"| {r.get('prune_ms', '—')}{' (quota ' + str(r['quota']) + ')' if r.get('quota') else ''} "
+            f"| {r.get('prune_ms', '—')}{_quota(r)} "
             f"| {r['run_steps_per_s']}{' (incl. compile)' if r['includes_compile'] else ''} "
             f"| {r['device_peak_gib'] if r['device_peak_gib'] is not None else '—'} | " + " | ".join(rates) + " |")
+    skipped = sorted({s_ for r in rows for s_ in r.get("skipped", [])})
+    lines += ([""] + [f"Left out of the folder (the loader refuses them): {', '.join(skipped)}."] if skipped else [])
     lines += ["", "Build: wall seconds of this call (with `--jobs` CPU processes), or *cached* when the cache held it. "
               "True geometry: wall seconds, from its cache when it had it. Pruning: stage 3 of Batch RANSAC "
               "alone for one run-step (3·N query features against the whole index; with BRICPPF's per-object "
-              "quota, the k nearest rows of each object). Top-1 [95 % Wilson interval] over "
+              "quota, the k nearest rows of each object, or of each of the M objects an object shortlist keeps). Top-1 [95 % Wilson interval] over "
               f"{a.n_objects} paper45 objects sampled with seed {a.seed}, the same at every size."]
     return "\n".join(lines) + "\n"
 
@@ -238,10 +251,7 @@ def main(argv: list[str]) -> int:
     md = markdown(rows, machine, a)
     (a.out / "scale.md").write_text(md)
     figure(rows, a.out / "scale.png")
-    if a.results:
-        a.results.parent.mkdir(parents=True, exist_ok=True)
-        a.results.write_text(md)
-    print(md)
+    publish(md, a.results)
     return 0
 
 
