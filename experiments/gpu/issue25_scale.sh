@@ -3,17 +3,19 @@
 # pybullet's random objects 0-499 in ./.gpu/pybullet/random_000-499 carried
 # (python -m tactile_jax.db fetch --kind random --count 500 --dest .gpu/pybullet/random_000-499):
 #   OUT=/some/folder bash experiments/gpu/issue25_scale.sh
-# experiments/scale.py at SIZES (45,200,1000), OBJECTS (20) paper45 objects × RUNS (20) runs ×
-# STEPS (20) steps, chunks of CHUNK (60), the builds in one CPU process per core; T_SCALE
-# seconds in all (what finished comes back: scale.json is written after every size).
+# experiments/scale.py at SIZES (1000,200: the CPU has the 45-object row), OBJECTS (10) paper45
+# objects × RUNS (20) runs × STEPS (20) steps, in chunks of CHUNK (20: at 1,000 objects the
+# per-object pruning holds 45 × O × 7,219 feature distances, 1.3 GB, per run), the builds in one
+# CPU process per core; T_SCALE (480) seconds in all (scale.json is written after every size, so
+# what finished comes back).
 source experiments/gpu/common.sh
 mkdir -p /tmp/tjc/pybullet
 cp -r .gpu/pybullet/random_000-499 /tmp/tjc/pybullet/
 mkdir -p /tmp/tjc/pybullet/random_000-099
 for i in $(seq -f "%03g" 0 99); do cp .gpu/pybullet/random_000-499/random_$i.stl /tmp/tjc/pybullet/random_000-099/; done
 t0=$(date +%s)
-timeout ${T_SCALE:-480} python3 experiments/scale.py --sizes ${SIZES:-45,200,1000} --objects ${OBJECTS:-20} \
-  --runs ${RUNS:-20} --steps ${STEPS:-20} --jobs 0 --out /tmp/scale -q experiment.chunk=${CHUNK:-60} \
+timeout ${T_SCALE:-480} python3 experiments/scale.py --sizes ${SIZES:-1000,200} --objects ${OBJECTS:-10} \
+  --runs ${RUNS:-20} --steps ${STEPS:-20} --jobs 0 --out /tmp/scale -q experiment.chunk=${CHUNK:-20} \
   > "$OUT/scale.log" 2>&1
 stamp "scale (rc $?)" $t0
 cp /tmp/scale/scale.json /tmp/scale/scale.md /tmp/scale/scale.png "$OUT/" 2>/dev/null
