@@ -294,8 +294,12 @@ def assemble_arrays(names, meshes, built) -> dict[str, np.ndarray]:
 
 
 def database_from_arrays(arrays, names, params, info) -> ObjectDatabase:
-    """An :class:`ObjectDatabase` from the arrays of :func:`assemble_arrays` (or a cache file)."""
-    a = {k: jnp.asarray(v) for k, v in arrays.items()}
+    """An :class:`ObjectDatabase` from the arrays of :func:`assemble_arrays` (or a cache file).
+    ``arrays`` is emptied on the way: each NumPy array is dropped once its JAX copy exists, so a
+    large database (6.5 GB at 1,000 objects) is never held twice in full."""
+    a = {}
+    for k in list(arrays):
+        a[k] = jnp.asarray(arrays.pop(k))
     field = DistanceField(*(a.pop("field_" + k) for k in DistanceField._fields))
     return ObjectDatabase(field=field, names=tuple(names), params=params,
                           info=tuple(sorted(info.items())), **a)
@@ -408,6 +412,7 @@ def _build(meshes, params, label, key, npz, js, progress, jobs=1) -> ObjectDatab
     info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
                 scans={n: b["n_scans"] for n, b in zip(names, built)})
     arrays = assemble_arrays(names, meshes, built)
+    del built                                  # the per-object results are in the stacked arrays now
     if npz is not None:
         npz.parent.mkdir(parents=True, exist_ok=True)
         info["cache_file"] = str(npz)

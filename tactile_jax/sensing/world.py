@@ -126,9 +126,10 @@ def build_true_geometry(meshes: list[trimesh.Trimesh], resolution: int = 64, mar
     done = map_objects(_object_geometry, todo, names, 1 if serial else jobs, desc="true geometry",
                        progress=progress)
     grids, surf = [d[0] for d in done], [d[1] for d in done]
+    del done
     cap = tri_capacity or max(512, -(-max(len(m.faces) for m in meshes) // 512) * 512)
     tris = [triangles_from_mesh(m.vertices, m.faces, capacity=cap) for m in meshes]
-    stack = lambda xs: jnp.stack([jnp.asarray(x) for x in xs])
+    stack = lambda xs: jnp.asarray(np.stack([np.asarray(x) for x in xs]))   # one copy on the device, not one per object
     return TrueGeometry(stack([g[0] for g in grids]), stack([g[1] for g in grids]),
                         stack([g[2] for g in grids]),
                         Triangles(*(stack([getattr(t, f) for t in tris]) for f in Triangles._fields)),
