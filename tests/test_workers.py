@@ -15,14 +15,12 @@ from tactile_jax.sensing import build_true_geometry
 from tactile_jax.workers import default_jobs, map_objects
 
 
-def test_map_objects_keeps_order_and_names_the_failing_object():
+def test_map_objects_serially_keeps_order_names_the_failing_object_and_checks_its_arguments():
     xs = [9.0, 1.0, 4.0, 16.0, 25.0]
     names = list("abcde")
     assert map_objects(math.sqrt, xs, names, jobs=1, progress=False) == [3.0, 1.0, 2.0, 4.0, 5.0]
-    assert map_objects(math.sqrt, xs, names, jobs=2, progress=False) == [3.0, 1.0, 2.0, 4.0, 5.0]
-    for jobs in (1, 2):
-        with pytest.raises(RuntimeError, match="roots: object 'c' failed: math domain error"):
-            map_objects(math.sqrt, [1.0, 4.0, -1.0], ["a", "b", "c"], jobs=jobs, desc="roots", progress=False)
+    with pytest.raises(RuntimeError, match="roots: object 'c' failed: math domain error"):
+        map_objects(math.sqrt, [1.0, 4.0, -1.0], ["a", "b", "c"], jobs=1, desc="roots", progress=False)
     with pytest.raises(ValueError, match="jobs must be ≥ 0"):
         map_objects(math.sqrt, xs, names, jobs=-1)
     with pytest.raises(ValueError, match="5 items but 2 names"):
@@ -30,6 +28,14 @@ def test_map_objects_keeps_order_and_names_the_failing_object():
     assert default_jobs() >= 1
     with pytest.raises(ValueError, match="jobs must be an integer"):
         build_database({"cube_6cm": catalog.make_object("cube_6cm")}, use_cache=False, jobs=-2)
+
+
+@pytest.mark.slow      # process starts: about 6 s alone, 14 s beside the rest of make test (make test-slow)
+def test_map_objects_in_processes_keeps_order_and_names_the_failing_object():
+    xs = [9.0, 1.0, 4.0, 16.0, 25.0]
+    assert map_objects(math.sqrt, xs, list("abcde"), jobs=2, progress=False) == [3.0, 1.0, 2.0, 4.0, 5.0]
+    with pytest.raises(RuntimeError, match="roots: object 'c' failed: math domain error"):
+        map_objects(math.sqrt, [1.0, 4.0, -1.0], ["a", "b", "c"], jobs=2, desc="roots", progress=False)
 
 
 @pytest.mark.slow      # 12 s of process starts and builds (make test-slow)
