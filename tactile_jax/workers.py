@@ -16,7 +16,7 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["map_objects", "default_jobs"]
+__all__ = ["map_objects", "default_jobs", "uses_processes", "mesh_to_send", "mesh_received"]
 
 
 def default_jobs() -> int:
@@ -26,6 +26,28 @@ def default_jobs() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:                                   # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def uses_processes(jobs: int, n_items: int) -> bool:
+    """Whether :func:`map_objects` with ``jobs`` hands ``n_items`` items to processes."""
+    return min(default_jobs() if jobs == 0 else jobs, n_items) > 1
+
+
+def mesh_to_send(mesh, in_processes: bool):
+    """A mesh as a task carries it: the mesh itself in this process, its ``(vertices, faces)``
+    arrays to a worker process (NumPy pickles; the mesh's caches need not travel)."""
+    if not in_processes:
+        return mesh
+    import numpy as np
+    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+
+
+def mesh_received(m):
+    """The mesh of a task made by :func:`mesh_to_send` (rebuilt unprocessed from its arrays)."""
+    if isinstance(m, tuple):
+        import trimesh
+        return trimesh.Trimesh(*m, process=False)
+    return m
 
 
 def _cpu_only() -> None:

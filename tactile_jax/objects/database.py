@@ -41,7 +41,7 @@ import numpy as np
 import trimesh
 
 from ..files import check_writable_dir, set_aside, write_atomic, write_json_atomic
-from ..workers import map_objects
+from ..workers import map_objects, mesh_received, mesh_to_send, uses_processes
 from ..geometry.distance_field import DistanceField, build_distance_field
 from ..geometry.fpfh import FPFH_DIM, fpfh
 from ..geometry.neighbors import radius_neighbors_kdtree
@@ -393,9 +393,7 @@ def _build_one(job) -> dict:
     """One object's build: ``(name, mesh, params)``, or ``(name, (vertices, faces), params)`` in
     a worker process (NumPy in and out, so that it pickles)."""
     name, mesh, params = job
-    if isinstance(mesh, tuple):
-        mesh = trimesh.Trimesh(*mesh, process=False)
-    b = build_object(mesh, params, _object_seed(params.seed, name))
+    b = build_object(mesh_received(mesh), params, _object_seed(params.seed, name))
     b["field"] = DistanceField(*(np.asarray(a) for a in b["field"]))
     return b
 
@@ -404,11 +402,9 @@ def _build(meshes, params, label, key, npz, js, progress, jobs=1) -> ObjectDatab
     """Build the database; write it to ``npz``/``js`` unless they are None."""
     names = list(meshes)
     t0 = time.perf_counter()
-    serial = jobs == 1 or len(names) == 1
-    todo = [(n, meshes[n] if serial else (np.asarray(meshes[n].vertices), np.asarray(meshes[n].faces)), params)
-            for n in names]
-    built = map_objects(_build_one, todo, names, 1 if serial else jobs, desc=f"building database {label}",
-                        progress=progress)
+    par = uses_processes(jobs, len(names))
+    todo = [(n, mesh_to_send(meshes[n], par), params) for n in names]
+    built = map_objects(_build_one, todo, names, jobs, desc=f"building database {label}", progress=progress)
     info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
                 scans={n: b["n_scans"] for n, b in zip(names, built)})
     arrays = assemble_arrays(names, meshes, built)

@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from ..files import write_atomic
 from ..geometry.distance_field import trilinear
 from ..geometry.raycast import Triangles, triangles_from_mesh
-from ..workers import map_objects
+from ..workers import map_objects, mesh_received, mesh_to_send, uses_processes
 
 
 class TrueGeometry(NamedTuple):
@@ -107,8 +107,7 @@ def surface_sample(mesh: trimesh.Trimesh, n: int = 4096, seed: int = 0):
 def _object_geometry(job):
     """One mesh's SDF grid and surface sample (a worker process's task: NumPy in and out)."""
     mesh, resolution, margin, n_surface = job
-    if isinstance(mesh, tuple):
-        mesh = trimesh.Trimesh(*mesh, process=False)
+    mesh = mesh_received(mesh)
     grid = tuple(np.asarray(a) for a in signed_distance_grid(mesh, resolution, margin))
     return grid, surface_sample(mesh, n_surface)
 
@@ -119,11 +118,10 @@ def build_true_geometry(meshes: list[trimesh.Trimesh], resolution: int = 64, mar
     """Stack the SDFs, triangle buffers and surface samples of ``meshes`` (in database order).
     ``jobs``: meshes done at once, each in its own CPU process (0: one per CPU; the same arrays
     as one after another, :func:`tactile_jax.workers.map_objects`)."""
-    serial = jobs == 1 or len(meshes) == 1
-    todo = [(m if serial else (np.asarray(m.vertices), np.asarray(m.faces)), resolution, margin, n_surface)
-            for m in meshes]
+    par = uses_processes(jobs, len(meshes))
+    todo = [(mesh_to_send(m, par), resolution, margin, n_surface) for m in meshes]
     names = [str(m.metadata.get("name", i)) for i, m in enumerate(meshes)]
-    done = map_objects(_object_geometry, todo, names, 1 if serial else jobs, desc="true geometry",
+    done = map_objects(_object_geometry, todo, names, jobs, desc="true geometry",
                        progress=progress)
     grids, surf = [d[0] for d in done], [d[1] for d in done]
     del done
