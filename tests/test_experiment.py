@@ -412,28 +412,30 @@ def test_another_configuration_is_refused_in_the_same_directory(tiny_run, db45):
 
 
 def test_a_sweep_over_values_seeds_and_profiles_compiles_one_run_program(tiny_run, db45, tmp_path):
-    """3 λ × 2 sensor profiles × 2 seeds × 2 objects at the tiny experiment's shapes: the real
-    values, the seed's key and the profile are traced arguments, so the whole sweep runs on the
-    one program the tiny experiment compiled (none new, none traced again). Each setting computes
-    one chunk (``max_chunks=1``) of its first object: pitcher for λ = 0.01 and 0.05, sphere for 0.02."""
+    """Three λ, both sensor profiles, both seeds and both object orders at the tiny experiment's
+    shapes: the real values, the seed's key and the profile are traced arguments, so the whole
+    sweep runs on the one program the tiny experiment compiled (none new, none traced again).
+    Each setting computes one chunk (``max_chunks=1``) of its first object. Five settings cover
+    every value (the full 3 × 2 × 2 product ran the same program 12 times, 90 s of make test):
+    the pairs that differ only in the profile, or only in the seed, show that each reaches it."""
     exp, *_ = tiny_run
     import dataclasses
     v = exp.variants[0]
     before = tj.run_program_stats()
     answers = {}
-    for i, lam in enumerate((0.01, 0.02, 0.05)):
-        for profile in ("ground", "underwater"):
-            for seed in (0, 1):
-                run = dataclasses.replace(v.run, bricppf=dataclasses.replace(v.run.bricppf, lam=lam))
-                objects = exp.objects if i != 1 else exp.objects[::-1]
-                e = dataclasses.replace(exp, variants=(dataclasses.replace(v, run=run),), n_runs=2,
-                                        profile=profile, seed=seed, objects=objects)
-                out = tj.run_experiment(e, tmp_path / f"{lam}_{profile}_{seed}", db=db45, progress=False,
-                                        max_chunks=1, plot=False)
-                rows = tj.read_records(out)
-                assert len(rows) == 2 * exp.n_steps and {r["object"] for r in rows} == {objects[0]}
-                answers[lam, profile, seed] = [(r["run"], r["step"], r["answer"], r["cloud_size"])
-                                               for r in sorted(rows, key=lambda r: (r["run"], r["step"]))]
+    settings = [(0.01, "ground", 0, 1), (0.01, "underwater", 0, 1), (0.01, "ground", 1, 1),
+                (0.02, "underwater", 1, -1), (0.05, "ground", 1, -1)]    # λ, profile, seed, object order
+    for lam, profile, seed, order in settings:
+        run = dataclasses.replace(v.run, bricppf=dataclasses.replace(v.run.bricppf, lam=lam))
+        objects = exp.objects[::order]
+        e = dataclasses.replace(exp, variants=(dataclasses.replace(v, run=run),), n_runs=2,
+                                profile=profile, seed=seed, objects=objects)
+        out = tj.run_experiment(e, tmp_path / f"{lam}_{profile}_{seed}", db=db45, progress=False,
+                                max_chunks=1, plot=False)
+        rows = tj.read_records(out)
+        assert len(rows) == 2 * exp.n_steps and {r["object"] for r in rows} == {objects[0]}
+        answers[lam, profile, seed] = [(r["run"], r["step"], r["answer"], r["cloud_size"])
+                                       for r in sorted(rows, key=lambda r: (r["run"], r["step"]))]
     after = tj.run_program_stats()
     assert after["programs"] - before["programs"] <= 1          # 0 when tiny_run's program is reused
     # each new program was traced once, or read back traced from the exported-program cache
