@@ -1,5 +1,6 @@
-"""1 vs 4 forced CPU devices (make test-slow: the 4-device run is a second whole-run program,
-sharded, which the exported-program cache cannot keep): the same runs, the same records."""
+"""1 vs 4 forced CPU devices (make test-slow: each 4-device run is another whole-run program,
+sharded, which the exported-program cache cannot keep): the same runs, the same records, with the
+runs split over the devices and with the database split over them (``db.shard``)."""
 
 import json
 import os
@@ -21,27 +22,64 @@ SHARD = {"db": {"objects": "paper45"}, "sensor": {"profile": "ground", "pads": 7
          "estimator": {"name": "batch_ransac", "ransac": {"n_triplets": 4, "n_registrations": 32}},
          "experiment": {"name": "shard", "objects": ["nut", "sphere"], "n_runs": 4, "n_steps": 3, "chunk": 2}}
 SHARD_SCRIPT = textwrap.dedent("""
-    import json, sys
+    import dataclasses, json, sys
     import jax
     import tactile_jax as tj
     assert len(jax.devices()) == 4, jax.devices()
     exp = tj.experiment_from_config(json.loads(sys.argv[3]))
     db = tj.load_database("paper45", out=sys.argv[1], progress=False)
     tj.run_experiment(exp, sys.argv[2], db=db, progress=False, devices=jax.devices())
+    tj.run_experiment(dataclasses.replace(exp, db_shard=True), sys.argv[4], db=db, progress=False,
+                      devices=jax.devices())
+    # what db.shard places: 12 of the 45 (padded to 48) objects' rows on each device
+    import numpy as np
+    from jax.sharding import Mesh
+    from tactile_jax.experiment.runner import object_lengths, shard_objects
+    mesh = Mesh(np.array(jax.devices()), ("runs",))
+    lengths = object_lengths(db, (db.n_objects, db.feat_matrix.shape[0]))
+    split = shard_objects(db, mesh, lengths)
+    for x, n in zip(jax.tree.leaves(split), lengths):
+        shapes = {s.data.shape[0] for s in x.addressable_shards}
+        assert shapes == ({-(-n // 4)} if n else {x.shape[0]}), (x.shape, n, shapes)
+    assert split.field.dist.addressable_shards[0].data.shape[0] == 12
 """)
 
 
-@pytest.mark.slow          # a second whole-run program (sharded over 4 devices): make test-slow
-def test_one_and_four_devices_give_the_same_results(db45, cache_dir, tmp_path):
-    """The same runs on one device, in this process (chunks of 2: the tiny experiment's Batch
-    RANSAC program, already compiled here), and on four forced CPU devices in a subprocess (one
-    chunk of 4, one run per device)."""
-    a, b = tmp_path / "one", tmp_path / "four"
+@pytest.fixture(scope="module")
+def three_runs(db45, cache_dir, tmp_path_factory):
+    """The same experiment on one device, in this process (chunks of 2: the tiny experiment's
+    Batch RANSAC program, already compiled here), and in one subprocess on four forced CPU
+    devices: runs split over them (one chunk of 4, one run per device), then the database split
+    over them along its objects too (``db.shard``: the same chunk of 4, one run per device)."""
+    root = tmp_path_factory.mktemp("shard")
+    a, b, c = root / "one", root / "four", root / "objects"
     tj.run_experiment(tj.experiment_from_config(SHARD), a, db=db45, progress=False, devices=jax.devices()[:1])
     flags = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     env = {**os.environ, "XLA_FLAGS": flags, "JAX_PLATFORMS": "cpu"}
-    subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(b), json.dumps(SHARD)], env=env,
-                   check=True, cwd=ROOT, timeout=1800)
+    subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(cache_dir), str(b), json.dumps(SHARD), str(c)],
+                   env=env, check=True, cwd=ROOT, timeout=1800)
+    return a, b, c
+
+
+@pytest.mark.slow          # two more whole-run programs (sharded over 4 devices): make test-slow
+def test_one_and_four_devices_give_the_same_results(db45, three_runs):
+    a, b, _ = three_runs
+    _assert_same_runs(db45, a, b)
+
+
+@pytest.mark.slow
+def test_a_database_split_over_four_devices_gives_the_same_results(db45, three_runs):
+    """``db.shard=true``: every per-object array of the database and of the true geometry split
+    over the 4 devices (45 objects padded to 48, 12 a device), the program slicing the padding
+    off before it computes: the same records as the one-device run (as the runs split alone
+    give them)."""
+    a, _, c = three_runs
+    manifest = json.loads((c / "experiment.json").read_text())
+    assert "db_shard" not in json.dumps(manifest)            # no part of the experiment's identity
+    _assert_same_runs(db45, a, c)
+
+
+def _assert_same_runs(db45, a, b):
     ta, tb = records_table(a / "runs.csv"), records_table(b / "runs.csv")
     assert len(ta) == len(tb) == 2 * 4 * 3
     # the same runs on 1 device (chunks of 2) and on 4 (one chunk of 4, one run per device): so

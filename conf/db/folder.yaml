@@ -9,6 +9,7 @@ max_size: 1.0         # a longest side over this many metres is refused (the uni
 center: true
 skip_bad: false
 jobs: 1                  # objects built at once in CPU processes (0: one per CPU); results are the same
+shard: false             # true: the database split over the local devices along an objects axis
 params:
   fine_res: 0.0025
   coarse_res: 0.0045

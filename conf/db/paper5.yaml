@@ -2,6 +2,7 @@
 objects: paper5
 folder: null
 jobs: 1                  # objects built at once in CPU processes (0: one per CPU); results are the same
+shard: false             # true: the database split over the local devices along an objects axis
 params:
   fine_res: 0.0025        # fine cloud voxel (m): the cloud contacts are scored against (eq. 5)
   coarse_res: 0.0045      # coarse cloud voxel (m): the feature points

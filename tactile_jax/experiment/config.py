@@ -116,6 +116,9 @@ class ExperimentConfig:
     paper: the paper's reported results, one line each, for ``summary.md``.
     db_jobs: CPU processes for the database's and the true geometry's build (``db.jobs``); not
     written in the manifest, since it does not change them.
+    db_shard: split the database and the true geometry over the devices along their objects
+    (``db.shard``), for databases too large for one device; the runs stay split over the same
+    devices. Not in the manifest: the same runs, the same answers.
     """
 
     name: str
@@ -138,6 +141,7 @@ class ExperimentConfig:
     parts_scan: "PartScanParams | None" = None
     open_set: OpenSetConfig = field(default_factory=OpenSetConfig)
     db_jobs: int = 1
+    db_shard: bool = False
 
     @property
     def by_parts(self) -> bool:
@@ -248,9 +252,11 @@ class DbGroup:
     database: the subset's objects, then the folder's; names unique), with the folder's loading options
     (:class:`~tactile_jax.LoadOptions`: scale, max_extent, max_size, center), the database's
     build ``params``, ``skip_bad`` (leave out meshes that cannot be loaded), the settings of
-    the part database's scan (``parts``, edges20 experiments), and ``jobs``: objects built at once
+    the part database's scan (``parts``, edges20 experiments), ``jobs``: objects built at once
     in CPU processes, for the database and the true geometry (0: one per CPU; the same arrays as
-    a serial build, so it is no part of the experiment's identity)."""
+    a serial build, so it is no part of the experiment's identity), and ``shard``: the database
+    split over the local devices along its objects (the same runs: no part of the identity
+    either)."""
 
     objects: str | None = None
     folder: str | None = None
@@ -262,6 +268,7 @@ class DbGroup:
     skip_bad: bool = False
     parts: PartScanParams = field(default_factory=PartScanParams)
     jobs: int = 1
+    shard: bool = False
 
     def __post_init__(self):
         if not isinstance(self.jobs, int) or self.jobs < 0:
@@ -413,7 +420,7 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
                             seed=tree.seed, pose_offset=exp.pose_offset, title=exp.title, paper=exp.paper,
                             db_params=db.params, db_load=db_load, db_skip_bad=db.skip_bad,
                             parts_scan=scan if explo.strategy == "edges" else None, open_set=exp.open_set,
-                            db_jobs=db.jobs)
+                            db_jobs=db.jobs, db_shard=db.shard)
 
 
 def load_experiment_database(exp: ExperimentConfig, progress: bool = True):

@@ -38,6 +38,7 @@ def slug(s: str) -> str:
 def _manifest(exp: ExperimentConfig) -> dict:
     d = to_dict(exp)
     d.pop("db_jobs", None)             # how the database is built, not what it is: no part of the identity
+    d.pop("db_shard", None)            # nor where it is held
     if not d.get("sensor"):
         d.pop("sensor", None)          # as written before sensor overrides existed: those resume
     for k in ("min_size", "max_size"):  # likewise for the size limits of user meshes, at their defaults

@@ -40,6 +40,49 @@ def true_poses(seed: int, obj: int, n_runs: int, offset: float) -> np.ndarray:
 _RUNNERS: dict = {}
 
 
+# ----------------------------------------------------------------------------- db.shard
+def object_lengths(tree, sizes: tuple[int, ...]) -> tuple:
+    """Per leaf of ``tree`` (flattened order): its leading length when that is one of ``sizes``
+    (the objects O, the feature rows F), else None. Static: the program slices padded leaves back
+    to these lengths."""
+    return tuple(a.shape[0] if a.ndim and a.shape[0] in sizes else None for a in jax.tree.leaves(tree))
+
+
+def shard_objects(tree, mesh, lengths: tuple, axis: str = "runs"):
+    """``tree`` on ``mesh``: each leaf with a length in ``lengths`` padded along its leading axis
+    to a multiple of the mesh's ``axis`` size and split along it, the others replicated.
+
+    ``db.shard``: a device holds 1/n of each per-object array (the distance fields, clouds,
+    features, meshes and true geometry), split along the device axis the runs are split along,
+    and XLA partitions the program over both (GSPMD), gathering what a device's runs need from
+    the others. The padding is zeros and never read: the program first slices every padded leaf
+    back (:func:`unshard_objects`), so it computes on exactly the unsharded shapes (45 objects:
+    12, 12, 12 and 9 on 4 devices). A separate objects axis with the runs replicated over it
+    (a (1, n) mesh) is what the issue first suggested; on XLA's CPU client (jax 0.10.2, 2 and 4
+    forced devices) the whole-run program then never finished, idle, even with nothing split,
+    so the runs' axis is shared."""
+    from jax.sharding import NamedSharding, PartitionSpec as P
+    n = mesh.shape[axis]
+    split, whole = NamedSharding(mesh, P(axis)), NamedSharding(mesh, P())
+    leaves, treedef = jax.tree.flatten(tree)
+    out = []
+    for a, length in zip(leaves, lengths):
+        if length is None:
+            out.append(jax.device_put(a, whole))
+            continue
+        host = np.asarray(a)
+        pad = -(-length // n) * n - length
+        out.append(jax.device_put(np.pad(host, [(0, pad)] + [(0, 0)] * (host.ndim - 1)), split))
+        del host
+    return jax.tree.unflatten(treedef, out)
+
+
+def unshard_objects(tree, lengths: tuple):
+    """Inside the program: every padded leaf of :func:`shard_objects` sliced back to its length."""
+    leaves, treedef = jax.tree.flatten(tree)
+    return jax.tree.unflatten(treedef, [a if n is None else a[:n] for a, n in zip(leaves, lengths)])
+
+
 _TRACES = [0]
 
 
@@ -53,8 +96,10 @@ def run_program_stats() -> dict:
     return {"programs": len(_RUNNERS), "traces": _TRACES[0], "loaded": loaded}
 
 
-def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
-    """jit(vmap(simulate_run)) over a chunk, with the chunk sharded along the mesh's runs axis.
+def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None, shard: bool = False):
+    """jit(vmap(simulate_run)) over a chunk, with the chunk sharded along the mesh's runs axis
+    and, with ``shard`` (``db.shard``) on several devices, the database and the true geometry
+    split along it too (:func:`shard_objects`).
 
     Only shapes and loop counts are static: the run configuration's and the sensor profile's real
     values (λ, σ, d_outlier, gains, noise, EEF error, which pads report, ...) and the seed's key are
@@ -70,9 +115,14 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
     from ..compile_cache import ExportedProgram
     parts = isinstance(cfg, PartsRunConfig)
     static = (static_part(cfg), static_part(profile), gripper.pad, parts and part_db.n_parts)
-    cache_key = static + (tuple(mesh.devices.flat),)
+    sharded = shard and mesh.devices.size > 1
+    sizes = (db.n_objects, db.feat_matrix.shape[0])
+    db_len, world_len = (object_lengths(db, sizes), object_lengths(world, sizes[:1])) if sharded else (None, None)
+    cache_key = static + (tuple(mesh.devices.flat), db_len, world_len)
     if cache_key not in _RUNNERS:
         def one(db_, world_, pdb_, cfg_, profile_, base_data, known, obj, run, T_true):
+            if sharded:                                   # the padded shards back to the true lengths
+                db_, world_ = unshard_objects(db_, db_len), unshard_objects(world_, world_len)
             base = jax.random.wrap_key_data(base_data)    # key data: an exported program takes no typed key
             # the objects the estimator may answer (the open-set protocol): data, so one program
             # serves every leave-one-out fold
@@ -102,7 +152,10 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None):
             _RUNNERS[cache_key] = jax.jit(counted, out_shardings=NamedSharding(mesh, P("runs")))
     f = _RUNNERS[cache_key]
     runs_axis, replicated = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
-    db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
+    if sharded:
+        db_r, world_r = shard_objects(db, mesh, db_len, "runs"), shard_objects(world, mesh, world_len, "runs")
+    else:
+        db_r, world_r = jax.device_put(db, replicated), jax.device_put(world, replicated)
     pdb_r = jax.device_put(part_db, replicated) if parts else None
     cfg_r, prof_r = jax.device_put(traced(cfg), replicated), jax.device_put(traced(profile), replicated)
     base = jax.device_put(jax.random.key_data(jax.random.key(seed)), replicated)
@@ -202,7 +255,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     for vi, pairs in todo:
         v = exp.variants[vi]
         if vi not in runners:
-            runners[vi] = _runner(db, world, gripper, profile, run_cfgs[vi], exp.seed, mesh, part_db)
+            runners[vi] = _runner(db, world, gripper, profile, run_cfgs[vi], exp.seed, mesh, part_db, exp.db_shard)
         first = vi not in compiled                # this call may compile (or reuse a runner)
         compiled.add(vi)
         n = len(pairs)
