@@ -259,6 +259,25 @@ def _unoptional(tp):
     return tp
 
 
+def replace_traced(p, **changes):
+    """``dataclasses.replace`` of a parameter pytree that works under jit: the traced fields in
+    ``changes`` replaced without running the constructor, whose checks read concrete values (a
+    traced profile's noise set to 0 inside a program). A static field or an unknown name is
+    refused (that would need another program, or is a typo)."""
+    import copy
+
+    import jax
+    children, _ = jax.tree_util.tree_flatten_with_path(p, is_leaf=lambda x: x is not p)
+    data = {path[0].name for path, _ in children}
+    bad = sorted(set(changes) - data)
+    if bad:
+        raise ValueError(f"replace_traced: {', '.join(bad)} is not a traced field of {type(p).__name__}")
+    out = copy.copy(p)
+    for n, v in changes.items():
+        object.__setattr__(out, n, v)
+    return out
+
+
 def traced(p):
     """``p`` with every leaf as a NumPy scalar of a fixed dtype (float32, int32 or bool), so that
     a Python float, a NumPy float64 and a float32 give jit the same abstract value: sweeping a

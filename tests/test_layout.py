@@ -107,7 +107,8 @@ ROOMS_MAY_IMPORT = {
     "objects": {"config", "files", "workers", "geometry"},
     "sensing": {"config", "files", "workers", "geometry"},
     "estimation": {"config", "files", "geometry"},
-    "exploration": {"config", "files", "geometry", "objects", "sensing"},
+    # estimation: next-best touch (exploration/info_gain.py) scores grasps by the filter's likelihood
+    "exploration": {"config", "files", "geometry", "objects", "sensing", "estimation"},
     "analysis": {"config", "files", "geometry", "objects", "estimation"},     # files: the part fit cache
     "metrics": {"geometry", "estimation"},
     "runs": {"config", "geometry", "sensing", "exploration", "estimation", "metrics"},
