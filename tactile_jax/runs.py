@@ -25,6 +25,7 @@ from .estimation.part_recognition import PartRecognitionParams, init_slots, part
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .exploration.edge_following import FollowParams, follow_step, init_follow
+from .exploration.info_gain import InfoGainParams, info_gain_pad_grasp
 from .exploration.edge_scan import (PartScanParams, ScanState, command_jump, finish_jump, jump_pose, needs_jump,
                                     part_jump)
 from .geometry.se3 import check_pose, inverse
@@ -35,7 +36,7 @@ from .sensing.gripper import PAD_324
 from .sensing.measure import FusionConfig, fuse, init_fused, measure
 from .sensing.world import check_object_index
 
-STRATEGIES = ("random", "cone")
+STRATEGIES = ("random", "cone", "info_gain")
 
 
 @param_tree
@@ -46,9 +47,12 @@ class RunConfig:
     and estimator are static.
 
     n_steps: exploration steps (the paper: 40). strategy: ``random`` (the data-collection grasps
-    of §6.1.1-6.1.2) or ``cone`` (§4.1.3). tries: grasp retries until an active pad reports
-    contact. estimator: a registered estimator's name (:mod:`~tactile_jax.estimation.registry`:
-    ``bricppf`` and ``batch_ransac`` built in). s_obj_max: §4.1.2 (20 cm).
+    of §6.1.1-6.1.2), ``cone`` (§4.1.3) or ``info_gain`` (beyond the paper: the grasp of largest
+    expected information gain over the filter's hypotheses, :mod:`~tactile_jax.exploration.info_gain`,
+    with ``info_gain``'s settings; random grasps until the filter holds a hypothesis; BRICPPF
+    only). tries: grasp retries until an active pad reports contact. estimator: a registered
+    estimator's name (:mod:`~tactile_jax.estimation.registry`: ``bricppf`` and ``batch_ransac``
+    built in). s_obj_max: §4.1.2 (20 cm).
     """
 
     n_steps: int = 40
@@ -58,10 +62,14 @@ class RunConfig:
     s_obj_max: float = 0.2
     fusion: FusionConfig = field(default_factory=FusionConfig)
     bricppf: BRICPPFParams = field(default_factory=BRICPPFParams)
+    info_gain: InfoGainParams = field(default_factory=InfoGainParams)
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
             raise ValueError(f"exploration.strategy: {self.strategy!r} is not one of {STRATEGIES}")
+        if self.strategy == "info_gain" and self.estimator != "bricppf":
+            raise ValueError(f"exploration.strategy: info_gain reads the filter's particles, so it needs "
+                             f"estimator=bricppf, not {self.estimator!r}")
         if self.estimator not in estimator_names():
             get_estimator(self.estimator)             # the error names the known ones
         if self.n_steps < 1 or self.tries < 1:
@@ -91,7 +99,7 @@ class RunResult(NamedTuple):
 
 
 def observe(key: jax.Array, fused, geom, gripper, profile, obj: jax.Array, T_world_obj: jax.Array,
-            config: RunConfig, dirs: jax.Array):
+            config: RunConfig, dirs: jax.Array, belief=None, db=None):
     """One exploration step of :func:`simulate_run` up to the estimator: plan a grasp (the run's
     strategy), measure it on the true object (retries until a pad reports contact), fuse it and
     form the step's :class:`~tactile_jax.estimation.bricppf.Observation` (contacts, PC_free and,
@@ -100,6 +108,10 @@ def observe(key: jax.Array, fused, geom, gripper, profile, obj: jax.Array, T_wor
     Returns (fused, obs, touched (), the estimator's key of this step). ``dirs``:
     :func:`~tactile_jax.exploration.cone_directions` (read by the cone strategy). Diagnostics that
     need more of a step than :class:`RunResult` keeps call this, so they see the run's own data.
+
+    ``belief`` (strategy info_gain): the filter's particles ``(obj, T_world_obj, log_w)`` before
+    this step, and ``db`` the database whose fields score the predictions. The chosen grasp is
+    the first try; a retry, or a step before the filter holds a hypothesis, grasps at random.
     """
     k_s, k_e = jax.random.split(key)
     centre = T_world_obj[:3, 3]
@@ -110,15 +122,44 @@ def observe(key: jax.Array, fused, geom, gripper, profile, obj: jax.Array, T_wor
                                   profile.lead_pad, config.s_obj_max)
         return random_pad_grasp(kp, gripper, geom, obj, T_world_obj, profile.lead_pad)
 
+    first = None
+    if config.strategy == "info_gain":
+        if belief is None or db is None:
+            raise ValueError("observe: strategy info_gain needs the filter's belief and the database")
+        k_s, k_ig = jax.random.split(k_s)
+        chosen, live, _ = next_best_touch(k_ig, fused.cloud, geom, gripper, profile, config, dirs, belief, db)
+        fallback = plan(jax.random.fold_in(k_ig, 1))
+        first = jax.tree.map(lambda a, b: jnp.where(live, a, b), chosen, fallback)
+
     m, _ = steer_until_contact(k_s, plan, lambda km, pl: measure(km, gripper, geom, profile, obj,
                                                                  T_world_obj, pl, config.fusion),
-                               config.tries)
+                               config.tries, first_plan=first)
     fused = fuse(fused, m, gripper, config.fusion)
     free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, config.bricppf.res_free,
                                    config.fusion.occ_res)
     clear = clearance_at(fused.occ, free) if config.fusion.free_clearance else None
     obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask, clear)
     return fused, obs, m.valid.any(), k_e
+
+
+def next_best_touch(key: jax.Array, cloud, model, gripper, profile, config: RunConfig, dirs: jax.Array,
+                    belief, db):
+    """Strategy info_gain's grasp (:func:`~tactile_jax.exploration.info_gain_pad_grasp`) from the
+    robot's contact ``cloud`` and the filter's ``belief`` ``(obj, T_world_obj, log_w)``, on the
+    database's objects ``model`` (a :class:`~tactile_jax.sensing.TrueGeometry` of them: in
+    simulation the same arrays as the simulator's) and fields ``db.field``. It takes no true
+    object and no true pose: only the hypotheses' entries of ``model`` are read.
+
+    Returns (the chosen :class:`~tactile_jax.exploration.GraspPlan`, () whether the belief holds a
+    live hypothesis (else the plan means nothing), the :class:`~tactile_jax.exploration.InfoGainChoice`).
+    """
+    b_obj, b_T, b_lw = belief
+    live = (b_obj >= 0) & jnp.isfinite(b_lw)
+    # the cone proposal's fallback aim: where the filter believes the object is
+    aim = b_T[jnp.argmax(jnp.where(live, b_lw, -jnp.inf)), :3, 3]
+    choice = info_gain_pad_grasp(key, gripper, model, db.field, belief, cloud, dirs, aim, profile,
+                                 config.info_gain, config.s_obj_max)
+    return jax.tree.map(lambda a: a[choice.best], choice.plans), live.any(), choice
 
 
 def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_world_obj: jax.Array,
@@ -149,7 +190,9 @@ def simulate_run(key: jax.Array, db, geom, gripper, profile, obj: jax.Array, T_w
 
     def body(carry, k):
         fused, state = carry
-        fused, obs, touched, k_e = observe(k, fused, geom, gripper, profile, obj, T_world_obj, config, dirs)
+        belief = (state.obj, state.T_world_obj, state.log_w) if config.strategy == "info_gain" else None
+        fused, obs, touched, k_e = observe(k, fused, geom, gripper, profile, obj, T_world_obj, config, dirs,
+                                           belief, db)
         state, info = est.step(k_e, state, obs, db, p)
         # the diagnosis draws from a key of its own: the estimator's streams are unchanged
         s_true, s_ans, fit = truth_and_answer_scores(jax.random.fold_in(k_e, 1), db, obs, p, obj, T_world_obj,

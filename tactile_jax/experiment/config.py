@@ -17,7 +17,7 @@ from ..estimation.batch_ransac import PAPER_CASES
 from ..estimation.bricppf import BRICPPFParams
 from ..estimation.diagnosis import FIT_STATISTICS
 from ..estimation.part_recognition import PartRecognitionParams
-from ..exploration import FollowParams, PartScanParams
+from ..exploration import FollowParams, InfoGainParams, PartScanParams
 from ..objects.catalog import object_names
 from ..objects.database import DatabaseParams, load_database
 from ..sensing import PROFILES, SensorProfile
@@ -215,7 +215,7 @@ def sensor_fields() -> tuple[str, ...]:
 def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
                          fusion: Mapping | None = None, where: str = "estimator",
                          follow: Mapping | None = None, scan: "PartScanParams | None" = None,
-                         finish_part: bool = False):
+                         finish_part: bool = False, info_gain: Mapping | None = None):
     """A :class:`RunConfig` from an ``estimator`` group: ``name`` (bricppf or batch_ransac), an
     optional Batch RANSAC ``case`` (a-d, Fig. 13: sets N and R) and any :class:`BRICPPFParams`
     field (``ransac`` nested). Batch RANSAC alone uses the ``ransac`` fields."""
@@ -237,7 +237,8 @@ def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
         est["ransac"] = {**(est.get("ransac") or {}), "n_triplets": n, "n_registrations": r}
     params = from_dict(BRICPPFParams, est, where)
     return from_dict(RunConfig, dict(n_steps=n_steps, strategy=strategy, tries=tries, estimator=name,
-                                     fusion=from_dict(FusionConfig, fusion, "fusion"), bricppf=params), "")
+                                     fusion=from_dict(FusionConfig, fusion, "fusion"), bricppf=params,
+                                     info_gain=from_dict(InfoGainParams, info_gain, "exploration.info_gain")), "")
 
 
 # --------------------------------------------------------------------------- the config tree
@@ -295,8 +296,9 @@ SensorGroup.__module__ = __name__
 
 @dataclass(frozen=True)
 class ExplorationGroup:
-    """``exploration``: ``strategy`` (random, cone or edges), grasp ``tries`` until an active pad
-    reports contact, and edge following's settings (``follow``, with strategy edges only);
+    """``exploration``: ``strategy`` (random, cone, info_gain or edges), grasp ``tries`` until an
+    active pad reports contact, next-best touch's settings (``info_gain``, with strategy
+    info_gain only), and edge following's settings (``follow``, with strategy edges only);
     ``finish_part``: recognition by parts goes on exploring a part whose edge ended before its
     match passed the quality test (:class:`~tactile_jax.PartsRunConfig`, strategy edges only)."""
 
@@ -304,8 +306,11 @@ class ExplorationGroup:
     tries: int = 3
     follow: FollowParams | None = None
     finish_part: bool = False
+    info_gain: InfoGainParams | None = None
 
     def __post_init__(self):
+        if self.info_gain is not None and self.strategy != "info_gain":
+            raise ValueError("exploration.info_gain: next-best-touch settings need exploration.strategy: info_gain")
         if self.follow is not None and self.strategy != "edges":
             raise ValueError("exploration.follow: edge-following settings need exploration.strategy: edges")
         if self.finish_part and self.strategy != "edges":
@@ -315,10 +320,13 @@ class ExplorationGroup:
 
 @dataclass(frozen=True)
 class VariantGroup:
-    """One entry of ``experiment.variants``: a ``label`` and its ``estimator`` group."""
+    """One entry of ``experiment.variants``: a ``label``, its ``estimator`` group and, optionally,
+    its ``exploration`` (``strategy``, ``tries``, ``info_gain``: replacing the experiment's
+    exploration group's, so that one experiment compares strategies)."""
 
     label: str | None = None
     estimator: Any = None
+    exploration: Any = None
 
 
 @dataclass(frozen=True)
@@ -376,18 +384,33 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     follow = to_dict(explo.follow) if explo.follow is not None else None
     scan = db.parts
     args = (exp.n_steps, explo.strategy, explo.tries, fusion)
+    info_gain = to_dict(explo.info_gain) if explo.info_gain is not None else None
     if exp.variants:
         vs = []
         for i, v in enumerate(exp.variants):
             est = v.estimator or {}
             label = v.label or est.get("name", "bricppf")
-            vs.append(Variant(str(label), estimator_run_config(est, *args, f"experiment.variants[{i}].estimator",
-                                                               follow, scan, explo.finish_part)))
+            v_args, v_gain = args, info_gain
+            if v.exploration:
+                where = f"experiment.variants[{i}].exploration"
+                bad = sorted(set(v.exploration) - {"strategy", "tries", "info_gain"})
+                if bad:
+                    raise ConfigError(f"{where}: {', '.join(bad)} cannot differ between variants "
+                                      "(a variant may set strategy, tries and info_gain)")
+                ve = from_dict(ExplorationGroup, {"strategy": explo.strategy, "tries": explo.tries,
+                                                  **v.exploration}, where)
+                if ve.strategy == "edges" or explo.strategy == "edges":
+                    raise ConfigError(f"{where}.strategy: edge following is the experiment's whole "
+                                      "exploration (exploration=edges), not a variant's")
+                v_args = (exp.n_steps, ve.strategy, ve.tries, fusion)
+                v_gain = to_dict(ve.info_gain) if ve.info_gain is not None else info_gain
+            vs.append(Variant(str(label), estimator_run_config(est, *v_args, f"experiment.variants[{i}].estimator",
+                                                               follow, scan, explo.finish_part, v_gain)))
     else:
         est = dict(tree.estimator or {})
         label = est.get("name", "bricppf") + (f" case {est['case']}" if est.get("case") else "")
         vs = [Variant(label, estimator_run_config(est, *args, follow=follow, scan=scan,
-                                                  finish_part=explo.finish_part))]
+                                                  finish_part=explo.finish_part, info_gain=info_gain))]
     if exp.open_set.leave_one_out:      # the same runs with the true object present and left out
         vs = [w for v in vs for w in (v, Variant(v.label + LEFT_OUT, v.run, leave_out=True))]
     overrides = tuple(sorted((f.name, getattr(sensor, f.name)) for f in dataclasses.fields(sensor)

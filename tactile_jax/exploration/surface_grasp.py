@@ -206,7 +206,7 @@ def cone_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: ja
     return plan_pad_grasp(k_plan, gripper, geom, obj, T_world_obj, p, facing, lead_pad, **kwargs)
 
 
-def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int):
+def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int, first_plan=None):
     """The operator's loop of §6.1.1: plan a grasp, close, look at the tactile image, and retry
     (up to ``n_tries`` times, static) until an active pad reports contact.
 
@@ -214,6 +214,8 @@ def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int):
       key: PRNG key; try i uses ``fold_in(key, i)``, split into plan and measurement keys.
       plan_fn: ``key -> GraspPlan`` (or a (4, 4) palm-first wrist pose).
       measure_fn: ``(key, plan) -> Measurement``.
+      first_plan: optionally, the plan of the first try (a grasp chosen beforehand, as next-best
+        touch chooses one); the later tries plan with ``plan_fn``.
 
     Returns:
       The first measurement with contact (the last try's when none had any) and the number of
@@ -222,7 +224,10 @@ def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int):
 
     def attempt(i):
         k_plan, k_meas = jax.random.split(jax.random.fold_in(key, i))
-        return measure_fn(k_meas, plan_fn(k_plan))
+        plan = plan_fn(k_plan)
+        if first_plan is not None:
+            plan = jax.tree.map(lambda a, b: jnp.where(i == 0, a, b), first_plan, plan)
+        return measure_fn(k_meas, plan)
 
     # one copy of the measurement in the program: a while loop from an empty placeholder (tries
     # 0), not a first try followed by a loop (each copy is a full closing and tactile image, and

@@ -126,3 +126,32 @@ def test_a_grasp_that_separates_two_hypotheses_gains_more_than_one_where_they_ag
     assert bool(dome_clear) and bool(flat_clear)
     assert 0.5 * np.log(2) - 1e-3 <= float(flat) <= np.log(2) + 1e-5, float(flat)
     assert float(dome) < 0.25 * float(flat), (float(dome), float(flat))
+
+
+def test_next_best_touch_never_reads_the_object_on_the_table(db45, true45):
+    """The choice from a belief of sphere and hemisphere is the same whatever the table object's
+    geometry holds: here the mug's entry of the geometry (the object on the table, no
+    hypothesis) is replaced by the cuboid's, and the chosen grasp, its gain and every
+    candidate's gain stay bit for bit. The gains are finite where a candidate is clear."""
+    from tactile_jax.exploration import InfoGainParams, cone_directions
+    from tactile_jax.runs import RunConfig, next_best_touch
+    from tactile_jax.sensing import UNDERWATER, Gripper
+    from tactile_jax.sensing.measure import init_fused
+    g = Gripper()
+    h, s, mug, cub = (db45.index(n) for n in ("hemisphere", "sphere", "mug", "cuboid"))
+    T = jnp.stack([jnp.eye(4), jnp.eye(4).at[2, 3].set(-0.02)] * 4)
+    belief = (jnp.array([h, s] * 4, jnp.int32), T, jnp.log(jnp.full(8, 1 / 8)))
+    cfg = RunConfig(strategy="info_gain", info_gain=InfoGainParams(n_candidates=4, n_hypotheses=2, plan_targets=8))
+    cloud = init_fused(jnp.zeros(3), cfg.fusion).cloud
+    swapped = jax.tree.map(lambda a: a.at[mug].set(a[cub]) if a.ndim and a.shape[0] == db45.n_objects else a, true45)
+    f = jax.jit(lambda geom: next_best_touch(jax.random.key(2), cloud, geom, g, UNDERWATER, cfg, cone_directions(),
+                                             belief, db45))
+    (plan_a, live_a, ch_a), (plan_b, live_b, ch_b) = f(true45), f(swapped)
+    assert bool(live_a) and bool(live_b)
+    np.testing.assert_array_equal(np.asarray(ch_a.gain), np.asarray(ch_b.gain))
+    np.testing.assert_array_equal(np.asarray(plan_a.T_eef), np.asarray(plan_b.T_eef))
+    assert int(ch_a.best) == int(ch_b.best)
+    assert sorted(np.asarray(ch_a.hyp_obj).tolist()) == sorted([h, s])      # copies merged: 2 hypotheses
+    gain = np.asarray(ch_a.gain)
+    assert np.isfinite(gain[np.asarray(ch_a.plans.clear)]).all()
+    assert np.isneginf(gain[~np.asarray(ch_a.plans.clear)]).all()
