@@ -69,6 +69,7 @@ WEIGHTS = {  # make test (fresh clone, 2026-12-18; the tiny experiment's include
            "tests/geometry/test_distance_field.py": 50, "tests/analysis/test_congruence.py": 41,
            "tests/geometry/test_fpfh.py": 38, "tests/estimation/test_part_fitting.py": 36,
            "tests/sensing/test_fusion.py": 32, "tests/objects/test_database.py": 28,
+           "tests/exploration/test_info_gain.py": 40,
            "tests/test_sense_cli.py": 25, "tests/reliability/test_fuzz_loader.py": 23,
            # make test-slow
            "tests/test_experiment_parts.py": 700, "tests/test_experiment_figures.py": 500,

@@ -274,8 +274,17 @@ def test_outputs_summary_and_figure(tiny_run, db45):
             if errs:
                 assert g["pose_error_mm"][step - 1] == pytest.approx(np.mean(errs))
                 assert max(errs) <= 40.0 + 1e-6                  # capped at 4 cm (§6.1.3)
+        reached = [st for st in range(1, exp.n_steps + 1) if g["rate"][st - 1] >= 0.9]
+        assert g["steps_to_90"] == (reached[0] if reached else None)
     md = (out / "summary.md").read_text()
     assert "The paper reports" in md and "| BRICPPF | pitcher | 3 |" in md
+    # two variants: the steps each needs to reach 0.9, one row per variant, as summary.json has them
+    table = md.split("Steps to 0.9 top-1 recognition")[1].split("\n\n")[1].splitlines()
+    assert table[0] == "| variant | pitcher | sphere | all |"
+    for v, line in zip(("BRICPPF", "Batch RANSAC"), table[2:4]):
+        want = [next(g for g in s["groups"] if g["variant"] == v and g["object"] == o)["steps_to_90"]
+                for o in ("pitcher", "sphere", "all")]
+        assert line == f"| {v} | " + " | ".join("—" if w is None else str(w) for w in want) + " |"
     # the answers are database names or empty (no hypothesis yet)
     assert {r["answer"] for r in rows} <= set(db45.names) | {""}
     # the npz records hold the same answers as the csv

@@ -118,9 +118,12 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
                 if threshold is not None:
                     u = rate_ci(fit > threshold, axis=0)
                     open_set.update(unknown_rate=u.value.tolist(), unknown_lo=u.lo.tolist(), unknown_hi=u.hi.tolist())
+            reached = np.nonzero(rate.value >= 0.9)[0]
             summary["groups"].append({
                 "variant": v, "object": name, "runs": len(keys),
                 "rate": rate.value.tolist(), "rate_lo": rate.lo.tolist(), "rate_hi": rate.hi.tolist(),
+                # the first step whose top-1 rate is at least 0.9 (None: not within the run)
+                "steps_to_90": int(reached[0]) + 1 if reached.size else None,
                 "pose_error_mm": pe.value.tolist(), "pose_error_lo": pe.lo.tolist(),
                 "pose_error_hi": pe.hi.tolist(), "pose_error_n": pe.n.tolist(),
                 "adds_mm": pa.value.tolist(), "adds_lo": pa.lo.tolist(), "adds_hi": pa.hi.tolist(),
@@ -187,6 +190,15 @@ def _summary_md(summary: dict, exp: dict) -> str:
         else:
             tail = " | |"
         lines.append(f"| {g['variant']} | {g['object']} | {g['runs']} | " + " | ".join(cells) + tail)
+    variants = list(dict.fromkeys(g["variant"] for g in summary["groups"]))
+    if len(variants) > 1:            # comparing settings: how soon each one recognises
+        names = list(dict.fromkeys(g["object"] for g in summary["groups"]))
+        at = {(g["variant"], g["object"]): g.get("steps_to_90") for g in summary["groups"]}
+        lines += ["", f"Steps to 0.9 top-1 recognition (— : not within {summary['n_steps']} steps).", "",
+                  "| variant | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+        for v in variants:
+            lines.append(f"| {v} | " + " | ".join("—" if at.get((v, n)) is None else str(at[(v, n)])
+                                                  for n in names) + " |")
     if any("part_rate" in g for g in summary["groups"]):
         lines += ["", "Recognition by parts: a correct part (one of the true object's, as §6.2.2 counts it; "
                   "the records' npz also holds part_top5_placed, which requires its pose too) among the "
