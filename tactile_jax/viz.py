@@ -165,6 +165,49 @@ def experiment_figure(summary: dict, path: str | Path = "figure.png") -> Path:
     return _save(fig, path, dpi=120)
 
 
+def variants_figure(summary: dict, path: str | Path = "variants.png") -> Path:
+    """Settings side by side (``experiment=active``'s strategies, or any experiment of several
+    variants): the recognition rate over all objects per variant with its 95 % interval and the
+    0.9 line, each labelled with the step it first reaches 0.9 (left), and the median wall time
+    per run-step (right)."""
+    variants = list(dict.fromkeys(g["variant"] for g in summary["groups"]))
+    pooled = {}
+    for g in summary["groups"]:      # the "all" group, or the only object's where there is one
+        if g["object"] == "all" or g["variant"] not in pooled:
+            pooled[g["variant"]] = g
+    fig, (ax_r, ax_t) = plt.subplots(1, 2, figsize=(10, 3.6), gridspec_kw={"width_ratios": [2.2, 1]})
+    colours = []
+    for v in variants:
+        g = pooled[v]
+        x = np.arange(1, len(g["rate"]) + 1)
+        reach = g.get("steps_to_90")
+        label = f"{v} (0.9 at step {reach})" if reach else f"{v} (0.9 not reached)"
+        line, = ax_r.plot(x, 100 * np.asarray(g["rate"]), marker="o", ms=3, label=label)
+        ax_r.fill_between(x, 100 * np.asarray(g["rate_lo"]), 100 * np.asarray(g["rate_hi"]),
+                          color=line.get_color(), alpha=0.12)
+        colours.append(line.get_color())
+    ax_r.axhline(90, color="0.4", lw=0.8, ls=":")
+    ax_r.set_xlabel("exploration step")
+    ax_r.set_ylabel("recognition rate, all objects (%)")
+    ax_r.set_ylim(-2, 102)
+    ax_r.grid(alpha=0.3)
+    from matplotlib.ticker import MaxNLocator
+    ax_r.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax_r.legend(fontsize=7, loc="lower right")
+    sec = [pooled[v].get("sec_per_run_step") or pooled[v].get("sec_per_run_step_incl_compile") or 0.0
+           for v in variants]
+    ax_t.bar(range(len(variants)), sec, color=colours)
+    ax_t.set_xticks(range(len(variants)), variants, fontsize=7, rotation=20)
+    ax_t.set_ylabel("s per run-step (median)")
+    ax_t.grid(alpha=0.3, axis="y")
+    title = summary.get("title") or summary.get("name", "")
+    runs = max((g["runs"] for g in summary["groups"] if g["object"] != "all"), default=0)
+    fig.suptitle(f"{title}\n{summary.get('db', '')} database, {summary.get('profile', '')} profile, "
+                 f"{runs} runs per object", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path, dpi=120)
+
+
 def descriptiveness_figure(result, path: str | Path = "figure.png") -> Path:
     """Fig. A1: one heat map per descriptor of the pairwise distances between the 19 shapes,
     each scaled by its largest distance (yellow: indistinguishable, red: far apart)."""

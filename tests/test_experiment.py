@@ -257,7 +257,8 @@ def test_a_stopped_experiment_resumes_without_redoing_runs(tiny_run):
 
 def test_outputs_summary_and_figure(tiny_run, db45):
     exp, out, _, _ = tiny_run
-    for name in ("experiment.json", "runs.csv", "summary.json", "summary.md", "figure.png", "figure.pdf"):
+    for name in ("experiment.json", "runs.csv", "summary.json", "summary.md", "figure.png", "figure.pdf",
+                 "variants.png"):                          # two variants: side by side too
         assert (out / name).stat().st_size > 0, name
     s = json.loads((out / "summary.json").read_text())
     rows = records_table(out / "runs.csv")

@@ -140,6 +140,9 @@ def summarise(out_dir: str | os.PathLike, plot: bool = True) -> dict:
         if summary["confusion"]:
             from ..viz import confusion_figure
             confusion_figure(summary, out / "confusion.png")
+        if len({g["variant"] for g in summary["groups"]}) > 1:
+            from ..viz import variants_figure
+            variants_figure(summary, out / "variants.png")
         if any("part_rate" in g for g in summary["groups"]):
             from ..viz import parts_figure
             parts_figure(summary, out / "parts_figure.png")
