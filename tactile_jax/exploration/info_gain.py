@@ -35,6 +35,7 @@ from ..config import param_tree, replace_traced, static_field
 from ..estimation.likelihood import contact_error, free_error
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
+from ..objects.scanner import check_positive_fields
 from ..sensing.measure import measure
 from .surface_grasp import GraspPlan, cone_pad_grasp, random_pad_grasp
 
@@ -168,10 +169,9 @@ class InfoGainParams:
     tol_rot: float = 0.1
 
     def __post_init__(self):
-        for name in ("n_candidates", "n_hypotheses", "plan_targets"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"exploration.info_gain.{name}: a count ≥ 1, got {v!r}")
+        check_positive_fields(self, skip=("d_free",))       # counts ≥ 1, thresholds and scale > 0
+        if not (isinstance(self.d_free, (int, float)) and self.d_free >= 0):
+            raise ValueError(f"d_free: expected a number ≥ 0 (0: untouched pads say nothing), got {self.d_free!r}")
 
 
 class InfoGainChoice(NamedTuple):

@@ -155,3 +155,16 @@ def test_next_best_touch_never_reads_the_object_on_the_table(db45, true45):
     gain = np.asarray(ch_a.gain)
     assert np.isfinite(gain[np.asarray(ch_a.plans.clear)]).all()
     assert np.isneginf(gain[~np.asarray(ch_a.plans.clear)]).all()
+
+
+def test_bad_settings_name_their_field():
+    import pytest
+    from tactile_jax.config import ConfigError, from_dict
+    from tactile_jax.exploration import InfoGainParams
+    from tactile_jax.runs import RunConfig
+    for bad, field in (({"n_candidates": 0}, "n_candidates"), ({"scale": -1.0}, "scale"),
+                       ({"d_free": -0.1}, "d_free"), ({"n_hypotheses": 2.5}, "n_hypotheses")):
+        with pytest.raises(ConfigError, match=f"exploration.info_gain.{field}"):
+            from_dict(InfoGainParams, bad, "exploration.info_gain")
+    with pytest.raises(ValueError, match="estimator=bricppf"):
+        RunConfig(strategy="info_gain", estimator="batch_ransac")
