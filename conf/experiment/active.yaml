@@ -21,7 +21,7 @@ experiment:
     - label: info_gain
       exploration:
         strategy: info_gain
-        info_gain: {n_candidates: 16, n_hypotheses: 8, plan_targets: 16, d_contact: 0.005,
+        info_gain: {n_candidates: 16, n_hypotheses: 8, plan_targets: 16, score_batch: 4, d_contact: 0.005,
                     d_free: 0.005, scale: 1.0, tol_pos: 0.003, tol_rot: 0.1}
   paper:
     - "Fig. 17 (ground, 45 objects, random grasps): 80-100 % recognition after 5-7 exploration steps."

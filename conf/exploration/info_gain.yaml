@@ -7,6 +7,7 @@ info_gain:
   n_candidates: 16     # K candidate pad-first grasps a step: half random surface targets, half the widest cone
   n_hypotheses: 8      # M distinct hypotheses of the particles they are tried against
   plan_targets: 16     # surface targets a candidate's planner tries for a clear hand
+  score_batch: 4       # candidates simulated at once (memory grows with score_batch x n_hypotheses)
   d_contact: 0.005     # eq. 5's threshold (m) for a predicted contact (the sensor's scale)
   d_free: 0.005        # eq. 9's threshold (m) for a predicted untouched pad's sensel
   scale: 1.0           # weight of the predicted log-likelihood

@@ -148,7 +148,8 @@ class InfoGainParams:
     """Next-best touch (``exploration.info_gain``). Static: n_candidates (K candidate grasps a
     step, half from random surface targets and half from the widest cone, each planned on one of
     the hypotheses' models in turn), n_hypotheses (M distinct hypotheses they are tried
-    against), plan_targets (surface targets a candidate's planner tries for a clear hand).
+    against), plan_targets (surface targets a candidate's planner tries for a clear hand),
+    score_batch (candidates simulated at once: memory grows with score_batch · M).
     Traced: d_contact (m, eq. 5's threshold for a predicted contact), d_free (m, eq. 9's for a
     predicted untouched sensel), scale (the predicted log-likelihood's weight: how sharply one
     grasp is believed to update the weights), tol_pos (m) and tol_rot (rad), within which two
@@ -162,6 +163,7 @@ class InfoGainParams:
     n_candidates: int = static_field(16)
     n_hypotheses: int = static_field(8)
     plan_targets: int = static_field(16)
+    score_batch: int = static_field(4)
     d_contact: float = 0.005
     d_free: float = 0.005
     scale: float = 1.0
@@ -258,7 +260,10 @@ def info_gain_pad_grasp(key: jax.Array, gripper, model, field, belief, cloud, di
     plans = jax.vmap(plan_random)(keys[:k_rand], jnp.arange(k_rand))
     if k_cone:
         plans = _stack(plans, jax.vmap(plan_cone)(keys[k_rand:], jnp.arange(k_cone)))
-    gain = jax.vmap(lambda pl: plan_gain(pl, gripper, model, field, obj_h, T_h, lw_h, profile, params))(plans)
+    # candidates scored score_batch at a time: a vmap over all K held K · M simulated grasps per
+    # run at once (16 · 8 = 128; 24 runs of them ran a 24 GB CPU machine out of memory)
+    gain = jax.lax.map(lambda pl: plan_gain(pl, gripper, model, field, obj_h, T_h, lw_h, profile, params),
+                       plans, batch_size=params.score_batch)
     gain = jnp.where(plans.clear, gain, -jnp.inf)                # not executable: scores nothing
     best = jnp.argmax(gain)
     return InfoGainChoice(plans, gain, best, obj_h, T_h, lw_h)
