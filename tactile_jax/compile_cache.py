@@ -92,6 +92,18 @@ def _source_hash() -> str:
     return _SOURCE_HASH[0]
 
 
+def _export_platform(leaves) -> str:
+    """The platform name jax.export lowers for, for the arguments' device. A device reports
+    ``"gpu"`` for CUDA and ROCm alike, while an exported program must name ``"cuda"`` or
+    ``"rocm"``: a program exported for ``"gpu"`` refuses to run on a CUDA device."""
+    import jax
+    platform = next(iter(leaves[0].devices())).platform if leaves and hasattr(leaves[0], "devices") \
+        else jax.default_backend()
+    if platform == jax.default_backend():
+        return jax.export.default_export_platform()
+    return {"gpu": "cuda"}.get(platform, platform)
+
+
 def _trace_fingerprint(name: str, static: Any, in_tree, avals, platform: str) -> str:
     """What a trace depends on: the package's files, the versions of the libraries that run at
     trace time (jax, jaxlib, numpy, scipy, mujoco: the gripper's kinematics is read from the
@@ -152,8 +164,7 @@ class ExportedProgram:
     def _program(self, leaves, in_tree):
         import jax
         folder = (Path(self.folder) if self.folder is not None else exported_dir()) if self.on_disk else None
-        platform = next(iter(leaves[0].devices())).platform if hasattr(leaves[0], "devices") else \
-            jax.default_backend()
+        platform = _export_platform(leaves)
         out_tree: list = [None]
 
         def flat(*xs):

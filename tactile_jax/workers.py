@@ -12,6 +12,7 @@ compilation cache shares them between processes), so a few objects are faster bu
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -51,8 +52,29 @@ def mesh_received(m):
 
 
 def _cpu_only() -> None:
-    # before the worker's first JAX call (the module imports do not start a backend)
+    # before the worker's first JAX call (the module imports do not start a backend). The
+    # environment variable alone is too late: unpickling this initializer imports jax, which
+    # reads JAX_PLATFORMS at import, so on a GPU machine every worker took the GPU (and the
+    # sixteen workers of a build ran out of its memory). The config update still applies, as no
+    # backend has started yet; the parent also sets the variable for the processes it spawns.
     os.environ["JAX_PLATFORMS"] = "cpu"
+    import jax
+    jax.config.update("jax_platforms", "cpu")
+
+
+@contextlib.contextmanager
+def _cpu_environment():
+    # spawned workers start with JAX_PLATFORMS=cpu (this process's jax read its own at import,
+    # so the change does not move it); restored afterwards
+    before = os.environ.get("JAX_PLATFORMS")
+    os.environ["JAX_PLATFORMS"] = "cpu"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("JAX_PLATFORMS", None)
+        else:
+            os.environ["JAX_PLATFORMS"] = before
 
 
 def map_objects(fn: Callable[[Any], Any], items: Sequence[Any], names: Sequence[str], jobs: int = 1,
@@ -80,7 +102,8 @@ def map_objects(fn: Callable[[Any], Any], items: Sequence[Any], names: Sequence[
         import multiprocessing as mp
         from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
         from concurrent.futures.process import BrokenProcessPool
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_cpu_only) as pool:
+        with _cpu_environment(), \
+                ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_cpu_only) as pool:
             futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
             pending = set(futures)
             while pending:

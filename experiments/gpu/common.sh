@@ -6,6 +6,7 @@ set -uo pipefail
 : "${OUT:?set OUT to a folder for the results}"
 pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true
 export PYTHONPATH=/tmp/site:$PWD TACTILE_JAX_CACHE=/tmp/tjc PYTHONUNBUFFERED=1
+python3 -c "import tactile_jax" > "$OUT/import.log" 2>&1 || { echo "tactile_jax does not import (see import.log): carry every wheel"; exit 1; }
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/card.txt"
 stamp() { echo "$1: $(( $(date +%s) - $2 )) s" | tee -a "$OUT/timings.txt"; }
 run_figure() {  # name, time limit (s), overrides...: one experiment with its own limit, so what
