@@ -1,7 +1,7 @@
 # Sourced by the device scripts of this folder, from the repository root on the offline GPU
 # machine: installs the carried ./wheels, sets the caches, records the card in $OUT/card.txt,
 # defines stamp NAME T0 (appends the seconds since T0 to $OUT/timings.txt) and run_figure, and
-# builds paper45.
+# builds the database $DB (default paper45).
 set -uo pipefail
 : "${OUT:?set OUT to a folder for the results}"
 pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true
@@ -17,4 +17,8 @@ run_figure() {  # name, time limit (s), overrides...: one experiment with its ow
   stamp "$name (rc $?)" $t0
   rm -rf "$OUT/$name/records" "$OUT/$name/.hydra"
 }
-t0=$(date +%s); python3 -m tactile_jax.db build --objects paper45 --jobs 0 -q > "$OUT/db.log" 2>&1; stamp "db build paper45" $t0
+# DB: the database built first (paper45 unless set; "none" builds nothing)
+if [ "${DB:-paper45}" != none ]; then
+  t0=$(date +%s); python3 -m tactile_jax.db build --objects "${DB:-paper45}" --jobs 0 -q > "$OUT/db.log" 2>&1
+  stamp "db build ${DB:-paper45}" $t0
+fi
