@@ -122,18 +122,17 @@ def observe(key: jax.Array, fused, geom, gripper, profile, obj: jax.Array, T_wor
                                   profile.lead_pad, config.s_obj_max)
         return random_pad_grasp(kp, gripper, geom, obj, T_world_obj, profile.lead_pad)
 
-    first = None
+    first, live = None, True
     if config.strategy == "info_gain":
         if belief is None or db is None:
             raise ValueError("observe: strategy info_gain needs the filter's belief and the database")
         k_s, k_ig = jax.random.split(k_s)
-        chosen, live, _ = next_best_touch(k_ig, fused.cloud, geom, gripper, profile, config, dirs, belief, db)
-        fallback = plan(jax.random.fold_in(k_ig, 1))
-        first = jax.tree.map(lambda a, b: jnp.where(live, a, b), chosen, fallback)
+        # without a live hypothesis (the first step) the first try is a random pad-first grasp
+        first, live, _ = next_best_touch(k_ig, fused.cloud, geom, gripper, profile, config, dirs, belief, db)
 
     m, _ = steer_until_contact(k_s, plan, lambda km, pl: measure(km, gripper, geom, profile, obj,
                                                                  T_world_obj, pl, config.fusion),
-                               config.tries, first_plan=first)
+                               config.tries, first_plan=first, first_ok=live)
     fused = fuse(fused, m, gripper, config.fusion)
     free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, config.bricppf.res_free,
                                    config.fusion.occ_res)

@@ -71,10 +71,11 @@ WEIGHTS = {  # make test (fresh clone, 2026-12-18; the tiny experiment's include
            "tests/sensing/test_fusion.py": 32, "tests/objects/test_database.py": 28,
            "tests/exploration/test_info_gain.py": 40,
            "tests/test_sense_cli.py": 25, "tests/reliability/test_fuzz_loader.py": 23,
-           # make test-slow
-           "tests/test_experiment_parts.py": 700, "tests/test_experiment_figures.py": 500,
-           "tests/test_experiment_fig13.py": 350, "tests/sensing/test_sensing_all_objects.py": 240,
-           "tests/test_experiment_shard.py": 110, "tests/test_experiment_mixed.py": 75}
+           # make test-slow (fresh clone, 2026-12-21, after the figure tests went to one run per object,
+           # Fig. 13 to cases a and d, the parts figure to Fig. 19 on two objects; figures incl. db45)
+           "tests/test_experiment_figures.py": 500, "tests/test_experiment_parts.py": 260,
+           "tests/sensing/test_sensing_all_objects.py": 240, "tests/test_experiment_shard.py": 240,
+           "tests/test_experiment_fig13.py": 160, "tests/test_experiment_mixed.py": 110}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,6 +1,7 @@
 """Every paper figure command at ``scale=small`` (Figs. 14-18 in process, Fig. A1 through the CLI;
 Fig. 13, the longest, in test_experiment_fig13.py so that the two pytest workers share the load)."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -53,8 +54,18 @@ def check_paper_table(fig, exp, out):
     assert all(r[0] == fig and f"{exp.n_runs} runs × {exp.n_steps} steps" in r[2] for r in rows)
 
 
-def check_figure_at_small_scale(fig, db45, cache_dir, tmp_path):
-    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
+#: The figure tests run one run per object in chunks of one: the command end to end, every variant
+#: and object, at half the small scale's run time (Batch RANSAC's case d, 100,000 samples, runs
+#: about 35 s per run on two cores). All of them use it, so they still share programs: Figs. 15
+#: and 17 reuse Fig. 14's BRICPPF program, Fig. 18 Fig. 16's, Fig. 13's case d Fig. 14's.
+ONE_RUN = ("experiment.n_runs=1", "experiment.chunk=1")
+
+
+def check_figure_at_small_scale(fig, db45, cache_dir, tmp_path, select=None):
+    """``select``: the labels of the variants to run (all when None)."""
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", *ONE_RUN))
+    if select is not None:
+        exp = dataclasses.replace(exp, variants=tuple(v for v in exp.variants if v.label in select))
     db = db45 if exp.db == "paper45" else tj.load_database(exp.db, out=cache_dir, progress=False)
     tj.run_experiment(exp, tmp_path, db=db, progress=False)
     s = json.loads((tmp_path / "summary.json").read_text())

@@ -1,7 +1,6 @@
 """Figs. 19 and 20 (recognition by parts, §5) at ``scale=small``: the 20-object edge database and
-its part database are built (24 scan steps per object at this scale), then each figure command
-writes its records, summary, tables and figures. In a module of its own so that pytest-xdist
-(``--dist loadfile``) runs both on one worker, which builds the two databases once."""
+its part database are built (24 scan steps per object at this scale), then Fig. 19's command
+writes its records, summary, tables and figures; Fig. 20's composition is checked against it."""
 
 import json
 
@@ -19,14 +18,25 @@ def edges20(cache_dir):
     return tj.load_database("edges20", out=cache_dir, progress=False)
 
 
+def test_fig20_composes_as_fig19_does():
+    """Fig. 20 is Fig. 19's command on other objects (the same database, part database, sensing,
+    exploration and estimator), so the run below of Fig. 19 covers its path; what differs is
+    checked here without a run."""
+    f19, f20 = (tj.experiment_from_config(composed(f"experiment={f}", "scale=small")) for f in ("fig19", "fig20"))
+    assert f20.objects == ("pitcher", "teapot", "martini_glass") and f20.by_parts and f20.db == "edges20"
+    assert (f20.profile, f20.parts_scan, f20.variants) == (f19.profile, f19.parts_scan, f19.variants)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("fig", ["fig19", "fig20"])
-def test_parts_figures_at_small_scale(fig, edges20, cache_dir, tmp_path, monkeypatch):
+def test_parts_figure_at_small_scale(edges20, cache_dir, tmp_path, monkeypatch):
+    fig = "fig19"
     # the part database is cached next to the object database, in the session's cache
     monkeypatch.setenv("TACTILE_JAX_CACHE", str(cache_dir))
-    # one run per object: the figure command end to end at half the small scale's run time (the
-    # parts runs are run-bound on 2 cores, about 6 s per run-step)
-    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", "experiment.n_runs=1"))
+    # one run of two of its objects: the figure command end to end (the scan of all 20 objects,
+    # the runs, every summary table and figure) at a third of the run time of all four (the
+    # parts runs are run-bound on 2 cores, about 8 s per run-step)
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", "experiment.n_runs=1",
+                                             "experiment.objects=[cube_8cm,l_bracket]"))
     assert exp.by_parts and exp.db == "edges20" and exp.parts_scan.n_steps == 24
     tj.run_experiment(exp, tmp_path, db=edges20, progress=False)
 

@@ -31,7 +31,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..config import param_tree, replace_traced, static_field
+from ..config import param_tree, static_field
 from ..estimation.likelihood import contact_error, free_error
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
@@ -198,7 +198,7 @@ def plan_gain(plan: GraspPlan, gripper, model, field, hyp_obj: jax.Array, hyp_T:
     """() expected information gain of one grasp plan over the hypotheses (obj (M,) with −1 in
     empty slots, T_world_obj (M, 4, 4), log_w (M,)): the grasp simulated, noise off, on each
     hypothesis's model (steps 2-4 of the module docstring)."""
-    quiet = replace_traced(profile, signal_noise=0.0, sigma_sensel=0.0, eef_sigma_pos=0.0, eef_sigma_rot=0.0)
+    quiet = profile.noiseless()
     active = jnp.repeat(jnp.asarray(profile.active, bool), gripper.pad.n_sensels)
 
     def predict(o, T):

@@ -206,7 +206,7 @@ def cone_pad_grasp(key: jax.Array, gripper: Gripper, geom: TrueGeometry, obj: ja
     return plan_pad_grasp(k_plan, gripper, geom, obj, T_world_obj, p, facing, lead_pad, **kwargs)
 
 
-def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int, first_plan=None):
+def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int, first_plan=None, first_ok=True):
     """The operator's loop of §6.1.1: plan a grasp, close, look at the tactile image, and retry
     (up to ``n_tries`` times, static) until an active pad reports contact.
 
@@ -215,7 +215,9 @@ def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int, first
       plan_fn: ``key -> GraspPlan`` (or a (4, 4) palm-first wrist pose).
       measure_fn: ``(key, plan) -> Measurement``.
       first_plan: optionally, the plan of the first try (a grasp chosen beforehand, as next-best
-        touch chooses one); the later tries plan with ``plan_fn``.
+        touch chooses one); the later tries plan with ``plan_fn``. first_ok: () bool, whether
+        ``first_plan`` is usable; where it is not, the first try plans with ``plan_fn`` too (no
+        second planner in the program for the fallback).
 
     Returns:
       The first measurement with contact (the last try's when none had any) and the number of
@@ -226,7 +228,8 @@ def steer_until_contact(key: jax.Array, plan_fn, measure_fn, n_tries: int, first
         k_plan, k_meas = jax.random.split(jax.random.fold_in(key, i))
         plan = plan_fn(k_plan)
         if first_plan is not None:
-            plan = jax.tree.map(lambda a, b: jnp.where(i == 0, a, b), first_plan, plan)
+            use = (i == 0) & first_ok
+            plan = jax.tree.map(lambda a, b: jnp.where(use, a, b), first_plan, plan)
         return measure_fn(k_meas, plan)
 
     # one copy of the measurement in the program: a while loop from an empty placeholder (tries

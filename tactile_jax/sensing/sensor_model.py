@@ -26,13 +26,13 @@ measured wrist pose and joint angles.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..config import ConfigError, label_field, param_tree, traced_field
+from ..config import ConfigError, label_field, param_tree, replace_traced, traced_field
 
 
 
@@ -92,8 +92,9 @@ class SensorProfile:
         return tuple(i for i, a in enumerate(self.active) if a)
 
     def noiseless(self) -> "SensorProfile":
-        """The same profile with every noise source off (for tests and ground truth)."""
-        return replace(self, signal_noise=0.0, sigma_sensel=0.0, eef_sigma_pos=0.0, eef_sigma_rot=0.0)
+        """The same profile with every noise source off (for tests, ground truth and a planner's
+        predictions). Works on a traced profile too, inside a program (zeros need no check)."""
+        return replace_traced(self, signal_noise=0.0, sigma_sensel=0.0, eef_sigma_pos=0.0, eef_sigma_rot=0.0)
 
 
 #: In air with the light gripper on a Mitsubishi PA10 (§6.1.2): all six pads, air-filled foam,

@@ -70,6 +70,24 @@ def test_steer_until_contact_keeps_the_first_success():
     assert float(m.u) == us[first]
 
 
+def test_steer_until_contact_first_plan_and_its_fallback():
+    """A first plan is the first try's where usable (``first_ok``); where not, the first try
+    plans with ``plan_fn`` exactly as without a first plan; later tries always use ``plan_fn``."""
+    plan_fn = lambda k: jax.random.uniform(k)
+    meas = lambda k, u: _Meas(jnp.array([u > 0.7, False]), u)
+    key = jax.random.key(4)
+    f = jax.jit(lambda k, p, ok: steer_until_contact(k, plan_fn, meas, 6, first_plan=p, first_ok=ok))
+    m, tries = f(key, jnp.float32(0.95), True)
+    assert (int(tries), float(m.u)) == (1, np.float32(0.95))
+    m_off, t_off = f(key, jnp.float32(0.95), False)
+    m_none, t_none = jax.jit(lambda k: steer_until_contact(k, plan_fn, meas, 6))(key)
+    assert (int(t_off), float(m_off.u)) == (int(t_none), float(m_none.u))
+    m_low, t_low = f(key, jnp.float32(0.1), True)            # a first plan without contact: retried
+    us = [float(jax.random.uniform(jax.random.split(jax.random.fold_in(key, i))[0])) for i in range(6)]
+    later = next((i for i, u in enumerate(us) if u > 0.7 and i > 0), 5)
+    assert int(t_low) == later + 1 and float(m_low.u) == us[later]
+
+
 def test_steer_until_contact_vmapped_equals_single_calls():
     """Under vmap the loop runs until every run has contact; each run still keeps its own first
     success, or its last try when none touched (threshold 0.9: some runs never touch in 3 tries)."""
