@@ -15,6 +15,7 @@ SMALL = BRICPPFParams(n_particles=12, ransac=RansacParams(n_triplets=8, n_regist
                       eval_contacts=256, icp_iter=6)
 
 
+@pytest.mark.slow      # a whole-run program of its own (75 s of make test's 15 minutes): make test-slow
 @pytest.mark.parametrize("estimator,strategy", [("bricppf", "cone")])
 def test_runs_are_finite_grow_their_cloud_and_compile_once(db45, true45, rng, estimator, strategy):
     """The widest-cone strategy end to end (no experiment uses it). Random grasps with both

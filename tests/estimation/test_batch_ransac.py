@@ -111,6 +111,7 @@ def test_triplets_respect_spacing_and_mask(rng):
     assert not bool(none)
 
 
+@pytest.mark.slow      # an acceptance check, run-bound (53 s of make test's 15 minutes): make test-slow
 def test_batch_ransac_recognises_noise_free_partial_clouds(db45, rng):
     """≥ 30 % of the surface, noise free: the best hypothesis is the right object at ADD < 5 mm,
     or ADD-S < 5 mm for an object with a rotational symmetry (a CPU-sized version of the
