@@ -1,8 +1,11 @@
 import csv
 
+import pytest
+
 from tactile_jax import sense
 
 
+@pytest.mark.slow      # a CLI process that compiles its grasp program, 27 s of make test's 15 minutes: make test-slow
 def test_sense_cli_writes_pictures_and_table(db45, cache_dir, tmp_path):
     out = tmp_path / "sense"
     rc = sense.main(["--cache", str(cache_dir), "--object", "cube_6cm", "--profile", "underwater", "--strategy", "cone",

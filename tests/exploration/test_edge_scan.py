@@ -168,6 +168,7 @@ def test_segment_regions_against_ckdtree(scanned):
         np.testing.assert_array_equal(np.asarray(masks[g]), (d < SMALL_REC.region_radius) & cm_np)
 
 
+@pytest.mark.slow      # two parts-step programs, 68 s of make test's 15 minutes (the whole parts run stays there): make test-slow
 def test_parts_step_recognises_the_scanned_object(db45, scanned, part_db):
     """The L-bracket's own scan clouds (object at the origin) matched against the parts of the
     cube and the L-bracket: part fitting names the L-bracket, nothing is NaN, and the slots keep

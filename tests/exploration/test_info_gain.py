@@ -4,6 +4,7 @@ against brute-force NumPy."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 from scipy.special import logsumexp
 
@@ -128,6 +129,7 @@ def test_a_grasp_that_separates_two_hypotheses_gains_more_than_one_where_they_ag
     assert float(dome) < 0.25 * float(flat), (float(dome), float(flat))
 
 
+@pytest.mark.slow      # a next-best-touch program of its own, 35 s of make test's 15 minutes: make test-slow
 def test_next_best_touch_never_reads_the_object_on_the_table(db45, true45):
     """The choice from a belief of sphere and hemisphere is the same whatever the table object's
     geometry holds: here the mug's entry of the geometry (the object on the table, no
@@ -158,7 +160,6 @@ def test_next_best_touch_never_reads_the_object_on_the_table(db45, true45):
 
 
 def test_bad_settings_name_their_field():
-    import pytest
     from tactile_jax.config import ConfigError, from_dict
     from tactile_jax.exploration import InfoGainParams
     from tactile_jax.runs import RunConfig
