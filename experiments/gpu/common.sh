@@ -18,7 +18,8 @@ run_figure() {  # name, time limit (s), overrides...: one experiment with its ow
   rm -rf "$OUT/$name/records" "$OUT/$name/.hydra"
 }
 # DB: the database built first (paper45 unless set; "none" builds nothing)
-if [ "${DB:-paper45}" != none ]; then
-  t0=$(date +%s); python3 -m tactile_jax.db build --objects "${DB:-paper45}" --jobs 0 -q > "$OUT/db.log" 2>&1
-  stamp "db build ${DB:-paper45}" $t0
+DB=${DB:-paper45}
+if [ "$DB" != none ]; then
+  t0=$(date +%s); python3 -m tactile_jax.db build --objects "$DB" --jobs 0 -q > "$OUT/db.log" 2>&1
+  stamp "db build $DB" $t0
 fi

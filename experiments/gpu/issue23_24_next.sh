@@ -11,7 +11,7 @@
 # 4. Fig. 14 (BRICPPF vs Batch RANSAC case d) and Fig. 13 without the ICP polish: issue 23 point 4.
 source experiments/gpu/common.sh
 [ "${T_UW6:-150}" != 0 ] && run_figure underwater6 ${T_UW6:-150} experiment=underwater6 scale=paper free_space=certified experiment.chunk=60
-[ "${T_19:-200}" != 0 ] && { python3 -m tactile_jax.db build --objects edges20 -q >> "$OUT/db.log" 2>&1
+[ "${T_19:-200}" != 0 ] && { python3 -m tactile_jax.db build --objects edges20 --jobs 0 -q >> "$OUT/db.log" 2>&1
   run_figure fig19 ${T_19:-200} experiment=fig19 scale=paper experiment.n_runs=20 experiment.chunk=20; }
 [ "${T_18:-100}" != 0 ] && run_figure fig18_certified ${T_18:-100} experiment=fig18 scale=paper free_space=certified experiment.chunk=60
 [ "${T_14:-0}" != 0 ] && run_figure fig14 ${T_14} experiment=fig14 scale=paper
