@@ -38,6 +38,16 @@ stage's namespace (``tj.geometry``, ``tj.objects``, ``tj.sensing``, ``tj.explora
 ``tj.estimation``, ``tj.analysis``, ``tj.metrics``, ``tj.config``, ``tj.files``).
 """
 
+import jax as _jax
+
+# Full float32 in every matmul. JAX's GPU default computes float32 dot products in TensorFloat32
+# (10-bit mantissas), in which a pose product moves a point 0.3-0.6 m out by up to a millimetre
+# and stage 3 of Batch RANSAC ranks features by a difference of large dot products
+# (experiments/precision_check.py, experiments/results/precision.md). A precision the user has chosen (jax.config, or the
+# JAX_DEFAULT_MATMUL_PRECISION variable) is left as it is. On a CPU this changes nothing.
+if _jax.config.jax_default_matmul_precision is None:
+    _jax.config.update("jax_default_matmul_precision", "highest")
+
 from . import config, files, geometry, metrics, objects, sensing, exploration, estimation, analysis
 from . import experiment, runs   # viz (matplotlib): import tactile_jax.viz
 from .objects import (S_OBJ_MAX, SUBSETS, DatabaseParams, LoadOptions, MeshLoadError, ObjectDatabase,
