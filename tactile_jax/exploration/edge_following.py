@@ -267,8 +267,10 @@ def merge_edges(state: EdgeState, e: PadEdges, params: FollowParams) -> tuple[Ed
     dest = _append(state.points, e.points, take, ~stored)
     points = state.points.at[dest].set(e.points, mode="drop")
     label = label.at[dest].set(lab, mode="drop")
-    # new end points
-    dest_e = _append(state.ends, e.ends, e.end_mask, state.end_label < 0)
+    # new end points, in empty slots or in those of ends already explored: nothing reads a closed
+    # end again, and without reuse a long scan fills the max_ends slots (128 after about 60
+    # steps on a cube) and drops every later image's ends, so it only jumps from then on
+    dest_e = _append(state.ends, e.ends, e.end_mask, (state.end_label < 0) | ~state.end_open)
     ends = state.ends.at[dest_e].set(e.ends, mode="drop")
     end_dir = state.end_dir.at[dest_e].set(e.end_dir, mode="drop")
     end_open = state.end_open.at[dest_e].set(True, mode="drop")
