@@ -27,7 +27,7 @@ from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, stee
 from .exploration.edge_following import FollowParams, follow_step, init_follow
 from .exploration.info_gain import InfoGainParams, info_gain_pad_grasp
 from .exploration.edge_scan import (PartScanParams, ScanState, command_jump, finish_jump, jump_pose, needs_jump,
-                                    part_jump)
+                                    part_jump, sweep_instead)
 from .geometry.se3 import check_pose, inverse
 from .metrics import part_recognition_metrics
 from .sensing.edge_segments import split_at_corners
@@ -280,7 +280,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     # the first press: from a random direction towards the workspace centre (the object's place)
     R, t = jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
     st0 = command_jump(st0, jnp.array(True), R, t, sp.s_obj_max)
-    carry0 = (ScanState(st0, cloud0, jnp.int32(0)), init_slots(rp, P))
+    carry0 = (ScanState(st0, cloud0, jnp.int32(0), jnp.int32(0)), init_slots(rp, P))
 
     def body(carry, k):
         s, slots = carry
@@ -297,7 +297,9 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         slot_edge = jnp.where(slots.label >= 0, st.label[jnp.maximum(slots.label, 0)], -1)
         on_current = (slot_edge == st.current) & (st.current >= 0)
         done_region = config.explore_recognised & jnp.any(pi.recognised & on_current)
-        jump = needs_jump(s.edges, st, info.contact) | done_region
+        st, jump, sweeps = sweep_instead(needs_jump(s.edges, st, info.contact), info.contact,
+                                         jnp.any(info.edges.mask), s.sweeps, st, sp)
+        jump = jump | done_region
         # where to: the best hypothesis's part farthest from every contact, else the widest cone
         R_j, t_j = part_jump(k_j, st, cloud, T_world_obj, dirs, sp, pi.obj, pi.T_world_obj,
                              part_db.part_object, part_db.T_obj_part, rp.region_radius,
@@ -318,7 +320,7 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
             cloud.points, part_db.part_object, part_db.T_obj_part, pdb.coarse_points, pdb.coarse_mask, rp.fitting)
         out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, top5_placed,
                 explored, jnp.sum(pi.region_valid))
-        return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), slots), out_
+        return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32), jnp.where(jump, 0, sweeps)), slots), out_
 
     keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(config.n_steps))
     _, out = jax.lax.scan(body, carry0, keys)

@@ -24,10 +24,14 @@ def cone_directions(n: int = 512) -> jax.Array:
     return jnp.asarray(fibonacci_sphere(n), jnp.float32)
 
 
-def widest_cone(cloud: ContactCloud, directions: jax.Array):
+def widest_cone(cloud: ContactCloud, directions: jax.Array, key: jax.Array | None = None, tie=None):
     """Axis (3,), half-angle () and vertex (3,) of the widest point-free cone of the cloud.
 
     With fewer than one point the half-angle is π and the axis is the first direction.
+    ``key`` and ``tie`` (rad, may be traced): the axis is drawn uniformly among the directions
+    whose cone is within ``tie`` of the widest, instead of the widest itself (both None: the
+    widest). A flat cloud (one face of a box) has two equally wide cones, one on each side, and
+    the plain rule takes the same one every time, however often it has led back to that face.
     """
     m = cloud.mask
     w = cloud.count
@@ -39,14 +43,21 @@ def widest_cone(cloud: ContactCloud, directions: jax.Array):
     cos = jnp.where(ok[None, :], directions @ v.T, -1.0)          # (M, C)
     closest = jnp.max(cos, axis=1)
     best = jnp.argmin(closest)
+    if key is not None:
+        half = jnp.arccos(jnp.clip(closest, -1.0, 1.0))
+        near = half >= half[best] - tie
+        best = jax.random.categorical(key, jnp.where(near, 0.0, -jnp.inf))
     return directions[best], jnp.arccos(jnp.clip(closest[best], -1.0, 1.0)), vertex
 
 
 def cone_target(key: jax.Array, cloud: ContactCloud, directions: jax.Array,
-                fallback_centre: jax.Array) -> tuple[jax.Array, jax.Array]:
+                fallback_centre: jax.Array, tie=None) -> tuple[jax.Array, jax.Array]:
     """The next exploration axis (3,) and the point it leaves from (3,): the widest cone's axis
-    and vertex, or a random direction (``key``) towards ``fallback_centre`` while the cloud is empty."""
-    axis, _, vertex = widest_cone(cloud, directions)
+    and vertex, or a random direction (``key``) towards ``fallback_centre`` while the cloud is
+    empty. ``tie`` (rad): draw the axis among the cones within ``tie`` of the widest
+    (:func:`widest_cone`); None takes the widest."""
+    k_tie = None if tie is None else jax.random.fold_in(key, 1)
+    axis, _, vertex = widest_cone(cloud, directions, k_tie, tie)
     empty = ~jnp.any(cloud.mask)
     d = jax.random.normal(key, (3,))
     axis = jnp.where(empty, d / jnp.linalg.norm(d), axis)

@@ -50,8 +50,21 @@ class PartScanParams:
       its part. min_edge_points: a label with fewer edge points is noise, not a part.
     s_obj_max: the largest object size (jumps start this far out along the cone's axis).
     n_directions: candidate cone axes. cloud_res, cloud_capacity: the scan's contact cloud.
+    follow: edge following; the scan keeps 4,096 edge points (a run, 2,048): with the jumps
+      below, half of edges20's objects filled 2,048 in 300 steps and dropped every later point.
     split: how cumulative edges are split at corners into the edges of parts
       (:mod:`tactile_jax.sensing.edge_segments`); a recognition run splits its own edges the same way.
+    max_sweeps, sweep_step: a press that touched but saw no edge in its image (a face, after a
+      jump) is followed by up to ``max_sweeps`` presses each ``sweep_step`` further along the
+      pad's short axis, before the next jump (:func:`sweep_instead`; 0 sweeps: the paper's jump
+      at once). The paper jumps whenever no open end point is left; with the widest-cone jump
+      aimed at the least explored direction, which on a box is a face's middle, nearly every
+      jump of a long scan then landed on a face and jumped again (a 6 cm cube: 283 of 300 scan
+      steps were jumps, and 0.35 of its edges were found).
+    jump_tie: a cone jump's axis is drawn among the cones within this angle (rad) of the widest
+      (:func:`~tactile_jax.exploration.cone.widest_cone`). The widest alone sent a 6 cm cube's
+      scan back to the one face it had explored at every jump after its 17th step: the cloud
+      was that face, whose two sides are equally wide cones.
     """
 
     n_steps: int = 300
@@ -61,14 +74,21 @@ class PartScanParams:
     n_directions: int = 256
     cloud_res: float = 0.004
     cloud_capacity: int = 4096
-    follow: FollowParams = field(default_factory=FollowParams)
+    follow: FollowParams = field(default_factory=lambda: FollowParams(capacity=4096))
     split: EdgeSplitParams = field(default_factory=EdgeSplitParams)
+    max_sweeps: int = 3
+    sweep_step: float = 0.02
+    jump_tie: float = 0.1
 
 
 class ScanState(NamedTuple):
+    """edges: the cumulative edges and the pad; cloud: the contact cloud; n_jumps: () jumps so
+    far; sweeps: () presses in a row that swept a face for an edge (:func:`sweep_instead`)."""
+
     edges: EdgeState
     cloud: ContactCloud
     n_jumps: jax.Array
+    sweeps: jax.Array
 
 
 class ScanInfo(NamedTuple):
@@ -81,7 +101,7 @@ def jump_pose(key, st: EdgeState, cloud: ContactCloud, T_world_obj, directions, 
     """The pad pose of a widest-unexplored-cone jump: ``s_obj_max`` out along the cone's axis,
     facing the cloud's centroid (the next press travels up to ``2 s_obj_max``). With an empty
     cloud the axis is random."""
-    axis, vertex = cone_target(key, cloud, directions, T_world_obj[:3, 3])
+    axis, vertex = cone_target(key, cloud, directions, T_world_obj[:3, 3], params.jump_tie)
     return frame_from_z(-axis, st.R[:, 0]), vertex + params.s_obj_max * axis
 
 
@@ -90,6 +110,19 @@ def needs_jump(prev: EdgeState, st: EdgeState, contact: jax.Array) -> jax.Array:
     found no contact and there is nothing to regain from (no contact yet, or a regain failed)."""
     open_left = jnp.any(st.end_open & (st.end_label >= 0))
     return (~open_left & contact) | (~contact & (prev.regaining | ~st.regaining))
+
+
+def sweep_instead(jump: jax.Array, contact: jax.Array, image_edge: jax.Array, sweeps: jax.Array,
+                  st: EdgeState, params: PartScanParams):
+    """Sweep a face for an edge instead of jumping: where a jump is due although the press
+    touched (no open end point is left) and its image showed no edge, and fewer than
+    ``params.max_sweeps`` sweeps came in a row, the next press keeps the pad's orientation and
+    starts ``params.sweep_step`` further along its short (y) axis, so that it comes to straddle
+    the face's border. Returns (st, jump, sweeps): the commanded press, whether a jump is still
+    due, and the sweeps in a row after this step (0 once one did not sweep)."""
+    sweep = jump & contact & ~image_edge & (sweeps < params.max_sweeps)
+    t = st.t + params.sweep_step * st.R[:, 1]
+    return st._replace(t=jnp.where(sweep, t, st.t)), jump & ~sweep, jnp.where(sweep, sweeps + 1, 0)
 
 
 def command_jump(st: EdgeState, jump: jax.Array, R: jax.Array, t: jax.Array, s_obj_max: float) -> EdgeState:
@@ -154,15 +187,18 @@ def finish_jump(cloud: ContactCloud, part_coarse_points: jax.Array, part_coarse_
 def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, params: PartScanParams,
               pad: PadSpec = PAD_324):
     """One scan step: an edge-following step, then a cone jump is commanded if no open end point
-    is left (or the press found no contact and nothing is known yet to regain from)."""
+    is left (or the press found no contact and nothing is known yet to regain from), unless the
+    press saw a face and sweeps it instead (:func:`sweep_instead`)."""
     k_follow, k_jump = jax.random.split(key)
     st, info = follow_step(k_follow, s.edges, geom, obj, T_world_obj, profile, params.follow, pad)
     cloud = add_points(s.cloud, info.contacts, info.contact_mask, params.cloud_res)
-    jump = needs_jump(s.edges, st, info.contact)
+    st, jump, sweeps = sweep_instead(needs_jump(s.edges, st, info.contact), info.contact,
+                                     jnp.any(info.edges.mask), s.sweeps, st, params)
     R, t = jump_pose(k_jump, st, cloud, T_world_obj, directions, params)
     st = command_jump(st, jump, R, t, params.s_obj_max)
     n_pts = jnp.sum(st.label >= 0)
-    return ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32)), ScanInfo(info.contact, jump, n_pts)
+    return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32), sweeps),
+            ScanInfo(info.contact, jump, n_pts))
 
 
 def scan_by_edges(key: jax.Array, geom: TrueGeometry, obj: jax.Array, profile: SensorProfile,
@@ -179,7 +215,7 @@ def scan_by_edges(key: jax.Array, geom: TrueGeometry, obj: jax.Array, profile: S
     cloud0 = empty_cloud(params.cloud_capacity)
     R, t = jump_pose(k0, st0, cloud0, T, directions, params)
     st0 = command_jump(st0, jnp.array(True), R, t, params.s_obj_max)
-    s0 = ScanState(st0, cloud0, jnp.int32(0))
+    s0 = ScanState(st0, cloud0, jnp.int32(0), jnp.int32(0))
     keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(params.n_steps))
     return jax.lax.scan(lambda s, k: scan_step(k, s, geom, obj, T, profile, directions, params, pad), s0, keys)
 
