@@ -67,3 +67,25 @@ def test_vmap_over_runs_equals_single_runs(traced):
     np.testing.assert_array_equal(np.asarray(st.label[1]), np.asarray(st1.label))
     np.testing.assert_allclose(np.asarray(info.t[1]), np.asarray(info1.t), atol=1e-6)
     assert np.isfinite(np.asarray(st.points)).all() and np.isfinite(np.asarray(info.t)).all()
+
+
+def test_explored_end_slots_are_reused():
+    from tactile_jax.exploration import merge_edges, init_follow
+    from tactile_jax.sensing.edges import PadEdges
+    p = FollowParams(max_ends=4, capacity=64)
+    st = init_follow(jnp.eye(3), jnp.zeros(3), p)
+    # every end slot holds an explored (closed) end of edge 0
+    st = st._replace(points=st.points.at[0].set(jnp.array([0.0, 0.0, 0.0])), label=st.label.at[0].set(0),
+                     ends=jnp.arange(12.0).reshape(4, 3) * 0.01, end_label=jnp.zeros(4, jnp.int32),
+                     end_open=jnp.zeros(4, bool), n_labels=jnp.int32(1))
+    n = 6
+    pts = jnp.zeros((n, 3)).at[:, 0].set(0.2 + 0.002 * jnp.arange(n))     # a new edge, far away
+    ends = jnp.zeros((n, 3)).at[0].set(jnp.array([0.2, 0.0, 0.0])).at[1].set(jnp.array([0.21, 0.0, 0.0]))
+    dirs = jnp.zeros((n, 3)).at[0, 0].set(-1.0).at[1, 0].set(1.0)
+    e = PadEdges(pts, jnp.ones(n, bool), ends, dirs, jnp.arange(n) < 2)
+    new, lab = jax.jit(lambda s, e: merge_edges(s, e, p))(st, e)
+    assert int(lab) == 1                                       # a new edge label
+    # both new ends are stored (open, on the new edge) in slots the closed ends held
+    stored = np.asarray(new.end_open) & (np.asarray(new.end_label) == 1)
+    assert stored.sum() == 2
+    np.testing.assert_allclose(np.sort(np.asarray(new.ends)[stored][:, 0]), [0.2, 0.21], atol=1e-7)

@@ -361,3 +361,26 @@ def test_finish_jump_aims_at_the_part_point_farthest_from_the_contacts(rng):
         for a, b in zip(batch, f(cl)):
             np.testing.assert_allclose(np.asarray(a[i]), np.asarray(b), atol=1e-6)
     assert np.isfinite(np.asarray(batch[1])).all() and np.isfinite(np.asarray(batch[2])).all()
+
+
+def test_sweep_instead_of_a_jump_after_a_face():
+    from tactile_jax.exploration import init_follow, sweep_instead
+    p = PartScanParams(max_sweeps=2, sweep_step=0.02)
+    R = jnp.asarray(Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix(), jnp.float32)
+    t = jnp.array([0.01, 0.02, 0.03])
+    st = init_follow(R, t, p.follow)
+    f = jax.jit(lambda j, c, e, n: sweep_instead(j, c, e, n, st, p))
+    # a face (contact, no edge in the image): sweep along the pad's y axis, no jump
+    st2, jump, n = f(True, True, False, jnp.int32(0))
+    np.testing.assert_allclose(st2.t, np.asarray(t) + 0.02 * np.asarray(R)[:, 1], atol=1e-6)
+    np.testing.assert_allclose(st2.R, R)
+    assert not bool(jump) and int(n) == 1
+    # the sweeps in a row are spent: jump
+    st3, jump, n = f(True, True, False, jnp.int32(2))
+    assert bool(jump) and int(n) == 0
+    np.testing.assert_allclose(st3.t, t)
+    # an edge in the image, no contact, or no jump due: unchanged
+    for args in ((True, True, True), (True, False, False), (False, True, False)):
+        st4, jump, n = f(*args, jnp.int32(1))
+        assert bool(jump) == args[0] and int(n) == 0
+        np.testing.assert_allclose(st4.t, t)

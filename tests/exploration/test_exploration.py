@@ -50,3 +50,29 @@ def test_wrist_poses_are_rigid_and_aim_at_the_object():
     cloud = _cloud(np.array([[0.0, 0.0, -0.01], [0.01, 0.0, -0.01], [0.0, 0.01, -0.01]]))
     T = np.asarray(cone_wrist_pose(key, cloud, cone_directions(256), jnp.zeros(3)))
     assert T[2, 3] > 0.3 and T[2, 2] < -0.9                  # above the explored patch, looking down
+
+
+def test_widest_cone_ties_are_drawn_within_the_tolerance(rng):
+    # a flat cloud (one face of a box): the cones on its two sides are equally wide, and the
+    # plain rule takes the same side every time
+    xy = rng.uniform(-0.03, 0.03, (600, 2))
+    cloud = _cloud(np.c_[xy, np.zeros(len(xy))])
+    dirs = cone_directions(512)
+    tie = 0.1
+    draw = jax.jit(jax.vmap(lambda k: widest_cone(cloud, dirs, k, tie)))
+    axes, halves, _ = draw(jax.random.split(jax.random.key(3), 64))
+    # oracle: every direction's half-angle in float64 from the same vertex
+    kept = np.asarray(cloud.points)[np.asarray(cloud.mask)]
+    w = np.asarray(cloud.count)[np.asarray(cloud.mask)]
+    v = kept - (kept * w[:, None]).sum(0) / w.sum()
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    ang = np.arccos(np.clip(np.asarray(dirs, np.float64) @ v.T, -1, 1)).min(1)
+    assert (np.asarray(halves) >= ang.max() - tie - 1e-4).all()
+    z = np.asarray(axes)[:, 2]
+    assert (z > 0.9).any() and (z < -0.9).any()               # both sides of the face are drawn
+    # without a key the widest alone, as before
+    axis, half, _ = jax.jit(widest_cone)(cloud, dirs)
+    np.testing.assert_allclose(axis, np.asarray(dirs)[int(np.argmax(ang))], atol=1e-6)
+    # a draw equals the same key's single call
+    a1, _, _ = jax.jit(lambda k: widest_cone(cloud, dirs, k, tie))(jax.random.split(jax.random.key(3), 64)[5])
+    np.testing.assert_allclose(np.asarray(axes)[5], a1, atol=1e-6)
