@@ -8,7 +8,7 @@ Three measurements per precision, each against a float64 NumPy/SciPy reference w
 
 1. **Poses**: ``transform`` of object-frame points by random world poses 0.3-0.6 m out (the
    simulated world's scale): the largest error against float64 (mm).
-2. **Feature pruning**: the W = 3,000 nearest rows of the paper45-style index to 60 of its own
+2. **Feature pruning**: the W = 3,000 nearest rows of edges20's feature index to 60 of its own
    rows (stage 3 of Batch RANSAC, ``prune``, which ranks |F|² − 2 F·f): the share of the
    float64 top-W it keeps.
 3. **The part-database scan** (edges20, the ground profile, ``--steps`` edge-following steps per
@@ -97,14 +97,13 @@ def main() -> None:
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     names = a.objects.split(",")
-    db45 = tj.load_database("paper45", progress=False)
     db = tj.load_database("edges20", progress=False)
     geom = tj.true_geometry_from_database(db)
     basic, scans = [], []
     for prec in a.precisions.split(","):
         # the precision is read when a function is traced: each block traces its programs anew
         with jax.default_matmul_precision(prec):
-            basic.append([prec, f"{pose_error():.3f}", f"{pruning_recall(db45):.3f}"])
+            basic.append([prec, f"{pose_error():.3f}", f"{pruning_recall(db):.3f}"])
             scans += [[prec] + r for r in scan_rows(db, geom, names, a.steps)]
     emit_table("Matmul precision: poses and feature pruning against float64", 
                ["precision", "pose error, max (mm)", "top-3000 pruning recall"], basic, a.out)

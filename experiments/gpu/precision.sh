@@ -6,8 +6,8 @@
 #    GPU default (TensorFloat32) and under full float32 (T_PREC seconds);
 # 2. Fig. 20 at paper scale (its part database scanned anew, T_20), then Fig. 18 (T_18) and
 #    Fig. 19 with 20 runs per object (T_19), each with its own limit (0 skips it).
+DB=${DB:-edges20}
 source experiments/gpu/common.sh
-python3 -m tactile_jax.db build --objects edges20 --jobs 0 -q >> "$OUT/db.log" 2>&1
 t0=$(date +%s)
 [ "${T_PREC:-150}" != 0 ] && timeout ${T_PREC:-150} python3 experiments/precision_check.py --out "$OUT/precision.md" > "$OUT/precision.log" 2>&1
 stamp "precision_check" $t0
