@@ -18,7 +18,12 @@ from tactile_jax.objects import assemble_part_database, parts_from_scan, read_pa
 from ..programs import RUN_BOUND
 
 NAMES = ("cube_6cm", "l_bracket")
-PARAMS = PartScanParams(n_steps=40)
+# the paper's scan rule (a jump as soon as no open end is left, the widest cone itself) on the
+# run's 2,048 edge points: these tests check the scan's geometry and the parts step on one fixed
+# 40-step scan; the face sweeps and drawn ties of the default have their own tests below, and the
+# figure tests run the defaults
+PARAMS = PartScanParams(n_steps=40, max_sweeps=0, jump_tie=0.0,
+                        follow=dataclasses.replace(PartScanParams().follow, capacity=2048))
 
 
 def _sharp_edge_points(mesh, angle=np.radians(30), step=0.001):
