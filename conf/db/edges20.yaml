@@ -12,6 +12,9 @@ params:
 parts:                    # the part database (§5.2), built from these objects by edge following
   n_steps: 300            # scan steps per object ("a few hundred iterations")
   surface_radius: 0.012   # surface points this close to an edge belong to its part (m)
+  max_sweeps: 3           # a press on a face sweeps it this many times for an edge before a jump (0: the paper)
+  sweep_step: 0.02        # how far each sweep moves the pad along its short axis (m)
+  jump_tie: 0.1           # a jump's axis is drawn among the cones this close to the widest (rad)
   split:                  # cumulative edges split at corners: one part per edge or rim (tactile_jax.sensing.edge_segments)
     enabled: true
     radius: 0.008         # neighbourhood of each edge point's direction fit (m)
