@@ -21,8 +21,9 @@ def _precision_after_import(env_value):
 
 
 def test_import_sets_full_float32_unless_the_user_chose():
-    assert _precision_after_import(None) == "highest"
-    # a user's own choice is left as it is
+    if "JAX_DEFAULT_MATMUL_PRECISION" not in os.environ:
+        assert jax.config.jax_default_matmul_precision == "highest"
+    # a user's own choice is left as it is (a fresh process: the choice must come before import)
     assert _precision_after_import("tensorfloat32") == "tensorfloat32"
 
 
