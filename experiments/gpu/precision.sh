@@ -11,7 +11,7 @@ source experiments/gpu/common.sh
 t0=$(date +%s)
 [ "${T_PREC:-150}" != 0 ] && timeout ${T_PREC:-150} python3 experiments/precision_check.py --out "$OUT/precision.md" > "$OUT/precision.log" 2>&1
 stamp "precision_check" $t0
-[ "${T_20:-170}" != 0 ] && run_figure fig20 ${T_20:-170} experiment=fig20 scale=paper
+[ "${T_20:-170}" != 0 ] && run_figure fig20 ${T_20:-170} experiment=fig20 scale=paper experiment.chunk=20
 [ "${T_18:-100}" != 0 ] && run_figure fig18 ${T_18:-100} experiment=fig18 scale=paper experiment.chunk=60
 [ "${T_19:-0}" != 0 ] && run_figure fig19 ${T_19} experiment=fig19 scale=paper experiment.n_runs=20 experiment.chunk=20
 cp "$TACTILE_JAX_CACHE"/parts-*.json "$OUT/" 2>/dev/null
