@@ -43,8 +43,9 @@ import jax as _jax
 # Full float32 in every matmul. JAX's GPU default computes float32 dot products in TensorFloat32
 # (10-bit mantissas: each product term rounded by up to 2^-11, about 0.3 mm for a coordinate
 # 0.6 m out), and stage 3 of Batch RANSAC ranks features by a difference of large dot products
-# (experiments/precision_check.py, experiments/results/precision.md). A precision the user has chosen (jax.config, or the
-# JAX_DEFAULT_MATMUL_PRECISION variable) is left as it is. On a CPU this changes nothing.
+# (experiments/precision_check.py, experiments/results/precision.md). A precision the user has
+# chosen (jax.config, or the JAX_DEFAULT_MATMUL_PRECISION variable) is left as it is. On a CPU
+# this changes nothing.
 if _jax.config.jax_default_matmul_precision is None:
     _jax.config.update("jax_default_matmul_precision", "highest")
 

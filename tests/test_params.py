@@ -75,6 +75,12 @@ def test_profile_fields_are_validated_by_name():
 
 
 def test_validation_still_names_the_field():
+    with pytest.raises(ValueError, match=r"db\.parts\.jump_tie: must be ≥ 0"):
+        tj.PartScanParams(jump_tie=-0.1)
+    with pytest.raises(ValueError, match=r"db\.parts\.sweep_step"):
+        tj.PartScanParams(sweep_step=0.0)
+    with pytest.raises(ValueError, match=r"db\.parts\.max_sweeps"):
+        tj.PartScanParams(max_sweeps=-1)
     with pytest.raises(ValueError, match=r"estimator\.psi"):
         tj.BRICPPFParams(psi=1.5)
     with pytest.raises(ValueError, match=r"estimator\.ess_frac"):

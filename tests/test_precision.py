@@ -11,10 +11,8 @@ import jax.numpy as jnp
 import tactile_jax as tj
 
 
-def _precision_after_import(env_value):
-    env = {k: v for k, v in os.environ.items() if k != "JAX_DEFAULT_MATMUL_PRECISION"}
-    if env_value is not None:
-        env["JAX_DEFAULT_MATMUL_PRECISION"] = env_value
+def _precision_after_import(env_value: str) -> str:
+    env = dict(os.environ, JAX_DEFAULT_MATMUL_PRECISION=env_value)
     code = "import tactile_jax, jax; print(jax.config.jax_default_matmul_precision)"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return out.stdout.strip().splitlines()[-1]

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..config import param_tree
+from ..config import check_number, param_tree
 from ..geometry.se3 import frame_from_z
 from ..geometry.vec import sq_distances
 from ..files import check_writable_dir
@@ -79,6 +79,13 @@ class PartScanParams:
     max_sweeps: int = 3
     sweep_step: float = 0.02
     jump_tie: float = 0.1
+
+    def __post_init__(self):
+        check_number("db.parts.max_sweeps", self.max_sweeps, lo=0, why="0 jumps at once, as the paper does")
+        check_number("db.parts.sweep_step", self.sweep_step, lo=0, lo_open=True,
+                     why="a sweep of 0 presses the same place again")
+        check_number("db.parts.jump_tie", self.jump_tie, lo=0,
+                     why="a negative tolerance leaves no cone to draw; 0 takes only exact ties")
 
 
 class ScanState(NamedTuple):

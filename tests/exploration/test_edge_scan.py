@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 
 import tactile_jax as tj
-from tactile_jax.exploration import PartScanParams, finish_jump, scan_by_edges
+from tactile_jax.exploration import FollowParams, PartScanParams, finish_jump, scan_by_edges
 from tactile_jax.geometry.se3 import inverse
 from tactile_jax.objects import assemble_part_database, parts_from_scan, read_part_database, write_part_database
 
@@ -22,8 +22,7 @@ NAMES = ("cube_6cm", "l_bracket")
 # run's 2,048 edge points: these tests check the scan's geometry and the parts step on one fixed
 # 40-step scan; the face sweeps and drawn ties of the default have their own tests below, and the
 # figure tests run the defaults
-PARAMS = PartScanParams(n_steps=40, max_sweeps=0, jump_tie=0.0,
-                        follow=dataclasses.replace(PartScanParams().follow, capacity=2048))
+PARAMS = PartScanParams(n_steps=40, max_sweeps=0, jump_tie=0.0, follow=FollowParams())
 
 
 def _sharp_edge_points(mesh, angle=np.radians(30), step=0.001):
