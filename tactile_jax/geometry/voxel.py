@@ -16,6 +16,19 @@ def voxel_keys(points: np.ndarray, res: float) -> np.ndarray:
     return np.floor(np.asarray(points, np.float64) / res).astype(np.int64)
 
 
+_BITS = 21                        # per axis in a packed key: 3 · 21 bits fit one int64
+
+
+def _packed(keys: np.ndarray, offset: np.ndarray) -> np.ndarray | None:
+    """(N,) int64 keys that sort as the rows of ``keys`` (N, 3) sort lexicographically, or None
+    where a row minus ``offset`` leaves [0, 2²¹) on some axis. One 1-D sort instead of
+    ``np.unique(axis=0)``'s row sort: about ten times faster on a database scan."""
+    k = keys - offset
+    if len(k) and (k.min() < 0 or k.max() >= 1 << _BITS):
+        return None
+    return (k[:, 0] << 2 * _BITS) | (k[:, 1] << _BITS) | k[:, 2]
+
+
 def voxel_filter(points: np.ndarray, res: float, normals: np.ndarray | None = None):
     """Voxel-grid filter.
 
@@ -30,8 +43,11 @@ def voxel_filter(points: np.ndarray, res: float, normals: np.ndarray | None = No
     if len(points) == 0:
         empty = np.zeros((0, 3))
         return (empty, empty.copy()) if normals is not None else empty
-    _, inv, counts = np.unique(voxel_keys(points, res), axis=0, return_inverse=True,
-                               return_counts=True)
+    keys = voxel_keys(points, res)
+    flat = _packed(keys, keys.min(0))
+    # the same groups in the same (lexicographic) order either way; the row sort is the fallback
+    _, inv, counts = (np.unique(keys, axis=0, return_inverse=True, return_counts=True) if flat is None
+                      else np.unique(flat, return_inverse=True, return_counts=True))
     inv = inv.ravel()
     centroid = np.zeros((len(counts), 3))
     np.add.at(centroid, inv, points)
@@ -50,4 +66,17 @@ def voxel_filter(points: np.ndarray, res: float, normals: np.ndarray | None = No
 
 def occupied_voxels(points: np.ndarray, res: float) -> set[tuple[int, int, int]]:
     """The set of occupied voxel keys (used for scan coverage)."""
-    return set(map(tuple, voxel_keys(points, res)))
+    return set(map(tuple, np.unique(voxel_keys(points, res), axis=0).tolist()))
+
+
+def occupied_voxel_ids(points: np.ndarray, res: float) -> np.ndarray:
+    """The occupied voxels as sorted unique int64 ids, one id per voxel key (a cheaper
+    :func:`occupied_voxels` for counting coverage over many scans: ids of different calls
+    compare, because every key is packed about the same fixed origin). Raises ValueError for a
+    point more than 2²⁰ voxels from the origin (a kilometre at a 1 mm voxel)."""
+    keys = voxel_keys(points, res)
+    flat = _packed(keys, np.full(3, -(1 << (_BITS - 1)), np.int64))
+    if flat is None:
+        raise ValueError(f"a point lies more than 2^20 voxels of {res} m from the origin "
+                         f"(|coordinate| up to {np.abs(points).max():.3g} m): is the mesh in metres?")
+    return np.unique(flat)

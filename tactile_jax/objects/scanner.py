@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from ..geometry.voxel import occupied_voxels
+from ..geometry.voxel import occupied_voxel_ids
 
 
 
@@ -185,7 +185,7 @@ def scan_object(mesh: trimesh.Trimesh, config: ScannerConfig, rng: np.random.Gen
             pts.append(p)
             nrms.append(n)
             cum = np.concatenate([cum, p])
-            voxels |= occupied_voxels(p, config.coverage_res)
+            voxels.update(occupied_voxel_ids(p, config.coverage_res).tolist())
         coverage.append(len(voxels))
         # a scan that added (almost) nothing: the cone is stuck, the next scan goes random
         stuck = len(coverage) > 1 and coverage[-1] - coverage[-2] <= config.min_gain * coverage[-1]
