@@ -29,11 +29,11 @@ def test_pose_errors_match_numpy_and_ckdtree_under_jit_and_vmap(db45, rng):
     est[0] = (objs[0] + 1) % db45.n_objects                           # wrong object: undefined
     est[1] = -1                                                       # no answer: undefined
     T_est[2, :3, 3] += 0.5                                            # far off: capped at 4 cm
-    f = jax.jit(jax.vmap(lambda *a: pose_error(db45, *a)))
-    g = jax.jit(jax.vmap(lambda *a: pose_error_symmetric(db45, *a)))
+    f = jax.jit(jax.vmap(lambda db, *a: pose_error(db, *a), in_axes=(None, 0, 0, 0, 0)))
+    g = jax.jit(jax.vmap(lambda db, *a: pose_error_symmetric(db, *a), in_axes=(None, 0, 0, 0, 0)))
     args = tuple(map(jnp.asarray, (objs, T_true, est, T_est)))
-    e, v = map(np.asarray, f(*args))
-    es, vs = map(np.asarray, g(*args))
+    e, v = map(np.asarray, f(db45, *args))
+    es, vs = map(np.asarray, g(db45, *args))
     fine, fm = np.asarray(db45.fine_points, np.float64), np.asarray(db45.fine_mask)
     for i in range(n):
         P = fine[objs[i]][fm[objs[i]]]
@@ -169,8 +169,8 @@ def test_strided_adds_is_exact_on_its_sample_and_close_to_the_full_mean(db45, rn
     objs = np.arange(n, dtype=np.int32)
     T_true = _poses(rng, n, 1.0)
     T_est = T_true @ _poses(rng, n, 0.05)
-    g = jax.jit(jax.vmap(lambda *a: pose_error_symmetric(db45, *a, n_query=Q)))
-    es, vs = map(np.asarray, g(*map(jnp.asarray, (objs, T_true, objs, T_est))))
+    g = jax.jit(jax.vmap(lambda db, *a: pose_error_symmetric(db, *a, n_query=Q), in_axes=(None, 0, 0, 0, 0)))
+    es, vs = map(np.asarray, g(db45, *map(jnp.asarray, (objs, T_true, objs, T_est))))
     fine, fm = np.asarray(db45.fine_points, np.float64), np.asarray(db45.fine_mask)
     rel = []
     for i in range(n):

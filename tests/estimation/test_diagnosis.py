@@ -85,8 +85,9 @@ def test_diagnosis_vmaps_over_runs_like_single_calls(db45, rng):
     obs = jax.tree.map(lambda *a: jnp.stack(a), *[c[2] for c in cases])
     o = jnp.asarray([c[0] for c in cases])
     T = jnp.asarray(np.stack([c[1] for c in cases]), jnp.float32)
-    batched = jax.jit(jax.vmap(lambda k, ob, ot, Tt: truth_and_answer_scores(k, db45, ob, PARAMS, ot, Tt, ot, Tt)))
-    got = [np.asarray(x) for x in batched(keys, obs, o, T)]
+    batched = jax.jit(jax.vmap(lambda db, k, ob, ot, Tt: truth_and_answer_scores(k, db, ob, PARAMS, ot, Tt, ot, Tt),
+                               in_axes=(None, 0, 0, 0, 0)))
+    got = [np.asarray(x) for x in batched(db45, keys, obs, o, T)]
     for b in range(2):
         one = diagnose(db45, keys[b], jax.tree.map(lambda a: a[b], obs), o[b], T[b], o[b], T[b])
         for g, x in zip(got, one):
@@ -149,7 +150,8 @@ def test_near_truth_and_proposal_ranks_match_numpy(db45, rng, name):
     assert r_f == rank(full)
     # vmap over runs equals single calls
     hs = jax.tree.map(lambda a: jnp.stack([a, a[::-1]]), h)
-    batched = jax.jit(jax.vmap(lambda hh: proposal_ranks(key, db45, obs, PARAMS, hh, o, T, 0.005)))(hs)
+    batched = jax.jit(jax.vmap(lambda db, hh: proposal_ranks(key, db, obs, PARAMS, hh, o, T, 0.005),
+                               in_axes=(None, 0)))(db45, hs)
     for b in range(2):
         one = proposal_ranks(key, db45, obs, PARAMS, jax.tree.map(lambda a: a[b], hs), o, T, 0.005)
         assert [int(x[b]) for x in batched] == [int(x) for x in one]

@@ -122,9 +122,9 @@ def test_free_space_with_per_point_clearance_matches_the_oracle(db45, rng):
     clear[:10] = 0.0
     obs = Observation(jnp.asarray(pc, jnp.float32), jnp.ones(100, bool), jnp.asarray(free, jnp.float32),
                       jnp.ones(80, bool), jnp.asarray(clear, jnp.float32))
-    f = jax.jit(lambda ob: contact_free_weight(db45, p, o, jnp.asarray(T, jnp.float32), ob.contacts,
-                                               ob.contact_mask, ob))
-    got = float(f(obs))
+    f = jax.jit(lambda db, ob: contact_free_weight(db, p, o, jnp.asarray(T, jnp.float32), ob.contacts,
+                                                   ob.contact_mask, ob))
+    got = float(f(db45, obs))
     inv = np.linalg.inv(T)
     tree = cKDTree(fine)
     dc, _ = tree.query(pc @ inv[:3, :3].T + inv[:3, 3])
@@ -134,7 +134,7 @@ def test_free_space_with_per_point_clearance_matches_the_oracle(db45, rng):
     want = -np.mean(np.where(dc < p.d_outlier, (dc / p.d_outlier) ** 2, 1.0)) - p.lam * eq.sum()
     assert got == pytest.approx(want, abs=0.01), (got, want)
     # with no clearance given, the paper's threshold for every point
-    plain = float(f(obs._replace(free_clearance=None)))
+    plain = float(f(db45, obs._replace(free_clearance=None)))
     eq0 = np.where(dq <= p.d_thresh, (p.d_thresh ** 2 - dq ** 2) / p.d_thresh ** 2, 0.0)
     assert plain == pytest.approx(want + p.lam * eq.sum() - p.lam * eq0.sum(), abs=0.01)
     assert plain <= got + 1e-6                                   # the clearance only forgives
@@ -169,8 +169,8 @@ def test_free_points_inside_the_object_pay_in_full_with_free_inside(db45, rng):
     got = {}
     for flag in (False, True):
         p = BRICPPFParams(free_inside=flag, inside_margin=0.004)
-        got[flag] = float(jax.jit(lambda ob: contact_free_weight(db45, p, o, jnp.asarray(T, jnp.float32),
-                                                                 ob.contacts, ob.contact_mask, ob))(obs))
+        got[flag] = float(jax.jit(lambda db, ob: contact_free_weight(db, p, o, jnp.asarray(T, jnp.float32),
+                                                                     ob.contacts, ob.contact_mask, ob))(db45, obs))
         d = np.where(inside & flag & (dq > 0.004), 0.0, dq)
         e = np.where(d <= p.d_thresh, (p.d_thresh ** 2 - d ** 2) / p.d_thresh ** 2, 0.0)
         want = -np.mean(np.where(dc < p.d_outlier, (dc / p.d_outlier) ** 2, 1.0)) - p.lam * e.sum()

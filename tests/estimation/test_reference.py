@@ -111,14 +111,15 @@ def test_batch_ransac_reference_and_jax_find_the_same_answer(db45, ref45):
     """
     # the ICP polish of the best triplet poses is what makes 4.5 mm coarse matches precise
     params = RansacParams(n_triplets=10, n_registrations=100, refine_top=16)
-    f = jax.jit(lambda k, c, m: best(batch_ransac(k, db45, c, m, params)))
+    # the database an argument, not a constant folded into the program: 4 s of compile, not 22 s
+    f = jax.jit(lambda db, k, c, m: best(batch_ransac(k, db, c, m, params)))
     for i, name in enumerate(("pitcher", "teapot", "nut")):
         o = db45.index(name)
         jax_right, np_right = 0, 0
         for v in range(2):
             c, m, T, P, _ = partial_view(db45, o, np.random.default_rng(100 + 2 * i + v), 0.5, 2048)
             for k in range(3):
-                o_jax, T_jax, _ = f(jax.random.key(100 * i + 10 * v + k), jnp.asarray(c), jnp.asarray(m))
+                o_jax, T_jax, _ = f(db45, jax.random.key(100 * i + 10 * v + k), jnp.asarray(c), jnp.asarray(m))
                 jax_right += int(o_jax) == o and _adds(P, np.asarray(T_jax), T) < 5e-3
             feats = cloud_features_np(np.asarray(c, np.float64)[np.asarray(m, bool)], params)
             for k in range(2):

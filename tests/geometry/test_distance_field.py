@@ -123,14 +123,15 @@ def test_field_inside_against_trimesh_on_all_objects(db45, rng):
     from tactile_jax.geometry import field_inside
     from tactile_jax.objects import make_object
 
-    f = jax.jit(jax.vmap(lambda p, o: field_inside(db45.field, db45.fine_points, db45.fine_normals, p, o)))
+    f = jax.jit(jax.vmap(lambda db, p, o: field_inside(db.field, db.fine_points, db.fine_normals, p, o),
+                         in_axes=(None, 0, 0)))
     agree = total = 0
     for o, name in enumerate(db45.names):
         mesh = make_object(name)
         lo, hi = mesh.bounds
         p = rng.uniform(lo - 0.03, hi + 0.03, (300, 3))
         keep = np.abs(trimesh.proximity.signed_distance(mesh, p)) > float(db45.field.cell[o])
-        got = np.asarray(f(jnp.asarray(p, jnp.float32), jnp.full(len(p), o)))[keep]
+        got = np.asarray(f(db45, jnp.asarray(p, jnp.float32), jnp.full(len(p), o)))[keep]
         want = mesh.contains(p)[keep]
         agree += (got == want).sum()
         total += keep.sum()
@@ -141,4 +142,4 @@ def test_field_inside_against_trimesh_on_all_objects(db45, rng):
     o = db45.index("sphere")
     p = jnp.asarray([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]], jnp.float32)            # centre; far outside
     single = [bool(field_inside(db45.field, db45.fine_points, db45.fine_normals, q, o)) for q in p]
-    assert single == [True, False] == np.asarray(f(p, jnp.full(2, o))).tolist()
+    assert single == [True, False] == np.asarray(f(db45, p, jnp.full(2, o))).tolist()
