@@ -7,7 +7,6 @@ Derandomised (the same examples on every run, so the suite's time does not wande
 few dozen examples: the building is real, at a coarse field resolution."""
 
 import numpy as np
-import pytest
 import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
