@@ -123,20 +123,26 @@ def _near_np(db, h, o, T, tol, n=64):
     return np.array(out)
 
 
+# one program each for both objects: the database, the true object and the pose are arguments
+_near = jax.jit(lambda db, ob, Th, o, t: near_truth(db, ob, Th, o, t, 0.005))
+_ranks_fn = lambda db, k, ob, hh, o, t: proposal_ranks(k, db, ob, PARAMS, hh, o, t, 0.005)
+_ranks = jax.jit(_ranks_fn)
+_ranks_runs = jax.jit(jax.vmap(_ranks_fn, in_axes=(None, None, None, 0, None, None)))
+
+
 @pytest.mark.parametrize("name", ["mug", "sphere"])
 def test_near_truth_and_proposal_ranks_match_numpy(db45, rng, name):
     o, T, obs = _case(db45, rng, name)
     h = _hypotheses(db45, rng, o, T)
     T = jnp.asarray(T, jnp.float32)
-    near = np.asarray(jax.jit(lambda db, ob, Th, t: near_truth(db, ob, Th, o, t, 0.005))(db45, h.obj, h.T_world_obj, T))
+    near = np.asarray(_near(db45, h.obj, h.T_world_obj, jnp.int32(o), T))
     want = _near_np(db45, h, o, np.asarray(T, np.float64), 0.005)
     np.testing.assert_array_equal(near, want)
     assert near[0] and near[1] and not near[2] and not near[4] and not near[5]
     assert near[3] == (name == "sphere")                      # a turn about its centre: the same sphere
 
     key = jax.random.key(2)
-    n_near, r_c, r_f = (int(x) for x in jax.jit(lambda db, k, ob, hh, t: proposal_ranks(
-        k, db, ob, PARAMS, hh, o, t, 0.005))(db45, key, obs, h, T))
+    n_near, r_c, r_f = (int(x) for x in _ranks(db45, key, obs, h, jnp.int32(o), T))
     ok = np.isfinite(np.asarray(h.log_w))
     valid_near = want & ok
     assert n_near == valid_near.sum()
@@ -150,14 +156,13 @@ def test_near_truth_and_proposal_ranks_match_numpy(db45, rng, name):
     assert r_f == rank(full)
     # vmap over runs equals single calls
     hs = jax.tree.map(lambda a: jnp.stack([a, a[::-1]]), h)
-    batched = jax.jit(jax.vmap(lambda db, hh: proposal_ranks(key, db, obs, PARAMS, hh, o, T, 0.005),
-                               in_axes=(None, 0)))(db45, hs)
+    batched = _ranks_runs(db45, key, obs, hs, jnp.int32(o), T)
     for b in range(2):
-        one = proposal_ranks(key, db45, obs, PARAMS, jax.tree.map(lambda a: a[b], hs), o, T, 0.005)
+        one = _ranks(db45, key, obs, jax.tree.map(lambda a: a[b], hs), jnp.int32(o), T)
         assert [int(x[b]) for x in batched] == [int(x) for x in one]
     # no hypothesis near the truth: ranks −1
     far = h._replace(obj=jnp.full(8, (o + 1) % db45.n_objects, jnp.int32))
-    assert [int(x) for x in proposal_ranks(key, db45, obs, PARAMS, far, o, T, 0.005)] == [0, -1, -1]
+    assert [int(x) for x in _ranks(db45, key, obs, far, jnp.int32(o), T)] == [0, -1, -1]
 
 
 def test_triplet_recall_matches_numpy(db45, rng):
