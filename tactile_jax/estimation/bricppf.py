@@ -214,8 +214,10 @@ def answer(state: ParticleState):
 def dead_state(n_particles: int) -> ParticleState:
     """n_p particles with no hypothesis (weight −inf): the state before any measurement."""
     n = n_particles
-    return ParticleState(jnp.full(n, -1, jnp.int32), jnp.tile(jnp.eye(4), (n, 1, 1)),
-                         jnp.full(n, -jnp.log(n)), jnp.full(n, -jnp.inf))
+    # explicit float32: weakly typed leaves (from Python scalars) would not match a stepped state,
+    # and a jitted step would compile a second time for the state it returns
+    return ParticleState(jnp.full(n, -1, jnp.int32), jnp.tile(jnp.eye(4, dtype=jnp.float32), (n, 1, 1)),
+                         jnp.full(n, -jnp.log(jnp.float32(n))), jnp.full(n, -jnp.inf, jnp.float32))
 
 
 def init(key: jax.Array, db, obs: Observation, params: BRICPPFParams = BRICPPFParams()) -> ParticleState:
@@ -305,6 +307,6 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     s_k = jnp.where(from_ransac, s_r, pad(s_k))
 
     # lines 15-16: uniform weights
-    new = ParticleState(obj_k.astype(jnp.int32), T_k, jnp.full(n, -jnp.log(n)), s_k)
+    new = ParticleState(obj_k.astype(jnp.int32), T_k, jnp.full(n, -jnp.log(jnp.float32(n))), s_k)
     o, T_best, s_best = answer(new)
     return new, StepInfo(o, T_best, s_best, ess, jnp.mean(iters.astype(jnp.float32))), h

@@ -65,6 +65,10 @@ def test_a_cloud_with_no_slots_is_an_empty_cloud(db45):
     assert h.T_world_obj.shape == (PARAMS.ransac.n_triplets * PARAMS.ransac.n_registrations, 4, 4)
     s = jax.eval_shape(lambda k: init(k, db45, Observation(*none, *none), PARAMS), jax.random.key(0))
     assert s.T_world_obj.shape == (PARAMS.n_particles, 4, 4)
+    # the dead state has a stepped state's exact types (no weakly typed leaf), so a jitted step
+    # serves both with one program (it compiled twice)
+    types = lambda st: [(x.shape, x.dtype, x.weak_type) for x in jax.tree.leaves(st)]
+    assert types(jax.eval_shape(lambda: dead_state(PARAMS.n_particles))) == types(s)
     with pytest.raises(ValueError, match=r"batch_ransac: points: a cloud must be \(M, 3\), got shape \(5, 2\)"):
         batch_ransac(jax.random.key(0), db45, np.zeros((5, 2), np.float32), np.ones(5, bool), PARAMS.ransac)
     with pytest.raises(ValueError, match=r"Observation.contacts: the mask must be \(5,\)"):
