@@ -211,13 +211,17 @@ def answer(state: ParticleState):
             state.score[i])
 
 
+def _uniform_log_w(n: int) -> jax.Array:
+    """(n,) log weights 1/n, float32 and not weakly typed (a weakly typed leaf from a Python scalar
+    would not match a stepped state, and a jitted step would compile a second time for it)."""
+    return jnp.full(n, -jnp.log(jnp.float32(n)))
+
+
 def dead_state(n_particles: int) -> ParticleState:
     """n_p particles with no hypothesis (weight −inf): the state before any measurement."""
     n = n_particles
-    # explicit float32: weakly typed leaves (from Python scalars) would not match a stepped state,
-    # and a jitted step would compile a second time for the state it returns
     return ParticleState(jnp.full(n, -1, jnp.int32), jnp.tile(jnp.eye(4, dtype=jnp.float32), (n, 1, 1)),
-                         jnp.full(n, -jnp.log(jnp.float32(n))), jnp.full(n, -jnp.inf, jnp.float32))
+                         _uniform_log_w(n), jnp.full(n, -jnp.inf, jnp.float32))
 
 
 def init(key: jax.Array, db, obs: Observation, params: BRICPPFParams = BRICPPFParams()) -> ParticleState:
@@ -307,6 +311,6 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     s_k = jnp.where(from_ransac, s_r, pad(s_k))
 
     # lines 15-16: uniform weights
-    new = ParticleState(obj_k.astype(jnp.int32), T_k, jnp.full(n, -jnp.log(jnp.float32(n))), s_k)
+    new = ParticleState(obj_k.astype(jnp.int32), T_k, _uniform_log_w(n), s_k)
     o, T_best, s_best = answer(new)
     return new, StepInfo(o, T_best, s_best, ess, jnp.mean(iters.astype(jnp.float32))), h

@@ -64,16 +64,11 @@ def voxel_filter(points: np.ndarray, res: float, normals: np.ndarray | None = No
     return centroid, nsum
 
 
-def occupied_voxels(points: np.ndarray, res: float) -> set[tuple[int, int, int]]:
-    """The set of occupied voxel keys (used for scan coverage)."""
-    return set(map(tuple, np.unique(voxel_keys(points, res), axis=0).tolist()))
-
-
 def occupied_voxel_ids(points: np.ndarray, res: float) -> np.ndarray:
-    """The occupied voxels as sorted unique int64 ids, one id per voxel key (a cheaper
-    :func:`occupied_voxels` for counting coverage over many scans: ids of different calls
-    compare, because every key is packed about the same fixed origin). Raises ValueError for a
-    point more than 2²⁰ voxels from the origin (a kilometre at a 1 mm voxel)."""
+    """The occupied voxels as sorted unique int64 ids, one id per voxel key (the scanner's coverage
+    count: ids of different calls compare, because every key is packed about the same fixed
+    origin). Raises ValueError for a point more than 2²⁰ voxels from the origin (a kilometre at a
+    1 mm voxel)."""
     keys = voxel_keys(points, res)
     flat = _packed(keys, np.full(3, -(1 << (_BITS - 1)), np.int64))
     if flat is None:

@@ -101,7 +101,8 @@ def test_matrix_equals_single_calls_under_jit(cube_parts, residuals):
     pdb = cube_parts[0]
     d = pdb.parts
     sub, sub_m = tj.analysis.part_surface_subsets(pdb, n_points=600)
-    f = jax.jit(lambda d, i, j: tj.analysis.part_fit_residual(d.field, d.fine_points, d.fine_normals, sub[i], sub_m[i], j))
+    f = jax.jit(lambda parts, i, j: tj.analysis.part_fit_residual(parts.field, parts.fine_points, parts.fine_normals,
+                                                                  sub[i], sub_m[i], j))
     for i in range(4):
         for j in range(4):
             np.testing.assert_allclose(float(f(d, i, j)), residuals[i, j], atol=2e-5, rtol=1e-3, err_msg=f"{i}->{j}")

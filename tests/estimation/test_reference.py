@@ -111,7 +111,7 @@ def test_batch_ransac_reference_and_jax_find_the_same_answer(db45, ref45):
     """
     # the ICP polish of the best triplet poses is what makes 4.5 mm coarse matches precise
     params = RansacParams(n_triplets=10, n_registrations=100, refine_top=16)
-    # the database an argument, not a constant folded into the program: 4 s of compile, not 22 s
+    # the database an argument, not a constant folded into the program: a first call of 7 s, not 12 s
     f = jax.jit(lambda db, k, c, m: best(batch_ransac(k, db, c, m, params)))
     for i, name in enumerate(("pitcher", "teapot", "nut")):
         o = db45.index(name)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from tactile_jax.geometry.voxel import occupied_voxel_ids, occupied_voxels, voxel_filter
+from tactile_jax.geometry.voxel import occupied_voxel_ids, voxel_filter
 
 
 def test_voxel_filter_matches_bruteforce_grouping(rng):
@@ -40,7 +40,8 @@ def test_packed_keys_and_the_row_sort_fallback_agree(rng):
     got_wide = voxel_filter(wide, res)
     np.testing.assert_array_equal(got_wide[:-1], got)
     ids = occupied_voxel_ids(pts, res)
-    assert len(ids) == len(occupied_voxels(pts, res)) == len(want) and (np.diff(ids) > 0).all()
+    keys = {tuple(k) for k in np.floor(pts / res).astype(np.int64).tolist()}      # the set of keys
+    assert len(ids) == len(keys) == len(want) and (np.diff(ids) > 0).all()
     # ids of separate calls compare: the union of two halves' ids is the whole cloud's
     np.testing.assert_array_equal(np.union1d(occupied_voxel_ids(pts[:1500], res),
                                              occupied_voxel_ids(pts[1500:], res)), ids)
