@@ -149,12 +149,14 @@ def step_table(db, geom, g, a) -> None:
     if n_int < 3:
         raise SystemExit("the benchmark observation has no triplet of interior points: every "
                          "estimator would return at once, and the timing would mean nothing")
-    state = jax.jit(lambda k, o: tj.bricppf_init(k, db, o, p))(jax.random.key(0), obs)
+    state = jax.jit(lambda k, d, o: tj.bricppf_init(k, d, o, p))(jax.random.key(0), db, obs)
     ref = ref_np.ReferenceDB.from_database(db)
     ref.trees                                                     # built once, outside the timing
-    o_np = [np.asarray(x) for x in obs]
+    # the reference takes the cloud and free space (eq. 9's clearance is the JAX side's addition)
+    o_np = [np.asarray(x) for x in (obs.contacts, obs.contact_mask, obs.free, obs.free_mask)]
     rows = []
-    # NumPy reference
+    # NumPy reference (the paper's triplet registration: it has no geometric registrations, so
+    # against BRICPPF's default the speed-up compares slightly different searches)
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     for _ in range(a.reference_steps):
@@ -169,15 +171,17 @@ def step_table(db, geom, g, a) -> None:
              ["batch_ransac", "numpy reference", "1", f"{1 / t_ref_r:.3f}", "1.0"]]
     for est, t_base in (("bricppf", t_ref), ("batch_ransac", t_ref_r)):
         for b in (int(x) for x in a.step_batch.split(",")):
+            # state, observation and database are arguments: closed over, they become constants
             if est == "bricppf":
-                f = jax.jit(jax.vmap(lambda k: tj.bricppf_step(k, state, obs, db, p)[1].obj))
+                f = jax.jit(jax.vmap(lambda k, s, o, d: tj.bricppf_step(k, s, o, d, p)[1].obj,
+                                     in_axes=(0, None, None, None)))
             else:
-                f = jax.jit(jax.vmap(lambda k: tj.best_hypothesis(tj.batch_ransac(k, db, obs.contacts, obs.contact_mask,
-                                                                 p.ransac))[0]))
+                f = jax.jit(jax.vmap(lambda k, s, o, d: tj.best_hypothesis(
+                    tj.batch_ransac(k, d, o.contacts, o.contact_mask, p.ransac))[0], in_axes=(0, None, None, None)))
             keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(1), i))(jnp.arange(b))
-            jax.block_until_ready(f(keys))
+            jax.block_until_ready(f(keys, state, obs, db))
             t0 = time.perf_counter()
-            jax.block_until_ready(f(keys))
+            jax.block_until_ready(f(keys, state, obs, db))
             dt = (time.perf_counter() - t0) / b
             rows.append([est, "jax", str(b), f"{1 / dt:.3f}", f"{t_base / dt:.1f}"])
             print(rows[-1], flush=True)

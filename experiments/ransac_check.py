@@ -43,11 +43,11 @@ def main() -> None:
         for _ in range(a.trials):
             c, m, T, _, _ = tj.partial_view(db, o, rng, 1.0 - a.keep, M)
             clouds.append(c), masks.append(m), T_true.append(T), objs.append(o)
-    run = jax.jit(lambda ks, cs, ms: jax.lax.map(
-        lambda x: tj.best_hypothesis(tj.batch_ransac(x[0], db, x[1], x[2], params)), (ks, cs, ms)))
+    run = jax.jit(lambda d, ks, cs, ms: jax.lax.map(
+        lambda x: tj.best_hypothesis(tj.batch_ransac(x[0], d, x[1], x[2], params)), (ks, cs, ms)))
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(a.seed), i))(jnp.arange(len(objs)))
     t0 = time.perf_counter()
-    o_est, T_est, _ = map(np.asarray, run(keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
+    o_est, T_est, _ = map(np.asarray, run(db, keys, jnp.asarray(np.stack(clouds)), jnp.asarray(np.stack(masks))))
     dt = time.perf_counter() - t0
     sym = tj.metrics.symmetric_objects(db)
     print("asymmetric objects (hits need ADD < 5 mm): "

@@ -74,17 +74,19 @@ def time_pruning(db, p, repeats: int = 5) -> float:
     rng = np.random.default_rng(0)
     q = jnp.asarray(np.asarray(db.feat_matrix)[rng.integers(0, db.feat_matrix.shape[0], 3 * p.n_triplets)])
     q = q.reshape(p.n_triplets, 3, -1)
+    # the database is an argument, never a closed-over constant: at 999 objects a constant
+    # database made a 2 GiB program that XLA spent minutes folding (2026-12-22, H100)
     if p.prune_per_object and 0 < p.object_shortlist < db.n_objects:
-        f = jax.jit(lambda x: jax.lax.map(lambda f3: prune_shortlist(db, f3, p.w_prune, p.object_shortlist)[0], x))
+        f = jax.jit(lambda d, x: jax.lax.map(lambda f3: prune_shortlist(d, f3, p.w_prune, p.object_shortlist)[0], x))
     elif p.prune_per_object:
-        f = jax.jit(jax.vmap(jax.vmap(lambda x: prune_per_object(db, x, p.w_prune)[0])))
+        f = jax.jit(lambda d, x: jax.vmap(jax.vmap(lambda f1: prune_per_object(d, f1, p.w_prune)[0]))(x))
     else:
-        f = jax.jit(jax.vmap(jax.vmap(lambda x: prune(db.feat_matrix, x, p.w_prune))))
-    jax.block_until_ready(f(q))
+        f = jax.jit(lambda d, x: jax.vmap(jax.vmap(lambda f1: prune(d.feat_matrix, f1, p.w_prune)))(x))
+    jax.block_until_ready(f(db, q))
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(f(q))
+        jax.block_until_ready(f(db, q))
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts))
 
