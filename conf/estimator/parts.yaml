@@ -8,6 +8,9 @@ part_memory: true         # rank parts (and give part fitting its matches) by ea
 bricppf:                  # BRICPPF per region, paper parameters
   n_particles: 100
   psi: 0.8
+  ransac:                 # the per-object quota, and the paper's registration: the geometric
+    prune_per_object: true  # registrations of whole-object BRICPPF are not measured on parts
+    geometric_registrations: 0
 fitting:                  # §6.2.3: N = 100, t = 50, R = 100, Q = 50; K = 100
   n_init: 100
   t_matches: 50

@@ -15,6 +15,9 @@
 4. *Triplet registration*, R times per triplet: one candidate from each pruned set, from the same
    object, with inter-point distances within ``dist_tol`` of the cloud triplet's; the first is drawn
    uniformly, the others uniformly among the consistent ones. The pose is a closed-form Kabsch.
+   With ``geometric_registrations`` (BRICPPF's default, an addition to the paper) only one
+   point's candidate comes from its pruned set; the other two are drawn from all of that
+   object's coarse points by the same distance test (:func:`register_geometric`).
 5. *Match evaluation*: eq. 5-6 (:func:`~tactile_jax.estimation.likelihood.log_contact_likelihood`)
    on up to ``eval_points`` random valid cloud points; the best of the N·R hypotheses is the match.
    The ``refine_top`` best are first polished by ICP and re-scored (an addition to the paper: a
@@ -79,6 +82,15 @@ class RansacParams:
     O = 1,000 the plain quota is 3 rows per object, so a triplet's candidates almost never hold
     three consistent rows of the true object; a shortlist of M = 45 keeps the 66 rows per object
     that the 45-object database has (:func:`prune_shortlist`). M ≥ O is the plain quota.
+    geometric_registrations: of each triplet's R registrations, this many (static; −1: all R;
+    0, the default here, is the paper's registration) fix only one triplet point to a pruned row
+    and draw the other two from the whole of that row's object by distance alone
+    (:func:`register_geometric`; an addition to the paper, BRICPPF's default is −1). On a smooth
+    body the true row of a triplet point survives the pruning for 9-31 % of the points (the
+    pitcher at paper scale) and hardly ever for all three of a triplet, which is what the paper's
+    registration needs. Measured at paper scale on an H100 (2026-12-22,
+    ``experiments/results/paper_scale.md``): Fig. 18 at step 3 0.88 → 0.93, Fig. 17 at step 5
+    0.87 → 1.00, underwater Figs. 15-16 unchanged within their intervals.
     """
 
     n_triplets: int = 15
@@ -101,6 +113,7 @@ class RansacParams:
     refine_iter: int = 15
     prune_per_object: bool = False
     object_shortlist: int = 0
+    geometric_registrations: int = 0
 
     def __post_init__(self):
         for name in ("n_triplets", "n_registrations", "w_prune", "eval_points", "screen_points",
@@ -110,6 +123,9 @@ class RansacParams:
         if self.screen_keep < 0 or self.refine_top < 0 or self.triplet_batch < 0 or self.object_shortlist < 0:
             raise ValueError("ransac.screen_keep, ransac.refine_top, ransac.triplet_batch and "
                              "ransac.object_shortlist must be ≥ 0")
+        if not -1 <= self.geometric_registrations <= self.n_registrations:
+            raise ValueError(f"ransac.geometric_registrations: must be between 0 and n_registrations "
+                             f"({self.n_registrations}), or −1 for all of them; got {self.geometric_registrations}")
         if self.object_shortlist > 0 and not self.prune_per_object:
             raise ValueError("ransac.object_shortlist: shortlists the objects of the per-object prune; set "
                              "ransac.prune_per_object=true as well (or object_shortlist=0)")
@@ -260,12 +276,25 @@ def hashed_choice(seed: jax.Array, mask: jax.Array) -> jax.Array:
 
 
 def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n: int, dist_tol: float,
-                     rows_ok: jax.Array | None = None):
+                     rows_ok: jax.Array | None = None, n_geometric: int = 0):
     """R = ``n`` registrations of one cloud triplet p_world (3, 3) against pruned rows (3, W),
     of which only those where ``rows_ok`` (3, W) holds are candidates (all if None).
 
+    The last ``n_geometric`` of them (static; −1: all n) are *geometric* (an addition to the paper,
+    :class:`RansacParams`): registration i fixes triplet point j = i mod 3 to one of its pruned
+    rows, and draws the other two points' partners from every coarse point of that row's object,
+    by the inter-point distances alone.
+
     Returns obj (n,), T_world_obj (n, 4, 4) and validity (n,).
     """
+    n_geometric = n if n_geometric < 0 else n_geometric
+    if n_geometric > n:
+        raise ValueError(f"register_triplet: n_geometric={n_geometric} of only n={n} registrations")
+    if n_geometric:
+        k_f, k_g = jax.random.split(key)
+        f = register_triplet(k_f, db, rows, p_world, n - n_geometric, dist_tol, rows_ok) if n > n_geometric else None
+        g = register_geometric(k_g, db, rows, p_world, n_geometric, dist_tol, rows_ok)
+        return g if f is None else jax.tree.map(lambda a, b: jnp.concatenate([a, b]), f, g)
     obj = db.feat_obj[rows]                                              # (3, W)
     q = db.coarse_points[obj, db.feat_point[rows]]                       # (3, W, 3) object frame
     d12 = jnp.linalg.norm(p_world[0] - p_world[1])
@@ -293,6 +322,43 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
         return o, T, a_ok & ok_b.any() & ok_c.any()
 
     return jax.vmap(one)(jax.random.split(key, n))
+
+
+def register_geometric(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n: int, dist_tol: float,
+                       rows_ok: jax.Array | None = None):
+    """``n`` geometric registrations of one cloud triplet p_world (3, 3): registration i fixes
+    point j = i mod 3 to a uniformly drawn candidate of its pruned rows (3, W) (where ``rows_ok``
+    holds), then draws the partner of point j+1 uniformly among the object's coarse points at the
+    cloud's distance from it (within ``dist_tol``), and that of point j+2 among those at both
+    distances. Only one of the three points leans on its feature, so a triplet on a featureless
+    surface, whose true rows survive the pruning for only some of its points, still yields the
+    true object near its pose. The cost is the object's coarse points (up to Nc) per draw
+    instead of W. Returns obj (n,), T_world_obj (n, 4, 4) and validity (n,)."""
+    W = rows.shape[1]
+
+    def one(k, i):
+        j = i % 3
+        perm = (j + jnp.arange(3)) % 3
+        p = p_world[perm]                                                   # point j first
+        d01, d02, d12 = (jnp.linalg.norm(p[0] - p[1]), jnp.linalg.norm(p[0] - p[2]),
+                         jnp.linalg.norm(p[1] - p[2]))
+        u = jax.random.bits(k, (3,), jnp.uint32)
+        r_ok = jnp.ones((W,), bool) if rows_ok is None else rows_ok[j]
+        a = hashed_choice(u[0], r_ok)
+        row = rows[j, a]
+        o = db.feat_obj[row]
+        Q, M = db.coarse_points[o], db.coarse_mask[o]                       # (Nc, 3) object frame
+        qa = Q[db.feat_point[row]]
+        da = jnp.linalg.norm(Q - qa, axis=-1)
+        ok_b = M & (jnp.abs(da - d01) < dist_tol)
+        b = hashed_choice(u[1], ok_b)
+        qb = Q[b]
+        ok_c = M & (jnp.abs(da - d02) < dist_tol) & (jnp.abs(jnp.linalg.norm(Q - qb, axis=-1) - d12) < dist_tol)
+        c = hashed_choice(u[2], ok_c)
+        T = kabsch(jnp.stack([qa, qb, Q[c]]), p)
+        return o, T, r_ok[a] & ok_b.any() & ok_c.any()
+
+    return jax.vmap(one)(jax.random.split(key, n), jnp.arange(n))
 
 
 def random_valid_subset(key: jax.Array, points: jax.Array, mask: jax.Array, n: int):
@@ -364,7 +430,7 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     N, R = params.n_triplets, params.n_registrations
     # one triplet's R registrations hold R × W candidate masks: chunk the triplets if asked to
     reg = lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol,
-                                     a[3] if params.prune_per_object else None)
+                                     a[3] if params.prune_per_object else None, params.geometric_registrations)
     args = (jax.random.split(k_reg, N), rows, idx, rows_ok)
     if 0 < params.triplet_batch < N:
         obj, T, ok = jax.lax.map(reg, args, batch_size=params.triplet_batch)

@@ -48,7 +48,11 @@ class BRICPPFParams:
     5°). ransac: Batch RANSAC inside the filter (N·R = 15 · 200 = 3000 samples), its feature
     pruning by a quota per object (``prune_per_object``, an addition to the paper: underwater it
     lifted Fig. 15 from 0.20 to 0.73 at step 10 at medium scale, experiments/results/diagnosis.md;
-    ``RansacParams(prune_per_object=False)`` is the paper's exact top-W).
+    ``RansacParams(prune_per_object=False)`` is the paper's exact top-W), and its registrations
+    all geometric (``geometric_registrations=-1``, an addition to the paper: one triplet point
+    from its pruned rows, the other two from that object by distance alone; at paper scale it
+    lifted Fig. 18 from 0.88 to 0.93 at step 3 and Fig. 17 from 0.87 to 1.00 at step 5;
+    ``geometric_registrations=0`` is the paper's registration).
     icp_iter, icp_max_translation, icp_max_rotation: ICP per particle (§4.4.4 "Role of ICP").
     eval_contacts: contact points used for ICP and scoring.
     ess_frac: adaptive tempering of the resampling weights (an addition to the paper; 0 turns it
@@ -74,7 +78,8 @@ class BRICPPFParams:
     d_outlier: float = 0.2
     sigma_pos: float = 0.01
     sigma_rot: float = float(np.radians(5.0))
-    ransac: RansacParams = field(default_factory=lambda: RansacParams(prune_per_object=True))
+    ransac: RansacParams = field(default_factory=lambda: RansacParams(prune_per_object=True,
+                                                                      geometric_registrations=-1))
     icp_iter: int = 10
     icp_max_translation: float = 0.03
     icp_max_rotation: float = float(np.radians(15.0))

@@ -33,10 +33,10 @@ import jax.numpy as jnp
 
 from ..config import param_tree
 from ..geometry.vec import sq_distances
-from .batch_ransac import random_valid_subset
+from .batch_ransac import RansacParams, random_valid_subset
 from .bricppf import BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, step_with_hypotheses
 from .likelihood import log_contact_likelihood
-from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, balanced_matches, best_hypothesis,
+from .part_fitting import (PartFittingParams, PartMatches, balanced_matches, best_hypothesis,
                            best_of_each_part, match_prior, overlap_fraction, part_fitting, region_recognised,
                            top_distinct_parts, top_matches)
 
@@ -46,14 +46,18 @@ from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, balan
 class PartRecognitionParams:
     """n_regions: G region slots; region_radius: contact points this close to an edge's points
     form its region (m); min_region_points: fewer and the slot is empty; top_k: parts reported
-    per region (Fig. 19 counts a region right when a correct part is among the top five)."""
+    per region (Fig. 19 counts a region right when a correct part is among the top five).
+    bricppf: BRICPPF per region, with the paper's triplet registration
+    (``geometric_registrations=0``): whole-object BRICPPF's geometric registrations have not
+    been measured on parts."""
 
     n_regions: int = 4
     region_radius: float = 0.015
     min_region_points: int = 10
     top_k: int = 5
     part_memory: bool = True
-    bricppf: BRICPPFParams = field(default_factory=BRICPPFParams)
+    bricppf: BRICPPFParams = field(default_factory=lambda: BRICPPFParams(
+        ransac=RansacParams(prune_per_object=True, geometric_registrations=0)))
     fitting: PartFittingParams = field(default_factory=PartFittingParams)
 
 

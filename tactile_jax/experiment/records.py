@@ -71,6 +71,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
             run.pop("finish_part")
         if (est.get("ransac") or {}).get("object_shortlist") == 0:    # and no object shortlist (issue 25)
             est["ransac"].pop("object_shortlist")
+        if (est.get("ransac") or {}).get("geometric_registrations") == 0:   # and the paper's registration (issue 23)
+            est["ransac"].pop("geometric_registrations")
         if run.get("strategy") != "info_gain":        # next-best touch's settings, read by it alone (issue 26)
             run.pop("info_gain", None)
     return {"format": 1, "experiment": d}

@@ -140,3 +140,68 @@ def test_collinear_points_give_no_triplet(rng):
     _, found = jax.vmap(lambda k: sample_triplet(k, line, jnp.ones(200, bool), 0.02))(
         jax.random.split(jax.random.key(0), 50))
     assert not np.asarray(found).any()
+
+
+def test_geometric_registration_hits_the_truth_as_often_as_counting_says(db45, rng):
+    """register_geometric against a brute-force NumPy count: registration i fixes triplet point
+    j = i mod 3 to one of its W rows, then draws each partner uniformly among the object's coarse
+    points at the cloud's distances. With the true row among W = 4 rows of point j, the chance
+    that a registration lands on the true triplet exactly is 1/W · 1/|B| · 1/|C|, where B (the
+    points at d(j, j+1) from the true point) and C (those at both distances from it and from the
+    true partner of j+1) are counted here from the database's arrays; the hits must match the sum
+    of those chances. A point without a candidate row (``rows_ok`` false) registers nothing, and
+    the kernel vmapped over triplets equals single calls."""
+    from tactile_jax.estimation.batch_ransac import register_geometric
+    o, tol = db45.index("pitcher"), 0.0005
+    feat_obj, feat_point = np.asarray(db45.feat_obj), np.asarray(db45.feat_point)
+    Q = np.asarray(db45.coarse_points[o], np.float64)
+    M = np.asarray(db45.coarse_mask[o])
+    own = np.flatnonzero(feat_obj == o)
+    while True:                                     # three rows of the pitcher, 3 cm apart
+        tri = rng.choice(own, 3, replace=False)
+        q = Q[feat_point[tri]]
+        if min(np.linalg.norm(q[i] - q[(i + 1) % 3]) for i in range(3)) > 0.03:
+            break
+    R_, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    R_ *= np.sign(np.linalg.det(R_))
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R_, rng.normal(size=3) * 0.1
+    p_world = q @ R_.T + T[:3, 3]
+    others = rng.choice(np.flatnonzero(feat_obj != o), (3, 3))
+    rows = np.concatenate([tri[:, None], others], 1)                        # the true row first
+    expected = []
+    for j in range(3):
+        a, b, c = (j + np.arange(3)) % 3
+        B = M & (np.abs(np.linalg.norm(Q - q[a], axis=1) - np.linalg.norm(q[a] - q[b])) < tol)
+        C = M & (np.abs(np.linalg.norm(Q - q[a], axis=1) - np.linalg.norm(q[a] - q[c])) < tol) \
+            & (np.abs(np.linalg.norm(Q - q[b], axis=1) - np.linalg.norm(q[b] - q[c])) < tol)
+        expected.append(1 / 4 / B.sum() / C.sum())
+    n = 3 * 6000
+    f = jax.jit(register_geometric, static_argnums=4)
+    obj, T_est, ok = map(np.asarray, f(jax.random.key(3), db45, jnp.asarray(rows, jnp.int32),
+                                       jnp.asarray(p_world, jnp.float32), n, tol))
+    assert (obj[ok] == o).sum() > 0 and np.isin(obj, np.concatenate([[o], feat_obj[others].ravel()])).all()
+    err = np.linalg.norm(np.einsum("nij,kj->nki", T_est[:, :3, :3], q) + T_est[:, None, :3, 3] - p_world, axis=2)
+    hit = ok & (obj == o) & (err.max(1) < 1e-4)
+    for j in range(3):
+        mean = expected[j] * n / 3
+        got = hit[j::3].sum()
+        assert abs(got - mean) < 4 * np.sqrt(mean) + 1, (j, got, mean)
+    # no candidate for point 0: its registrations (i mod 3 = 0) are invalid, the others are not
+    rows_ok = jnp.ones((3, 4), bool).at[0].set(False)
+    ok0 = np.asarray(f(
+        jax.random.key(4), db45, jnp.asarray(rows, jnp.int32), jnp.asarray(p_world, jnp.float32), 300, 0.003, rows_ok)[2])
+    assert not ok0[0::3].any() and ok0[1::3].any() and ok0[2::3].any()
+    # more geometric registrations than registrations is refused, naming the field and the bound
+    with pytest.raises(ValueError, match=r"ransac\.geometric_registrations: .*n_registrations \(10\).*−1"):
+        RansacParams(n_registrations=10, geometric_registrations=11)
+    assert RansacParams(n_registrations=10, geometric_registrations=-1).geometric_registrations == -1
+    # vmapped over triplets (as batch_ransac runs it) equals single calls
+    keys = jax.random.split(jax.random.key(5), 2)
+    R2 = jnp.stack([jnp.asarray(rows, jnp.int32)] * 2)
+    P2 = jnp.stack([jnp.asarray(p_world, jnp.float32), jnp.asarray(p_world + 0.01, jnp.float32)])
+    vm = jax.jit(jax.vmap(lambda k, r, p_, d: register_geometric(k, d, r, p_, 60, 0.003), (0, 0, 0, None)))(keys, R2, P2, db45)
+    for i in range(2):
+        single = f(keys[i], db45, R2[i], P2[i], 60, 0.003)
+        for a_, b_ in zip(vm, single):
+            np.testing.assert_allclose(np.asarray(a_[i]), np.asarray(b_), atol=1e-5)
