@@ -1,6 +1,6 @@
 # Sourced by the device scripts of this folder, from the repository root on the offline GPU
 # machine: installs the carried ./wheels, sets the caches, records the card in $OUT/card.txt,
-# defines stamp NAME T0 (appends the seconds since T0 to $OUT/timings.txt) and run_figure, and
+# defines stamp NAME T0 (appends the seconds since T0 to $OUT/timings.txt), run_figure and run_packed, and
 # builds the database $DB (default paper45).
 set -uo pipefail
 : "${OUT:?set OUT to a folder for the results}"
@@ -16,6 +16,11 @@ run_figure() {  # name, time limit (s), overrides...: one experiment with its ow
   timeout "$limit" python3 -m experiments.run "$@" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
   stamp "$name (rc $?)" $t0
   rm -rf "$OUT/$name/records" "$OUT/$name/.hydra"
+}
+run_packed() {  # as run_figure, then the figure's folder and log packed into $OUT/NAME.tgz (a
+  # call brings back a limited number of files, and what finished must come back)
+  local name=$1; run_figure "$@"
+  tar czf "$OUT/$name.tgz" -C "$OUT" "$name" "$name.log" 2>/dev/null && rm -rf "$OUT/$name" "$OUT/$name.log"
 }
 # DB: the database built first (paper45 unless set; "none" builds nothing)
 DB=${DB:-paper45}

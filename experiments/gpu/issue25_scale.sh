@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Issue 25, points 4-5 on the offline GPU machine, from the repository root, with ./wheels and
-# pybullet's random objects 0-499 in ./.gpu/pybullet/random_000-499 carried
-# (python -m tactile_jax.db fetch --kind random --count 500 --dest .gpu/pybullet/random_000-499):
+# pybullet's random objects 0-499 in ./.gpu/pybullet/random_000-499 carried, or packed as
+# ./.gpu/pybullet.tgz (python -m tactile_jax.db fetch --kind random --count 500 --dest
+# .gpu/pybullet/random_000-499; tar czf .gpu/pybullet.tgz -C .gpu pybullet):
 #   OUT=/some/folder bash experiments/gpu/issue25_scale.sh
 # experiments/scale.py at SIZES (1000,200: the CPU has the 45-object row), OBJECTS (10) paper45
 # objects × RUNS (20) runs × STEPS (20) steps, in chunks of CHUNK (20: at 1,000 objects the
@@ -9,6 +10,9 @@
 # CPU process per core; T_SCALE (480) seconds in all (scale.json is written after every size, so
 # what finished comes back).
 source experiments/gpu/common.sh
+# the meshes may travel as one tar (wheels, the tree and 500 loose meshes exceed the 64 MiB carry):
+# python -m tactile_jax.db fetch ... then tar czf .gpu/pybullet.tgz -C .gpu pybullet
+if [ ! -d .gpu/pybullet/random_000-499 ] && [ -f .gpu/pybullet.tgz ]; then tar xzf .gpu/pybullet.tgz -C .gpu; fi
 mkdir -p /tmp/tjc/pybullet
 cp -r .gpu/pybullet/random_000-499 /tmp/tjc/pybullet/
 mkdir -p /tmp/tjc/pybullet/random_000-099
