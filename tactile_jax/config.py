@@ -100,12 +100,25 @@ def _coerce(tp: Any, v: Any, where: str) -> Any:
     return v
 
 
-def from_dict(cls: type, d: Mapping | None, where: str):
+def _field_default(f: dataclasses.Field):
+    """A dataclass field's default value (its factory called), or None if it has none."""
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def from_dict(cls: type, d: Mapping | None, where: str, base=None):
     """``cls(**d)`` for a frozen dataclass, recursively, with every key and value checked.
 
-    Nested dataclass fields take nested mappings; fields left out keep their defaults. Errors
-    (unknown keys, wrong types, values the class's own checks refuse) are :class:`ConfigError`
-    naming ``where.field``.
+    Nested dataclass fields take nested mappings; fields left out keep their defaults. A nested
+    mapping that gives only some fields fills the others from the *enclosing* default, not the
+    nested class's: ``{"ransac": {"w_prune": 1000}}`` for :class:`BRICPPFParams` keeps BRICPPF's
+    own Batch RANSAC settings (per-object quota, geometric registrations) and changes W alone.
+    ``base`` (an instance of ``cls``) is that default for the top level (None: the class's).
+    Errors (unknown keys, wrong types, values the class's own checks refuse) are
+    :class:`ConfigError` naming ``where.field``.
     """
     if d is None:
         d = {}
@@ -120,9 +133,13 @@ def from_dict(cls: type, d: Mapping | None, where: str):
         path = f"{where}.{k}" if where else str(k)      # where "": the top of a config tree
         if k not in fields:
             raise ConfigError(f"{path}: unknown field of {cls.__name__}; known: {sorted(fields)}")
-        kwargs[k] = _coerce(hints[k], v, path)
+        inner = getattr(base, k) if base is not None else _field_default(fields[k])
+        if isinstance(v, Mapping) and dataclasses.is_dataclass(inner) and not isinstance(inner, type):
+            kwargs[k] = from_dict(type(inner), v, path, base=inner)   # a partial block over that default
+        else:
+            kwargs[k] = _coerce(hints[k], v, path)
     try:
-        return cls(**kwargs)
+        return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
     except ConfigError:
         raise
     except (ValueError, TypeError) as e:

@@ -1,5 +1,6 @@
 """The hydra config files are valid against the library's parameter objects."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -31,3 +32,35 @@ def test_bad_params_name_the_field():
         tj.DatabaseParams.from_dict({"scanner": {"rays": 3}})
     p = tj.DatabaseParams.from_dict({"coarse_res": 0.005, "scanner": {"n_side": 64}})
     assert p.coarse_res == 0.005 and p.scanner.n_side == 64
+
+
+def test_a_partial_nested_block_keeps_the_enclosing_default():
+    """A nested mapping that sets some fields takes the others from the enclosing default: a
+    variant's ``ransac: {refine_top: 0}`` for BRICPPF keeps BRICPPF's per-object quota and
+    geometric registrations (the nested class's own defaults are the paper's, and taking them
+    silently turned both off), two levels down as well (recognition by parts)."""
+    from tactile_jax.estimation.part_recognition import PartRecognitionParams
+    from tactile_jax.experiment.config import estimator_run_config
+    from_dict = tj.from_dict
+
+    own = tj.BRICPPFParams().ransac
+    p = from_dict(tj.BRICPPFParams, {"ransac": {"w_prune": 1000}}, "estimator")
+    assert p.ransac.w_prune == 1000 and p.ransac.prune_per_object and p.ransac.geometric_registrations == -1
+    assert p.ransac == dataclasses.replace(own, w_prune=1000)
+    deep = from_dict(PartRecognitionParams, {"bricppf": {"psi": 0.5, "ransac": {"w_prune": 500}}}, "estimator")
+    want = PartRecognitionParams().bricppf
+    assert deep.bricppf.psi == 0.5 and deep.bricppf.n_particles == want.n_particles
+    assert deep.bricppf.ransac.prune_per_object and deep.bricppf.ransac.geometric_registrations == 0
+    assert deep.bricppf.ransac.w_prune == 500
+    with pytest.raises(ValueError, match=r"estimator\.bricppf\.ransac\.w: unknown field of RansacParams"):
+        from_dict(PartRecognitionParams, {"bricppf": {"ransac": {"w": 5}}}, "estimator")
+    with pytest.raises(ValueError, match=r"estimator\.ransac\.geometric_registrations: must be between"):
+        from_dict(tj.BRICPPFParams, {"ransac": {"geometric_registrations": 201}}, "estimator")
+    # an experiment variant: BRICPPF with one Batch RANSAC field set, and Batch RANSAC alone,
+    # which stays the paper's (exact top-W, triplet registration) with its case's N and R
+    b = estimator_run_config({"name": "bricppf", "ransac": {"refine_top": 0}}, 5, "random", 1).bricppf.ransac
+    assert b.refine_top == 0 and b.prune_per_object and b.geometric_registrations == -1
+    r = estimator_run_config({"name": "batch_ransac", "case": "b", "ransac": {"triplet_batch": 10}},
+                             5, "random", 1).bricppf.ransac
+    assert (r.n_triplets, r.n_registrations, r.triplet_batch) == (50, 200, 10)
+    assert not r.prune_per_object and r.geometric_registrations == 0 and r.refine_top == tj.RansacParams().refine_top

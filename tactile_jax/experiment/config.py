@@ -13,7 +13,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import ConfigError, check_number, from_dict, to_dict
-from ..estimation.batch_ransac import PAPER_CASES
+from ..estimation.batch_ransac import PAPER_CASES, RansacParams
 from ..estimation.bricppf import BRICPPFParams
 from ..estimation.diagnosis import FIT_STATISTICS
 from ..estimation.part_recognition import PartRecognitionParams
@@ -235,6 +235,8 @@ def estimator_run_config(est: Mapping, n_steps: int, strategy: str, tries: int,
             raise ConfigError(f"{where}.case: {case!r} is not one of {sorted(PAPER_CASES)}")
         n, r = PAPER_CASES[case]
         est["ransac"] = {**(est.get("ransac") or {}), "n_triplets": n, "n_registrations": r}
+    if name == "batch_ransac":      # alone, Batch RANSAC is the paper's (§4.3.2), not BRICPPF's inner one
+        est["ransac"] = from_dict(RansacParams, est.get("ransac"), f"{where}.ransac")
     params = from_dict(BRICPPFParams, est, where)
     return from_dict(RunConfig, dict(n_steps=n_steps, strategy=strategy, tries=tries, estimator=name,
                                      fusion=from_dict(FusionConfig, fusion, "fusion"), bricppf=params,
