@@ -12,6 +12,7 @@ so a run's result does not depend on what it is batched with. Everything is ``la
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -52,7 +53,8 @@ class RunConfig:
     with ``info_gain``'s settings; random grasps until the filter holds a hypothesis; BRICPPF
     only). tries: grasp retries until an active pad reports contact. estimator: a registered
     estimator's name (:mod:`~tactile_jax.estimation.registry`: ``bricppf`` and ``batch_ransac``
-    built in). s_obj_max: §4.1.2 (20 cm).
+    built in). s_obj_max: §4.1.2 (20 cm). ``bricppf.ransac.triplets_within_grasp`` turns
+    ``fusion.grasp_ids`` on (the triplets read each contact's grasp).
     """
 
     n_steps: int = 40
@@ -74,6 +76,9 @@ class RunConfig:
             get_estimator(self.estimator)             # the error names the known ones
         if self.n_steps < 1 or self.tries < 1:
             raise ValueError(f"run: n_steps and tries must be ≥ 1, got {self.n_steps}, {self.tries}")
+        # Batch RANSAC's triplets within one grasp read each contact's grasp: the cloud keeps them
+        if self.bricppf.ransac.triplets_within_grasp and not self.fusion.grasp_ids:
+            object.__setattr__(self, "fusion", dataclasses.replace(self.fusion, grasp_ids=True))
 
 
 class RunResult(NamedTuple):
@@ -137,7 +142,7 @@ def observe(key: jax.Array, fused, geom, gripper, profile, obj: jax.Array, T_wor
     free, fmask = free_space_cloud(fused.occ, fused.cloud, config.s_obj_max, config.bricppf.res_free,
                                    config.fusion.occ_res)
     clear = clearance_at(fused.occ, free) if config.fusion.free_clearance else None
-    obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask, clear)
+    obs = Observation(fused.cloud.points, fused.cloud.mask, free, fmask, clear, fused.cloud.grasp)
     return fused, obs, m.valid.any(), k_e
 
 

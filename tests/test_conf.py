@@ -64,3 +64,15 @@ def test_a_partial_nested_block_keeps_the_enclosing_default():
                              5, "random", 1).bricppf.ransac
     assert (r.n_triplets, r.n_registrations, r.triplet_batch) == (50, 200, 10)
     assert not r.prune_per_object and r.geometric_registrations == 0 and r.refine_top == tj.RansacParams().refine_top
+
+
+def test_triplets_within_grasp_turn_the_clouds_grasp_ids_on():
+    """``ransac.triplets_within_grasp`` reads each contact's grasp, so a run with it keeps them
+    (``fusion.grasp_ids``); without it the cloud stays as before (no grasp ids, the same programs)."""
+    from tactile_jax.experiment.config import estimator_run_config
+
+    on = estimator_run_config({"name": "bricppf", "ransac": {"triplets_within_grasp": True}}, 5, "random", 1)
+    assert on.bricppf.ransac.triplets_within_grasp and on.fusion.grasp_ids
+    off = estimator_run_config({"name": "bricppf"}, 5, "random", 1)
+    assert not off.bricppf.ransac.triplets_within_grasp and not off.fusion.grasp_ids
+    assert tj.static_part(on) != tj.static_part(off)

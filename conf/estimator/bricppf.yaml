@@ -30,3 +30,7 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # true rows of all three triplet points rarely survive the pruning: at paper scale (H100) this
   # lifted Fig. 18 from 0.88 to 0.93 at step 3 and Fig. 17 from 0.87 to 1.00 at step 5
   geometric_registrations: -1
+  # draw a triplet's 2nd and 3rd points from the 1st one's grasp where it can (an addition to
+  # the paper: each grasp has its own wrist error, 5 mm and 1° per axis underwater, so only the
+  # distances within one grasp are free of it; needs six pads; the run keeps grasp ids for it)
+  triplets_within_grasp: false

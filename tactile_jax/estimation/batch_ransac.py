@@ -91,6 +91,13 @@ class RansacParams:
     registration needs. Measured at paper scale on an H100 (2026-12-22,
     ``experiments/results/paper_scale.md``): Fig. 18 at step 3 0.88 → 0.93, Fig. 17 at step 5
     0.87 → 1.00, underwater Figs. 15-16 unchanged within their intervals.
+    triplets_within_grasp: draw a triplet's second and third points from the first one's grasp
+    where it has such points (static; off: the paper's, from the whole cloud; an addition to the
+    paper). Every grasp carries its own wrist error (5 mm and 1° per axis underwater), so the
+    distances between two grasps' points, which registration matches within ``dist_tol``, are
+    off by the difference of two errors, while those within one grasp are not. It needs the
+    cloud's grasp ids (:class:`~tactile_jax.sensing.fusion.ContactCloud`; a run turns
+    ``fusion.grasp_ids`` on for it), and a grasp with points ``min_spacing`` apart: six pads.
     """
 
     n_triplets: int = 15
@@ -114,6 +121,7 @@ class RansacParams:
     prune_per_object: bool = False
     object_shortlist: int = 0
     geometric_registrations: int = 0
+    triplets_within_grasp: bool = False
 
     def __post_init__(self):
         for name in ("n_triplets", "n_registrations", "w_prune", "eval_points", "screen_points",
@@ -173,13 +181,21 @@ def cloud_features(points: jax.Array, mask: jax.Array, params: RansacParams = Ra
     return CloudFeatures(normals, jnp.where(mask[:, None], feats, 0.0), interior)
 
 
-def sample_triplet(key: jax.Array, points: jax.Array, ok: jax.Array, min_spacing: jax.Array):
+def sample_triplet(key: jax.Array, points: jax.Array, ok: jax.Array, min_spacing: jax.Array,
+                   grasp: jax.Array | None = None):
     """Indices (3,) of three ``ok`` points pairwise ≥ ``min_spacing`` apart, the third at least
-    ``min_spacing / 4`` off the line through the first two, and whether they were found."""
+    ``min_spacing / 4`` off the line through the first two, and whether they were found.
+
+    With ``grasp`` (each point's grasp id) the second and third points come from the first's
+    grasp wherever that grasp has such a point (else from any): the points of one grasp share
+    its wrist error, so their distances, which registration matches, are free of it."""
     k1, k2, k3 = jax.random.split(key, 3)
     pick = lambda k, m: jax.random.categorical(k, jnp.where(m, 0.0, -jnp.inf))
     i1 = pick(k1, ok)
-    ok2 = ok & (jnp.linalg.norm(points - points[i1], axis=-1) >= min_spacing)
+    same = None if grasp is None else grasp == grasp[i1]
+    own = lambda m: m if same is None else jnp.where((m & same).any(), m & same, m)
+    far1 = ok & (jnp.linalg.norm(points - points[i1], axis=-1) >= min_spacing)
+    ok2 = own(far1)
     i2 = pick(k2, ok2)
     # the third point also keeps a quarter of the spacing off the line through the first two:
     # a (nearly) collinear triplet leaves the rotation about that line undetermined
@@ -187,8 +203,8 @@ def sample_triplet(key: jax.Array, points: jax.Array, ok: jax.Array, min_spacing
     u = u / jnp.maximum(jnp.linalg.norm(u), 1e-12)
     r = points - points[i1]
     off_line = jnp.linalg.norm(r - (r @ u)[:, None] * u, axis=-1)
-    ok3 = (ok2 & (jnp.linalg.norm(points - points[i2], axis=-1) >= min_spacing)
-           & (off_line >= 0.25 * min_spacing))
+    ok3 = own(far1 & (jnp.linalg.norm(points - points[i2], axis=-1) >= min_spacing)
+              & (off_line >= 0.25 * min_spacing))
     i3 = pick(k3, ok3)
     return jnp.stack([i1, i2, i3]), ok.any() & ok2.any() & ok3.any()
 
@@ -364,9 +380,14 @@ def register_geometric(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, 
 def random_valid_subset(key: jax.Array, points: jax.Array, mask: jax.Array, n: int):
     """Up to ``n`` (static) random valid points of a masked cloud: (min(n, M), 3) and their mask
     (valid points first, so padding is only used when fewer than n are valid)."""
-    n = min(n, points.shape[0])
-    order = jnp.argsort(jnp.where(mask, jax.random.uniform(key, mask.shape), 2.0))[:n]
+    order = random_valid_order(key, mask, n)
     return points[order], mask[order]
+
+
+def random_valid_order(key: jax.Array, mask: jax.Array, n: int) -> jax.Array:
+    """The indices (min(n, M),) :func:`random_valid_subset` takes, to gather other per-point arrays."""
+    n = min(n, mask.shape[0])
+    return jnp.argsort(jnp.where(mask, jax.random.uniform(key, mask.shape), 2.0))[:n]
 
 
 class Triplets(NamedTuple):
@@ -385,11 +406,17 @@ class Triplets(NamedTuple):
 
 
 def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
-                     params: RansacParams = RansacParams()) -> Triplets:
+                     params: RansacParams = RansacParams(), grasp: jax.Array | None = None) -> Triplets:
     """Stages 1-3 (cloud features, triplet sampling, feature pruning) with the sub-keys
-    :func:`batch_ransac` draws from ``key``, so a diagnosis sees the very triplets a step used."""
+    :func:`batch_ransac` draws from ``key``, so a diagnosis sees the very triplets a step used.
+    ``grasp`` (M,): each point's grasp, read with ``params.triplets_within_grasp``."""
     k_sub, k_tri, _, _ = jax.random.split(key, 4)
-    points, mask = random_valid_subset(k_sub, points, mask, params.cloud_points)
+    if params.triplets_within_grasp and grasp is None:
+        raise ValueError("ransac.triplets_within_grasp: the cloud carries no grasp ids; build it with "
+                         "empty_cloud(C, grasp_ids=True) (fusion.grasp_ids=true) and pass them")
+    order = random_valid_order(k_sub, mask, params.cloud_points)
+    points, mask = points[order], mask[order]
+    grasp = grasp[order] if params.triplets_within_grasp else None
     feats = cloud_features(points, mask, params)
     big = 1e6
     lo = jnp.min(jnp.where(mask[:, None], points, big), 0)
@@ -398,7 +425,7 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     # a first small patch still yields triplets, but never closer than a quarter of min_spacing
     spacing = jnp.maximum(jnp.minimum(params.min_spacing, 0.3 * extent), 0.25 * params.min_spacing)
     N, W = params.n_triplets, min(params.w_prune, db.feat_matrix.shape[0])
-    idx, tri_ok = jax.vmap(lambda k: sample_triplet(k, points, feats.interior, spacing))(
+    idx, tri_ok = jax.vmap(lambda k: sample_triplet(k, points, feats.interior, spacing, grasp))(
         jax.random.split(k_tri, N))                                      # (N, 3), (N,)
     # objects marked unknown (db.known, the open-set protocol) are never candidates
     f = feats.features[idx]                                              # (N, 3, 33)
@@ -417,8 +444,9 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
 
 
 def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
-                 params: RansacParams = RansacParams()) -> Hypotheses:
-    """All N·R weighted hypotheses of Batch RANSAC for one cloud (M, 3) world with mask (M,).
+                 params: RansacParams = RansacParams(), grasp: jax.Array | None = None) -> Hypotheses:
+    """All N·R weighted hypotheses of Batch RANSAC for one cloud (M, 3) world with mask (M,)
+    (and, for ``params.triplets_within_grasp``, each point's grasp (M,)).
 
     Args:
       key: PRNG key (split into triplet, registration and evaluation sub-keys).
@@ -426,7 +454,7 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     """
     points, mask = masked_cloud(points, mask, "batch_ransac: points")
     _, _, k_reg, k_eval = jax.random.split(key, 4)
-    points, mask, feats, idx, tri_ok, rows, rows_ok = propose_triplets(key, db, points, mask, params)
+    points, mask, feats, idx, tri_ok, rows, rows_ok = propose_triplets(key, db, points, mask, params, grasp)
     N, R = params.n_triplets, params.n_registrations
     # one triplet's R registrations hold R × W candidate masks: chunk the triplets if asked to
     reg = lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol,

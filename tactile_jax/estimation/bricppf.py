@@ -130,13 +130,15 @@ class Observation(NamedTuple):
     ``free`` is None for a weight function that uses no free space (:func:`contact_weight`).
     ``free_clearance``: optionally, each free point's certified distance to anything not known to
     be free (:func:`~tactile_jax.sensing.fusion.clearance_at`); eq. 9's threshold of that point
-    is then min(d_thresh, clearance)."""
+    is then min(d_thresh, clearance). ``contact_grasp``: optionally each contact's grasp
+    (:class:`~tactile_jax.sensing.fusion.ContactCloud`), for ``ransac.triplets_within_grasp``."""
 
     contacts: jax.Array
     contact_mask: jax.Array
     free: jax.Array | None = None
     free_mask: jax.Array | None = None
     free_clearance: jax.Array | None = None
+    contact_grasp: jax.Array | None = None
 
 
 class StepInfo(NamedTuple):
@@ -291,7 +293,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     # lines 11-14: (1 − Ψ)·n_p from Batch RANSAC ∝ its weights (eq. 6). Kept particles that are
     # dead (no hypothesis yet, or lost) are replaced by the best RANSAC hypotheses instead: at the
     # first step every particle is dead, and this is the initialisation X_0 (line 1).
-    h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac)
+    h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac, obs.contact_grasp)
     h_ok = jnp.isfinite(h.log_w)
     n_new = n - n_keep
     dead = ~jnp.isfinite(s_k)

@@ -124,7 +124,7 @@ def proposal_ranks(key: jax.Array, db, obs: Observation, params: BRICPPFParams, 
 
 
 def triplet_recall(key: jax.Array, db, points: jax.Array, mask: jax.Array, params: RansacParams,
-                   obj_true: jax.Array, T_true: jax.Array, tol: float = 0.005):
+                   obj_true: jax.Array, T_true: jax.Array, tol: float = 0.005, grasp: jax.Array | None = None):
     """Whether Batch RANSAC's feature pruning (stage 3) keeps the truth, for the very triplets a
     step with ``key`` drew (:func:`~.batch_ransac.propose_triplets`). A triplet point's *true
     rows* are the index rows of the true object whose coarse point lies within ``tol`` of the
@@ -136,8 +136,8 @@ def triplet_recall(key: jax.Array, db, points: jax.Array, mask: jax.Array, param
     (0: nearest) of the best true row among the rows an estimator may answer (−1: no true row).
     Registration (stage 4) can find the truth only for a triplet whose three points all keep a
     true row, and then draws one of the ``kept[0]`` rows as its first of R draws with chance
-    kept[0] / W each."""
-    t = propose_triplets(key, db, points, mask, params)
+    kept[0] / W each. ``grasp``: the cloud's grasp ids, for ``params.triplets_within_grasp``."""
+    t = propose_triplets(key, db, points, mask, params, grasp)
     p_obj = transform(inverse(T_true), t.points[t.idx].reshape(-1, 3))                      # (3N, 3)
     q = db.coarse_points[db.feat_obj, db.feat_point]                                          # (F, 3)
     is_true = (db.feat_obj == obj_true)[None, :] & (sq_distances(p_obj, q) < tol * tol)       # (3N, F)

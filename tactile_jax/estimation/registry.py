@@ -52,7 +52,7 @@ def _ransac_init(key, db, params):
 
 
 def _ransac_step(key, state, obs, db, params):
-    o, T, s = best(batch_ransac(key, db, obs.contacts, obs.contact_mask, params.ransac))
+    o, T, s = best(batch_ransac(key, db, obs.contacts, obs.contact_mask, params.ransac, obs.contact_grasp))
     return state, StepInfo(o, T, s, jnp.zeros(()), jnp.zeros(()))
 
 

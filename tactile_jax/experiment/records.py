@@ -73,6 +73,10 @@ def _manifest(exp: ExperimentConfig) -> dict:
             est["ransac"].pop("object_shortlist")
         if (est.get("ransac") or {}).get("geometric_registrations") == 0:   # and the paper's registration (issue 23)
             est["ransac"].pop("geometric_registrations")
+        if (est.get("ransac") or {}).get("triplets_within_grasp") is False:   # and triplets from the whole cloud
+            est["ransac"].pop("triplets_within_grasp")
+        if fusion.get("grasp_ids") is False:          # and no grasp ids in the cloud (issue 23)
+            fusion.pop("grasp_ids")
         if run.get("strategy") != "info_gain":        # next-best touch's settings, read by it alone (issue 26)
             run.pop("info_gain", None)
     return {"format": 1, "experiment": d}

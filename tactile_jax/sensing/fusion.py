@@ -36,19 +36,29 @@ class ContactCloud(NamedTuple):
 
     points: (C, 3) voxel means; count: (C,) number of raw points per slot (0: empty).
     overflow: () bool, True once a voxel had to be dropped.
+    grasp: optionally (C,) int32, the grasp (the :func:`add_points` call, counted from 0) that
+    last added to each slot, −1 where empty; n_grasps: () int32, the calls so far. A cloud made
+    with ``empty_cloud(C, grasp_ids=True)`` keeps them (grasps share one wrist error each, so
+    distances between the points of one grasp are free of it); without, both are None.
     """
 
     points: jax.Array
     count: jax.Array
     overflow: jax.Array
+    grasp: jax.Array | None = None
+    n_grasps: jax.Array | None = None
 
     @property
     def mask(self) -> jax.Array:
         return self.count > 0
 
 
-def empty_cloud(capacity: int) -> ContactCloud:
-    return ContactCloud(jnp.zeros((capacity, 3)), jnp.zeros(capacity), jnp.array(False))
+def empty_cloud(capacity: int, grasp_ids: bool = False) -> ContactCloud:
+    """An empty cloud of ``capacity`` slots; ``grasp_ids`` (static) also tracks each slot's grasp."""
+    if not grasp_ids:
+        return ContactCloud(jnp.zeros((capacity, 3)), jnp.zeros(capacity), jnp.array(False))
+    return ContactCloud(jnp.zeros((capacity, 3)), jnp.zeros(capacity), jnp.array(False),
+                        jnp.full(capacity, -1, jnp.int32), jnp.int32(0))
 
 
 def _voxel_key(p: jax.Array, res: float) -> jax.Array:
@@ -60,7 +70,8 @@ def _voxel_key(p: jax.Array, res: float) -> jax.Array:
 def add_points(cloud: ContactCloud, points: jax.Array, valid: jax.Array, res: float) -> ContactCloud:
     """Append (M, 3) points (where ``valid``) and voxel-filter at ``res`` metres.
 
-    Points must lie within ±512·res of the world origin (±1.5 m at 3 mm).
+    Points must lie within ±512·res of the world origin (±1.5 m at 3 mm). With grasp ids the
+    new points are grasp ``cloud.n_grasps``; a voxel two grasps share keeps the later's id.
     """
     cap = cloud.points.shape[0]
     p = jnp.concatenate([cloud.points, points])
@@ -79,8 +90,13 @@ def add_points(cloud: ContactCloud, points: jax.Array, valid: jax.Array, res: fl
     n_real = jnp.sum(real)
     mean = psum / jnp.where(real, wsum, 1.0)[:, None]
     keep = real[:cap]
+    grasp = n_grasps = None
+    if cloud.grasp is not None:
+        g = jnp.concatenate([cloud.grasp, jnp.full(points.shape[0], cloud.n_grasps, jnp.int32)])[order]
+        g = jax.ops.segment_max(jnp.where(w > 0, g, -1), seg, num_segments=n)
+        grasp, n_grasps = jnp.where(keep, g[:cap], -1), cloud.n_grasps + 1
     return ContactCloud(jnp.where(keep[:, None], mean[:cap], 0.0), jnp.where(keep, wsum[:cap], 0.0),
-                        cloud.overflow | (n_real > cap))
+                        cloud.overflow | (n_real > cap), grasp, n_grasps)
 
 
 class Occupancy(NamedTuple):

@@ -50,6 +50,8 @@ class FusionConfig:
       point). A free point nearer the unswept space than d_thresh can lie that near the true
       surface, and eq. 9 would then charge the truth for it; with its clearance it says only what
       the sweeps prove: no surface within that distance.
+    grasp_ids: keep each cloud slot's grasp (static; :class:`~.fusion.ContactCloud`), for Batch
+      RANSAC's triplets within one grasp (``ransac.triplets_within_grasp``, which turns it on).
     """
 
     cloud_capacity: int = 4096
@@ -61,6 +63,7 @@ class FusionConfig:
     approach_free: bool = static_field(False)
     approach_backoff: float = 0.01
     free_clearance: bool = static_field(False)
+    grasp_ids: bool = static_field(False)
 
 
 class Fused(NamedTuple):
@@ -93,7 +96,7 @@ class Measurement(NamedTuple):
 
 def init_fused(centre: jax.Array, config: FusionConfig = FusionConfig()) -> Fused:
     """Empty fusion state with the occupancy grid centred at ``centre`` (world)."""
-    return Fused(empty_cloud(config.cloud_capacity),
+    return Fused(empty_cloud(config.cloud_capacity, config.grasp_ids),
                  empty_occupancy(centre, config.occ_size, config.occ_res, config.free_clearance))
 
 

@@ -205,3 +205,34 @@ def test_geometric_registration_hits_the_truth_as_often_as_counting_says(db45, r
         single = f(keys[i], db45, R2[i], P2[i], 60, 0.003)
         for a_, b_ in zip(vm, single):
             np.testing.assert_allclose(np.asarray(a_[i]), np.asarray(b_), atol=1e-5)
+
+
+def test_triplets_within_one_grasp_where_it_has_the_points(rng):
+    """With grasp ids a triplet's second and third points share the first one's grasp whenever
+    that grasp holds points far enough apart, and come from any grasp when it does not; without,
+    the draw is the plain one (the same indices for the same key). Batch RANSAC refuses the
+    option on a cloud without grasp ids, naming the field."""
+    a = rng.uniform(-0.05, 0.05, (200, 3))
+    b = rng.uniform(-0.05, 0.05, (200, 3)) + [0.3, 0.0, 0.0]
+    lone = rng.uniform(-0.004, 0.004, (20, 3)) + [0.0, 0.4, 0.0]   # grasp 2: no two points 3 cm apart
+    pts = jnp.asarray(np.concatenate([a, b, lone]), jnp.float32)
+    grasp = jnp.asarray(np.r_[np.zeros(200), np.ones(200), np.full(20, 2)].astype(np.int32))
+    ok = jnp.ones(420, bool)
+    keys = jax.random.split(jax.random.key(3), 300)
+    f = jax.jit(jax.vmap(lambda k, g: sample_triplet(k, pts, ok, 0.03, g), in_axes=(0, None)))
+    idx, found = map(np.asarray, f(keys, grasp))
+    G = np.asarray(grasp)
+    assert found.all()
+    first_own = G[idx[:, 0]] < 2
+    assert (G[idx[first_own]] == G[idx[first_own, :1]]).all()          # one grasp each
+    assert set(G[idx[first_own, 0]]) == {0, 1}
+    assert (~first_own).any() and (G[idx[~first_own, 1:]] < 2).all()  # the lone point's partners
+    P = np.asarray(pts)
+    for i in idx:
+        assert min(np.linalg.norm(P[i[0]] - P[i[1]]), np.linalg.norm(P[i[0]] - P[i[2]]),
+                   np.linalg.norm(P[i[1]] - P[i[2]])) >= 0.03 - 1e-6
+    plain = jax.jit(jax.vmap(lambda k: sample_triplet(k, pts, ok, 0.03)))(keys)[0]
+    assert not np.array_equal(np.asarray(plain), idx)                  # the plain draw mixes grasps
+    assert (G[np.asarray(plain)[:, 0]] != G[np.asarray(plain)[:, 1]]).any()
+    with pytest.raises(ValueError, match=r"ransac\.triplets_within_grasp: the cloud carries no grasp ids"):
+        batch_ransac(jax.random.key(0), None, pts, ok, RansacParams(triplets_within_grasp=True))

@@ -226,3 +226,38 @@ def test_clearance_grid_against_a_numpy_sweep(rng):
                                np.append(got[free][:20], 0.0), atol=1e-7)
     with pytest.raises(ValueError, match="keeps no clearance"):
         clearance_at(empty_occupancy(jnp.zeros(3), g, res), jnp.asarray(pts))
+
+
+def test_grasp_ids_follow_the_voxels_and_leave_the_cloud_unchanged(rng):
+    """With grasp ids the cloud's points and counts are those of the plain cloud, and each slot
+    holds the last grasp (add_points call) that added a raw point to its voxel: against a NumPy
+    grouping of the raw points by voxel. Under jit; vmap over clouds equals single calls."""
+    res = 0.003
+    batches = [rng.uniform(-0.02, 0.02, (150, 3)).astype(np.float32) for _ in range(4)]   # voxels shared
+    valids = [rng.uniform(size=150) < 0.8 for _ in range(4)]
+    step = jax.jit(lambda c, p, v: add_points(c, p, v, res))
+    plain, tagged = empty_cloud(4096), empty_cloud(4096, grasp_ids=True)
+    assert plain.grasp is None and int(tagged.n_grasps) == 0
+    for p, v in zip(batches, valids):
+        plain, tagged = step(plain, jnp.asarray(p), jnp.asarray(v)), step(tagged, jnp.asarray(p), jnp.asarray(v))
+    np.testing.assert_array_equal(np.asarray(tagged.points), np.asarray(plain.points))
+    np.testing.assert_array_equal(np.asarray(tagged.count), np.asarray(plain.count))
+    assert int(tagged.n_grasps) == 4
+    g, m = np.asarray(tagged.grasp), np.asarray(tagged.mask)
+    assert (g[~m] == -1).all() and (g[m] >= 0).all()
+    last = {}
+    for gi, (p, v) in enumerate(zip(batches, valids)):
+        for q in p[v]:
+            last[tuple(np.floor(q / res).astype(int))] = gi
+    got = {tuple(np.floor(q / res).astype(int)): int(gi) for q, gi in zip(np.asarray(tagged.points)[m], g[m])}
+    assert got == last and len(set(last.values())) == 4
+    assert len(last) < sum(v.sum() for v in valids)                     # grasps shared voxels
+    # vmap over two clouds equals the single calls
+    two = jax.tree.map(lambda a: jnp.stack([a, a]), empty_cloud(512, grasp_ids=True))
+    pp = jnp.stack([jnp.asarray(batches[0]), jnp.asarray(batches[1])])
+    vv = jnp.stack([jnp.asarray(valids[0]), jnp.asarray(valids[1])])
+    both = jax.jit(jax.vmap(lambda c, p, v: add_points(c, p, v, res)))(two, pp, vv)
+    for i in range(2):
+        one = step(empty_cloud(512, grasp_ids=True), pp[i], vv[i])
+        for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(both)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[i])
