@@ -257,8 +257,11 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     clear = obs.free_clearance
     if clear is not None and obs.free is not None and clear.shape[0] != free[0].shape[0]:   # (0, 3) -> one slot
         clear = jnp.zeros(free[0].shape[0])
-    obs = Observation(*masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts"), *free,
-                      *((clear,) if clear is not None else ()))
+    contacts, contact_mask = masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts")
+    grasp = obs.contact_grasp
+    if grasp is not None and grasp.shape[0] != contacts.shape[0]:          # (0, 3) -> one slot
+        grasp = jnp.full(contacts.shape[0], -1, jnp.int32)
+    obs = Observation(contacts, contact_mask, *(free or (None, None)), clear, grasp)
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = step_keys(key)
     pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)

@@ -78,3 +78,18 @@ def test_bad_parameters_are_named():
         BRICPPFParams(psi=1.5)
     with pytest.raises(ValueError, match="n_particles"):
         BRICPPFParams(n_particles=0)
+
+
+def test_a_step_with_triplets_within_grasp_reads_the_clouds_grasp_ids(db45):
+    """The step hands the observation's grasp ids to Batch RANSAC (traced only: jax.eval_shape,
+    nothing compiles), and refuses the option on an observation without them."""
+    import dataclasses
+    p = dataclasses.replace(PARAMS, ransac=dataclasses.replace(PARAMS.ransac, triplets_within_grasp=True))
+    obs = Observation(jnp.zeros((M, 3)), jnp.zeros(M, bool), jnp.zeros((Q, 3)), jnp.zeros(Q, bool),
+                      None, jnp.full(M, -1, jnp.int32))
+    key = jax.random.key(0)
+    state = jax.eval_shape(lambda k, d, o: init(k, d, o, p), key, db45, obs)
+    new, info = jax.eval_shape(lambda k, s, o, d: step(k, s, o, d, p), key, state, obs, db45)
+    assert info.obj.shape == () and new.obj.shape == state.obj.shape
+    with pytest.raises(ValueError, match=r"ransac\.triplets_within_grasp: the cloud carries no grasp ids"):
+        jax.eval_shape(lambda k, s, o, d: step(k, s, o, d, p), key, state, obs._replace(contact_grasp=None), db45)
