@@ -42,12 +42,14 @@ class Variant:
 
 #: the fit (mm) above which an answer is "not in the database", per sensor profile: chosen on
 #: known objects only, so that at most 5 % of their runs are called unknown after 10 grasps
-#: (experiments/open_set.py; experiments/results/open_set.md: ground from 24 known runs of 12
-#: catalog objects on a CPU, a thin calibration). None: no decision by default; underwater the
-#: known runs were recognised at 0.17 after 10 grasps and the fit did not separate (AUROC 0.48).
-UNKNOWN_FIT_MM = {"ground": 4.07, "underwater": None}
-#: the fit statistic the calibrated thresholds are of: the RMS, whose AUROC was the best of the
-#: three by a hair (0.874 against 0.869 and 0.866 at step 10, open_set.md)
+#: (experiments/open_set.py; experiments/results/open_set.md, 2026-12-22: ground from 144 known
+#: runs at step 10, the open-set protocol's 24 on a CPU and Figs. 17-18's 120 at paper scale on
+#: a GPU; 4.2 % of them above it, 0.96 of the left-out and all never-in runs). None: no decision
+#: by default; underwater the known runs were recognised at 0.17 after 10 grasps (2026-12-18)
+#: and the fit did not separate (AUROC 0.48).
+UNKNOWN_FIT_MM = {"ground": 1.69, "underwater": None}
+#: the fit statistic the calibrated thresholds are of: the RMS (at step 10 its AUROC is 0.995,
+#: the 90th percentile's 0.991 and the largest distance's 0.993, open_set.md)
 DEFAULT_FIT_STATISTIC = "rms"
 
 
