@@ -32,5 +32,6 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   geometric_registrations: -1
   # draw a triplet's 2nd and 3rd points from the 1st one's grasp where it can (an addition to
   # the paper: each grasp has its own wrist error, 5 mm and 1° per axis underwater, so only the
-  # distances within one grasp are free of it; needs six pads; the run keeps grasp ids for it)
+  # distances within one grasp are free of it; needs six pads; the run keeps grasp ids for it).
+  # Off: on underwater6 it gave 0.85 at step 5 against 0.82 (CPU, 60 runs), within the intervals
   triplets_within_grasp: false

@@ -98,6 +98,10 @@ class RansacParams:
     off by the difference of two errors, while those within one grasp are not. It needs the
     cloud's grasp ids (:class:`~tactile_jax.sensing.fusion.ContactCloud`; a run turns
     ``fusion.grasp_ids`` on for it), and a grasp with points ``min_spacing`` apart: six pads.
+    Measured on ``underwater6`` (60 runs on a CPU, 2026-12-22,
+    ``experiments/results/underwater6_wrist/``): 0.85 at step 5 against 0.82 without it and
+    0.98 without the wrist error, within the intervals, so it stays off; the wrist error costs
+    the fit of one rigid object to the shifted patches, not the triplets' distances.
     """
 
     n_triplets: int = 15
