@@ -1,17 +1,19 @@
 """Set experiment folders side by side: pooled top-1 per step with its Wilson interval, and the
 share of runs missed by search and by the model (the summaries' "Why runs miss" diagnosis).
 
-    python experiments/compare_runs.py LABEL=DIR[,DIR...] LABEL=DIR ... --out FIGURE.png [--md TABLE.md]
+    python experiments/compare_runs.py LABEL=DIR[,DIR...] LABEL=DIR ... --out FIGURE.png [--md TABLE.md] [--steps 1,3,5]
 
-Each LABEL names one setting; its DIRs (folders written by ``python -m experiments.run``) are
-pooled, for instance one folder per object of the same setting. Every setting must have run
-the same number of steps. Prints the Markdown table (and writes it with ``--md``).
+Each LABEL (without "=") names one setting; its DIRs (folders written by ``python -m experiments.run``) are
+pooled, for instance one folder per object of the same setting. Settings that ran different
+numbers of steps are compared over the steps they share. Prints the Markdown table of every
+step, or of ``--steps`` (and writes it with ``--md``).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import sys
 from pathlib import Path
 
@@ -23,19 +25,14 @@ sys.path.insert(0, str(ROOT))
 import tactile_jax as tj  # noqa: E402
 
 
-def read_setting(dirs: list[Path]):
-    """(runs, steps) arrays: recognised, search miss and model miss, pooled over ``dirs``."""
+def _from_runs(f: Path):
+    """Per-step counts (hits, search misses, model misses) and the run count of one runs.csv."""
     runs: dict = {}
-    for d in dirs:
-        f = d / "runs.csv"
-        if not f.is_file():
-            raise SystemExit(f"{f}: no runs.csv (give folders written by python -m experiments.run)")
-        with open(f, newline="") as fh:
-            for r in csv.DictReader(fh):
-                key = (str(d), r["variant"], r["object"], int(r["run"]))
-                runs.setdefault(key, {})[int(r["step"])] = r
+    with open(f, newline="") as fh:
+        for r in csv.DictReader(fh):
+            runs.setdefault((r["variant"], r["object"], int(r["run"])), {})[int(r["step"])] = r
     if not runs:
-        raise SystemExit(f"{', '.join(map(str, dirs))}: the runs.csv files hold no runs")
+        raise SystemExit(f"{f}: holds no runs")
     n_steps = max(max(s) for s in runs.values())
     hit, search, model = (np.zeros((len(runs), n_steps), bool) for _ in range(3))
     for i, steps in enumerate(runs.values()):
@@ -45,7 +42,35 @@ def read_setting(dirs: list[Path]):
             if not ok and r["true_score"]:       # as the summaries: no answer counts as the model's
                 truth_better = float(r["true_score"]) > float(r["answer_score"] or "nan")
                 search[i, s - 1], model[i, s - 1] = truth_better, not truth_better
-    return hit, search, model
+    return hit.sum(0), search.sum(0), model.sum(0), len(runs)
+
+
+def _from_summary(f: Path):
+    """The same from a summary.json alone (a folder whose runs.csv did not come back): its one
+    pooled group ("all", or the only group), with the shares turned back into counts."""
+    s = json.loads(f.read_text())
+    groups = [g for g in s["groups"] if g["object"] == "all"] or s["groups"]
+    if len(groups) != 1 or "search_failures" not in groups[0]:
+        raise SystemExit(f"{f}: no runs.csv beside it, and no single diagnosed group to read instead")
+    g, n = groups[0], groups[0]["runs"]
+    count = lambda v: np.rint(np.asarray(v) * n).astype(int)
+    return count(g["rate"]), count(g["search_failures"]), count(g["model_failures"]), n
+
+
+def read_setting(dirs: list[Path]):
+    """Per-step counts of recognised runs, search misses and model misses, and the number of
+    runs, pooled over ``dirs`` (each one's runs.csv, else its summary.json), over the steps that
+    every folder ran."""
+    parts = []
+    for d in dirs:
+        if (d / "runs.csv").is_file():
+            parts.append(_from_runs(d / "runs.csv"))
+        elif (d / "summary.json").is_file():
+            parts.append(_from_summary(d / "summary.json"))
+        else:
+            raise SystemExit(f"{d}: no runs.csv or summary.json (give folders written by python -m experiments.run)")
+    k = min(len(p[0]) for p in parts)
+    return tuple(sum(p[i][:k] for p in parts) for i in range(3)) + (sum(p[3] for p in parts),)
 
 
 def main(argv: list[str]) -> int:
@@ -53,6 +78,7 @@ def main(argv: list[str]) -> int:
     p.add_argument("settings", nargs="+", help="LABEL=DIR[,DIR...]")
     p.add_argument("--out", type=Path, required=True, help="the figure (PNG)")
     p.add_argument("--md", type=Path, default=None, help="also write the table here")
+    p.add_argument("--steps", default=None, help="the steps the table shows (comma-separated; default all)")
     a = p.parse_args(argv)
     data = {}
     for s in a.settings:
@@ -60,27 +86,29 @@ def main(argv: list[str]) -> int:
             raise SystemExit(f"{s!r}: give LABEL=DIR[,DIR...]")
         label, dirs = s.split("=", 1)
         data[label] = read_setting([Path(x) for x in dirs.split(",")])
-    steps = {v[0].shape[1] for v in data.values()}
-    if len(steps) != 1:
-        raise SystemExit(f"the settings ran different numbers of steps: {sorted(steps)}")
-    n_steps = steps.pop()
+    n_steps = min(len(v[0]) for v in data.values())             # the steps every setting ran
+    shown = list(range(1, n_steps + 1)) if a.steps is None else [int(x) for x in a.steps.split(",")]
+    bad = [x for x in shown if not 1 <= x <= n_steps]
+    if bad:
+        raise SystemExit(f"--steps {bad}: the settings share steps 1-{n_steps}")
 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     x = np.arange(1, n_steps + 1)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
-    lines = ["| setting | runs | " + " | ".join(f"step {s}" for s in x) + " |",
-             "|---|---:|" + "---:|" * n_steps]
-    for label, (hit, search, model) in data.items():
-        ci = tj.metrics.rate_ci(hit, axis=0)
+    lines = ["| setting | runs | " + " | ".join(f"step {s}" for s in shown) + " |",
+             "|---|---:|" + "---:|" * len(shown)]
+    for label, (hits, search, model, n) in data.items():
+        hits, search, model = hits[:n_steps], search[:n_steps], model[:n_steps]
+        ci = tj.metrics.rate_ci(np.arange(n)[:, None] < hits[None, :], axis=0)   # Wilson from the counts
         l, = ax[0].plot(x, ci.value, "o-", label=label)
         ax[0].fill_between(x, ci.lo, ci.hi, color=l.get_color(), alpha=0.15)
-        ax[1].plot(x, search.mean(0), "o-", color=l.get_color(), label=f"{label}: search")
-        ax[1].plot(x, model.mean(0), "s--", color=l.get_color(), label=f"{label}: model")
-        lines.append(f"| {label} | {hit.shape[0]} | " + " | ".join(
-            f"{r:.2f} [{lo:.2f}, {hi:.2f}]; {s:.2f} / {m:.2f}"
-            for r, lo, hi, s, m in zip(ci.value, ci.lo, ci.hi, search.mean(0), model.mean(0))) + " |")
+        ax[1].plot(x, search / n, "o-", color=l.get_color(), label=f"{label}: search")
+        ax[1].plot(x, model / n, "s--", color=l.get_color(), label=f"{label}: model")
+        cells = list(zip(ci.value, ci.lo, ci.hi, search / n, model / n))
+        lines.append(f"| {label} | {n} | " + " | ".join(
+            "{:.2f} [{:.2f}, {:.2f}]; {:.2f} / {:.2f}".format(*cells[s - 1]) for s in shown) + " |")
     for axis in ax:
         axis.set_xticks(x)
     ax[0].set(xlabel="grasp", ylabel="top-1 recognition (95 % Wilson)", ylim=(0, 1.02))
