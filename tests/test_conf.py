@@ -66,8 +66,8 @@ def test_a_partial_nested_block_keeps_the_enclosing_default():
     assert not r.prune_per_object and r.geometric_registrations == 0 and r.refine_top == tj.RansacParams().refine_top
 
 
-def test_triplets_within_grasp_turn_the_clouds_grasp_ids_on():
-    """``ransac.triplets_within_grasp`` reads each contact's grasp, so a run with it keeps them
+def test_grasp_options_turn_the_clouds_grasp_ids_on():
+    """``ransac.triplets_within_grasp`` and ``wrist_correction`` read each contact's grasp, so a run with either keeps them
     (``fusion.grasp_ids``); without it the cloud stays as before (no grasp ids, the same programs)."""
     from tactile_jax.experiment.config import estimator_run_config
 
@@ -76,3 +76,5 @@ def test_triplets_within_grasp_turn_the_clouds_grasp_ids_on():
     off = estimator_run_config({"name": "bricppf"}, 5, "random", 1)
     assert not off.bricppf.ransac.triplets_within_grasp and not off.fusion.grasp_ids
     assert tj.static_part(on) != tj.static_part(off)
+    wrist = estimator_run_config({"name": "bricppf", "wrist_correction": True}, 5, "random", 1)
+    assert wrist.bricppf.wrist_correction and wrist.fusion.grasp_ids

@@ -31,9 +31,9 @@ import numpy as np
 
 from ..config import check_number, param_tree, static_field
 from ..geometry.clouds import masked_cloud
-from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
+from .batch_ransac import RansacParams, batch_ransac, random_valid_order, random_valid_subset
 from .icp import icp
-from .likelihood import log_contact_likelihood, log_free_likelihood
+from .likelihood import log_contact_likelihood, log_free_likelihood, wrist_corrected
 from ..geometry.se3 import make_pose, so3_exp
 
 
@@ -69,6 +69,12 @@ class BRICPPFParams:
     inside_margin: how deep inside (m) a free point must lie to pay in full (with
       ``free_inside``): more than the EEF error, by which the measured free space can reach into
       the true object.
+    wrist_correction: before a particle is weighed, each grasp's contacts are shifted by that
+      grasp's MAP wrist offset on the hypothesis, with its Gaussian prior's cost added
+      (:func:`~tactile_jax.estimation.likelihood.wrist_corrected`; static; an addition to the
+      paper, off by default; it needs the cloud's grasp ids, which a run keeps for it).
+      wrist_sigma: the prior's σ per axis (m; the Orion7P's 5 mm); point_sigma: the contacts'
+      own noise (m; 1.3 mm, the fit of the true object without wrist error underwater).
     """
 
     n_particles: int = 100
@@ -87,6 +93,9 @@ class BRICPPFParams:
     ess_frac: float = 0.5
     free_inside: bool = static_field(False)
     inside_margin: float = 0.01
+    wrist_correction: bool = static_field(False)
+    wrist_sigma: float = 0.005
+    point_sigma: float = 0.0013
 
     @property
     def d_thresh(self) -> float:
@@ -108,7 +117,8 @@ class BRICPPFParams:
         check_number("estimator.res_free", self.res_free, lo=0, lo_open=True, why="the free-space cube size")
         check_number("estimator.d_outlier", self.d_outlier, lo=0, lo_open=True,
                      why="eq. 5 divides by it: 0 makes every distance an outlier")
-        for name in ("sigma_pos", "sigma_rot", "icp_max_translation", "icp_max_rotation", "inside_margin"):
+        for name in ("sigma_pos", "sigma_rot", "icp_max_translation", "icp_max_rotation", "inside_margin",
+                     "wrist_sigma", "point_sigma"):
             check_number(f"estimator.{name}", getattr(self, name), lo=0)
         check_number("estimator.icp_iter", self.icp_iter, lo=0)
         check_number("estimator.eval_contacts", self.eval_contacts, lo=1,
@@ -169,16 +179,26 @@ def step_keys(key: jax.Array) -> StepKeys:
     return StepKeys(*jax.random.split(key, 5))
 
 
-def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
+def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation, gc=None) -> jax.Array:
     """The particle weight of Algorithm 1: log of eq. 6 × eq. 10, the contact likelihood of the
-    step's evaluation contacts ``pc``/``mc`` and the free-space likelihood of ``obs.free``."""
+    step's evaluation contacts ``pc``/``mc`` and the free-space likelihood of ``obs.free``.
+    With ``params.wrist_correction`` the contacts are first shifted per grasp (``gc``: their
+    grasp ids) and the shifts' prior cost is added."""
     d_thresh = params.d_thresh if obs.free_clearance is None else jnp.minimum(params.d_thresh, obs.free_clearance)
-    return (log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
+    prior = 0.0
+    if params.wrist_correction:
+        if gc is None:
+            raise ValueError("estimator.wrist_correction: the contacts carry no grasp ids; build the cloud "
+                             "with empty_cloud(C, grasp_ids=True) (fusion.grasp_ids=true)")
+        pc, cost = wrist_corrected(db.field, db.fine_points, db.fine_normals, obj, T, pc, mc, gc,
+                                   params.point_sigma, params.wrist_sigma)
+        prior = -cost / params.d_outlier ** 2
+    return (prior + log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
             + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, d_thresh, params.lam,
                                   (db.fine_points, db.fine_normals, params.inside_margin) if params.free_inside else None))
 
 
-def contact_weight(db, params, obj, T, pc, mc, obs: Observation) -> jax.Array:
+def contact_weight(db, params, obj, T, pc, mc, obs: Observation, gc=None) -> jax.Array:
     """A weight of contacts alone (log of eq. 6): recognition by parts weighs a region against a
     part, and the free space of the whole hand says nothing about one part (a part's database
     entry has no surface where the rest of its object is)."""
@@ -250,7 +270,8 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     them with their weights: (state, info, Hypotheses). Recognition by parts keeps each part's
     best pose from them (:mod:`.part_recognition`).
 
-    ``weight_fn(db, params, obj, T_world_obj, pc, mc, obs)``: a particle's log weight (lines 6-7);
+    ``weight_fn(db, params, obj, T_world_obj, pc, mc, obs, gc)``: a particle's log weight (lines 6-7;
+    ``gc``: the evaluation contacts' grasp ids, None unless ``params.wrist_correction``);
     :func:`contact_free_weight` (Algorithm 1) by default, :func:`contact_weight` for parts.
     """
     free = () if obs.free is None else masked_cloud(obs.free, obs.free_mask, "Observation.free")
@@ -265,6 +286,9 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = step_keys(key)
     pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
+    # the evaluation contacts' grasps, for the wrist correction (the same draw as pc)
+    gc = (None if obs.contact_grasp is None or not params.wrist_correction else
+          obs.contact_grasp[random_valid_order(k_sub, obs.contact_mask, params.eval_contacts)])
 
     # lines 3-7: motion update, ICP, measurement update, for every particle
     def particle(k, obj, T):
@@ -275,7 +299,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
         T_icp, info = icp(db.field, db.fine_points, obj, T_bar, pc, mc, db.fine_normals,
                           max_iter=params.icp_iter, max_translation=params.icp_max_translation,
                           max_rotation=params.icp_max_rotation)
-        return T_icp, weight_fn(db, params, obj, T_icp, pc, mc, obs), info.iterations
+        return T_icp, weight_fn(db, params, obj, T_icp, pc, mc, obs, gc), info.iterations
 
     # dead particles (obj −1) are carried through on object 0 and masked below
     T_new, score, iters = jax.vmap(particle)(jax.random.split(k_motion, n), jnp.maximum(state.obj, 0),
@@ -312,7 +336,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
                                                  params.ess_frac), shape=(n_new,))
     src = jnp.concatenate([fill, pick])                                    # (n,) hypothesis index
     from_ransac = jnp.concatenate([dead, jnp.ones(n_new, bool)])
-    s_r = jax.vmap(lambda o, T_: weight_fn(db, params, o, T_, pc, mc, obs))(h.obj[src], h.T_world_obj[src])
+    s_r = jax.vmap(lambda o, T_: weight_fn(db, params, o, T_, pc, mc, obs, gc))(h.obj[src], h.T_world_obj[src])
     src_ok = h_ok[src] & jnp.concatenate([dead_ok, jnp.ones(n_new, bool)])
     s_r = jnp.where(src_ok & jnp.isfinite(s_r), s_r, -jnp.inf)
     pad = lambda a: jnp.concatenate([a, a[:1].repeat(n_new, 0)]) if n_new else a

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
-from .batch_ransac import RansacParams, feature_sq_distances, propose_triplets, random_valid_subset
+from .batch_ransac import RansacParams, feature_sq_distances, propose_triplets, random_valid_order, random_valid_subset
 from .bricppf import BRICPPFParams, Observation, contact_free_weight
 from .icp import icp
 
@@ -39,6 +39,8 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     PC_free). One run at one step; vmap over runs. Returns (true, answer, fit (3,)).
     """
     pc, mc = random_valid_subset(key, obs.contacts, obs.contact_mask, params.eval_contacts)
+    gc = (None if obs.contact_grasp is None or not params.wrist_correction else
+          obs.contact_grasp[random_valid_order(key, obs.contact_mask, params.eval_contacts)])
     T_icp, _ = icp(db.field, db.fine_points, obj_true, T_true, pc, mc, db.fine_normals,
                    max_iter=params.icp_iter, max_translation=params.icp_max_translation,
                    max_rotation=params.icp_max_rotation)
@@ -46,7 +48,7 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     # both scores from one copy of the weight in the program (vmapped over the pair): the whole-run
     # program's compile time follows its size
     answered = obj_answer >= 0
-    s_true, s_answer = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs))(
+    s_true, s_answer = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs, gc))(
         jnp.stack([obj_true, jnp.maximum(obj_answer, 0)]), jnp.stack([T_icp, T_answer]))
     ok = answered & jnp.isfinite(s_answer)
     fit = answer_fit(db, jnp.maximum(obj_answer, 0), T_answer, pc, mc, params.d_outlier)
@@ -109,11 +111,13 @@ def proposal_ranks(key: jax.Array, db, obs: Observation, params: BRICPPFParams, 
     proposal (Batch RANSAC never registered the truth); one with a near hypothesis ranked low by
     eq. 6 but high by eq. 6 × eq. 10 is one of drawing (free space would have picked it)."""
     pc, mc = random_valid_subset(key, obs.contacts, obs.contact_mask, params.eval_contacts)
+    gc = (None if obs.contact_grasp is None or not params.wrist_correction else
+          obs.contact_grasp[random_valid_order(key, obs.contact_mask, params.eval_contacts)])
     ok = jnp.isfinite(h.log_w)
     near = near_truth(db, h.obj, h.T_world_obj, obj_true, T_true, tol) & ok
     H = h.log_w.shape[0]
     _, cand = jax.lax.top_k(h.log_w, min(top, H))
-    w_cand = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs))(h.obj[cand], h.T_world_obj[cand])
+    w_cand = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs, gc))(h.obj[cand], h.T_world_obj[cand])
     full = jnp.full(H, -jnp.inf).at[cand].set(jnp.where(ok[cand] & jnp.isfinite(w_cand), w_cand, -jnp.inf))
 
     def rank(w):

@@ -25,7 +25,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..geometry.distance_field import DistanceField, field_distance, field_inside
+from ..geometry.distance_field import DistanceField, field_distance, field_inside, field_nearest
 from ..geometry.se3 import inverse, transform
 
 
@@ -80,3 +80,40 @@ def log_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array
     """log p(z | x, DB) of eq. 7: contact and free-space terms."""
     return (log_contact_likelihood(fields, obj, T_world_obj, contacts, contact_mask, d_outlier)
             + log_free_likelihood(fields, obj, T_world_obj, free, free_mask, d_thresh, lam))
+
+
+def wrist_corrected(fields: DistanceField, fine_points: jax.Array, fine_normals: jax.Array, obj: jax.Array,
+                    T_world_obj: jax.Array, contacts: jax.Array, mask: jax.Array, grasp: jax.Array,
+                    sigma_point, sigma_wrist, d_max: float = 0.03):
+    """Contacts (C, 3) world moved by their grasp's wrist offset, and the offsets' prior cost
+    in eq. 6's units (an addition to the paper, for an arm whose every grasp carries its own
+    pose error: the Orion7P's 5 mm per axis underwater).
+
+    Each grasp g (``grasp`` (C,), −1: none) gets the translation t_g that is the MAP estimate
+    of a point-to-plane fit of its contacts to the hypothesis's surface under a Gaussian prior
+    t_g ~ N(0, σ_wrist² I) and point noise σ_point: t_g = (Σ n nᵀ + κ I)⁻¹ Σ n ((q − p) · n),
+    κ = σ_point² / σ_wrist², over the grasp's valid contacts p with nearest database point q and
+    normal n (pairs farther than ``d_max`` left out, as ICP does). A shift moves a patch; it
+    cannot bend it, so the true object fits mutually shifted patches up to the point noise while
+    a wrong shape still misfits. The cost is κ Σ_g |t_g|² / C: divided by d_out² it is the
+    prior's −log N(t_g) in eq. 6's units (eq. 6, −(1/C) Σ (d/d_out)², is a Gaussian
+    log-likelihood of σ_point times 2 σ_point² / (C d_out²)). The grasps are compared point by point (a (C, C) same-grasp matrix), so no grasp count is
+    static. Returns (moved contacts (C, 3) world, the cost ()).
+    """
+    p_obj = transform(inverse(T_world_obj), contacts)
+    d, idx = jax.vmap(lambda p: field_nearest(fields, fine_points, p, obj))(p_obj)
+    q, n = fine_points[obj, idx], fine_normals[obj, idx]
+    w = (mask & (d < d_max) & (grasp >= 0)).astype(contacts.dtype)
+    r = jnp.sum((q - p_obj) * n, -1)                                     # point-to-plane residual
+    same = ((grasp[:, None] == grasp[None, :]) & (grasp[:, None] >= 0)).astype(contacts.dtype)
+    kappa = sigma_point ** 2 / jnp.maximum(sigma_wrist ** 2, 1e-12)
+    A = (same @ (w[:, None] * (n[:, :, None] * n[:, None, :]).reshape(-1, 9))).reshape(-1, 3, 3)
+    A = A + kappa * jnp.eye(3, dtype=contacts.dtype)
+    b = same @ (w[:, None] * n * r[:, None])                              # (C, 3)
+    t = jnp.linalg.solve(A, b[..., None])[..., 0]                         # each point's grasp's shift
+    t = jnp.where(((grasp >= 0) & jnp.all(jnp.isfinite(t), -1))[:, None], t, 0.0)
+    moved = transform(T_world_obj, p_obj + t)
+    # Σ_g |t_g|²: each of a grasp's n_g valid points carries 1 / n_g of its |t_g|²
+    n_g = jnp.maximum(same @ mask.astype(contacts.dtype), 1.0)
+    cost = kappa * jnp.sum(jnp.where(mask, jnp.sum(t * t, -1) / n_g, 0.0)) / jnp.maximum(jnp.sum(mask), 1)
+    return moved, cost

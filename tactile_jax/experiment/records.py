@@ -62,6 +62,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
             est.pop("free_clearance")
         if est.get("free_inside") is False and est.get("inside_margin") == 0.01:
             est.pop("free_inside"), est.pop("inside_margin")
+        if est.get("wrist_correction") is False and (est.get("wrist_sigma"), est.get("point_sigma")) == (0.005, 0.0013):
+            est.pop("wrist_correction"), est.pop("wrist_sigma"), est.pop("point_sigma")   # (issue 23)
         # and for part fitting's count-bias corrections of issue 24 at their defaults (0)
         fit = (run.get("recognition") or {}).get("fitting") or {}
         for k in ("balance", "distinct_weight"):

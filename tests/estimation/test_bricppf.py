@@ -80,9 +80,10 @@ def test_bad_parameters_are_named():
         BRICPPFParams(n_particles=0)
 
 
-def test_a_step_with_triplets_within_grasp_reads_the_clouds_grasp_ids(db45):
-    """The step hands the observation's grasp ids to Batch RANSAC (traced only: jax.eval_shape,
-    nothing compiles), and refuses the option on an observation without them."""
+def test_a_step_with_grasp_options_reads_the_clouds_grasp_ids(db45):
+    """The step hands the observation's grasp ids to Batch RANSAC's triplets and to the wrist
+    correction (traced only: jax.eval_shape, nothing compiles), and refuses either option on an
+    observation without them."""
     import dataclasses
     p = dataclasses.replace(PARAMS, ransac=dataclasses.replace(PARAMS.ransac, triplets_within_grasp=True))
     obs = Observation(jnp.zeros((M, 3)), jnp.zeros(M, bool), jnp.zeros((Q, 3)), jnp.zeros(Q, bool),
@@ -93,3 +94,9 @@ def test_a_step_with_triplets_within_grasp_reads_the_clouds_grasp_ids(db45):
     assert info.obj.shape == () and new.obj.shape == state.obj.shape
     with pytest.raises(ValueError, match=r"ransac\.triplets_within_grasp: the cloud carries no grasp ids"):
         jax.eval_shape(lambda k, s, o, d: step(k, s, o, d, p), key, state, obs._replace(contact_grasp=None), db45)
+    # the wrist correction reads the evaluation contacts' grasps the same way
+    w = dataclasses.replace(PARAMS, wrist_correction=True)
+    new, info = jax.eval_shape(lambda k, s, o, d: step(k, s, o, d, w), key, state, obs, db45)
+    assert info.score.shape == () and new.score.shape == state.score.shape
+    with pytest.raises(ValueError, match=r"estimator\.wrist_correction: the contacts carry no grasp ids"):
+        jax.eval_shape(lambda k, s, o, d: step(k, s, o, d, w), key, state, obs._replace(contact_grasp=None), db45)

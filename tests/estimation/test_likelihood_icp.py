@@ -176,3 +176,57 @@ def test_free_points_inside_the_object_pay_in_full_with_free_inside(db45, rng):
         want = -np.mean(np.where(dc < p.d_outlier, (dc / p.d_outlier) ** 2, 1.0)) - p.lam * e.sum()
         assert got[flag] == pytest.approx(want, abs=0.01), (flag, got[flag], want)
     assert got[True] < got[False] - 0.1 * p.lam                  # the inside points now count
+
+
+def test_wrist_correction_recovers_each_grasps_shift_against_a_numpy_oracle(db45, rng):
+    """Three grasps' contacts on the sphere and the cuboid, each grasp shifted by its own wrist
+    offset: wrist_corrected's shifts equal a NumPy MAP point-to-plane solve (cKDTree nearest
+    points and their normals), undo the offsets to the point-to-plane linearisation's error,
+    move the contacts back onto the surface, and cost κ Σ_g |t_g|² / C; under jit, vmap over
+    hypotheses equals single calls, and grasp −1 is never moved."""
+    from tactile_jax.estimation.likelihood import wrist_corrected
+    s_pt, s_w = 0.0013, 0.005
+    kappa = s_pt ** 2 / s_w ** 2
+    f = jax.jit(lambda d, o, T, p, m, g: wrist_corrected(d.field, d.fine_points, d.fine_normals, o, T, p, m, g, s_pt, s_w))
+    for name in ("sphere", "cuboid"):
+        o = db45.names.index(name)
+        fine, nrm = np.asarray(db45.fine_points[o]), np.asarray(db45.fine_normals[o])
+        fine, nrm = fine[np.asarray(db45.fine_mask[o])], nrm[np.asarray(db45.fine_mask[o])]
+        T = np.eye(4, dtype=np.float32)
+        T[:3, :3] = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+        T[:3, 3] = [0.1, -0.05, 0.02]
+        sel = rng.choice(len(fine), 300, replace=False)
+        grasp = np.r_[np.zeros(100), np.ones(100), np.full(90, 2), np.full(10, -1)].astype(np.int32)
+        shift = np.array([[0.003, -0.002, 0.001], [-0.002, 0.002, 0.0], [0.0, 0.001, -0.003]])
+        p_obj = fine[sel] + np.where(grasp[:, None] >= 0, shift[np.maximum(grasp, 0)], 0.0)
+        p_world = (p_obj @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+        mask = np.ones(300, bool)
+        mask[-15:-10] = False                                        # a few padded slots in grasp 2
+        moved, cost = f(db45, o, jnp.asarray(T), jnp.asarray(p_world), jnp.asarray(mask), jnp.asarray(grasp))
+        t = (np.asarray(moved) - p_world) @ T[:3, :3]                # the shifts, object frame
+        # oracle: nearest fine point and normal, then each grasp's (Σ n nᵀ + κ I) t = Σ n (q − p)·n
+        _, j = cKDTree(fine).query(p_obj)
+        q, n = fine[j], nrm[j]
+        r = np.sum((q - p_obj) * n, -1)
+        want = np.zeros_like(p_obj)
+        sq = 0.0
+        for g in range(3):
+            m = (grasp == g) & mask
+            tg = np.linalg.solve(n[m].T @ n[m] + kappa * np.eye(3), n[m].T @ r[m])
+            want[grasp == g] = tg
+            sq += tg @ tg
+            assert np.linalg.norm(tg + shift[g]) < 0.6e-3, (name, g)            # the offset undone
+        np.testing.assert_allclose(t, want, atol=5e-5)
+        assert np.abs(t[grasp == -1]).max() < 1e-6                    # only the frame round trip
+        d = cKDTree(fine).query(p_obj + t)[0]
+        assert np.median(d[(grasp >= 0) & mask]) < 0.5e-3 < np.median(cKDTree(fine).query(p_obj)[0])
+        np.testing.assert_allclose(float(cost), kappa * sq / mask.sum(), rtol=1e-3)
+        # vmap over two hypotheses equals single calls
+        T2 = np.stack([T, np.eye(4, dtype=np.float32)])
+        mv, cv = jax.jit(jax.vmap(lambda T_: wrist_corrected(db45.field, db45.fine_points, db45.fine_normals, o, T_,
+                                                              jnp.asarray(p_world), jnp.asarray(mask),
+                                                              jnp.asarray(grasp), s_pt, s_w)))(jnp.asarray(T2))
+        for i in range(2):
+            m1, c1 = f(db45, o, jnp.asarray(T2[i]), jnp.asarray(p_world), jnp.asarray(mask), jnp.asarray(grasp))
+            np.testing.assert_allclose(np.asarray(mv[i]), np.asarray(m1), atol=1e-6)
+            np.testing.assert_allclose(float(cv[i]), float(c1), rtol=1e-5, atol=1e-12)
