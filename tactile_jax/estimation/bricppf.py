@@ -75,6 +75,10 @@ class BRICPPFParams:
       paper, off by default; it needs the cloud's grasp ids, which a run keeps for it).
       wrist_sigma: the prior's σ per axis (m; the Orion7P's 5 mm); point_sigma: the contacts'
       own noise (m; 1.3 mm, the fit of the true object without wrist error underwater).
+      Measured on ``underwater6`` (60 runs on a CPU, 2026-12-22,
+      ``experiments/results/underwater6_wrist/``): 0.55 against 0.38 at step 2, 0.82 at step 5
+      as without it (the sphere gains, the cuboid loses: a shift along a face's normal suits a
+      box of another size), so it stays off.
     """
 
     n_particles: int = 100
