@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from ..config import check_number, param_tree
-from ..geometry.clouds import masked_cloud
+from ..geometry.clouds import masked_cloud, per_point
 from ..geometry.fpfh import fpfh
 from ..geometry.neighbors import radius_neighbors
 from ..geometry.normals import estimate_normals, orient_normals
@@ -418,6 +418,7 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     if params.triplets_within_grasp and grasp is None:
         raise ValueError("ransac.triplets_within_grasp: the cloud carries no grasp ids; build it with "
                          "empty_cloud(C, grasp_ids=True) (fusion.grasp_ids=true) and pass them")
+    grasp = per_point(grasp, mask.shape[0], mask.shape[0], -1, "propose_triplets: grasp")
     order = random_valid_order(k_sub, mask, params.cloud_points)
     points, mask = points[order], mask[order]
     grasp = grasp[order] if params.triplets_within_grasp else None
@@ -456,7 +457,9 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
       key: PRNG key (split into triplet, registration and evaluation sub-keys).
       db: the :class:`~tactile_jax.ObjectDatabase`.
     """
+    n_given = jnp.shape(points)[0]
     points, mask = masked_cloud(points, mask, "batch_ransac: points")
+    grasp = per_point(grasp, n_given, points.shape[0], -1, "batch_ransac: grasp")
     _, _, k_reg, k_eval = jax.random.split(key, 4)
     points, mask, feats, idx, tri_ok, rows, rows_ok = propose_triplets(key, db, points, mask, params, grasp)
     N, R = params.n_triplets, params.n_registrations

@@ -30,8 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..config import check_number, param_tree, static_field
-from ..geometry.clouds import masked_cloud
-from .batch_ransac import RansacParams, batch_ransac, random_valid_order, random_valid_subset
+from ..geometry.clouds import masked_cloud, per_point
+from .batch_ransac import RansacParams, batch_ransac, random_valid_order
 from .icp import icp
 from .likelihood import log_contact_likelihood, log_free_likelihood, wrist_corrected
 from ..geometry.se3 import make_pose, so3_exp
@@ -145,7 +145,8 @@ class Observation(NamedTuple):
     ``free_clearance``: optionally, each free point's certified distance to anything not known to
     be free (:func:`~tactile_jax.sensing.fusion.clearance_at`); eq. 9's threshold of that point
     is then min(d_thresh, clearance). ``contact_grasp``: optionally each contact's grasp
-    (:class:`~tactile_jax.sensing.fusion.ContactCloud`), for ``ransac.triplets_within_grasp``."""
+    (:class:`~tactile_jax.sensing.fusion.ContactCloud`), for ``ransac.triplets_within_grasp`` and
+    ``wrist_correction``."""
 
     contacts: jax.Array
     contact_mask: jax.Array
@@ -181,6 +182,14 @@ class StepKeys(NamedTuple):
 def step_keys(key: jax.Array) -> StepKeys:
     """:class:`StepKeys` of a step's key."""
     return StepKeys(*jax.random.split(key, 5))
+
+
+def evaluation_contacts(key: jax.Array, obs: Observation, params) -> tuple:
+    """The ``params.eval_contacts`` random valid contacts a step scores with (pc (E, 3), mc (E,)),
+    and their grasp ids gc (E,) where ``params.wrist_correction`` reads them (else None)."""
+    order = random_valid_order(key, obs.contact_mask, params.eval_contacts)
+    gc = obs.contact_grasp[order] if params.wrist_correction and obs.contact_grasp is not None else None
+    return obs.contacts[order], obs.contact_mask[order], gc
 
 
 def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation, gc=None) -> jax.Array:
@@ -278,21 +287,16 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     ``gc``: the evaluation contacts' grasp ids, None unless ``params.wrist_correction``);
     :func:`contact_free_weight` (Algorithm 1) by default, :func:`contact_weight` for parts.
     """
-    free = () if obs.free is None else masked_cloud(obs.free, obs.free_mask, "Observation.free")
-    clear = obs.free_clearance
-    if clear is not None and obs.free is not None and clear.shape[0] != free[0].shape[0]:   # (0, 3) -> one slot
-        clear = jnp.zeros(free[0].shape[0])
+    free, clear = (None, None), None
+    if obs.free is not None:
+        free = masked_cloud(obs.free, obs.free_mask, "Observation.free")
+        clear = per_point(obs.free_clearance, obs.free.shape[0], free[0].shape[0], 0.0, "Observation.free_clearance")
     contacts, contact_mask = masked_cloud(obs.contacts, obs.contact_mask, "Observation.contacts")
-    grasp = obs.contact_grasp
-    if grasp is not None and grasp.shape[0] != contacts.shape[0]:          # (0, 3) -> one slot
-        grasp = jnp.full(contacts.shape[0], -1, jnp.int32)
-    obs = Observation(contacts, contact_mask, *(free or (None, None)), clear, grasp)
+    grasp = per_point(obs.contact_grasp, obs.contacts.shape[0], contacts.shape[0], -1, "Observation.contact_grasp")
+    obs = Observation(contacts, contact_mask, *free, clear, grasp)
     n, n_keep = params.n_particles, params.n_keep
     k_motion, k_sub, k_keep, k_ransac, k_draw = step_keys(key)
-    pc, mc = random_valid_subset(k_sub, obs.contacts, obs.contact_mask, params.eval_contacts)
-    # the evaluation contacts' grasps, for the wrist correction (the same draw as pc)
-    gc = (None if obs.contact_grasp is None or not params.wrist_correction else
-          obs.contact_grasp[random_valid_order(k_sub, obs.contact_mask, params.eval_contacts)])
+    pc, mc, gc = evaluation_contacts(k_sub, obs, params)
 
     # lines 3-7: motion update, ICP, measurement update, for every particle
     def particle(k, obj, T):

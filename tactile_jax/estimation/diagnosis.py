@@ -24,8 +24,8 @@ import jax.numpy as jnp
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
-from .batch_ransac import RansacParams, feature_sq_distances, propose_triplets, random_valid_order, random_valid_subset
-from .bricppf import BRICPPFParams, Observation, contact_free_weight
+from .batch_ransac import RansacParams, feature_sq_distances, propose_triplets
+from .bricppf import BRICPPFParams, Observation, contact_free_weight, evaluation_contacts
 from .icp import icp
 
 
@@ -38,9 +38,7 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     (obj −1: no answer, scored −inf, fit +inf). ``obs``: the step's observation (contacts and
     PC_free). One run at one step; vmap over runs. Returns (true, answer, fit (3,)).
     """
-    pc, mc = random_valid_subset(key, obs.contacts, obs.contact_mask, params.eval_contacts)
-    gc = (None if obs.contact_grasp is None or not params.wrist_correction else
-          obs.contact_grasp[random_valid_order(key, obs.contact_mask, params.eval_contacts)])
+    pc, mc, gc = evaluation_contacts(key, obs, params)
     T_icp, _ = icp(db.field, db.fine_points, obj_true, T_true, pc, mc, db.fine_normals,
                    max_iter=params.icp_iter, max_translation=params.icp_max_translation,
                    max_rotation=params.icp_max_rotation)
@@ -110,9 +108,7 @@ def proposal_ranks(key: jax.Array, db, obs: Observation, params: BRICPPFParams, 
     is near the truth. A search failure with no near hypothesis is one of
     proposal (Batch RANSAC never registered the truth); one with a near hypothesis ranked low by
     eq. 6 but high by eq. 6 × eq. 10 is one of drawing (free space would have picked it)."""
-    pc, mc = random_valid_subset(key, obs.contacts, obs.contact_mask, params.eval_contacts)
-    gc = (None if obs.contact_grasp is None or not params.wrist_correction else
-          obs.contact_grasp[random_valid_order(key, obs.contact_mask, params.eval_contacts)])
+    pc, mc, gc = evaluation_contacts(key, obs, params)
     ok = jnp.isfinite(h.log_w)
     near = near_truth(db, h.obj, h.T_world_obj, obj_true, T_true, tol) & ok
     H = h.log_w.shape[0]

@@ -97,8 +97,9 @@ def wrist_corrected(fields: DistanceField, fine_points: jax.Array, fine_normals:
     cannot bend it, so the true object fits mutually shifted patches up to the point noise while
     a wrong shape still misfits. The cost is κ Σ_g |t_g|² / C: divided by d_out² it is the
     prior's −log N(t_g) in eq. 6's units (eq. 6, −(1/C) Σ (d/d_out)², is a Gaussian
-    log-likelihood of σ_point times 2 σ_point² / (C d_out²)). The grasps are compared point by point (a (C, C) same-grasp matrix), so no grasp count is
-    static. Returns (moved contacts (C, 3) world, the cost ()).
+    log-likelihood of σ_point times 2 σ_point² / (C d_out²)). The grasps are compared point by
+    point (a (C, C) same-grasp matrix), so no grasp count is static. Returns (moved contacts
+    (C, 3) world, the cost ()).
     """
     p_obj = transform(inverse(T_world_obj), contacts)
     d, idx = jax.vmap(lambda p: field_nearest(fields, fine_points, p, obj))(p_obj)

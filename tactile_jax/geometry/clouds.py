@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["masked_cloud"]
+__all__ = ["masked_cloud", "per_point"]
 
 
 def masked_cloud(points, mask, name: str = "points") -> tuple:
@@ -21,3 +21,15 @@ def masked_cloud(points, mask, name: str = "points") -> tuple:
     if ps[0] == 0:
         return jnp.zeros((1, 3), jnp.result_type(points)), jnp.zeros((1,), bool)
     return points, mask
+
+
+def per_point(values, n_points: int, n_slots: int, fill, name: str):
+    """A per-point array (M,) beside a cloud that :func:`masked_cloud` checked: ``n_points`` the
+    cloud's M as given, ``n_slots`` its slots after the check. Its length must be M (else an
+    error naming ``name``); a cloud of no slots became one invalid slot, and so does this
+    array, holding ``fill``. None stays None."""
+    if values is None:
+        return None
+    if jnp.shape(values) != (n_points,):
+        raise ValueError(f"{name}: one value per point, ({n_points},), got shape {jnp.shape(values)}")
+    return values if n_slots == n_points else jnp.full((n_slots,), fill, jnp.result_type(values))

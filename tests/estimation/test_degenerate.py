@@ -73,3 +73,33 @@ def test_a_cloud_with_no_slots_is_an_empty_cloud(db45):
         batch_ransac(jax.random.key(0), db45, np.zeros((5, 2), np.float32), np.ones(5, bool), PARAMS.ransac)
     with pytest.raises(ValueError, match=r"Observation.contacts: the mask must be \(5,\)"):
         init(jax.random.key(0), db45, Observation(np.zeros((5, 3), np.float32), np.ones(4, bool), *none), PARAMS)
+
+
+def test_per_point_arrays_follow_the_checked_cloud_or_are_refused(db45):
+    """A per-point array beside a cloud (grasp ids, free-space clearances) must have one value per
+    point: a wrong length is an error naming it, never a silent stand-in; beside a cloud of no
+    slots it becomes the one invalid slot's fill. Batch RANSAC and the step check theirs (traced
+    only: eval_shape)."""
+    import dataclasses
+    from tactile_jax.estimation import batch_ransac, init, step
+    from tactile_jax.geometry.clouds import per_point
+    g = jnp.arange(5, dtype=jnp.int32)
+    assert per_point(None, 5, 5, -1, "g") is None and per_point(g, 5, 5, -1, "g") is g
+    np.testing.assert_array_equal(np.asarray(per_point(jnp.zeros(0, jnp.int32), 0, 1, -1, "g")), [-1])
+    with pytest.raises(ValueError, match=r"g: one value per point, \(6,\), got shape \(5,\)"):
+        per_point(g, 6, 6, -1, "g")
+    tw = dataclasses.replace(PARAMS.ransac, triplets_within_grasp=True)
+    pts, mask = jnp.zeros((M, 3)), jnp.zeros(M, bool)
+    key = jax.random.key(0)
+    jax.eval_shape(lambda k: batch_ransac(k, db45, pts, mask, tw, jnp.zeros(M, jnp.int32)), key)
+    jax.eval_shape(lambda k: batch_ransac(k, db45, jnp.zeros((0, 3)), jnp.zeros(0, bool), tw,
+                                          jnp.zeros(0, jnp.int32)), key)
+    with pytest.raises(ValueError, match=r"batch_ransac: grasp: one value per point"):
+        jax.eval_shape(lambda k: batch_ransac(k, db45, pts, mask, tw, jnp.zeros(M - 1, jnp.int32)), key)
+    obs = Observation(pts, mask, jnp.zeros((Q, 3)), jnp.zeros(Q, bool), jnp.zeros(Q - 1), None)
+    state = jax.eval_shape(lambda k: init(k, db45, obs._replace(free_clearance=None), PARAMS), key)
+    with pytest.raises(ValueError, match=r"Observation\.free_clearance: one value per point"):
+        jax.eval_shape(lambda k, s: step(k, s, obs, db45, PARAMS), key, state)
+    with pytest.raises(ValueError, match=r"Observation\.contact_grasp: one value per point"):
+        jax.eval_shape(lambda k, s: step(k, s, obs._replace(free_clearance=None, contact_grasp=jnp.zeros(3, jnp.int32)),
+                                         db45, PARAMS), key, state)
