@@ -45,8 +45,8 @@ class Variant:
 #: (experiments/open_set.py; experiments/results/open_set.md, 2026-12-22: ground from 144 known
 #: runs at step 10, the open-set protocol's 24 on a CPU and Figs. 17-18's 120 at paper scale on
 #: a GPU; 4.2 % of them above it, 0.96 of the left-out and all never-in runs). None: no decision
-#: by default; underwater the known runs were recognised at 0.17 after 10 grasps (2026-12-18)
-#: and the fit did not separate (AUROC 0.48).
+#: by default; underwater the known runs are recognised at 0.54 after 10 grasps (2026-12-22) and
+#: the fit separates too little (AUROC 0.73: 38 % of the left-out runs caught).
 UNKNOWN_FIT_MM = {"ground": 1.69, "underwater": None}
 #: the fit statistic the calibrated thresholds are of: the RMS (at step 10 its AUROC is 0.995,
 #: the 90th percentile's 0.991 and the largest distance's 0.993, open_set.md)

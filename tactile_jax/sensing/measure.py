@@ -51,7 +51,8 @@ class FusionConfig:
       surface, and eq. 9 would then charge the truth for it; with its clearance it says only what
       the sweeps prove: no surface within that distance.
     grasp_ids: keep each cloud slot's grasp (static; :class:`~.fusion.ContactCloud`), for Batch
-      RANSAC's triplets within one grasp (``ransac.triplets_within_grasp``, which turns it on).
+      RANSAC's triplets within one grasp (``ransac.triplets_within_grasp``) and BRICPPF's wrist
+      correction (``wrist_correction``); a run with either turns it on.
     """
 
     cloud_capacity: int = 4096
