@@ -4,7 +4,9 @@ share of runs missed by search and by the model (the summaries' "Why runs miss" 
     python experiments/compare_runs.py LABEL=DIR[,DIR...] LABEL=DIR ... --out FIGURE.png [--md TABLE.md] [--steps 1,3,5]
 
 Each LABEL (without "=") names one setting; its DIRs (folders written by ``python -m experiments.run``) are
-pooled, for instance one folder per object of the same setting. Settings that ran different
+pooled, for instance one folder per object of the same setting. ``DIR@PREFIX`` keeps only the
+variants of that folder whose label starts with PREFIX (``paper/fig13@case d``); a folder of
+several variants needs it, since pooling different estimators would mean nothing. Settings that ran different
 numbers of steps are compared over the steps they share. Prints the Markdown table of every
 step, or of ``--steps`` (and writes it with ``--md``).
 """
@@ -25,12 +27,23 @@ sys.path.insert(0, str(ROOT))
 import tactile_jax as tj  # noqa: E402
 
 
-def _from_runs(f: Path):
+def _one_variant(f: Path, variants: set, prefix: str | None) -> None:
+    """Refuses a folder of several variants unless a prefix picks one, and a prefix that picks none."""
+    if prefix is not None and not variants:
+        raise SystemExit(f"{f}: no variant starts with {prefix!r}")
+    if len(variants) > 1:
+        raise SystemExit(f"{f}: holds the variants {sorted(variants)}; pick one with DIR@PREFIX")
+
+
+def _from_runs(f: Path, prefix: str | None = None):
     """Per-step counts (hits, search misses, model misses) and the run count of one runs.csv."""
     runs: dict = {}
     with open(f, newline="") as fh:
         for r in csv.DictReader(fh):
+            if prefix is not None and not r["variant"].startswith(prefix):
+                continue
             runs.setdefault((r["variant"], r["object"], int(r["run"])), {})[int(r["step"])] = r
+    _one_variant(f, {v for v, _, _ in runs}, prefix)
     if not runs:
         raise SystemExit(f"{f}: holds no runs")
     n_steps = max(max(s) for s in runs.values())
@@ -45,11 +58,13 @@ def _from_runs(f: Path):
     return hit.sum(0), search.sum(0), model.sum(0), len(runs)
 
 
-def _from_summary(f: Path):
+def _from_summary(f: Path, prefix: str | None = None):
     """The same from a summary.json alone (a folder whose runs.csv did not come back): its one
     pooled group ("all", or the only group), with the shares turned back into counts."""
     s = json.loads(f.read_text())
-    groups = [g for g in s["groups"] if g["object"] == "all"] or s["groups"]
+    groups = [g for g in s["groups"] if prefix is None or str(g.get("variant", "")).startswith(prefix)]
+    _one_variant(f, {g.get("variant") for g in groups}, prefix)
+    groups = [g for g in groups if g["object"] == "all"] or groups
     if len(groups) != 1 or "search_failures" not in groups[0]:
         raise SystemExit(f"{f}: no runs.csv beside it, and no single diagnosed group to read instead")
     g, n = groups[0], groups[0]["runs"]
@@ -57,16 +72,18 @@ def _from_summary(f: Path):
     return count(g["rate"]), count(g["search_failures"]), count(g["model_failures"]), n
 
 
-def read_setting(dirs: list[Path]):
+def read_setting(dirs: list):
     """Per-step counts of recognised runs, search misses and model misses, and the number of
     runs, pooled over ``dirs`` (each one's runs.csv, else its summary.json), over the steps that
     every folder ran."""
     parts = []
     for d in dirs:
+        d, _, prefix = str(d).partition("@")
+        d, prefix = Path(d), (prefix or None)
         if (d / "runs.csv").is_file():
-            parts.append(_from_runs(d / "runs.csv"))
+            parts.append(_from_runs(d / "runs.csv", prefix))
         elif (d / "summary.json").is_file():
-            parts.append(_from_summary(d / "summary.json"))
+            parts.append(_from_summary(d / "summary.json", prefix))
         else:
             raise SystemExit(f"{d}: no runs.csv or summary.json (give folders written by python -m experiments.run)")
     k = min(len(p[0]) for p in parts)
