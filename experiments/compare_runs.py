@@ -113,7 +113,9 @@ def main(argv: list[str]) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     x = np.arange(1, n_steps + 1)
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    # one legend of the settings under both panels (colours), and the right panel's own key for
+    # its two line styles, so that many settings stay readable
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8 + 0.22 * len(data)))
     lines = ["| setting | runs | " + " | ".join(f"step {s}" for s in shown) + " |",
              "|---|---:|" + "---:|" * len(shown)]
     for label, (hits, search, model, n) in data.items():
@@ -121,8 +123,8 @@ def main(argv: list[str]) -> int:
         ci = tj.metrics.rate_ci(np.arange(n)[:, None] < hits[None, :], axis=0)   # Wilson from the counts
         l, = ax[0].plot(x, ci.value, "o-", label=label)
         ax[0].fill_between(x, ci.lo, ci.hi, color=l.get_color(), alpha=0.15)
-        ax[1].plot(x, search / n, "o-", color=l.get_color(), label=f"{label}: search")
-        ax[1].plot(x, model / n, "s--", color=l.get_color(), label=f"{label}: model")
+        ax[1].plot(x, search / n, "o-", color=l.get_color())
+        ax[1].plot(x, model / n, "s--", color=l.get_color())
         cells = list(zip(ci.value, ci.lo, ci.hi, search / n, model / n))
         lines.append(f"| {label} | {n} | " + " | ".join(
             "{:.2f} [{:.2f}, {:.2f}]; {:.2f} / {:.2f}".format(*cells[s - 1]) for s in shown) + " |")
@@ -130,8 +132,11 @@ def main(argv: list[str]) -> int:
         axis.set_xticks(x)
     ax[0].set(xlabel="grasp", ylabel="top-1 recognition (95 % Wilson)", ylim=(0, 1.02))
     ax[1].set(xlabel="grasp", ylabel="share of runs missed", ylim=(0, 1.02))
-    ax[0].legend(fontsize=8), ax[1].legend(fontsize=7)
-    fig.tight_layout()
+    ax[1].legend(handles=[plt.Line2D([], [], color="gray", marker="o", ls="-", label="search"),
+                          plt.Line2D([], [], color="gray", marker="s", ls="--", label="model")], fontsize=8)
+    handles, labels = ax[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=1 if len(data) > 4 else len(data), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.22 * len(data) / (3.8 + 0.22 * len(data)) + 0.02, 1, 1))
     a.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(a.out, dpi=120)
     md = "\n".join(lines + ["", "Each cell: top-1 [95 % Wilson]; share missed by search / by the model."]) + "\n"

@@ -53,8 +53,9 @@ class RunConfig:
     with ``info_gain``'s settings; random grasps until the filter holds a hypothesis; BRICPPF
     only). tries: grasp retries until an active pad reports contact. estimator: a registered
     estimator's name (:mod:`~tactile_jax.estimation.registry`: ``bricppf`` and ``batch_ransac``
-    built in). s_obj_max: §4.1.2 (20 cm). ``bricppf.ransac.triplets_within_grasp`` and ``bricppf.wrist_correction`` turn
-    ``fusion.grasp_ids`` on (both read each contact's grasp).
+    built in). s_obj_max: §4.1.2 (20 cm). ``bricppf.ransac.triplets_within_grasp``,
+    ``bricppf.ransac.features_within_grasp`` and ``bricppf.wrist_correction`` turn
+    ``fusion.grasp_ids`` on (they read each contact's grasp).
     """
 
     n_steps: int = 40
@@ -76,8 +77,9 @@ class RunConfig:
             get_estimator(self.estimator)             # the error names the known ones
         if self.n_steps < 1 or self.tries < 1:
             raise ValueError(f"run: n_steps and tries must be ≥ 1, got {self.n_steps}, {self.tries}")
-        # triplets within one grasp and the wrist correction read each contact's grasp: the cloud keeps them
-        if (self.bricppf.ransac.triplets_within_grasp or self.bricppf.wrist_correction) and not self.fusion.grasp_ids:
+        # triplets and features within one grasp and the wrist correction read each contact's grasp: the cloud keeps them
+        r = self.bricppf.ransac
+        if (r.triplets_within_grasp or r.features_within_grasp or self.bricppf.wrist_correction) and not self.fusion.grasp_ids:
             object.__setattr__(self, "fusion", dataclasses.replace(self.fusion, grasp_ids=True))
 
 

@@ -35,3 +35,12 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # distances within one grasp are free of it; needs six pads; the run keeps grasp ids for it).
   # Off: on underwater6 it gave 0.85 at step 5 against 0.82 (CPU, 60 runs), within the intervals
   triplets_within_grasp: false
+  # a contact's normal and FPFH from its own grasp's points only (an addition to the paper:
+  # overlapping patches of two grasps lie apart by the difference of their wrist errors, about
+  # the normal and feature radii underwater; the run keeps grasp ids for it). Off: on underwater6
+  # it gave 0.78 at step 5 against 0.82 (CPU, 60 runs), within the intervals
+  features_within_grasp: false
+# lines 11-14 draw the new particles from the M best Batch RANSAC hypotheses by eq. 6, weighed
+# as particles (eq. 6 x eq. 10), instead of from all of them by eq. 6 (an addition to the paper;
+# 0: the paper's draw)
+rescore_top: 0

@@ -10,12 +10,16 @@ python3 -c "import tactile_jax" > "$OUT/import.log" 2>&1 || { echo "tactile_jax 
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/card.txt"
 stamp() { echo "$1: $(( $(date +%s) - $2 )) s" | tee -a "$OUT/timings.txt"; }
 run_figure() {  # name, time limit (s), overrides...: one experiment with its own limit, so what
-  # finished comes back when a later one runs out; records and hydra files are not brought back
+  # finished comes back when a later one runs out; hydra files are not brought back, nor the
+  # records of a finished run (its runs.csv holds them). A run cut by its limit keeps its
+  # records' CSVs (one per finished chunk: the variants that ended), without their NPZs.
   local name=$1 limit=$2; shift 2
-  local t0=$(date +%s)
+  local t0=$(date +%s) rc
   timeout "$limit" python3 -m experiments.run "$@" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
-  stamp "$name (rc $?)" $t0
-  rm -rf "$OUT/$name/records" "$OUT/$name/.hydra"
+  rc=$?
+  stamp "$name (rc $rc)" $t0
+  if [ "$rc" = 0 ]; then rm -rf "$OUT/$name/records"; else find "$OUT/$name/records" -name '*.npz' -delete 2>/dev/null; fi
+  rm -rf "$OUT/$name/.hydra"
 }
 run_packed() {  # as run_figure, then the figure's folder and log packed into $OUT/NAME.tgz (a
   # call brings back a limited number of files, and what finished must come back)

@@ -3,11 +3,12 @@
 # ./wheels carried):  OUT=/some/folder bash experiments/gpu/issue26_active.sh
 # experiment=active (random, cone, info_gain) on Fig. 17's protocol (ground) and on Fig. 15's
 # (underwater), each with its own time limit (T_ACTIVE, T_ACTIVE_UW seconds), so that what
-# finished comes back. RUNS / STEPS set the size (paper: 20 runs; 20 steps ground, 40 underwater).
+# finished comes back (0 skips one). RUNS / STEPS set the size (paper: 20 runs; 20 steps ground, 40 underwater);
+# FREE_UW the underwater free space (certified, Fig. 15's best setting; paper for the paper's).
 source experiments/gpu/common.sh
-run_figure active_ground ${T_ACTIVE:-260} experiment=active experiment.n_runs=${RUNS:-20} \
+[ "${T_ACTIVE:-260}" != 0 ] && run_packed active_ground ${T_ACTIVE:-260} experiment=active experiment.n_runs=${RUNS:-20} \
   experiment.n_steps=${STEPS:-20} experiment.chunk=60
-run_figure active_underwater ${T_ACTIVE_UW:-200} experiment=active sensor=underwater \
+[ "${T_ACTIVE_UW:-200}" != 0 ] && run_packed active_underwater ${T_ACTIVE_UW:-200} experiment=active sensor=underwater free_space=${FREE_UW:-certified} \
   "experiment.objects=[cuboid,nut,sphere]" experiment.n_runs=${RUNS:-20} \
   experiment.n_steps=${STEPS_UW:-40} experiment.chunk=60
 true

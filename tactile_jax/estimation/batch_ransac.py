@@ -102,6 +102,14 @@ class RansacParams:
     ``experiments/results/underwater6_wrist/``): 0.85 at step 5 against 0.82 without it and
     0.98 without the wrist error, within the intervals, so it stays off; the wrist error costs
     the fit of one rigid object to the shifted patches, not the triplets' distances.
+    features_within_grasp: a contact's normal and FPFH from its own grasp's points only
+    (static; off: the paper's, from the whole fused cloud; an addition to the paper). Where two
+    grasps' patches overlap, their points lie apart by the difference of two wrist errors (about
+    7 mm per axis underwater, as much as the 7 and 10 mm radii), so neighbourhoods that mix them
+    give normals and features of a surface that is not there. Needs the grasp ids, as
+    ``triplets_within_grasp``. On the same 60 ``underwater6`` runs: 0.78 at step 5 against
+    0.82, within the interval, so it stays off: the features are not what the wrist error
+    costs the search.
     """
 
     n_triplets: int = 15
@@ -126,6 +134,7 @@ class RansacParams:
     object_shortlist: int = 0
     geometric_registrations: int = 0
     triplets_within_grasp: bool = False
+    features_within_grasp: bool = False
 
     def __post_init__(self):
         for name in ("n_triplets", "n_registrations", "w_prune", "eval_points", "screen_points",
@@ -168,15 +177,18 @@ class Hypotheses(NamedTuple):
     log_w: jax.Array
 
 
-def cloud_features(points: jax.Array, mask: jax.Array, params: RansacParams = RansacParams()) -> CloudFeatures:
-    """Normals, FPFH and the interior flag of a tactile cloud (M, 3) with mask (M,)."""
+def cloud_features(points: jax.Array, mask: jax.Array, params: RansacParams = RansacParams(),
+                   grasp: jax.Array | None = None) -> CloudFeatures:
+    """Normals, FPFH and the interior flag of a tactile cloud (M, 3) with mask (M,); with
+    ``grasp`` (M,), each point's neighbourhoods hold its own grasp's points only
+    (``params.features_within_grasp``)."""
     k = params.k_neighbors
-    n_idx, n_ok = radius_neighbors(points, mask, params.normal_radius, k)
+    n_idx, n_ok = radius_neighbors(points, mask, params.normal_radius, k, group=grasp)
     normals, _ = estimate_normals(points, n_idx, n_ok)
     w = mask.astype(points.dtype)
     centroid = jnp.sum(points * w[:, None], 0) / jnp.maximum(jnp.sum(w), 1.0)
     normals = orient_normals(normals, points - centroid)
-    f_idx, f_ok = radius_neighbors(points, mask, params.feature_radius, k)
+    f_idx, f_ok = radius_neighbors(points, mask, params.feature_radius, k, group=grasp)
     feats = fpfh(points, normals, f_idx, f_ok)
     cnt = jnp.sum(f_ok, 1)
     mean = jnp.sum(points[f_idx] * f_ok[..., None], 1) / jnp.maximum(cnt, 1)[:, None]
@@ -413,16 +425,19 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
                      params: RansacParams = RansacParams(), grasp: jax.Array | None = None) -> Triplets:
     """Stages 1-3 (cloud features, triplet sampling, feature pruning) with the sub-keys
     :func:`batch_ransac` draws from ``key``, so a diagnosis sees the very triplets a step used.
-    ``grasp`` (M,): each point's grasp, read with ``params.triplets_within_grasp``."""
+    ``grasp`` (M,): each point's grasp, read with ``params.triplets_within_grasp`` and
+    ``params.features_within_grasp``."""
     k_sub, k_tri, _, _ = jax.random.split(key, 4)
-    if params.triplets_within_grasp and grasp is None:
-        raise ValueError("ransac.triplets_within_grasp: the cloud carries no grasp ids; build it with "
-                         "empty_cloud(C, grasp_ids=True) (fusion.grasp_ids=true) and pass them")
+    for name in ("triplets_within_grasp", "features_within_grasp"):
+        if getattr(params, name) and grasp is None:
+            raise ValueError(f"ransac.{name}: the cloud carries no grasp ids; build it with "
+                             "empty_cloud(C, grasp_ids=True) (fusion.grasp_ids=true) and pass them")
     grasp = per_point(grasp, mask.shape[0], mask.shape[0], -1, "propose_triplets: grasp")
     order = random_valid_order(k_sub, mask, params.cloud_points)
     points, mask = points[order], mask[order]
-    grasp = grasp[order] if params.triplets_within_grasp else None
-    feats = cloud_features(points, mask, params)
+    grasp = None if grasp is None else grasp[order]
+    feats = cloud_features(points, mask, params, grasp if params.features_within_grasp else None)
+    grasp = grasp if params.triplets_within_grasp else None
     big = 1e6
     lo = jnp.min(jnp.where(mask[:, None], points, big), 0)
     hi = jnp.max(jnp.where(mask[:, None], points, -big), 0)
@@ -451,7 +466,7 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
 def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
                  params: RansacParams = RansacParams(), grasp: jax.Array | None = None) -> Hypotheses:
     """All N·R weighted hypotheses of Batch RANSAC for one cloud (M, 3) world with mask (M,)
-    (and, for ``params.triplets_within_grasp``, each point's grasp (M,)).
+    (and, for ``params.triplets_within_grasp`` or ``features_within_grasp``, each point's grasp (M,)).
 
     Args:
       key: PRNG key (split into triplet, registration and evaluation sub-keys).

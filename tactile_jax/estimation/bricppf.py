@@ -33,7 +33,7 @@ from ..config import check_number, param_tree, static_field
 from ..geometry.clouds import masked_cloud, per_point
 from .batch_ransac import RansacParams, batch_ransac, random_valid_order
 from .icp import icp
-from .likelihood import log_contact_likelihood, log_free_likelihood, wrist_corrected
+from .likelihood import log_contact_likelihood, log_free_likelihood, wrist_corrected, wrist_kappa
 from ..geometry.se3 import make_pose, so3_exp
 
 
@@ -79,6 +79,18 @@ class BRICPPFParams:
       ``experiments/results/underwater6_wrist/``): 0.55 against 0.38 at step 2, 0.82 at step 5
       as without it (the sphere gains, the cuboid loses: a shift along a face's normal suits a
       box of another size), so it stays off.
+    rescore_top: M (static; 0, the paper: off). Lines 11-14 draw the (1 − Ψ)·n_p new particles
+      from Batch RANSAC by its own weight, eq. 6 over the contacts alone. With M > 0 the M best
+      hypotheses by eq. 6 are weighed as particles are (eq. 6 × eq. 10, the step's free space
+      included) and the new particles are drawn from those M by that weight (an addition to the
+      paper). Underwater with six pads and the arm's wrist error, the true nut ranks at the top
+      by eq. 6 × eq. 10 but 21st-37th by eq. 6 (median over runs; ``diagnose_search.py``), so
+      the 20 draws from 3,000 hypotheses leave it out in a fifth to a third of the runs.
+    wrist_icp: with ``wrist_correction``, ICP fits each grasp's offset too, jointly with the
+      pose under the same prior (:func:`~tactile_jax.estimation.icp.icp`'s ``grasp``; static,
+      off): the pose is then not pulled by patches that the weighing shifts anyway. On the same
+      60 ``underwater6`` runs: 0.87 at step 5 (0.82 without), within the interval, at 1.5× the
+      cost per step on the 2-core CPU (1.39 against 0.88 s per run-step), so it stays off.
     """
 
     n_particles: int = 100
@@ -98,6 +110,8 @@ class BRICPPFParams:
     free_inside: bool = static_field(False)
     inside_margin: float = 0.01
     wrist_correction: bool = static_field(False)
+    wrist_icp: bool = static_field(False)
+    rescore_top: int = static_field(0)
     wrist_sigma: float = 0.005
     point_sigma: float = 0.0013
 
@@ -125,6 +139,10 @@ class BRICPPFParams:
                      "wrist_sigma", "point_sigma"):
             check_number(f"estimator.{name}", getattr(self, name), lo=0)
         check_number("estimator.icp_iter", self.icp_iter, lo=0)
+        check_number("estimator.rescore_top", self.rescore_top, lo=0)
+        if self.wrist_icp and not self.wrist_correction:
+            raise ValueError("estimator.wrist_icp: fits the wrist offsets of wrist_correction in ICP; "
+                             "set estimator.wrist_correction=true too, or wrist_icp=false")
         check_number("estimator.eval_contacts", self.eval_contacts, lo=1,
                      why="0 contact points score every pose perfectly")
 
@@ -277,6 +295,19 @@ def step(key: jax.Array, state: ParticleState, obs: Observation, db,
     return new, info
 
 
+def polish(db, params: BRICPPFParams, obj: jax.Array, T_world_obj: jax.Array, pc: jax.Array, mc: jax.Array,
+           gc: jax.Array | None):
+    """A particle's ICP (line 5, §4.4.4 "Role of ICP") on the evaluation contacts (pc, mc), which
+    also fits each grasp's wrist offset with ``params.wrist_icp`` (``gc``: their grasp ids).
+    The diagnosis polishes the truth with it, so truth and particles are refined alike.
+    Returns (T_world_obj (4, 4), :class:`~tactile_jax.estimation.icp.ICPInfo`)."""
+    wrist = (dict(grasp=gc, kappa=wrist_kappa(params.point_sigma, params.wrist_sigma))
+             if params.wrist_icp and gc is not None else {})
+    return icp(db.field, db.fine_points, obj, T_world_obj, pc, mc, db.fine_normals,
+               max_iter=params.icp_iter, max_translation=params.icp_max_translation,
+               max_rotation=params.icp_max_rotation, **wrist)
+
+
 def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation, db,
                          params: BRICPPFParams = BRICPPFParams(), weight_fn=contact_free_weight):
     """:func:`step`, also returning the step's Batch RANSAC hypotheses (lines 11-14), all N·R of
@@ -304,9 +335,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
         delta = make_pose(so3_exp(params.sigma_rot * jax.random.normal(k_r, (3,))),
                           params.sigma_pos * jax.random.normal(k_t, (3,)))
         T_bar = T @ delta
-        T_icp, info = icp(db.field, db.fine_points, obj, T_bar, pc, mc, db.fine_normals,
-                          max_iter=params.icp_iter, max_translation=params.icp_max_translation,
-                          max_rotation=params.icp_max_rotation)
+        T_icp, info = polish(db, params, obj, T_bar, pc, mc, gc)
         return T_icp, weight_fn(db, params, obj, T_icp, pc, mc, obs, gc), info.iterations
 
     # dead particles (obj −1) are carried through on object 0 and masked below
@@ -330,21 +359,30 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     # first step every particle is dead, and this is the initialisation X_0 (line 1).
     h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac, obs.contact_grasp)
     h_ok = jnp.isfinite(h.log_w)
+    weigh = jax.vmap(lambda o, T_: weight_fn(db, params, o, T_, pc, mc, obs, gc))
+    # the pool the new particles come from: every hypothesis by eq. 6 (the paper), or the M best
+    # by eq. 6, weighed as particles (rescore_top)
+    if params.rescore_top:
+        _, pool = jax.lax.top_k(jnp.where(h_ok, h.log_w, -jnp.inf), min(params.rescore_top, h.log_w.shape[0]))
+        pool_w = weigh(h.obj[pool], h.T_world_obj[pool])
+        pool_w = jnp.where(h_ok[pool] & jnp.isfinite(pool_w), pool_w, -jnp.inf)
+    else:
+        pool, pool_w = jnp.arange(h.log_w.shape[0]), jnp.where(h_ok, h.log_w, -jnp.inf)
     n_new = n - n_keep
     dead = ~jnp.isfinite(s_k)
     if n_keep:
-        k_top = min(n_keep, h.log_w.shape[0])
-        _, top = jax.lax.top_k(h.log_w, k_top)
+        k_top = min(n_keep, pool.shape[0])
+        _, top = jax.lax.top_k(pool_w, k_top)
         j = jnp.cumsum(dead) - 1                                             # j-th dead ← j-th best
         fill = top[jnp.clip(j, 0, k_top - 1)]
         dead_ok = j < k_top
     else:
         fill, dead_ok = jnp.zeros(0, jnp.int32), jnp.zeros(0, bool)
-    pick = jax.random.categorical(k_draw, temper(jnp.where(h_ok, h.log_w, -jnp.inf), n_new,
-                                                 params.ess_frac), shape=(n_new,))
-    src = jnp.concatenate([fill, pick])                                    # (n,) hypothesis index
+    pick = jax.random.categorical(k_draw, temper(pool_w, n_new, params.ess_frac), shape=(n_new,))
+    src_pool = jnp.concatenate([fill, pick])                               # (n,) index into the pool
+    src = pool[src_pool]                                                   # (n,) hypothesis index
     from_ransac = jnp.concatenate([dead, jnp.ones(n_new, bool)])
-    s_r = jax.vmap(lambda o, T_: weight_fn(db, params, o, T_, pc, mc, obs, gc))(h.obj[src], h.T_world_obj[src])
+    s_r = pool_w[src_pool] if params.rescore_top else weigh(h.obj[src], h.T_world_obj[src])
     src_ok = h_ok[src] & jnp.concatenate([dead_ok, jnp.ones(n_new, bool)])
     s_r = jnp.where(src_ok & jnp.isfinite(s_r), s_r, -jnp.inf)
     pad = lambda a: jnp.concatenate([a, a[:1].repeat(n_new, 0)]) if n_new else a

@@ -25,8 +25,7 @@ from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
 from .batch_ransac import RansacParams, feature_sq_distances, propose_triplets
-from .bricppf import BRICPPFParams, Observation, contact_free_weight, evaluation_contacts
-from .icp import icp
+from .bricppf import BRICPPFParams, Observation, contact_free_weight, evaluation_contacts, polish
 
 
 def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPPFParams, obj_true: jax.Array,
@@ -39,9 +38,7 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     PC_free). One run at one step; vmap over runs. Returns (true, answer, fit (3,)).
     """
     pc, mc, gc = evaluation_contacts(key, obs, params)
-    T_icp, _ = icp(db.field, db.fine_points, obj_true, T_true, pc, mc, db.fine_normals,
-                   max_iter=params.icp_iter, max_translation=params.icp_max_translation,
-                   max_rotation=params.icp_max_rotation)
+    T_icp, _ = polish(db, params, obj_true, T_true, pc, mc, gc)
     T_icp = jnp.where(jnp.all(jnp.isfinite(T_icp)), T_icp, T_true)
     # both scores from one copy of the weight in the program (vmapped over the pair): the whole-run
     # program's compile time follows its size

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 
 from ..geometry.distance_field import DistanceField, field_distance, field_inside, field_nearest
 from ..geometry.se3 import inverse, transform
+from .icp import grasp_shifts
 
 
 def contact_error(d: jax.Array, d_outlier: float) -> jax.Array:
@@ -82,6 +83,12 @@ def log_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array
             + log_free_likelihood(fields, obj, T_world_obj, free, free_mask, d_thresh, lam))
 
 
+def wrist_kappa(sigma_point, sigma_wrist):
+    """κ = σ_point² / σ_wrist², the weight of the wrist offsets' Gaussian prior against the point
+    noise in their MAP fit (:func:`~tactile_jax.estimation.icp.grasp_shifts`)."""
+    return sigma_point ** 2 / jnp.maximum(sigma_wrist ** 2, 1e-12)
+
+
 def wrist_corrected(fields: DistanceField, fine_points: jax.Array, fine_normals: jax.Array, obj: jax.Array,
                     T_world_obj: jax.Array, contacts: jax.Array, mask: jax.Array, grasp: jax.Array,
                     sigma_point, sigma_wrist, d_max: float = 0.03):
@@ -104,17 +111,11 @@ def wrist_corrected(fields: DistanceField, fine_points: jax.Array, fine_normals:
     p_obj = transform(inverse(T_world_obj), contacts)
     d, idx = jax.vmap(lambda p: field_nearest(fields, fine_points, p, obj))(p_obj)
     q, n = fine_points[obj, idx], fine_normals[obj, idx]
-    w = (mask & (d < d_max) & (grasp >= 0)).astype(contacts.dtype)
-    r = jnp.sum((q - p_obj) * n, -1)                                     # point-to-plane residual
-    same = ((grasp[:, None] == grasp[None, :]) & (grasp[:, None] >= 0)).astype(contacts.dtype)
-    kappa = sigma_point ** 2 / jnp.maximum(sigma_wrist ** 2, 1e-12)
-    A = (same @ (w[:, None] * (n[:, :, None] * n[:, None, :]).reshape(-1, 9))).reshape(-1, 3, 3)
-    A = A + kappa * jnp.eye(3, dtype=contacts.dtype)
-    b = same @ (w[:, None] * n * r[:, None])                              # (C, 3)
-    t = jnp.linalg.solve(A, b[..., None])[..., 0]                         # each point's grasp's shift
-    t = jnp.where(((grasp >= 0) & jnp.all(jnp.isfinite(t), -1))[:, None], t, 0.0)
+    kappa = wrist_kappa(sigma_point, sigma_wrist)
+    t = grasp_shifts(p_obj, q, n, mask & (d < d_max), grasp, kappa)
     moved = transform(T_world_obj, p_obj + t)
     # Σ_g |t_g|²: each of a grasp's n_g valid points carries 1 / n_g of its |t_g|²
+    same = ((grasp[:, None] == grasp[None, :]) & (grasp[:, None] >= 0)).astype(contacts.dtype)
     n_g = jnp.maximum(same @ mask.astype(contacts.dtype), 1.0)
     cost = kappa * jnp.sum(jnp.where(mask, jnp.sum(t * t, -1) / n_g, 0.0)) / jnp.maximum(jnp.sum(mask), 1)
     return moved, cost

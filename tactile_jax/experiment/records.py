@@ -62,6 +62,10 @@ def _manifest(exp: ExperimentConfig) -> dict:
             est.pop("free_clearance")
         if est.get("free_inside") is False and est.get("inside_margin") == 0.01:
             est.pop("free_inside"), est.pop("inside_margin")
+        if est.get("wrist_icp") is False:
+            est.pop("wrist_icp")                                                  # (issue 23)
+        if est.get("rescore_top") == 0:
+            est.pop("rescore_top")                                                # (issue 23)
         if est.get("wrist_correction") is False and (est.get("wrist_sigma"), est.get("point_sigma")) == (0.005, 0.0013):
             est.pop("wrist_correction"), est.pop("wrist_sigma"), est.pop("point_sigma")   # (issue 23)
         # and for part fitting's count-bias corrections of issue 24 at their defaults (0)
@@ -75,6 +79,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
             est["ransac"].pop("object_shortlist")
         if (est.get("ransac") or {}).get("geometric_registrations") == 0:   # and the paper's registration (issue 23)
             est["ransac"].pop("geometric_registrations")
+        if (est.get("ransac") or {}).get("features_within_grasp") is False:   # and features from the whole cloud
+            est["ransac"].pop("features_within_grasp")
         if (est.get("ransac") or {}).get("triplets_within_grasp") is False:   # and triplets from the whole cloud
             est["ransac"].pop("triplets_within_grasp")
         if fusion.get("grasp_ids") is False:          # and no grasp ids in the cloud (issue 23)

@@ -25,7 +25,7 @@ from .vec import sq_distances
 
 @partial(jax.jit, static_argnames=("k", "include_self"))
 def radius_neighbors(points: jax.Array, mask: jax.Array, radius: float | jax.Array, k: int,
-                     include_self: bool = False) -> tuple[jax.Array, jax.Array]:
+                     include_self: bool = False, group: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """K nearest valid neighbours within ``radius`` of each point (brute force).
 
     Args:
@@ -33,6 +33,8 @@ def radius_neighbors(points: jax.Array, mask: jax.Array, radius: float | jax.Arr
       radius: search radius in metres.
       k: neighbourhood capacity (static).
       include_self: whether a point is its own neighbour.
+      group: optionally (N,) int, each point's group: neighbours come from its own group only
+        (a fused tactile cloud's grasps, whose patches carry different wrist errors).
     Returns:
       idx: (N, k) int32 neighbour indices (own index where invalid); valid: (N, k) bool.
     """
@@ -42,6 +44,8 @@ def radius_neighbors(points: jax.Array, mask: jax.Array, radius: float | jax.Arr
     def one(i, p):
         d2 = sq_distances(p[None], points)[0]
         ok = mask & (d2 <= radius * radius)
+        if group is not None:
+            ok = ok & (group == group[i])
         if not include_self:
             ok = ok & (jnp.arange(n) != i)
         neg, idx = jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k_eff)

@@ -7,8 +7,9 @@ import pytest
 
 from scipy.stats import chisquare
 
-from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, hashed_choice, prune,
-                                                 prune_per_object, prune_shortlist, sample_triplet)
+from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, cloud_features, hashed_choice,
+                                                 prune, prune_per_object, prune_shortlist, sample_triplet)
+from tactile_jax.estimation.reference import cloud_features_np
 
 from ..programs import RUN_BOUND
 from .clouds import partial_view
@@ -236,3 +237,41 @@ def test_triplets_within_one_grasp_where_it_has_the_points(rng):
     assert (G[np.asarray(plain)[:, 0]] != G[np.asarray(plain)[:, 1]]).any()
     with pytest.raises(ValueError, match=r"ransac\.triplets_within_grasp: the cloud carries no grasp ids"):
         batch_ransac(jax.random.key(0), None, pts, ok, RansacParams(triplets_within_grasp=True))
+
+
+def test_features_within_grasp_see_only_their_own_grasps_patch():
+    """Two grasps' patches of one sphere cap, the second the first reflected through its centroid
+    (so the whole cloud, each patch and the oracle orient normals from one centroid), crossing
+    each other: with the grasp ids each point's normal, FPFH and interior flag are those of its
+    own patch alone (the same kernel with the other patch masked out, to float rounding, and the
+    NumPy oracle of that patch); without them the patches' crossing corrupts both."""
+    params = RansacParams()
+    u, v = np.meshgrid(np.arange(-7, 8), np.arange(-7, 8))
+    xy = np.stack([u.ravel(), v.ravel()], 1) * 0.0035                    # ≈ 26 neighbours in 1 cm
+    xy = xy[np.linalg.norm(xy, axis=1) < 0.025]
+    A = np.c_[xy, np.sqrt(0.05 ** 2 - (xy ** 2).sum(1))]                 # a cap of a 5 cm sphere
+    B = 2 * A.mean(0) - A
+    pts = np.concatenate([A, B, np.zeros((6, 3))]).astype(np.float32)
+    nA = len(A)
+    grasp = np.r_[np.zeros(nA), np.ones(nA), -np.ones(6)].astype(np.int32)
+    mask = grasp >= 0
+    f = jax.jit(lambda p_, m_, g_: cloud_features(p_, m_, params, g_))
+    grouped = f(jnp.asarray(pts), jnp.asarray(mask), jnp.asarray(grasp))
+    plain = jax.jit(lambda p_, m_: cloud_features(p_, m_, params))(jnp.asarray(pts), jnp.asarray(mask))
+    for g, sl in ((0, slice(0, nA)), (1, slice(nA, 2 * nA))):
+        alone = jax.jit(lambda p_, m_: cloud_features(p_, m_, params))(jnp.asarray(pts), jnp.asarray(mask & (grasp == g)))
+        for got, want in zip(grouped, alone):
+            np.testing.assert_allclose(np.asarray(got)[sl], np.asarray(want)[sl], atol=1e-4)
+        n_np, f_np, in_np = cloud_features_np(pts[sl], params)
+        assert np.sum(np.asarray(grouped.normals)[sl] * n_np, 1).min() > 0.999
+        fj = np.asarray(grouped.features)[sl]
+        cos = np.sum(fj * f_np, 1) / np.maximum(np.linalg.norm(fj, axis=1) * np.linalg.norm(f_np, axis=1), 1e-12)
+        assert np.median(cos) > 0.99
+        assert (np.asarray(grouped.interior)[sl] == in_np).mean() > 0.95
+    # without the grasp ids the crossing patches mix: some normals turn, many features change
+    cos_n = np.abs(np.sum(np.asarray(plain.normals)[:2 * nA] * np.asarray(grouped.normals)[:2 * nA], 1))
+    assert np.percentile(cos_n, 10) < 0.99
+    # the grasp ids are needed where asked for
+    with pytest.raises(ValueError, match="features_within_grasp"):
+        batch_ransac(jax.random.key(0), None, jnp.asarray(pts), jnp.asarray(mask),
+                     RansacParams(features_within_grasp=True))

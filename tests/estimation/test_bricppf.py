@@ -100,3 +100,31 @@ def test_a_step_with_grasp_options_reads_the_clouds_grasp_ids(db45):
     assert info.score.shape == () and new.score.shape == state.score.shape
     with pytest.raises(ValueError, match=r"estimator\.wrist_correction: the contacts carry no grasp ids"):
         jax.eval_shape(lambda k, s, o, d: step(k, s, o, d, w), key, state, obs._replace(contact_grasp=None), db45)
+
+
+def test_rescore_top_draws_new_particles_from_the_best_hypotheses_by_eq6(db45, rng):
+    """With ``rescore_top`` = M every particle that lines 11-14 take from Batch RANSAC is one of
+    its M best hypotheses by eq. 6 (here M = 4 of the shared tiny configuration's hypotheses),
+    weighed as a particle (a finite eq. 6 × eq. 10 score), and the step still recognises the
+    object; M above the hypothesis count is a valid setting (traced only)."""
+    import dataclasses
+    from tactile_jax.estimation.bricppf import step_with_hypotheses
+    o = db45.index("pitcher")
+    obs, T = _observation(db45, o, rng)
+    state = init_program(db45, jax.random.key(0), obs)
+    p = dataclasses.replace(PARAMS, rescore_top=4)
+    new, info, h = jax.jit(lambda k, s, ob, d: step_with_hypotheses(k, s, ob, d, p))(jax.random.key(3), state, obs, db45)
+    top = np.argsort(-np.asarray(h.log_w))[:4]
+    n_new = p.n_particles - p.n_keep
+    T_new, T_top = np.asarray(new.T_world_obj)[-n_new:], np.asarray(h.T_world_obj)[top]
+    for i in range(n_new):
+        match = [j for j in range(4) if int(new.obj[-n_new + i]) == int(h.obj[top[j]])
+                 and np.allclose(T_new[i], T_top[j], atol=1e-6)]
+        assert match, i
+    assert np.isfinite(np.asarray(new.score)[-n_new:]).all()
+    assert int(info.obj) == o and _adds(db45, o, T, np.asarray(info.T_world_obj)) < 5e-3
+    big = dataclasses.replace(PARAMS, rescore_top=10 ** 6)
+    out = jax.eval_shape(lambda k, s, ob, d: step(k, s, ob, d, big), jax.random.key(3), state, obs, db45)
+    assert out[0].obj.shape == state.obj.shape
+    with pytest.raises(ValueError, match="rescore_top"):
+        BRICPPFParams(rescore_top=-1)

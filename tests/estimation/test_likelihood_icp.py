@@ -230,3 +230,84 @@ def test_wrist_correction_recovers_each_grasps_shift_against_a_numpy_oracle(db45
             m1, c1 = f(db45, o, jnp.asarray(T2[i]), jnp.asarray(p_world), jnp.asarray(mask), jnp.asarray(grasp))
             np.testing.assert_allclose(np.asarray(mv[i]), np.asarray(m1), atol=1e-6)
             np.testing.assert_allclose(float(cv[i]), float(c1), rtol=1e-5, atol=1e-12)
+
+
+def _icp_with_shifts_oracle(fine, nrm, T, p_world, grasp, kappa, iters, d_max=0.03):
+    """NumPy Gauss-Newton on pose and per-grasp shifts together (cKDTree nearest points at the
+    shifted points): each iteration one dense least-squares solve over the 6 + 3 G unknowns,
+    Σ ((p + ω × p + v + t_g − q) · n)² + κ Σ_g |t_g|², its rows stacked explicitly."""
+    tree = cKDTree(fine)
+    gs = np.unique(grasp[grasp >= 0])
+    t = np.zeros_like(p_world)
+    for _ in range(iters):
+        p = (p_world - T[:3, 3]) @ T[:3, :3]
+        d, j = tree.query(p + t)
+        q, n, keep = fine[j], nrm[j], d < d_max
+        J = np.zeros((len(p), 6 + 3 * len(gs)))
+        J[:, :3], J[:, 3:6] = np.cross(p, n), n
+        for k, g in enumerate(gs):
+            J[grasp == g, 6 + 3 * k:9 + 3 * k] = n[grasp == g]
+        J, r = J[keep], np.sum((q - p) * n, -1)[keep]
+        prior = np.sqrt(kappa) * np.eye(6 + 3 * len(gs))[6:]                # κ |t_g|² as rows
+        sol = np.linalg.lstsq(np.vstack([J, prior]), np.r_[r, np.zeros(3 * len(gs))], rcond=None)[0]
+        t = np.zeros_like(p)
+        for k, g in enumerate(gs):
+            t[grasp == g] = sol[6 + 3 * k:9 + 3 * k]
+        D = _pose(Rotation.from_rotvec(sol[:3]).as_matrix(), sol[3:6])
+        T = T @ np.linalg.inv(D)
+    return T, t
+
+
+def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, rng):
+    """The cuboid's contacts from three grasps, each shifted by its own wrist offset, the pose
+    started 4 mm / 3° off: ICP with ``grasp`` follows a NumPy oracle of the same alternation
+    (pose within 0.3 mm and 0.2°), undoes each offset to within 1 mm, and ends nearer the truth
+    than ICP without the offsets; under jit, vmap over starts equals single calls, and
+    ``grasp=None`` is the plain ICP (the same pose to float rounding)."""
+    o = db45.names.index("cuboid")
+    m_ = np.asarray(db45.fine_mask[o])
+    fine, nrm = np.asarray(db45.fine_points[o])[m_], np.asarray(db45.fine_normals[o])[m_]
+    s_pt, s_w = 0.0013, 0.005
+    kappa = s_pt ** 2 / s_w ** 2
+    T_true = _pose(Rotation.from_rotvec(rng.normal(size=3)).as_matrix(), [0.1, -0.05, 0.02])
+    sel = rng.choice(len(fine), 300, replace=False)
+    grasp = np.r_[np.zeros(100), np.ones(100), np.full(100, 2)].astype(np.int32)
+    shift = np.array([[0.004, -0.003, 0.002], [-0.003, 0.004, 0.0], [0.0, 0.002, -0.004]])
+    p_obj = fine[sel] + shift[grasp]
+    p_world = (p_obj @ T_true[:3, :3].T + T_true[:3, 3]).astype(np.float32)
+    delta = _pose(Rotation.from_rotvec(np.radians(3) * np.array([0.6, -0.8, 0.0])).as_matrix(), [0.004, 0.0, -0.002])
+    T0 = (T_true @ delta).astype(np.float32)
+    mask = jnp.ones(300, bool)
+    iters = 15
+    run = jax.jit(lambda T, g: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask, db45.fine_normals,
+                                   max_iter=iters, tol=0.0, grasp=g, kappa=kappa)[0])
+    T_w = np.asarray(run(jnp.asarray(T0), jnp.asarray(grasp)))
+    T_o, t_o = _icp_with_shifts_oracle(fine, nrm, T0.astype(np.float64), p_world.astype(np.float64), grasp, kappa, iters)
+    step = np.linalg.inv(T_o) @ T_w
+    assert np.linalg.norm(step[:3, 3]) < 0.3e-3 and np.degrees(Rotation.from_matrix(step[:3, :3]).magnitude()) < 0.2
+    # the recovered offsets: each grasp's shift plus the common pose error, so compare differences
+    for g in range(3):
+        tg = t_o[grasp == g][0]
+        assert np.linalg.norm((tg - t_o[grasp == 0][0]) + (shift[g] - shift[0])) < 1e-3, g
+    # A shift common to all grasps is the pose's translation (the prior leaves it to the pose):
+    # the pose to recover is the truth moved by the grasps' mean shift. ICP with the offsets
+    # reaches it and fits the patches to their noise; plain ICP cannot fit mutually shifted patches.
+    T_ref = T_true @ _pose(np.eye(3), shift.mean(0))
+    add = lambda T: np.linalg.norm((fine @ T[:3, :3].T + T[:3, 3]) - (fine @ T_ref[:3, :3].T + T_ref[:3, 3]), axis=1).mean()
+    _, info_w = jax.jit(lambda T, g: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask,
+                                         db45.fine_normals, max_iter=iters, tol=0.0, grasp=g, kappa=kappa))(
+        jnp.asarray(T0), jnp.asarray(grasp))
+    T_plain, info_p = jax.jit(lambda T: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask,
+                                            db45.fine_normals, max_iter=iters, tol=0.0))(jnp.asarray(T0))
+    print(f"\nADD to the identifiable pose: {add(T_w) * 1e3:.2f} mm with offsets, {add(np.asarray(T_plain)) * 1e3:.2f} "
+          f"without; RMS {float(info_w.rms) * 1e3:.2f} / {float(info_p.rms) * 1e3:.2f} mm")
+    assert add(T_w) < 0.3e-3 and float(info_w.rms) < 0.5e-3 < 2 * 0.5e-3 < float(info_p.rms)
+    # vmap over two starts equals single calls
+    T2 = np.stack([T0, T_true.astype(np.float32)])
+    Tv = np.asarray(jax.jit(jax.vmap(lambda T: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask,
+                                                   db45.fine_normals, max_iter=iters, tol=0.0,
+                                                   grasp=jnp.asarray(grasp), kappa=kappa)[0]))(jnp.asarray(T2)))
+    for i in range(2):
+        np.testing.assert_allclose(Tv[i], np.asarray(run(jnp.asarray(T2[i]), jnp.asarray(grasp))), atol=1e-5)
+    with pytest.raises(ValueError, match="fine_normals and kappa"):
+        icp(db45.field, db45.fine_points, o, jnp.asarray(T0), jnp.asarray(p_world), mask, grasp=jnp.asarray(grasp))

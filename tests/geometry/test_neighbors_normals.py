@@ -29,6 +29,23 @@ def test_jax_neighbours_equal_kdtree(rng):
         np.testing.assert_allclose(got, want, rtol=1e-5)
 
 
+def test_grouped_neighbours_are_each_groups_own_kdtree_neighbours(rng):
+    """With ``group`` a point's neighbours come from its own group only: the kd-tree neighbours
+    of each group's points among that group alone; padded slots stay invalid."""
+    pts = rng.uniform(0, 0.05, (600, 3)).astype(np.float32)
+    group = rng.integers(0, 3, 600).astype(np.int32)
+    mask = np.ones(600, bool)
+    mask[-40:] = False
+    i1, v1 = radius_neighbors(jnp.asarray(pts), jnp.asarray(mask), 0.008, k=64, group=jnp.asarray(group))
+    got = _sets(i1, v1)
+    for g in range(3):
+        members = np.flatnonzero((group == g) & mask)
+        i2, v2 = radius_neighbors_kdtree(pts[members], 0.008, k=64)
+        want = [{int(members[j]) for j in s_} for s_ in _sets(i2, v2)]
+        assert [got[m] for m in members] == want
+    assert not np.asarray(v1)[~mask].any()
+
+
 def test_normals_match_reference_and_orient(rng):
     sphere = trimesh.creation.icosphere(4, radius=0.05)
     pts = trimesh.sample.sample_surface_even(sphere, 3000, seed=0)[0]
