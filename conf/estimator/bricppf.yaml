@@ -42,5 +42,6 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   features_within_grasp: false
 # lines 11-14 draw the new particles from the M best Batch RANSAC hypotheses by eq. 6, weighed
 # as particles (eq. 6 x eq. 10), instead of from all of them by eq. 6 (an addition to the paper;
-# 0: the paper's draw)
+# 0: the paper's draw). 64 lifted underwater6 from 0.82 to 0.92 at step 5 (CPU, 60 runs) and
+# left Fig. 18's pitcher as it was; off until Figs. 15-18 are re-run with it on a GPU
 rescore_top: 0

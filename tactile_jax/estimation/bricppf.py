@@ -85,7 +85,10 @@ class BRICPPFParams:
       included) and the new particles are drawn from those M by that weight (an addition to the
       paper). Underwater with six pads and the arm's wrist error, the true nut ranks at the top
       by eq. 6 × eq. 10 but 21st-37th by eq. 6 (median over runs; ``diagnose_search.py``), so
-      the 20 draws from 3,000 hypotheses leave it out in a fifth to a third of the runs.
+      the 20 draws from 3,000 hypotheses leave it out in a fifth to a third of the runs. M = 64
+      there (60 runs on a CPU, 2026-12-22, ``experiments/results/underwater6_wrist/``): 0.92 at
+      step 5 against 0.82, search failures 0.12 → 0.02, the same cost per step; Fig. 18's
+      pitcher on the ground unchanged. Off until Figs. 15-18 are re-run with it on a GPU.
     wrist_icp: with ``wrist_correction``, ICP fits each grasp's offset too, jointly with the
       pose under the same prior (:func:`~tactile_jax.estimation.icp.icp`'s ``grasp``; static,
       off): the pose is then not pulled by patches that the weighing shifts anyway. On the same
