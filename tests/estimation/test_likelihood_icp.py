@@ -260,10 +260,11 @@ def _icp_with_shifts_oracle(fine, nrm, T, p_world, grasp, kappa, iters, d_max=0.
 
 def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, rng):
     """The cuboid's contacts from three grasps, each shifted by its own wrist offset, the pose
-    started 4 mm / 3° off: ICP with ``grasp`` follows a NumPy oracle of the same alternation
-    (pose within 0.3 mm and 0.2°), undoes each offset to within 1 mm, and ends nearer the truth
-    than ICP without the offsets; under jit, vmap over starts equals single calls, and
-    ``grasp=None`` is the plain ICP (the same pose to float rounding)."""
+    started 4 mm / 3° off: ICP with ``grasp`` follows a NumPy oracle of the joint least squares
+    (pose within 0.3 mm and 0.2°), recovers the offsets' differences to within 1 mm, reaches the
+    identifiable pose (the truth moved by the mean offset) and fits the patches to 0.5 mm RMS,
+    which plain ICP cannot; under jit, vmap over starts equals single calls; asking for offsets
+    without normals is refused."""
     o = db45.names.index("cuboid")
     m_ = np.asarray(db45.fine_mask[o])
     fine, nrm = np.asarray(db45.fine_points[o])[m_], np.asarray(db45.fine_normals[o])[m_]
@@ -279,9 +280,12 @@ def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, 
     T0 = (T_true @ delta).astype(np.float32)
     mask = jnp.ones(300, bool)
     iters = 15
-    run = jax.jit(lambda T, g: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask, db45.fine_normals,
-                                   max_iter=iters, tol=0.0, grasp=g, kappa=kappa)[0])
-    T_w = np.asarray(run(jnp.asarray(T0), jnp.asarray(grasp)))
+    # three programs: with the offsets (single and vmapped over starts) and without them
+    one = lambda T, g: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask, db45.fine_normals,
+                           max_iter=iters, tol=0.0, grasp=g, kappa=kappa)
+    run = jax.jit(one)
+    T_w, info_w = run(jnp.asarray(T0), jnp.asarray(grasp))
+    T_w = np.asarray(T_w)
     T_o, t_o = _icp_with_shifts_oracle(fine, nrm, T0.astype(np.float64), p_world.astype(np.float64), grasp, kappa, iters)
     step = np.linalg.inv(T_o) @ T_w
     assert np.linalg.norm(step[:3, 3]) < 0.3e-3 and np.degrees(Rotation.from_matrix(step[:3, :3]).magnitude()) < 0.2
@@ -294,9 +298,6 @@ def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, 
     # reaches it and fits the patches to their noise; plain ICP cannot fit mutually shifted patches.
     T_ref = T_true @ _pose(np.eye(3), shift.mean(0))
     add = lambda T: np.linalg.norm((fine @ T[:3, :3].T + T[:3, 3]) - (fine @ T_ref[:3, :3].T + T_ref[:3, 3]), axis=1).mean()
-    _, info_w = jax.jit(lambda T, g: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask,
-                                         db45.fine_normals, max_iter=iters, tol=0.0, grasp=g, kappa=kappa))(
-        jnp.asarray(T0), jnp.asarray(grasp))
     T_plain, info_p = jax.jit(lambda T: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask,
                                             db45.fine_normals, max_iter=iters, tol=0.0))(jnp.asarray(T0))
     print(f"\nADD to the identifiable pose: {add(T_w) * 1e3:.2f} mm with offsets, {add(np.asarray(T_plain)) * 1e3:.2f} "
@@ -304,10 +305,8 @@ def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, 
     assert add(T_w) < 0.3e-3 and float(info_w.rms) < 0.5e-3 < 2 * 0.5e-3 < float(info_p.rms)
     # vmap over two starts equals single calls
     T2 = np.stack([T0, T_true.astype(np.float32)])
-    Tv = np.asarray(jax.jit(jax.vmap(lambda T: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask,
-                                                   db45.fine_normals, max_iter=iters, tol=0.0,
-                                                   grasp=jnp.asarray(grasp), kappa=kappa)[0]))(jnp.asarray(T2)))
-    for i in range(2):
-        np.testing.assert_allclose(Tv[i], np.asarray(run(jnp.asarray(T2[i]), jnp.asarray(grasp))), atol=1e-5)
+    Tv = np.asarray(jax.jit(jax.vmap(lambda T: one(T, jnp.asarray(grasp))[0]))(jnp.asarray(T2)))
+    np.testing.assert_allclose(Tv[0], T_w, atol=1e-5)
+    np.testing.assert_allclose(Tv[1], np.asarray(run(jnp.asarray(T2[1]), jnp.asarray(grasp))[0]), atol=1e-5)
     with pytest.raises(ValueError, match="fine_normals and kappa"):
         icp(db45.field, db45.fine_points, o, jnp.asarray(T0), jnp.asarray(p_world), mask, grasp=jnp.asarray(grasp))
