@@ -44,6 +44,13 @@ def _point_to_plane_step(p, q, n, w):
     return make_pose(so3_exp(x[:3]), x[3:])
 
 
+def same_grasp(grasp: jax.Array, dtype) -> jax.Array:
+    """(C, C) 1 where points i and j belong to one grasp (``grasp`` (C,), −1: none, in no grasp):
+    a product with it sums a per-point quantity over each point's grasp, so that no grasp count
+    is static."""
+    return ((grasp[:, None] == grasp[None, :]) & (grasp[:, None] >= 0)).astype(dtype)
+
+
 def grasp_shifts(p_obj: jax.Array, q_obj: jax.Array, n_obj: jax.Array, w: jax.Array, grasp: jax.Array,
                  kappa) -> jax.Array:
     """Each grasp's MAP translation in the object frame, as a per-point array (C, 3): for grasp g
@@ -51,11 +58,11 @@ def grasp_shifts(p_obj: jax.Array, q_obj: jax.Array, n_obj: jax.Array, w: jax.Ar
     points of weight ``w`` (C,) with correspondence q and normal n, the point-to-plane fit of a
     shifted patch under the Gaussian prior t_g ~ N(0, σ_wrist² I) and point noise σ_point,
     κ = σ_point² / σ_wrist². The grasps are compared point by point (a (C, C) same-grasp
-    matrix), so no grasp count is static."""
+    matrix, :func:`same_grasp`)."""
     dtype = p_obj.dtype
     wf = (w & (grasp >= 0)).astype(dtype)
     r = jnp.sum((q_obj - p_obj) * n_obj, -1)                              # point-to-plane residual
-    same = ((grasp[:, None] == grasp[None, :]) & (grasp[:, None] >= 0)).astype(dtype)
+    same = same_grasp(grasp, dtype)
     A = (same @ (wf[:, None] * (n_obj[:, :, None] * n_obj[:, None, :]).reshape(-1, 9))).reshape(-1, 3, 3)
     A = A + kappa * jnp.eye(3, dtype=dtype)
     b = same @ (wf[:, None] * n_obj * r[:, None])                          # (C, 3)
@@ -68,13 +75,13 @@ def _point_to_plane_step_with_shifts(p, q, n, w, grasp, kappa):
     Σ w ((D p + t_g − q) · n)² + κ Σ_g |t_g|², solved jointly: the shifts are eliminated per grasp
     (Schur complement), so the direction in which a common shift and the pose's translation
     trade off is settled by the prior in one step, where alternating the two would crawl along
-    it. Grasp sums are taken point by point through a (C, C) same-grasp matrix."""
+    it. Grasp sums are taken point by point through :func:`same_grasp`."""
     dtype = p.dtype
     a = jnp.concatenate([jnp.cross(p, n), n], -1)                        # (C, 6)
     b = jnp.sum((q - p) * n, -1)                                          # (C,)
     wf = w.astype(dtype)
     in_g = grasp >= 0
-    same = ((grasp[:, None] == grasp[None, :]) & in_g[:, None]).astype(dtype)
+    same = same_grasp(grasp, dtype)
     wg = wf * in_g
     per = jnp.concatenate([(wg[:, None, None] * a[:, :, None] * n[:, None, :]).reshape(-1, 18),
                            (wg[:, None, None] * n[:, :, None] * n[:, None, :]).reshape(-1, 9),

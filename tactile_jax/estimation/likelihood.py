@@ -27,7 +27,7 @@ import jax.numpy as jnp
 
 from ..geometry.distance_field import DistanceField, field_distance, field_inside, field_nearest
 from ..geometry.se3 import inverse, transform
-from .icp import grasp_shifts
+from .icp import grasp_shifts, same_grasp
 
 
 def contact_error(d: jax.Array, d_outlier: float) -> jax.Array:
@@ -115,7 +115,6 @@ def wrist_corrected(fields: DistanceField, fine_points: jax.Array, fine_normals:
     t = grasp_shifts(p_obj, q, n, mask & (d < d_max), grasp, kappa)
     moved = transform(T_world_obj, p_obj + t)
     # Σ_g |t_g|²: each of a grasp's n_g valid points carries 1 / n_g of its |t_g|²
-    same = ((grasp[:, None] == grasp[None, :]) & (grasp[:, None] >= 0)).astype(contacts.dtype)
-    n_g = jnp.maximum(same @ mask.astype(contacts.dtype), 1.0)
+    n_g = jnp.maximum(same_grasp(grasp, contacts.dtype) @ mask.astype(contacts.dtype), 1.0)
     cost = kappa * jnp.sum(jnp.where(mask, jnp.sum(t * t, -1) / n_g, 0.0)) / jnp.maximum(jnp.sum(mask), 1)
     return moved, cost
