@@ -42,6 +42,14 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   features_within_grasp: false
 # lines 11-14 draw the new particles from the M best Batch RANSAC hypotheses by eq. 6, weighed
 # as particles (eq. 6 x eq. 10), instead of from all of them by eq. 6 (an addition to the paper;
-# 0: the paper's draw). 64 lifted underwater6 from 0.82 to 0.92 at step 5 (CPU, 60 runs) and
-# left Fig. 18's pitcher as it was; off until Figs. 15-18 are re-run with it on a GPU
-rescore_top: 0
+# 0: the paper's draw). At paper scale on an H100 it lifted underwater6 from 0.77 to 0.85 at
+# step 5 and left Figs. 15-18 within their intervals (experiments/results/paper_scale.md)
+rescore_top: 64
+# each grasp's contacts shifted by that grasp's MAP wrist offset on the hypothesis before it is
+# weighed, under a Gaussian prior of wrist_sigma per axis (m) against the contacts' own noise
+# point_sigma (m); wrist_icp fits the offsets inside ICP too (additions to the paper; they need
+# several pads per grasp: experiment=underwater6 turns wrist_correction on)
+wrist_correction: false
+wrist_icp: false
+wrist_sigma: 0.005
+point_sigma: 0.0013

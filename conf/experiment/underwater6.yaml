@@ -6,6 +6,10 @@ defaults:
   - override /sensor: underwater6
   - override /exploration: random
   - override /estimator: bricppf
+# six pads per grasp pin each grasp's wrist offset: the estimator corrects it (0.85 -> 0.92 at
+# step 5 at paper scale on an H100; tactile_jax.BRICPPFParams.wrist_correction)
+estimator:
+  wrist_correction: true
 experiment:
   name: underwater6
   title: "Six pads underwater: BRICPPF, Cuboid, Nut and Sphere, 45 objects"

@@ -78,8 +78,12 @@ class BRICPPFParams:
       Measured on ``underwater6`` (60 runs on a CPU, 2026-12-22,
       ``experiments/results/underwater6_wrist/``): 0.55 against 0.38 at step 2, 0.82 at step 5
       as without it (the sphere gains, the cuboid loses: a shift along a face's normal suits a
-      box of another size), so it stays off.
-    rescore_top: M (static; 0, the paper: off). Lines 11-14 draw the (1 − Ψ)·n_p new particles
+      box of another size). With ``rescore_top`` it adds what that leaves: at paper scale on an
+      H100 (60 runs, 2026-12-22) 0.92 at step 5 against 0.85 with ``rescore_top`` alone, the
+      sphere's model failures 0.25 → 0.00. Off by default, on in ``experiment=underwater6``
+      (conf/experiment/underwater6.yaml): it needs several pads per grasp, since one pad's patch
+      slides along its own surface at no cost but the prior's.
+    rescore_top: M (static; 64; 0: the paper). Lines 11-14 draw the (1 − Ψ)·n_p new particles
       from Batch RANSAC by its own weight, eq. 6 over the contacts alone. With M > 0 the M best
       hypotheses by eq. 6 are weighed as particles are (eq. 6 × eq. 10, the step's free space
       included) and the new particles are drawn from those M by that weight (an addition to the
@@ -87,13 +91,18 @@ class BRICPPFParams:
       by eq. 6 × eq. 10 but 21st-37th by eq. 6 (median over runs; ``diagnose_search.py``), so
       the 20 draws from 3,000 hypotheses leave it out in a fifth to a third of the runs. M = 64
       there (60 runs on a CPU, 2026-12-22, ``experiments/results/underwater6_wrist/``): 0.92 at
-      step 5 against 0.82, search failures 0.12 → 0.02, the same cost per step; Fig. 18's
-      pitcher on the ground unchanged. Off until Figs. 15-18 are re-run with it on a GPU.
+      step 5 against 0.82, search failures 0.12 → 0.02, the same cost per step. At paper scale
+      on an H100 (2026-12-22, ``experiments/results/paper_scale.md``): ``underwater6`` 0.85
+      against 0.77 at step 5 and 1.00 against 0.93 at step 10; Figs. 15-18 within their
+      intervals of M = 0 at every step (Fig. 18 0.93 at step 3 with either, Fig. 17 1.00 at step
+      5, Fig. 16 0.95 at step 5, Fig. 15 0.98 against 0.97 at step 20), at the same cost per
+      run-step. Default 64; 0 restores the paper's draw.
     wrist_icp: with ``wrist_correction``, ICP fits each grasp's offset too, jointly with the
       pose under the same prior (:func:`~tactile_jax.estimation.icp.icp`'s ``grasp``; static,
       off): the pose is then not pulled by patches that the weighing shifts anyway. On the same
       60 ``underwater6`` runs: 0.87 at step 5 (0.82 without), within the interval, at 1.5× the
-      cost per step on the 2-core CPU (1.39 against 0.88 s per run-step), so it stays off.
+      cost per step on the 2-core CPU (1.39 against 0.88 s per run-step); at paper scale with
+      ``rescore_top`` (H100, 2026-12-22) 0.93 against 0.92 without it, so it stays off.
     """
 
     n_particles: int = 100
@@ -114,7 +123,7 @@ class BRICPPFParams:
     inside_margin: float = 0.01
     wrist_correction: bool = static_field(False)
     wrist_icp: bool = static_field(False)
-    rescore_top: int = static_field(0)
+    rescore_top: int = static_field(64)
     wrist_sigma: float = 0.005
     point_sigma: float = 0.0013
 
