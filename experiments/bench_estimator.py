@@ -2,13 +2,15 @@
 estimator step alone against the NumPy/SciPy reference; prints two tables.
 
     python experiments/bench_estimator.py [--runs 1,4] [--steps 10] [--estimators bricppf,batch_ransac]
-                                          [--chunk 1000] [--step-batch 1,100] [--reference-steps 2]
-                                          [--out results.md]
+                                          [--chunk 1000|auto] [--repeats 3] [--step-batch 1,100]
+                                          [--reference-steps 2] [--out results.md]
 
 Each run explores one of the 45 objects at a random pose (ground profile, random pad-first grasps)
 for ``--steps`` steps with paper parameters (BRICPPF: n_p = 100, Ψ = 0.8, 3000 RANSAC samples per
 step; Batch RANSAC: case a, N = 15, R = 200). Runs are vmapped in chunks of ``--chunk``; the
-first call of a chunk size includes compilation. Peak memory is the device's peak bytes in use
+first call of a chunk size includes compilation, and one more chunk runs untimed after it. Each
+chunk is then timed on its own, at least ``--repeats`` of them: the table gives the median
+run-steps/s over the timed chunks, their range, and the rate over all the runs once. Peak memory is the device's peak bytes in use
 (GPU) or the process's maximum resident set (CPU).
 
 The second table times one estimator step on one fixed observation (a 10-grasp contact cloud of
@@ -28,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
-from benchlib import emit_table, with_triplet_batch
+from benchlib import emit_table, pitcher_observation, with_triplet_batch
 
 ref_np = tj.estimation.reference
 GROUND = tj.GROUND
@@ -56,12 +58,36 @@ def random_poses(n: int, seed: int = 0) -> np.ndarray:
     return T.astype(np.float32)
 
 
+def auto_chunk(runs, n_objects: int, cap: int, probe: int = 8, use: float = 0.6) -> int:
+    """Runs per chunk from the device's free memory: the program compiled for ``probe`` runs
+    reports its buffers (XLA's memory analysis), which grow linearly with the runs of a chunk;
+    ``use`` of the free bytes go to one chunk, rounded down to a multiple of 8 and at most
+    ``cap`` (the 32-bit indexing bound). Falls back to ``probe`` where no analysis is given."""
+    ids = jnp.arange(probe)
+    lowered = runs.lower(ids, ids % n_objects, jnp.asarray(random_poses(probe)))
+    mem = lowered.compile().memory_analysis()
+    dev = jax.devices()[0]
+    stats = dev.memory_stats() if hasattr(dev, "memory_stats") else None
+    if mem is None or not stats or "bytes_limit" not in stats:
+        print(f"--chunk auto: no memory analysis on {dev.platform}; {probe} runs per chunk", flush=True)
+        return min(probe, cap)
+    per_run = (mem.temp_size_in_bytes + mem.output_size_in_bytes + mem.argument_size_in_bytes) / probe
+    free = stats["bytes_limit"] - stats.get("bytes_in_use", 0)
+    c = max(8, int(use * free / max(per_run, 1.0)) // 8 * 8)
+    print(f"--chunk auto: {per_run / 2**20:.0f} MiB per run, {free / 2**30:.1f} GiB free: "
+          f"{min(c, cap)} runs per chunk" + (f" (capped at {cap} by 32-bit indexing)" if c > cap else ""), flush=True)
+    return min(c, cap)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", default="1,4")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--estimators", default="bricppf,batch_ransac")
-    ap.add_argument("--chunk", type=int, default=1000)
+    ap.add_argument("--chunk", default="1000", help="runs per vmapped call, or auto: sized from "
+                    "the device's free memory by the compiled program's own memory analysis")
+    ap.add_argument("--repeats", type=int, default=3, help="timed chunks at least (the median is "
+                    "reported; a chunk is repeated when the runs fill fewer)")
     ap.add_argument("--step-batch", default="1,4")
     ap.add_argument("--reference-steps", type=int, default=2)
     ap.add_argument("--triplet-batch", type=int, default=0)
@@ -85,10 +111,14 @@ def main() -> None:
         rp = cfg.bricppf.ransac
         entries = (rp.triplet_batch or rp.n_triplets) * rp.n_registrations * 3 * rp.w_prune
         cap = max(1, (2**31 - 1) // entries)
-        if a.chunk > cap:
-            print(f"--chunk {a.chunk} capped at {cap} runs: {entries / 1e6:.0f} M candidate entries "
-                  f"per run (use --triplet-batch for larger chunks)", flush=True)
-        chunk = min(a.chunk, cap)
+        if a.chunk == "auto":
+            chunk = auto_chunk(runs, db.n_objects, cap)
+        else:
+            chunk = int(a.chunk)
+            if chunk > cap:
+                print(f"--chunk {chunk} capped at {cap} runs: {entries / 1e6:.0f} M candidate entries "
+                      f"per run (use --triplet-batch for larger chunks)", flush=True)
+            chunk = min(chunk, cap)
         compiled = set()
         for n in (int(x) for x in a.runs.split(",")):
             c = min(n, chunk)
@@ -100,48 +130,40 @@ def main() -> None:
                 jax.block_until_ready(runs(ids[:c], objs[:c], T[:c]))
                 compiled.add(c)
             t_first = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            correct = 0
-            for s in range(0, n, c):
+            # one untimed chunk after the compile: the first execution of a program also loads
+            # its kernels and sizes its buffers, which a one-chunk timing would count as work
+            jax.block_until_ready(runs(ids[:c], objs[:c], T[:c]))
+            correct, dts = 0, []
+            n_chunks = -(-n // c)
+            for j in range(max(n_chunks, a.repeats)):
+                s = (j % n_chunks) * c
                 # a short last chunk is padded to the compiled size (a new shape would recompile)
                 sel = np.minimum(np.arange(s, s + c), n - 1)
-                r = runs(ids[sel], objs[sel], T[sel])
-                m = min(c, n - s)
-                correct += int((np.asarray(r.obj)[:m, -1] == np.asarray(objs[s:s + m])).sum())
-            dt = time.perf_counter() - t0
-            rows.append((est, n, a.steps, n * a.steps / dt, t_first, peak_bytes() / 2**30, correct / n))
+                t0 = time.perf_counter()
+                r = jax.block_until_ready(runs(ids[sel], objs[sel], T[sel]))
+                dts.append(time.perf_counter() - t0)
+                if j < n_chunks:
+                    m = min(c, n - s)
+                    correct += int((np.asarray(r.obj)[:m, -1] == np.asarray(objs[s:s + m])).sum())
+            rate = np.array([c * a.steps / d for d in dts])          # run-steps/s of each timed chunk
+            rows.append((est, n, a.steps, c, len(dts), float(np.median(rate)), float(rate.min()), float(rate.max()),
+                         n * a.steps / sum(dts[:n_chunks]), t_first, peak_bytes() / 2**30, correct / n))
             print(rows[-1], flush=True)
     if rows:
-        emit_table("estimator benchmark", ["estimator", "runs", "steps", "run-steps/s",
+        emit_table("estimator benchmark", ["estimator", "runs", "steps", "chunk", "timed chunks",
+                                           "run-steps/s (median of chunks)", "min / max", "all runs",
                                            "first call incl. compile (s)", "peak memory (GiB)",
                                            "top-1 at last step"],
-                   [[e, str(n), str(s), f"{r:.3f}", f"{t:.1f}", f"{m:.2f}", f"{c:.2f}"]
-                    for e, n, s, r, t, m, c in rows], a.out)
+                   [[e, str(n), str(s_), str(c), str(k), f"{r:.1f}", f"{lo:.1f} / {hi:.1f}", f"{al:.1f}",
+                     f"{t:.1f}", f"{m:.2f}", f"{cr:.2f}"]
+                    for e, n, s_, c, k, r, lo, hi, al, t, m, cr in rows], a.out)
     if a.reference_steps > 0:
         step_table(db, geom, g, a)
 
 
-def _observation(db, geom, g, n_grasps=10):
-    """The fused clouds of ``n_grasps`` random pad-first grasps of the pitcher at the origin."""
-    cfg = tj.RunConfig(n_steps=n_grasps, estimator="batch_ransac")
-    obj, T = jnp.int32(db.index("pitcher")), jnp.eye(4)
-
-    @jax.jit
-    def sense(fused, k):
-        m, _ = tj.steer_until_contact(k, lambda kp: tj.random_pad_grasp(kp, g, geom, obj, T, GROUND.lead_pad),
-                                   lambda km, pl: tj.measure(km, g, geom, GROUND, obj, T, pl, cfg.fusion), 3)
-        return tj.fuse(fused, m, g, cfg.fusion)
-
-    fused = tj.init_fused(jnp.zeros(3), cfg.fusion)
-    for i in range(n_grasps):
-        fused = sense(fused, jax.random.key(100 + i))
-    free, fmask = tj.sensing.free_space_cloud(fused.occ, fused.cloud, cfg.s_obj_max, cfg.bricppf.res_free)
-    return tj.Observation(fused.cloud.points, fused.cloud.mask, free, fmask)
-
-
 def step_table(db, geom, g, a) -> None:
     p = tj.BRICPPFParams()
-    obs = _observation(db, geom, g)
+    obs = pitcher_observation(db, geom, g)
     n_pts = int(obs.contact_mask.sum())
     n_int = int(tj.estimation.cloud_features(obs.contacts, obs.contact_mask, p.ransac).interior.sum())
     print(f"benchmark observation: {n_pts} contact points, {n_int} interior, "

@@ -62,3 +62,26 @@ def publish(md: str, results: Path | None) -> None:
         results.parent.mkdir(parents=True, exist_ok=True)
         results.write_text(md)
     print(md)
+
+
+def pitcher_observation(db, geom, g, n_grasps=10):
+    """The fused clouds of ``n_grasps`` random pad-first grasps of the pitcher at the origin (ground
+    profile, fixed keys): the fixed observation of the step benchmarks, as a ``tj.Observation``."""
+    import jax.numpy as jnp
+
+    import tactile_jax as tj
+    GROUND = tj.GROUND
+    cfg = tj.RunConfig(n_steps=n_grasps, estimator="batch_ransac")
+    obj, T = jnp.int32(db.index("pitcher")), jnp.eye(4)
+
+    @jax.jit
+    def sense(fused, k):
+        m, _ = tj.steer_until_contact(k, lambda kp: tj.random_pad_grasp(kp, g, geom, obj, T, GROUND.lead_pad),
+                                   lambda km, pl: tj.measure(km, g, geom, GROUND, obj, T, pl, cfg.fusion), 3)
+        return tj.fuse(fused, m, g, cfg.fusion)
+
+    fused = tj.init_fused(jnp.zeros(3), cfg.fusion)
+    for i in range(n_grasps):
+        fused = sense(fused, jax.random.key(100 + i))
+    free, fmask = tj.sensing.free_space_cloud(fused.occ, fused.cloud, cfg.s_obj_max, cfg.bricppf.res_free)
+    return tj.Observation(fused.cloud.points, fused.cloud.mask, free, fmask)

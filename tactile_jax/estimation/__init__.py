@@ -1,7 +1,8 @@
 """Estimation (§4.3-4.4): likelihoods (eq. 5-10), closed-form Kabsch, vmapped ICP, Batch RANSAC
 (§4.3.2) and BRICPPF (Algorithm 1)."""
 
-from .batch_ransac import PAPER_CASES, Hypotheses, RansacParams, batch_ransac, best, cloud_features
+from .batch_ransac import (PAPER_CASES, Hypotheses, RansacParams, Triplets, batch_ransac, best, cloud_features,
+                           propose_triplets)
 from .bricppf import (BRICPPFParams, Observation, ParticleState, StepInfo, contact_free_weight, contact_weight,
                       dead_state, init, step, step_with_hypotheses)
 from .diagnosis import FIT_STATISTICS, answer_fit, truth_and_answer_scores

@@ -1,0 +1,145 @@
+"""Where a run-step's time goes: each stage of one BRICPPF step, and one step of sensing, timed
+vmapped over ``--batch`` independent runs; prints one table (ms per run-step and share).
+
+    python experiments/bench_profile.py [--batch 64] [--repeats 5] [--out results.md]
+
+Every stage runs on the same fixed observation (:func:`benchlib.pitcher_observation`: ten
+pad-first grasps of the pitcher, ground profile) with paper parameters and this package's
+defaults, one key per run. The stages nest, so each row's own time is the difference of two
+timed programs:
+
+- *cloud features*: normals and FPFH of ``cloud_points`` contacts (stage 1 of Batch RANSAC);
+- *triplets and pruning*: the rest of stages 1-3 (``tactile_jax.estimation.propose_triplets``
+  minus the features): N triplets sampled, each point's W nearest feature rows;
+- *registration and scoring*: Batch RANSAC without its ICP polish (``refine_top`` = 0) minus
+  stages 1-3: N × R registrations, screening, eq. 6 on the kept ones;
+- *ICP polish of the best*: Batch RANSAC minus the same without the polish;
+- *particles*: a BRICPPF step with the paper's draw (``rescore_top`` = 0) minus Batch RANSAC:
+  motion, ICP of every particle, eq. 7 and eq. 10, resampling;
+- *rescoring*: the step with its default ``rescore_top`` minus the step with 0;
+- *sensing*: one exploration step's grasp (pad-first random plan, up to 3 tries, the sensor
+  model, eq. 3) and its fusion into the clouds and the occupancy grid.
+
+A last line times stage 3's per-object selection alone (``jax.lax.top_k``, the distances
+included). Each program is compiled and run once untimed, then timed ``--repeats`` times; the median is
+reported. The rows sum to one run-step of ``experiments/bench_estimator.py`` less what a whole
+run adds (the scan over steps, the answer, the record).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import tactile_jax as tj
+from benchlib import emit_table, pitcher_observation
+
+
+def timed(f, *args, repeats: int) -> float:
+    """Median seconds of ``f(*args)`` over ``repeats`` calls after one untimed (compiling) call."""
+    jax.block_until_ready(f(*args))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    db = tj.load_database("paper45", progress=False)
+    geom = tj.true_geometry_from_database(db)
+    g = tj.Gripper()
+    obs = pitcher_observation(db, geom, g)
+    p = tj.BRICPPFParams()
+    r = p.ransac
+    p0 = dataclasses.replace(p, rescore_top=0)
+    r0 = dataclasses.replace(r, refine_top=0)
+    state = jax.jit(lambda k, d, o: tj.bricppf_init(k, d, o, p))(jax.random.key(0), db, obs)
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(1), i))(jnp.arange(a.batch))
+    # the features' input as Batch RANSAC sees it: cloud_points of the valid contacts, in front
+    order = np.argsort(~np.asarray(obs.contact_mask), kind="stable")[:r.cloud_points]
+    pts, msk = obs.contacts[order], obs.contact_mask[order]
+    print(f"observation: {int(obs.contact_mask.sum())} contact points, {int(obs.free_mask.sum())} free-space "
+          f"points; {a.batch} runs at once", flush=True)
+
+    # state, observation and database are arguments: closed over, they would become constants
+    def per_run(fn):
+        return jax.jit(jax.vmap(fn, in_axes=(0, None, None, None)))
+
+    programs = {
+        "features": per_run(lambda k, s, o, d: tj.estimation.cloud_features(pts + 0.0 * k_scalar(k), msk, r).features),
+        "stages 1-3": per_run(lambda k, s, o, d: tj.estimation.propose_triplets(k, d, o.contacts, o.contact_mask, r).rows),
+        "ransac, no polish": per_run(lambda k, s, o, d: tj.estimation.batch_ransac(k, d, o.contacts, o.contact_mask, r0).log_w),
+        "ransac": per_run(lambda k, s, o, d: tj.estimation.batch_ransac(k, d, o.contacts, o.contact_mask, r).log_w),
+        "step, rescore 0": per_run(lambda k, s, o, d: tj.bricppf_step(k, s, o, d, p0)[0].score),
+        "step": per_run(lambda k, s, o, d: tj.bricppf_step(k, s, o, d, p)[0].score),
+    }
+    t = {}
+    for name, f in programs.items():
+        t[name] = timed(f, keys, state, obs, db, repeats=a.repeats) / a.batch
+        print(f"{name}: {1e3 * t[name]:.3f} ms per run", flush=True)
+
+    # stage 3's selection alone: the k = W // O nearest rows of each object for each of a run's
+    # N × 3 features (jax.lax.top_k over each object's Nc rows), the distances included
+    O, Nc = db.coarse_mask.shape
+    k = max(1, min(r.w_prune // O, Nc))
+    feats = jax.random.normal(jax.random.key(2), (a.batch, 3 * r.n_triplets, 33)) + db.features[0, :1]
+    ok = db.coarse_mask & db.known[:, None]
+
+    def one(f):
+        d2 = jnp.sum(db.features * db.features, -1) - 2.0 * db.features @ f
+        return jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)[1]
+    select = jax.jit(lambda F: jax.vmap(jax.vmap(one))(F))
+    t_sel = timed(select, feats, repeats=a.repeats) / a.batch
+    print(f"stage 3 selection per run: {1e3 * t_sel:.3f} ms", flush=True)
+
+    cfg = tj.RunConfig(n_steps=1)
+    fused0 = tj.init_fused(jnp.zeros(3), cfg.fusion)
+    obj, T = jnp.int32(db.index("pitcher")), jnp.eye(4)
+
+    def sense(k, fused, gm, d):
+        m, _ = tj.steer_until_contact(k, lambda kp: tj.random_pad_grasp(kp, g, gm, obj, T, tj.GROUND.lead_pad),
+                                      lambda km, pl: tj.measure(km, g, gm, tj.GROUND, obj, T, pl, cfg.fusion), 3)
+        return tj.fuse(fused, m, g, cfg.fusion).cloud.points
+    t["sensing"] = timed(per_run(sense), keys, fused0, geom, db, repeats=a.repeats) / a.batch
+    print(f"sensing: {1e3 * t['sensing']:.3f} ms per run", flush=True)
+
+    own = [("cloud features (stage 1)", t["features"]),
+           ("triplets and pruning (stages 1-3 less the features)", t["stages 1-3"] - t["features"]),
+           ("registration, screening, eq. 6", t["ransac, no polish"] - t["stages 1-3"]),
+           ("ICP polish of the best hypotheses", t["ransac"] - t["ransac, no polish"]),
+           ("particles: motion, ICP, eq. 7, eq. 10, resampling", t["step, rescore 0"] - t["ransac"]),
+           ("rescoring the best hypotheses (rescore_top)", t["step"] - t["step, rescore 0"]),
+           ("sensing and fusion of one grasp", t["sensing"])]
+    total = sum(x for _, x in own)
+    rows = [[name, f"{1e3 * x:.3f}", f"{100 * x / total:.0f} %"] for name, x in own]
+    rows.append(["sum (one run-step)", f"{1e3 * total:.3f}", f"{1 / total:.0f} run-steps/s"])
+    emit_table(f"where a run-step goes: {a.batch} runs at once, paper parameters, paper45",
+               ["stage", "ms per run-step", "share"], rows, a.out)
+    print(f"of which stage 3's per-object top_k alone (k = {k} of {Nc} rows, {3 * r.n_triplets} features): "
+          f"{1e3 * t_sel:.3f} ms per run-step")
+    if a.out:
+        with open(a.out, "a") as fh:
+            fh.write(f"Of that, stage 3's per-object top_k alone (k = {k} of {Nc} rows for each of {O} objects "
+                     f"and {3 * r.n_triplets} features, distances included): {1e3 * t_sel:.3f} ms per run-step.\n\n")
+
+
+def k_scalar(k: jax.Array) -> jax.Array:
+    """A zero that depends on the key, so that the vmapped features are computed per run and not
+    hoisted out of the batch as a constant."""
+    return jax.random.uniform(k, ()) * 0.0
+
+
+if __name__ == "__main__":
+    main()
