@@ -10,9 +10,11 @@ defaults:
   - exploration: random
   - estimator: bricppf
   - open_set: default  # before experiment: an experiment file may set experiment.open_set
+  # or certified (issue 23): conf/free_space/certified.yaml; before experiment, so that an
+  # experiment file may choose it (the underwater figures do)
+  - free_space: paper
   - experiment: demo
   - scale: paper       # or small: 2 runs x 3 steps, minutes on a laptop CPU
-  - free_space: paper  # or certified (issue 23): conf/free_space/certified.yaml
   - _self_
 
 seed: 0

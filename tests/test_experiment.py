@@ -44,11 +44,13 @@ def composed(*overrides) -> dict:
 
 @pytest.mark.parametrize("fig", ["fig15", "fig16", "fig17", "underwater6"])
 def test_free_space_group_sets_the_certified_free_space(fig):
-    """free_space=certified (conf/free_space) turns on what it says for every variant, and the
-    default (paper) leaves the paper's free space: one free-space cloud of 4 cm cubes, eq. 9 as
-    written."""
-    paper = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
+    """free_space=certified (conf/free_space) turns on what it says for every variant, and
+    free_space=paper leaves the paper's free space: one free-space cloud of 4 cm cubes, eq. 9 as
+    written. The underwater figures choose certified in their own files; the others keep the
+    paper's unless told."""
+    paper = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", "free_space=paper"))
     cert = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", "free_space=certified"))
+    default = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small"))
     for v in paper.variants:
         assert not (v.run.fusion.approach_free or v.run.fusion.free_clearance or v.run.bricppf.free_inside)
         assert (v.run.bricppf.res_free, v.run.bricppf.lam) == (0.04, 0.02)
@@ -57,6 +59,7 @@ def test_free_space_group_sets_the_certified_free_space(fig):
         assert f.free_clearance and not f.approach_free and b.free_inside and b.inside_margin == 0.01
         assert b.res_free == f.occ_res == 0.01
         assert b.lam == pytest.approx(0.02 * (0.01 / 0.04) ** 3)
+    assert default == (paper if fig == "fig17" else cert)
 
 
 @pytest.mark.parametrize("scale", ["paper", "medium", "small"])

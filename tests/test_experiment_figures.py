@@ -59,11 +59,15 @@ def check_paper_table(fig, exp, out):
 #: about 35 s per run on two cores). All of them use it, so they still share programs: Figs. 15
 #: and 17 reuse Fig. 14's BRICPPF program, Fig. 18 Fig. 16's, Fig. 13's case d Fig. 14's.
 ONE_RUN = ("experiment.n_runs=1", "experiment.chunk=1")
+#: and with the paper's free space, which the underwater figures (fig15, fig16) replace by
+#: free_space=certified in their files: so they keep sharing the programs above (the certified
+#: choice is checked in tests/test_experiment.py, its kernels in tests/sensing and estimation)
+PAPER_FREE = ("free_space=paper",)
 
 
 def check_figure_at_small_scale(fig, db45, cache_dir, tmp_path, select=None):
     """``select``: the labels of the variants to run (all when None)."""
-    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", *ONE_RUN))
+    exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", *ONE_RUN, *PAPER_FREE))
     if select is not None:
         exp = dataclasses.replace(exp, variants=tuple(v for v in exp.variants if v.label in select))
     db = db45 if exp.db == "paper45" else tj.load_database(exp.db, out=cache_dir, progress=False)

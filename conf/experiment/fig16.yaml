@@ -5,6 +5,10 @@ defaults:
   - override /sensor: underwater
   - override /exploration: random
   - override /estimator: bricppf
+  # the free space that proves what it says (conf/free_space/certified.yaml): the underwater
+  # figures meet the paper with it at paper scale (experiments/results/paper_scale.md);
+  # free_space=paper gives the paper's eq. 9 and 4 cm cubes
+  - override /free_space: certified
 experiment:
   name: fig16
   title: "Fig. 16: BRICPPF, 5-object database, underwater"

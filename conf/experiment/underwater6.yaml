@@ -6,6 +6,10 @@ defaults:
   - override /sensor: underwater6
   - override /exploration: random
   - override /estimator: bricppf
+  # the free space that proves what it says (conf/free_space/certified.yaml): the underwater
+  # figures meet the paper with it at paper scale (experiments/results/paper_scale.md);
+  # free_space=paper gives the paper's eq. 9 and 4 cm cubes
+  - override /free_space: certified
 # six pads per grasp pin each grasp's wrist offset: the estimator corrects it (0.85 -> 0.92 at
 # step 5 at paper scale on an H100; tactile_jax.BRICPPFParams.wrist_correction)
 estimator:
