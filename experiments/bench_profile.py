@@ -1,7 +1,7 @@
 """Where a run-step's time goes: each stage of one BRICPPF step, and one step of sensing, timed
 vmapped over ``--batch`` independent runs; prints one table (ms per run-step and share).
 
-    python experiments/bench_profile.py [--batch 64] [--repeats 5] [--out results.md]
+    python experiments/bench_profile.py [--batch 64] [--repeats 5] [--param KEY=VALUE ...] [--out results.md]
 
 Every stage runs on the same fixed observation (:func:`benchlib.pitcher_observation`: ten
 pad-first grasps of the pitcher, ground profile) with paper parameters and this package's
@@ -55,13 +55,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                    help="a BRICPPFParams field to set, ransac.* for Batch RANSAC's (repeatable): "
+                         "ransac.prune_per_object=false, ransac.object_shortlist=10, icp_iter=5")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     db = tj.load_database("paper45", progress=False)
     geom = tj.true_geometry_from_database(db)
     g = tj.Gripper()
     obs = pitcher_observation(db, geom, g)
-    p = tj.BRICPPFParams()
+    p = with_params(tj.BRICPPFParams(), a.param)
     r = p.ransac
     p0 = dataclasses.replace(p, rescore_top=0)
     r0 = dataclasses.replace(r, refine_top=0)
@@ -125,7 +128,8 @@ def main() -> None:
     total = sum(x for _, x in own)
     rows = [[name, f"{1e3 * x:.3f}", f"{100 * x / total:.0f} %"] for name, x in own]
     rows.append(["sum (one run-step)", f"{1e3 * total:.3f}", f"{1 / total:.0f} run-steps/s"])
-    emit_table(f"where a run-step goes: {a.batch} runs at once, paper parameters, paper45",
+    emit_table(f"where a run-step goes: {a.batch} runs at once, paper parameters, paper45"
+               + (f", {' '.join(a.param)}" if a.param else ""),
                ["stage", "ms per run-step", "share"], rows, a.out)
     print(f"of which stage 3's per-object top_k alone (k = {k} of {Nc} rows, {3 * r.n_triplets} features): "
           f"{1e3 * t_sel:.3f} ms per run-step")
@@ -133,6 +137,23 @@ def main() -> None:
         with open(a.out, "a") as fh:
             fh.write(f"Of that, stage 3's per-object top_k alone (k = {k} of {Nc} rows for each of {O} objects "
                      f"and {3 * r.n_triplets} features, distances included): {1e3 * t_sel:.3f} ms per run-step.\n\n")
+
+
+def with_params(p, assignments: list[str]):
+    """``p`` (BRICPPFParams) with each ``KEY=VALUE`` set (``ransac.KEY`` inside Batch RANSAC's);
+    values are read as YAML scalars (true, 10, 0.5). A wrong key fails with the valid ones."""
+    import yaml
+    for item in assignments:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--param {item!r}: write KEY=VALUE, e.g. ransac.prune_per_object=false")
+        target, name = (p.ransac, key[len("ransac."):]) if key.startswith("ransac.") else (p, key)
+        fields = {f.name for f in dataclasses.fields(target)}
+        if name not in fields:
+            raise SystemExit(f"--param {key}: no such field; {type(target).__name__} has {sorted(fields)}")
+        new = dataclasses.replace(target, **{name: yaml.safe_load(value)})
+        p = dataclasses.replace(p, ransac=new) if target is p.ransac else new
+    return p
 
 
 def k_scalar(k: jax.Array) -> jax.Array:
