@@ -1,7 +1,8 @@
 """Where a run-step's time goes: each stage of one BRICPPF step, and one step of sensing, timed
 vmapped over ``--batch`` independent runs; prints one table (ms per run-step and share).
 
-    python experiments/bench_profile.py [--batch 64] [--repeats 5] [--param KEY=VALUE ...] [--out results.md]
+    python experiments/bench_profile.py [--batch 64] [--repeats 5] [--param KEY=VALUE ...]
+                                        [--selection-only] [--out results.md]
 
 Every stage runs on the same fixed observation (:func:`benchlib.pitcher_observation`: ten
 pad-first grasps of the pitcher, ground profile) with paper parameters and this package's
@@ -20,8 +21,9 @@ timed programs:
 - *sensing*: one exploration step's grasp (pad-first random plan, up to 3 tries, the sensor
   model, eq. 3) and its fusion into the clouds and the occupancy grid.
 
-A last line times stage 3's per-object selection alone (``jax.lax.top_k``, the distances
-included). Each program is compiled and run once untimed, then timed ``--repeats`` times; the median is
+A second table (:func:`selection_table`; alone with ``--selection-only``) times stage 3's
+per-object selection by itself, with ``top_k`` and two alternatives, and says how often each
+picks ``top_k``'s rows. Each program is compiled and run once untimed, then timed ``--repeats`` times; the median is
 reported. The rows sum to one run-step of ``experiments/bench_estimator.py`` less what a whole
 run adds (the scan over steps, the answer, the record).
 """
@@ -58,6 +60,8 @@ def main() -> None:
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                     help="a BRICPPFParams field to set, ransac.* for Batch RANSAC's (repeatable): "
                          "ransac.prune_per_object=false, ransac.object_shortlist=10, icp_iter=5")
+    ap.add_argument("--selection-only", action="store_true", help="only the table of stage 3's "
+                    "selection methods (minutes on a CPU)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     db = tj.load_database("paper45", progress=False)
@@ -66,6 +70,9 @@ def main() -> None:
     obs = pitcher_observation(db, geom, g)
     p = with_params(tj.BRICPPFParams(), a.param)
     r = p.ransac
+    if a.selection_only:
+        selection_table(db, r, a)
+        return
     p0 = dataclasses.replace(p, rescore_top=0)
     r0 = dataclasses.replace(r, refine_top=0)
     state = jax.jit(lambda k, d, o: tj.bricppf_init(k, d, o, p))(jax.random.key(0), db, obs)
@@ -93,20 +100,6 @@ def main() -> None:
         t[name] = timed(f, keys, state, obs, db, repeats=a.repeats) / a.batch
         print(f"{name}: {1e3 * t[name]:.3f} ms per run", flush=True)
 
-    # stage 3's selection alone: the k = W // O nearest rows of each object for each of a run's
-    # N × 3 features (jax.lax.top_k over each object's Nc rows), the distances included
-    O, Nc = db.coarse_mask.shape
-    k = max(1, min(r.w_prune // O, Nc))
-    feats = jax.random.normal(jax.random.key(2), (a.batch, 3 * r.n_triplets, 33)) + db.features[0, :1]
-    ok = db.coarse_mask & db.known[:, None]
-
-    def one(f):
-        d2 = jnp.sum(db.features * db.features, -1) - 2.0 * db.features @ f
-        return jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)[1]
-    select = jax.jit(lambda F: jax.vmap(jax.vmap(one))(F))
-    t_sel = timed(select, feats, repeats=a.repeats) / a.batch
-    print(f"stage 3 selection per run: {1e3 * t_sel:.3f} ms", flush=True)
-
     cfg = tj.RunConfig(n_steps=1)
     fused0 = tj.init_fused(jnp.zeros(3), cfg.fusion)
     obj, T = jnp.int32(db.index("pitcher")), jnp.eye(4)
@@ -131,12 +124,58 @@ def main() -> None:
     emit_table(f"where a run-step goes: {a.batch} runs at once, paper parameters, paper45"
                + (f", {' '.join(a.param)}" if a.param else ""),
                ["stage", "ms per run-step", "share"], rows, a.out)
-    print(f"of which stage 3's per-object top_k alone (k = {k} of {Nc} rows, {3 * r.n_triplets} features): "
-          f"{1e3 * t_sel:.3f} ms per run-step")
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(f"Of that, stage 3's per-object top_k alone (k = {k} of {Nc} rows for each of {O} objects "
-                     f"and {3 * r.n_triplets} features, distances included): {1e3 * t_sel:.3f} ms per run-step.\n\n")
+    selection_table(db, r, a)
+
+
+def _ordered_bits(x: jax.Array) -> jax.Array:
+    """uint32 keys whose unsigned order is the order of the float32 values x."""
+    b = jax.lax.bitcast_convert_type(x.astype(jnp.float32), jnp.uint32)
+    return jnp.where((b >> 31) == 1, ~b, b | jnp.uint32(0x80000000))
+
+
+def selection_table(db, r, a) -> None:
+    """Stage 3's selection alone, by several methods: for each of a run's N × 3 features, the
+    k = W // O nearest of each object's Nc rows (distances included), ms per run-step, and the
+    share of the (feature, object) selections whose set of rows equals ``top_k``'s.
+
+    - ``top_k``: ``jax.lax.top_k`` of the negated distances (what Batch RANSAC runs);
+    - ``sort of packed keys``: each distance's order-preserving bits with its row index in the
+      low bits, one single-operand ``lax.sort`` per object (a key sort, which a GPU backend may
+      run as a radix sort), the first k kept; the index bits replace the lowest mantissa bits,
+      so rows nearer than that resolution may swap at the k-th place;
+    - ``approx_min_k``: ``jax.lax.approx_min_k`` at recall 0.95.
+    """
+    O, Nc = db.coarse_mask.shape
+    k = max(1, min(r.w_prune // O, Nc))
+    bits = max(1, int(Nc - 1).bit_length())
+    low = jnp.uint32((1 << bits) - 1)
+    feats = jax.random.normal(jax.random.key(2), (a.batch, 3 * r.n_triplets, 33)) + db.features[0, :1]
+    ok = db.coarse_mask & db.known[:, None]
+
+    def dist(f):
+        return jnp.where(ok, jnp.sum(db.features * db.features, -1) - 2.0 * db.features @ f, jnp.inf)
+
+    def packed(f):
+        key = (_ordered_bits(dist(f)) & ~low) | jnp.arange(Nc, dtype=jnp.uint32)
+        return (jax.lax.sort(key, dimension=-1)[..., :k] & low).astype(jnp.int32)
+
+    methods = {
+        "top_k": lambda f: jax.lax.top_k(-dist(f), k)[1],
+        "sort of packed keys": packed,
+        "approx_min_k (recall 0.95)": lambda f: jax.lax.approx_min_k(dist(f), k, recall_target=0.95)[1],
+    }
+    rows, ref = [], None
+    for name, one in methods.items():
+        f = jax.jit(lambda F, one=one: jax.vmap(jax.vmap(one))(F))
+        idx = np.sort(np.asarray(f(feats)), -1)
+        ref = idx if ref is None else ref
+        same = float(np.mean(np.all(idx == ref, -1)))
+        t = timed(f, feats, repeats=a.repeats) / a.batch
+        rows.append([name, f"{1e3 * t:.3f}", f"{same:.4f}"])
+        print(rows[-1], flush=True)
+    emit_table(f"stage 3's selection: k = {k} of {Nc} rows for each of {O} objects and {3 * r.n_triplets} "
+               f"features per run, {a.batch} runs at once", ["method", "ms per run-step",
+                                                            "selections equal to top_k's"], rows, a.out)
 
 
 def with_params(p, assignments: list[str]):
