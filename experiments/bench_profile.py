@@ -139,6 +139,8 @@ def selection_table(db, r, a) -> None:
     share of the (feature, object) selections whose set of rows equals ``top_k``'s.
 
     - ``top_k``: ``jax.lax.top_k`` of the negated distances (what Batch RANSAC runs);
+    - blocked: ``top_k`` within blocks of 512 rows, then over each object's blocks' candidates
+      (exact; the same rows as ``top_k``, shorter sorts);
     - ``sort of packed keys``: each distance's order-preserving bits with its row index in the
       low bits, one single-operand ``lax.sort`` per object (a key sort, which a GPU backend may
       run as a radix sort), the first k kept; the index bits replace the lowest mantissa bits,
@@ -159,8 +161,21 @@ def selection_table(db, r, a) -> None:
         key = (_ordered_bits(dist(f)) & ~low) | jnp.arange(Nc, dtype=jnp.uint32)
         return (jax.lax.sort(key, dimension=-1)[..., :k] & low).astype(jnp.int32)
 
+    block = 512
+    n_blocks = -(-Nc // block)
+
+    def blocked(f):
+        # top-k per block of 512 rows, then per object over its blocks' candidates: exact (the
+        # k nearest of an object are among its blocks' k nearest), with shorter sorts
+        d = jnp.pad(dist(f), ((0, 0), (0, n_blocks * block - Nc)), constant_values=jnp.inf)
+        neg, i = jax.lax.top_k(-d.reshape(O, n_blocks, block), min(k, block))
+        i = i + (jnp.arange(n_blocks) * block)[None, :, None]
+        _, j = jax.lax.top_k(neg.reshape(O, -1), k)
+        return jnp.take_along_axis(i.reshape(O, -1), j, -1)
+
     methods = {
         "top_k": lambda f: jax.lax.top_k(-dist(f), k)[1],
+        f"top_k per block of {block}, then per object": blocked,
         "sort of packed keys": packed,
         "approx_min_k (recall 0.95)": lambda f: jax.lax.approx_min_k(dist(f), k, recall_target=0.95)[1],
     }
