@@ -32,25 +32,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
-from benchlib import emit_table, pitcher_observation
-
-
-def timed(f, *args, repeats: int) -> float:
-    """Median seconds of ``f(*args)`` over ``repeats`` calls after one untimed (compiling) call."""
-    jax.block_until_ready(f(*args))
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(*args))
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+from benchlib import emit_table, pad_grasp_and_fuse, pitcher_observation, timed
+from tactile_jax.estimation.batch_ransac import feature_sq_distances, per_object_quota, prune_per_object
 
 
 def main() -> None:
@@ -88,7 +77,7 @@ def main() -> None:
         return jax.jit(jax.vmap(fn, in_axes=(0, None, None, None)))
 
     programs = {
-        "features": per_run(lambda k, s, o, d: tj.estimation.cloud_features(pts + 0.0 * k_scalar(k), msk, r).features),
+        "features": per_run(lambda k, s, o, d: tj.estimation.cloud_features(pts + k_scalar(k), msk, r).features),
         "stages 1-3": per_run(lambda k, s, o, d: tj.estimation.propose_triplets(k, d, o.contacts, o.contact_mask, r).rows),
         "ransac, no polish": per_run(lambda k, s, o, d: tj.estimation.batch_ransac(k, d, o.contacts, o.contact_mask, r0).log_w),
         "ransac": per_run(lambda k, s, o, d: tj.estimation.batch_ransac(k, d, o.contacts, o.contact_mask, r).log_w),
@@ -105,9 +94,7 @@ def main() -> None:
     obj, T = jnp.int32(db.index("pitcher")), jnp.eye(4)
 
     def sense(k, fused, gm, d):
-        m, _ = tj.steer_until_contact(k, lambda kp: tj.random_pad_grasp(kp, g, gm, obj, T, tj.GROUND.lead_pad),
-                                      lambda km, pl: tj.measure(km, g, gm, tj.GROUND, obj, T, pl, cfg.fusion), 3)
-        return tj.fuse(fused, m, g, cfg.fusion).cloud.points
+        return pad_grasp_and_fuse(k, fused, g, gm, obj, T, cfg.fusion).cloud.points
     t["sensing"] = timed(per_run(sense), keys, fused0, geom, db, repeats=a.repeats) / a.batch
     print(f"sensing: {1e3 * t['sensing']:.3f} ms per run", flush=True)
 
@@ -138,7 +125,7 @@ def selection_table(db, r, a) -> None:
     k = W // O nearest of each object's Nc rows (distances included), ms per run-step, and the
     share of the (feature, object) selections whose set of rows equals ``top_k``'s.
 
-    - ``top_k``: ``jax.lax.top_k`` of the negated distances (what Batch RANSAC runs);
+    - ``top_k``: ``prune_per_object``, what Batch RANSAC runs (``jax.lax.top_k`` per object);
     - blocked: ``top_k`` within blocks of 512 rows, then over each object's blocks' candidates
       (exact; the same rows as ``top_k``, shorter sorts);
     - ``sort of packed keys``: each distance's order-preserving bits with its row index in the
@@ -148,14 +135,21 @@ def selection_table(db, r, a) -> None:
     - ``approx_min_k``: ``jax.lax.approx_min_k`` at recall 0.95.
     """
     O, Nc = db.coarse_mask.shape
-    k = max(1, min(r.w_prune // O, Nc))
+    k = per_object_quota(r.w_prune, O, Nc)
     bits = max(1, int(Nc - 1).bit_length())
     low = jnp.uint32((1 << bits) - 1)
     feats = jax.random.normal(jax.random.key(2), (a.batch, 3 * r.n_triplets, 33)) + db.features[0, :1]
     ok = db.coarse_mask & db.known[:, None]
 
     def dist(f):
-        return jnp.where(ok, jnp.sum(db.features * db.features, -1) - 2.0 * db.features @ f, jnp.inf)
+        return jnp.where(ok, feature_sq_distances(db.features, f), jnp.inf)
+
+    count = jnp.sum(db.coarse_mask, 1)
+    offset = (jnp.cumsum(count) - count)[:, None]
+
+    def library(f):
+        # Batch RANSAC's own stage 3, its rows turned back into indices within each object
+        return prune_per_object(db, f, r.w_prune)[0].reshape(O, k) - offset
 
     def packed(f):
         key = (_ordered_bits(dist(f)) & ~low) | jnp.arange(Nc, dtype=jnp.uint32)
@@ -174,7 +168,7 @@ def selection_table(db, r, a) -> None:
         return jnp.take_along_axis(i.reshape(O, -1), j, -1)
 
     methods = {
-        "top_k": lambda f: jax.lax.top_k(-dist(f), k)[1],
+        "top_k (prune_per_object)": library,
         f"top_k per block of {block}, then per object": blocked,
         "sort of packed keys": packed,
         "approx_min_k (recall 0.95)": lambda f: jax.lax.approx_min_k(dist(f), k, recall_target=0.95)[1],

@@ -64,22 +64,38 @@ def publish(md: str, results: Path | None) -> None:
     print(md)
 
 
+def timed(f, *args, repeats: int) -> float:
+    """Median seconds of ``f(*args)`` over ``repeats`` calls after one untimed (compiling) call."""
+    import time
+
+    import numpy as np
+    jax.block_until_ready(f(*args))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def pad_grasp_and_fuse(key, fused, g, geom, obj, T_world_obj, fusion):
+    """One exploration step's sensing on the ground profile: a random pad-first grasp (up to 3
+    tries until a pad reports contact), the sensor model, and its fusion into ``fused``."""
+    import tactile_jax as tj
+    m, _ = tj.steer_until_contact(key, lambda kp: tj.random_pad_grasp(kp, g, geom, obj, T_world_obj, tj.GROUND.lead_pad),
+                                  lambda km, pl: tj.measure(km, g, geom, tj.GROUND, obj, T_world_obj, pl, fusion), 3)
+    return tj.fuse(fused, m, g, fusion)
+
+
 def pitcher_observation(db, geom, g, n_grasps=10):
     """The fused clouds of ``n_grasps`` random pad-first grasps of the pitcher at the origin (ground
     profile, fixed keys): the fixed observation of the step benchmarks, as a ``tj.Observation``."""
     import jax.numpy as jnp
 
     import tactile_jax as tj
-    GROUND = tj.GROUND
     cfg = tj.RunConfig(n_steps=n_grasps, estimator="batch_ransac")
     obj, T = jnp.int32(db.index("pitcher")), jnp.eye(4)
-
-    @jax.jit
-    def sense(fused, k):
-        m, _ = tj.steer_until_contact(k, lambda kp: tj.random_pad_grasp(kp, g, geom, obj, T, GROUND.lead_pad),
-                                   lambda km, pl: tj.measure(km, g, geom, GROUND, obj, T, pl, cfg.fusion), 3)
-        return tj.fuse(fused, m, g, cfg.fusion)
-
+    sense = jax.jit(lambda fused, k: pad_grasp_and_fuse(k, fused, g, geom, obj, T, cfg.fusion))
     fused = tj.init_fused(jnp.zeros(3), cfg.fusion)
     for i in range(n_grasps):
         fused = sense(fused, jax.random.key(100 + i))

@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import tactile_jax as tj  # noqa: E402
-from benchlib import compose_config, publish  # noqa: E402
+from benchlib import compose_config, publish, timed  # noqa: E402
 from tactile_jax.estimation.batch_ransac import (per_object_quota, prune, prune_per_object,  # noqa: E402
                                                  prune_shortlist)
 
@@ -82,13 +82,7 @@ def time_pruning(db, p, repeats: int = 5) -> float:
         f = jax.jit(lambda d, x: jax.vmap(jax.vmap(lambda f1: prune_per_object(d, f1, p.w_prune)[0]))(x))
     else:
         f = jax.jit(lambda d, x: jax.vmap(jax.vmap(lambda f1: prune(d.feat_matrix, f1, p.w_prune)))(x))
-    jax.block_until_ready(f(db, q))
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(db, q))
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+    return timed(f, db, q, repeats=repeats)
 
 
 def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
