@@ -22,7 +22,8 @@ import jax.numpy as jnp
 from .config import param_tree, traced_field
 from .estimation.bricppf import BRICPPFParams, Observation
 from .estimation.diagnosis import truth_and_answer_scores
-from .estimation.part_recognition import PartRecognitionParams, init_slots, parts_step
+from .estimation.part_recognition import (PartRecognitionParams, init_object_memory, init_slots, object_candidates,
+                                         parts_step, verify_objects)
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .exploration.edge_following import FollowParams, follow_step, init_follow
@@ -247,8 +248,8 @@ class PartsRunConfig:
 
 
 class PartsRunResult(NamedTuple):
-    """Per step (leading axis n_steps): obj, T_world_obj, weight (eq. 11) of the best object
-    hypothesis; contact; cloud_size; part_top5: a correct part (one of the true object's) is among
+    """Per step (leading axis n_steps): obj, T_world_obj, score of the answer (eq. 11's weight of
+    the best hypothesis; with ``recognition.verify``, eq. 6 of the verified object); contact; cloud_size; part_top5: a correct part (one of the true object's) is among
     the top five matches of the largest region, the measure of Fig. 19 left (§6.2.2 counts "at
     least one correct part ranked in the top five", pose unchecked); part_top5_placed: the same,
     with that part also placed within CheckPartPlacement's thresholds of its true pose (ours,
@@ -267,14 +268,23 @@ class PartsRunResult(NamedTuple):
 
 
 def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T_world_obj: jax.Array,
-                       config: PartsRunConfig = PartsRunConfig()) -> PartsRunResult:
+                       config: PartsRunConfig = PartsRunConfig(), object_db=None) -> PartsRunResult:
     """One edge-following run with recognition by parts on object ``obj`` at ``T_world_obj``.
 
     ``part_db`` is a :class:`~tactile_jax.objects.parts.PartDatabase` whose parts come from the
     objects of the simulator's ``geom`` (same object order). The sensor is the 324-sensel pad.
     A concrete ``obj`` out of range or a non-rigid ``T_world_obj`` is refused before any work.
+    ``object_db``: the whole objects' database the parts were cut from, which
+    ``recognition.verify`` needs (:func:`~tactile_jax.estimation.part_recognition.verify_objects`);
+    with it the verification runs at every step and ``verify`` (traced) picks the answer.
     """
     check_object_index(obj, geom.sdf.shape[0])
+    if isinstance(config.recognition.verify, bool) and config.recognition.verify and object_db is None:
+        raise ValueError("simulate_parts_run: recognition.verify needs the whole objects' database "
+                         "(object_db=..., the database the part database was built from)")
+    if object_db is not None and object_db.n_objects != geom.sdf.shape[0]:
+        raise ValueError(f"simulate_parts_run: object_db has {object_db.n_objects} objects, the "
+                         f"simulator's geometry {geom.sdf.shape[0]}; pass the database the parts came from")
     check_pose(T_world_obj, "T_world_obj")
     fp, sp, rp = config.follow, config.scan, config.recognition
     dirs = cone_directions(sp.n_directions)
@@ -287,10 +297,11 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     # the first press: from a random direction towards the workspace centre (the object's place)
     R, t = jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
     st0 = command_jump(st0, jnp.array(True), R, t, sp.s_obj_max)
-    carry0 = (ScanState(st0, cloud0, jnp.int32(0), jnp.int32(0)), init_slots(rp, P))
+    n_obj = geom.sdf.shape[0]
+    carry0 = (ScanState(st0, cloud0, jnp.int32(0), jnp.int32(0)), init_slots(rp, P), init_object_memory(n_obj))
 
     def body(carry, k):
-        s, slots = carry
+        s, slots, memory = carry
         k_f, k_j, k_r = jax.random.split(k, 3)
         st, info = follow_step(k_f, s.edges, geom, obj, T_world_obj, profile, fp, PAD_324)
         cloud = add_points(s.cloud, info.contacts, info.contact_mask, sp.cloud_res)
@@ -299,6 +310,15 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         slots, pi = parts_step(k_r, slots, st.points, seg, cloud.points, cloud.mask, pdb,
                                part_db.part_object, part_db.T_obj_part, rp, fp.capacity,
                                part_db.part_class, part_db.evidence)
+        if object_db is not None:
+            # the whole object's fit decides between the poses the parts propose (its own key:
+            # the paper's draws stay as they were)
+            c_obj, c_T = object_candidates(pi, part_db.part_object, part_db.T_obj_part, n_obj)
+            memory, v_obj, v_T, v_s = verify_objects(jax.random.fold_in(k, 3), memory, c_obj, c_T,
+                                                     cloud.points, cloud.mask, object_db, rp)
+            v = rp.verify
+            pi = pi._replace(obj=jnp.where(v, v_obj, pi.obj), T_world_obj=jnp.where(v, v_T, pi.T_world_obj),
+                             weight=jnp.where(v, v_s, pi.weight))
         # feedback (Fig. 10): leave the current region once it is recognised (a slot's segment id
         # is the index of one of its points, whose edge label is the followed edge's)
         slot_edge = jnp.where(slots.label >= 0, st.label[jnp.maximum(slots.label, 0)], -1)
@@ -327,7 +347,8 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
             cloud.points, part_db.part_object, part_db.T_obj_part, pdb.coarse_points, pdb.coarse_mask, rp.fitting)
         out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, top5_placed,
                 explored, jnp.sum(pi.region_valid))
-        return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32), jnp.where(jump, 0, sweeps)), slots), out_
+        return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32), jnp.where(jump, 0, sweeps)), slots,
+                memory), out_
 
     keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(config.n_steps))
     _, out = jax.lax.scan(body, carry0, keys)

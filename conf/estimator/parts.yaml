@@ -5,6 +5,7 @@ n_regions: 4              # region slots (the largest cumulative edges)
 region_radius: 0.015      # contact points this close to an edge form its region (m)
 top_k: 5                  # Fig. 19 counts a correct part among the top five
 part_memory: true         # rank parts (and give part fitting its matches) by each part's best pose so far
+verify: false             # true: the whole object's eq. 6 fit over all contacts picks among the poses the parts propose (not the paper)
 bricppf:                  # BRICPPF per region, paper parameters
   n_particles: 100
   psi: 0.8

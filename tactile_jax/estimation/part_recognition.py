@@ -21,6 +21,17 @@ and step, no ICP.
 
 Free space. The single pad of edge following sweeps no links, so PC_free is empty here and eq. 10
 contributes nothing; eq. 7 reduces to the contact term.
+
+Whole-object verification (an addition to the paper, ``verify``; off: the paper's answer). Eq. 11
+weighs a hypothesis by its part matches alone, and a match counts the same whether the part is a
+straight edge that many objects share or a handle only one object has; nothing in Algorithm 2
+asks whether the rest of the region's contacts, or the other regions' contacts that no part
+matched, lie on the hypothesised object. :func:`verify_objects` does: the object poses that the
+step proposes (each object's best hypothesis of part fitting, the pose implied by each region's
+top parts, and each object's verified pose of the previous steps) are polished by ICP against the
+whole object's database entry and scored by eq. 6 over *all* contact points; each object keeps
+its best pose (an object memory, as the part memory keeps parts'), and the answer is the best
+object. So the parts still propose every pose, and the whole object's fit decides between them.
 """
 
 from __future__ import annotations
@@ -31,12 +42,14 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..config import param_tree
+from ..config import param_tree, traced_field
+from ..geometry.se3 import inverse
 from ..geometry.vec import sq_distances
 from .batch_ransac import RansacParams, random_valid_subset
-from .bricppf import BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, step_with_hypotheses
+from .bricppf import (BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, polish,
+                      step_with_hypotheses)
 from .likelihood import log_contact_likelihood
-from .part_fitting import (PartFittingParams, PartMatches, balanced_matches, best_hypothesis,
+from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, balanced_matches, best_hypothesis,
                            best_of_each_part, match_prior, overlap_fraction, part_fitting, region_recognised,
                            top_distinct_parts, top_matches)
 
@@ -56,6 +69,7 @@ class PartRecognitionParams:
     min_region_points: int = 10
     top_k: int = 5
     part_memory: bool = True
+    verify: bool = traced_field(False)
     bricppf: BRICPPFParams = field(default_factory=lambda: BRICPPFParams(
         ransac=RansacParams(prune_per_object=True, geometric_registrations=0)))
     fitting: PartFittingParams = field(default_factory=PartFittingParams)
@@ -80,7 +94,8 @@ class PartStepInfo(NamedTuple):
     ranked by their best particle (−1: fewer live parts), top_T_world_part: (G, top_k, 4, 4)
     their poses;
     overlap: (G,) n_overlap / N of the best match; recognised: (G,) both criteria hold;
-    member: (G,) regions in the best hypothesis; region_mask: (G, M) each region's contact points."""
+    member: (G,) regions in the best hypothesis; region_mask: (G, M) each region's contact points;
+    hypotheses: the step's set S of Algorithm 2 (:class:`PartHypotheses`)."""
 
     obj: jax.Array
     T_world_obj: jax.Array
@@ -93,6 +108,7 @@ class PartStepInfo(NamedTuple):
     recognised: jax.Array
     member: jax.Array
     region_mask: jax.Array
+    hypotheses: PartHypotheses
 
 
 def init_slots(params: PartRecognitionParams, n_parts: int) -> RegionSlots:
@@ -215,5 +231,67 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
     top_p, top_T = jax.vmap(lambda o, T_, s_: top_distinct_parts(o, T_, s_, params.top_k, P))(*source)
     top_p = jnp.where(valid[:, None], top_p, -1)
     info = PartStepInfo(obj, T, weight, valid, n_pts, top_p, top_T, jnp.where(valid, ov, 0.0), rec,
-                        member, masks)
+                        member, masks, hyp)
     return RegionSlots(lab, new_p, mem_T, mem_seen), info
+
+
+class ObjectMemory(NamedTuple):
+    """The verified pose of every database object so far (:func:`verify_objects`):
+    T_world_obj (O, 4, 4), seen (O,) bool (whether the object has been proposed)."""
+
+    T_world_obj: jax.Array
+    seen: jax.Array
+
+
+def init_object_memory(n_objects: int) -> ObjectMemory:
+    return ObjectMemory(jnp.tile(jnp.eye(4), (n_objects, 1, 1)), jnp.zeros(n_objects, bool))
+
+
+def object_candidates(info: PartStepInfo, part_object: jax.Array, T_obj_part: jax.Array, n_objects: int):
+    """The object poses one parts step proposes: each object's best hypothesis of part fitting
+    (by eq. 11) and the object pose implied by each region's top parts. Returns obj (C,) int32
+    (−1: none) and T_world_obj (C, 4, 4), C = n_objects + G · top_k."""
+    h = info.hypotheses
+    T_best, _, has = best_of_each_part(h.obj, h.T_world_obj, jnp.where(h.obj >= 0, h.weight, -jnp.inf),
+                                       n_objects)
+    o_fit = jnp.where(has, jnp.arange(n_objects, dtype=jnp.int32), -1)
+    p = info.top_parts.reshape(-1)
+    pp = jnp.maximum(p, 0)
+    T_reg = jnp.einsum("cij,cjk->cik", info.top_T_world_part.reshape(-1, 4, 4),
+                       jax.vmap(inverse)(T_obj_part[pp]))
+    o_reg = jnp.where(p >= 0, part_object[pp], -1).astype(jnp.int32)
+    return jnp.concatenate([o_fit, o_reg]), jnp.concatenate([T_best, T_reg])
+
+
+def verify_objects(key: jax.Array, memory: ObjectMemory, cand_obj: jax.Array, cand_T: jax.Array,
+                   contacts: jax.Array, contact_mask: jax.Array, object_db, params: PartRecognitionParams):
+    """Whole-object verification (module docstring) of one run's step.
+
+    memory: the verified poses so far (O objects); cand_obj (C,), cand_T (C, 4, 4): this step's
+    proposals (:func:`object_candidates`); contacts (M, 3) world, contact_mask (M,): every contact
+    of the run; object_db: the whole objects' database. Each proposal and each remembered pose is
+    polished by ICP (the per-particle ICP of BRICPPF, ``params.bricppf``) on ``eval_contacts``
+    random contacts and scored by eq. 6 on them; every object keeps its best. Returns
+    (memory, obj (), T_world_obj (4, 4), score ()); obj is −1 while nothing was proposed.
+    """
+    O = memory.seen.shape[0]
+    bp = params.bricppf
+    pc, mc = random_valid_subset(key, contacts, contact_mask, bp.eval_contacts)
+    objs = jnp.concatenate([jnp.where(memory.seen, jnp.arange(O, dtype=jnp.int32), -1), cand_obj])
+    Ts = jnp.concatenate([memory.T_world_obj, cand_T])
+
+    def one(o, T):
+        oo = jnp.maximum(o, 0)
+        T_icp, _ = polish(object_db, bp, oo, T, pc, mc, None)
+        s = log_contact_likelihood(object_db.field, oo, T_icp, pc, mc, bp.d_outlier)
+        return T_icp, jnp.where((o >= 0) & jnp.isfinite(s), s, -jnp.inf)
+
+    T_v, s_v = jax.vmap(one)(objs, Ts)
+    T_o, s_o, has = best_of_each_part(objs, T_v, s_v, O)
+    seen = memory.seen | has
+    T_o = jnp.where(has[:, None, None], T_o, memory.T_world_obj)
+    s_o = jnp.where(has, s_o, -jnp.inf)
+    best = jnp.argmax(s_o)
+    ok = jnp.isfinite(s_o[best])
+    return (ObjectMemory(T_o, seen), jnp.where(ok, best, -1).astype(jnp.int32),
+            jnp.where(ok, T_o[best], jnp.eye(4)), s_o[best])

@@ -129,7 +129,7 @@ def _runner(db, world, gripper, profile, cfg, seed: int, mesh, part_db=None, sha
             db_ = dataclasses.replace(db_, known=known)
             key = jax.random.fold_in(jax.random.fold_in(base, obj), run)
             if parts:
-                r = simulate_parts_run(key, pdb_, world_, profile_, obj, T_true, cfg_)
+                r = simulate_parts_run(key, pdb_, world_, profile_, obj, T_true, cfg_, object_db=db_)
             else:
                 r = simulate_run(key, db_, world_, gripper, profile_, obj, T_true, cfg_)
             err, ok = jax.vmap(lambda o, T: pose_error(db_, obj, T_true, o, T))(r.obj, r.T_world_obj)

@@ -1,0 +1,113 @@
+"""Whole-object verification of recognition by parts (part_recognition.verify_objects,
+object_candidates), against a cKDTree eq. 6 and NumPy pose products."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tactile_jax.estimation.part_fitting import PartHypotheses
+from tactile_jax.estimation.part_recognition import (PartRecognitionParams, PartStepInfo, init_object_memory,
+                                                     object_candidates, verify_objects)
+
+PARAMS = PartRecognitionParams()
+
+
+def _pose(rotvec, t):
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+    T[:3, 3] = t
+    return T
+
+
+def _eq6(db, o, T, pts):
+    """Eq. 6 (d_outlier = BRICPPF's) of world points on object o at T, exact nearest neighbours."""
+    fine = np.asarray(db.fine_points[o])[np.asarray(db.fine_mask[o])]
+    inv = np.linalg.inv(T)
+    d, _ = cKDTree(fine).query(pts @ inv[:3, :3].T + inv[:3, 3])
+    d_out = PARAMS.bricppf.d_outlier
+    return -np.mean(np.minimum(d / d_out, 1.0) ** 2)
+
+
+def _scene(db45, seed=0):
+    """Contacts on object a's surface at T_true; proposals: a 1 cm / 8° off, b at T_true."""
+    rng = np.random.default_rng(seed)
+    a, b = db45.names.index("cuboid"), db45.names.index("cylinder_r4_h10")
+    T_true = _pose(rng.normal(size=3), [0.02, -0.01, 0.05])
+    fine = np.asarray(db45.fine_points[a])[np.asarray(db45.fine_mask[a])]
+    p_obj = fine[rng.choice(len(fine), 300, replace=False)]
+    contacts = np.zeros((400, 3))
+    contacts[:300] = p_obj @ T_true[:3, :3].T + T_true[:3, 3]
+    mask = np.arange(400) < 300
+    off = T_true @ _pose(np.radians(8.0) * np.array([0.6, 0.0, 0.8]), [0.006, -0.008, 0.0])
+    cand_obj = np.array([a, b, -1], np.int32)
+    cand_T = np.stack([off, T_true, np.eye(4)])
+    return a, b, T_true, contacts, mask, cand_obj, cand_T
+
+
+def test_verification_picks_the_object_whose_surface_holds_every_contact(db45):
+    a, b, T_true, contacts, mask, cand_obj, cand_T = _scene(db45)
+    f = jax.jit(lambda k, mem, co, cT, c, m: verify_objects(k, mem, co, cT, c, m, db45, PARAMS))
+    args = (jnp.asarray(cand_obj), jnp.asarray(cand_T, jnp.float32), jnp.asarray(contacts, jnp.float32),
+            jnp.asarray(mask))
+    mem, obj, T, score = f(jax.random.key(0), init_object_memory(db45.n_objects), *args)
+    assert int(obj) == a
+    T = np.asarray(T, float)
+    D = np.linalg.inv(T_true) @ T
+    assert np.linalg.norm(D[:3, 3]) < 0.002, D[:3, 3]                  # ICP took the 1 cm, 8° off pose home
+    assert np.degrees(np.linalg.norm(Rotation.from_matrix(D[:3, :3]).as_rotvec())) < 1.0
+    # the score is eq. 6 of the polished pose (the field's distance is within a few mm of the
+    # exact one near the surface: eq. 6 changes by < 2 d Δd / d_out²)
+    assert abs(float(score) - _eq6(db45, a, T, contacts[mask])) < 2e-4
+    seen = np.asarray(mem.seen)
+    assert seen[a] and seen[b] and seen.sum() == 2
+    # b's remembered pose scores below a's, and the memory answers alone when nothing new comes
+    none = (jnp.full(3, -1, jnp.int32),) + args[1:]
+    mem2, obj2, T2, score2 = f(jax.random.key(1), mem, *none)
+    assert int(obj2) == a and np.asarray(mem2.seen).sum() == 2
+    np.testing.assert_allclose(np.asarray(T2), T, atol=5e-4)
+    # with nothing proposed and nothing remembered: no answer
+    _, obj3, T3, score3 = f(jax.random.key(2), init_object_memory(db45.n_objects), *none)
+    assert int(obj3) == -1 and not np.isfinite(float(score3))
+    np.testing.assert_array_equal(np.asarray(T3), np.eye(4))
+
+
+def test_verification_vmap_equals_single_calls(db45):
+    scenes = [_scene(db45, s) for s in range(3)]
+    stack = lambda i: jnp.asarray(np.stack([s[i] for s in scenes]))
+    co, cT, c, m = stack(5), stack(6).astype(jnp.float32), stack(3).astype(jnp.float32), stack(4)
+    keys = jax.random.split(jax.random.key(3), 3)
+    mem0 = init_object_memory(db45.n_objects)
+    f = lambda k, co_, cT_, c_, m_: verify_objects(k, mem0, co_, cT_, c_, m_, db45, PARAMS)
+    batched = jax.jit(jax.vmap(f))(keys, co, cT, c, m)
+    for i in range(3):
+        single = jax.jit(f)(keys[i], co[i], cT[i], c[i], m[i])
+        for x, y in zip(jax.tree.leaves(single), jax.tree.leaves(batched)):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y)[i], atol=1e-5)
+
+
+def test_object_candidates_against_numpy():
+    rng = np.random.default_rng(4)
+    O, G, k, S = 3, 2, 2, 5
+    part_object = np.array([0, 0, 1, 2], np.int32)
+    T_obj_part = np.stack([_pose(rng.normal(size=3), rng.normal(size=3) * 0.05) for _ in range(4)])
+    h_obj = np.array([0, 1, 0, -1, 1], np.int32)
+    h_w = np.array([0.2, 0.5, 0.7, 0.9, 0.1])
+    h_T = np.stack([_pose(rng.normal(size=3), rng.normal(size=3)) for _ in range(S)])
+    top_parts = np.array([[1, -1], [3, 2]], np.int32)
+    top_T = np.stack([[_pose(rng.normal(size=3), rng.normal(size=3)) for _ in range(k)] for _ in range(G)])
+    hyp = PartHypotheses(jnp.asarray(h_obj), jnp.asarray(h_T, jnp.float32), jnp.zeros((S, G), bool),
+                         jnp.zeros((S, G), jnp.int32), jnp.zeros((S, G)), jnp.asarray(h_w, jnp.float32))
+    z = jnp.zeros(G)
+    info = PartStepInfo(jnp.int32(0), jnp.eye(4), jnp.float32(0), jnp.ones(G, bool), z, jnp.asarray(top_parts),
+                        jnp.asarray(top_T, jnp.float32), z, z > 0, z > 0, jnp.zeros((G, 4), bool), hyp)
+    obj, T = jax.jit(object_candidates, static_argnums=3)(info, jnp.asarray(part_object),
+                                                          jnp.asarray(T_obj_part, jnp.float32), O)
+    # each object's best hypothesis by eq. 11 (object 2 has none), then each region's top parts
+    np.testing.assert_array_equal(np.asarray(obj), [0, 1, -1, 0, -1, 2, 1])
+    np.testing.assert_allclose(np.asarray(T[0]), h_T[2], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(T[1]), h_T[1], atol=1e-6)
+    for c, (g, j) in zip((3, 5, 6), ((0, 0), (1, 0), (1, 1))):
+        want = top_T[g, j] @ np.linalg.inv(T_obj_part[top_parts[g, j]])
+        np.testing.assert_allclose(np.asarray(T[c]), want, atol=1e-5)
