@@ -20,10 +20,11 @@ import jax
 import jax.numpy as jnp
 
 from .config import param_tree, traced_field
-from .estimation.bricppf import BRICPPFParams, Observation
+from .estimation.batch_ransac import random_valid_subset
+from .estimation.bricppf import BRICPPFParams, Observation, polish
 from .estimation.diagnosis import truth_and_answer_scores
 from .estimation.part_recognition import (PartRecognitionParams, init_object_memory, init_slots, object_candidates,
-                                         parts_step, verify_objects)
+                                         object_score, parts_step, verify_objects)
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .exploration.edge_following import FollowParams, follow_step, init_follow
@@ -254,7 +255,11 @@ class PartsRunResult(NamedTuple):
     least one correct part ranked in the top five", pose unchecked); part_top5_placed: the same,
     with that part also placed within CheckPartPlacement's thresholds of its true pose (ours,
     stricter); explored: the largest share of a true part covered by that region (Fig. 19
-    right); n_regions: regions with enough points."""
+    right); n_regions: regions with enough points; true_score, answer_score: the verification's
+    log weight (:func:`~tactile_jax.estimation.part_recognition.object_score`, on its contacts) of
+    the true object at its true pose polished by ICP and of the answer (a diagnosis, as
+    :class:`RunResult`'s: a wrong answer below the truth is a search failure; NaN without
+    ``object_db``)."""
 
     obj: jax.Array
     T_world_obj: jax.Array
@@ -265,6 +270,8 @@ class PartsRunResult(NamedTuple):
     part_top5_placed: jax.Array
     explored: jax.Array
     n_regions: jax.Array
+    true_score: jax.Array = None
+    answer_score: jax.Array = None
 
 
 def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T_world_obj: jax.Array,
@@ -298,13 +305,20 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
     R, t = jump_pose(k0, st0, cloud0, T_world_obj, dirs, sp)
     st0 = command_jump(st0, jnp.array(True), R, t, sp.s_obj_max)
     n_obj = geom.sdf.shape[0]
-    carry0 = (ScanState(st0, cloud0, jnp.int32(0), jnp.int32(0)), init_slots(rp, P), init_object_memory(n_obj))
+    # every press's swept free space, one block of free_sensels · free_depths points per step
+    n_free = fp.free_sensels * fp.free_depths
+    free0 = (jnp.zeros((config.n_steps * n_free, 3)), jnp.zeros(config.n_steps * n_free, bool))
+    carry0 = (ScanState(st0, cloud0, jnp.int32(0), jnp.int32(0)), init_slots(rp, P), init_object_memory(n_obj),
+              free0)
 
-    def body(carry, k):
-        s, slots, memory = carry
+    def body(carry, xs):
+        s, slots, memory, (free, free_mask) = carry
+        k, i_step = xs
         k_f, k_j, k_r = jax.random.split(k, 3)
         st, info = follow_step(k_f, s.edges, geom, obj, T_world_obj, profile, fp, PAD_324)
         cloud = add_points(s.cloud, info.contacts, info.contact_mask, sp.cloud_res)
+        free = jax.lax.dynamic_update_slice(free, info.free, (i_step * n_free, 0))
+        free_mask = jax.lax.dynamic_update_slice(free_mask, info.free_mask, (i_step * n_free,))
         # regions follow edge segments, split at corners as the part database's edges were
         seg = split_at_corners(st.points, st.label, sp.split)
         slots, pi = parts_step(k_r, slots, st.points, seg, cloud.points, cloud.mask, pdb,
@@ -315,10 +329,19 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
             # the paper's draws stay as they were)
             c_obj, c_T = object_candidates(pi, part_db.part_object, part_db.T_obj_part, n_obj)
             memory, v_obj, v_T, v_s = verify_objects(jax.random.fold_in(k, 3), memory, c_obj, c_T,
-                                                     cloud.points, cloud.mask, object_db, rp)
+                                                     cloud.points, cloud.mask, object_db, rp, free, free_mask)
             v = rp.verify
             pi = pi._replace(obj=jnp.where(v, v_obj, pi.obj), T_world_obj=jnp.where(v, v_T, pi.T_world_obj),
                              weight=jnp.where(v, v_s, pi.weight))
+            # the diagnosis: truth and answer under the verification's weight, on its contacts
+            pc, mc = random_valid_subset(jax.random.fold_in(k, 3), cloud.points, cloud.mask, rp.bricppf.eval_contacts)
+            T_t, _ = polish(object_db, rp.bricppf, obj, T_world_obj, pc, mc, None)
+            T_t = jnp.where(jnp.all(jnp.isfinite(T_t)), T_t, T_world_obj)
+            s_ta = jax.vmap(lambda o, T_: object_score(object_db, rp, o, T_, pc, mc, free, free_mask))(
+                jnp.stack([obj, jnp.maximum(pi.obj, 0)]), jnp.stack([T_t, pi.T_world_obj]))
+            diag = (s_ta[0], jnp.where(pi.obj >= 0, s_ta[1], -jnp.inf))
+        else:
+            diag = (jnp.float32(jnp.nan), jnp.float32(jnp.nan))
         # feedback (Fig. 10): leave the current region once it is recognised (a slot's segment id
         # is the index of one of its points, whose edge label is the followed edge's)
         slot_edge = jnp.where(slots.label >= 0, st.label[jnp.maximum(slots.label, 0)], -1)
@@ -346,10 +369,10 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
             obj, T_world_obj, pi.top_parts[0], pi.top_T_world_part[0], pi.region_valid[0], pi.region_mask[0],
             cloud.points, part_db.part_object, part_db.T_obj_part, pdb.coarse_points, pdb.coarse_mask, rp.fitting)
         out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, top5_placed,
-                explored, jnp.sum(pi.region_valid))
+                explored, jnp.sum(pi.region_valid)) + diag
         return (ScanState(st, cloud, s.n_jumps + jump.astype(jnp.int32), jnp.where(jump, 0, sweeps)), slots,
-                memory), out_
+                memory, (free, free_mask)), out_
 
     keys = jax.vmap(lambda i: jax.random.fold_in(k_steps, i))(jnp.arange(config.n_steps))
-    _, out = jax.lax.scan(body, carry0, keys)
+    _, out = jax.lax.scan(body, carry0, (keys, jnp.arange(config.n_steps)))
     return PartsRunResult(out[0].astype(jnp.int32), *out[1:])

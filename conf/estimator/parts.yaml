@@ -6,6 +6,8 @@ region_radius: 0.015      # contact points this close to an edge form its region
 top_k: 5                  # Fig. 19 counts a correct part among the top five
 part_memory: true         # rank parts (and give part fitting its matches) by each part's best pose so far
 verify: false             # true: the whole object's eq. 6 fit over all contacts picks among the poses the parts propose (not the paper)
+free_lam: 0.0             # the verification's free space: λ per swept free point deep inside a hypothesis (0: contacts alone)
+free_margin: 0.01         # ... deeper than this inside its surface (m)
 bricppf:                  # BRICPPF per region, paper parameters
   n_particles: 100
   psi: 0.8

@@ -74,6 +74,19 @@ def log_free_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.
     return -lam * jnp.sum(jnp.where(mask, e, 0.0))
 
 
+def log_free_inside_likelihood(fields: DistanceField, fine_points: jax.Array, fine_normals: jax.Array,
+                               obj: jax.Array, T_world_obj: jax.Array, free: jax.Array, mask: jax.Array,
+                               margin, lam) -> jax.Array:
+    """Eq. 10 with the inside rule alone (eq. 9's d_thresh → 0): −λ times the number of free points
+    (Q, 3) world, mask (Q,), that lie inside the hypothesis's object more than ``margin`` from its
+    surface. For free space known to be free right up to the true surface (a pad's press), where
+    eq. 9's charge on free points *near* a surface would fall on the truth itself."""
+    d = _distances(fields, obj, T_world_obj, free)
+    p_obj = transform(inverse(T_world_obj), free)
+    within = jax.vmap(lambda p: field_inside(fields, fine_points, fine_normals, p, obj))(p_obj)
+    return -lam * jnp.sum(mask & within & (d > margin)).astype(free.dtype)
+
+
 def log_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
                    contacts: jax.Array, contact_mask: jax.Array, free: jax.Array,
                    free_mask: jax.Array, d_outlier: float = 0.2, d_thresh: float = 0.02,

@@ -48,7 +48,7 @@ from ..geometry.vec import sq_distances
 from .batch_ransac import RansacParams, random_valid_subset
 from .bricppf import (BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, polish,
                       step_with_hypotheses)
-from .likelihood import log_contact_likelihood
+from .likelihood import log_contact_likelihood, log_free_inside_likelihood
 from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, balanced_matches, best_hypothesis,
                            best_of_each_part, match_prior, overlap_fraction, part_fitting, region_recognised,
                            top_distinct_parts, top_matches)
@@ -70,6 +70,8 @@ class PartRecognitionParams:
     top_k: int = 5
     part_memory: bool = True
     verify: bool = traced_field(False)
+    free_lam: float = 0.0
+    free_margin: float = 0.01
     bricppf: BRICPPFParams = field(default_factory=lambda: BRICPPFParams(
         ransac=RansacParams(prune_per_object=True, geometric_registrations=0)))
     fitting: PartFittingParams = field(default_factory=PartFittingParams)
@@ -263,15 +265,29 @@ def object_candidates(info: PartStepInfo, part_object: jax.Array, T_obj_part: ja
     return jnp.concatenate([o_fit, o_reg]), jnp.concatenate([T_best, T_reg])
 
 
+def object_score(object_db, params: PartRecognitionParams, obj: jax.Array, T_world_obj: jax.Array,
+                 pc: jax.Array, mc: jax.Array, free: jax.Array | None = None, free_mask: jax.Array | None = None):
+    """The verification's log weight of one whole-object hypothesis: eq. 6 of the contacts
+    (pc (E, 3), mc (E,)) and, with ``free``, the inside-only eq. 10 of the swept free space."""
+    s = log_contact_likelihood(object_db.field, obj, T_world_obj, pc, mc, params.bricppf.d_outlier)
+    if free is not None:
+        s = s + log_free_inside_likelihood(object_db.field, object_db.fine_points, object_db.fine_normals, obj,
+                                           T_world_obj, free, free_mask, params.free_margin, params.free_lam)
+    return s
+
+
 def verify_objects(key: jax.Array, memory: ObjectMemory, cand_obj: jax.Array, cand_T: jax.Array,
-                   contacts: jax.Array, contact_mask: jax.Array, object_db, params: PartRecognitionParams):
+                   contacts: jax.Array, contact_mask: jax.Array, object_db, params: PartRecognitionParams,
+                   free: jax.Array | None = None, free_mask: jax.Array | None = None):
     """Whole-object verification (module docstring) of one run's step.
 
     memory: the verified poses so far (O objects); cand_obj (C,), cand_T (C, 4, 4): this step's
     proposals (:func:`object_candidates`); contacts (M, 3) world, contact_mask (M,): every contact
     of the run; object_db: the whole objects' database. Each proposal and each remembered pose is
     polished by ICP (the per-particle ICP of BRICPPF, ``params.bricppf``) on ``eval_contacts``
-    random contacts and scored by eq. 6 on them; every object keeps its best. Returns
+    random contacts and scored by eq. 6 on them, plus, with ``free`` (F, 3) world and
+    ``free_mask`` (F,) (the presses' swept free space), ``params.free_lam`` per free point deep
+    inside it; every object keeps its best. Returns
     (memory, obj (), T_world_obj (4, 4), score ()); obj is −1 while nothing was proposed.
     """
     O = memory.seen.shape[0]
@@ -283,7 +299,7 @@ def verify_objects(key: jax.Array, memory: ObjectMemory, cand_obj: jax.Array, ca
     def one(o, T):
         oo = jnp.maximum(o, 0)
         T_icp, _ = polish(object_db, bp, oo, T, pc, mc, None)
-        s = log_contact_likelihood(object_db.field, oo, T_icp, pc, mc, bp.d_outlier)
+        s = object_score(object_db, params, oo, T_icp, pc, mc, free, free_mask)
         return T_icp, jnp.where((o >= 0) & jnp.isfinite(s), s, -jnp.inf)
 
     T_v, s_v = jax.vmap(one)(objs, Ts)

@@ -293,8 +293,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
                              int(r.contact[i, s]), f"{per:.6g}", int(first),
                              int(r.part_top5[i, s]) if exp.by_parts else "",
                              f"{r.explored[i, s]:.4f}" if exp.by_parts else "",
-                             "" if exp.by_parts else f"{r.true_score[i, s]:.6g}",
-                             "" if exp.by_parts else f"{r.answer_score[i, s]:.6g}",
+                             f"{r.true_score[i, s]:.6g}", f"{r.answer_score[i, s]:.6g}",
                              *([""] * 3 if exp.by_parts else [f"{x:.4f}" for x in fit[i, s]])])
 
         def write_csv(f):
@@ -306,10 +305,9 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
             f, runs=runs, obj_true=objs, T_true=T_true[:n], obj=r.obj,
             T_world_obj=r.T_world_obj, score=r.score, contact=r.contact, cloud_size=r.cloud_size,
             pose_error=err, adds=adds, valid=ok, seconds=dt,
+            true_score=r.true_score, answer_score=r.answer_score,
             **({"part_top5": r.part_top5, "part_top5_placed": r.part_top5_placed, "explored": r.explored}
-               if exp.by_parts else {"true_score": r.true_score, "answer_score": r.answer_score,
-                                     "fit_mm": fit,
-                                     "known": known_v})))
+               if exp.by_parts else {"fit_mm": fit, "known": known_v})))
         write_atomic(rec_dir / f"{stem}.csv", write_csv, mode="w")   # the csv marks the chunk done
         if bar is not None:
             bar.update(n)

@@ -59,6 +59,8 @@ class FollowParams:
     align_iters: plane fits per step. regain_back: how far the pad backs off when contact is lost.
     ahead_angle: an open end within this angle (rad) of the last move continues it (see
     :func:`next_direction`).
+    free_sensels, free_depths: the free space of each press (:func:`swept_free_points`): this
+    many random sensels, each at this many places along the path its foam front swept.
     """
 
     step: float = 0.01
@@ -75,6 +77,8 @@ class FollowParams:
     align_iters: int = 2
     regain_back: float = 0.03
     ahead_angle: float = 1.0471975511965976
+    free_sensels: int = 32
+    free_depths: int = 2
     edge: EdgeParams = field(default_factory=EdgeParams)
 
 
@@ -82,13 +86,21 @@ class PadPress(NamedTuple):
     """One press of the pad (world frame, true pose).
 
     R, t: (3, 3), (3,) pad pose at the stop; contact: () whether the surface was reached;
-    compression: (n,) foam compression of each sensel (m).
+    compression: (n,) foam compression of each sensel (m). The press's sweep: the foam's front
+    passed from ``back`` behind its uncompressed place at the stop (pad z) to ``ahead`` beyond it
+    (−``stop_compression`` with contact, where the deepest sensel's front met the surface; the
+    rest of the travel without), through space that ``clear`` says was free (a
+    contact reached from outside, or nothing hit within the travel; False where the pad started
+    inside the object).
     """
 
     R: jax.Array
     t: jax.Array
     contact: jax.Array
     compression: jax.Array
+    back: jax.Array = None
+    ahead: jax.Array = None
+    clear: jax.Array = None
 
 
 def _sensels(pad: PadSpec) -> jax.Array:
@@ -125,9 +137,14 @@ def press(geom: TrueGeometry, obj: jax.Array, T_world_obj: jax.Array, R: jax.Arr
     t_min = jnp.min(th)
     d = t_min - (foam - params.stop_compression)
     contact = (t_min < far) & (d <= travel) & (d >= 0.0)
+    clear = contact | (t_min >= far) | (d > travel)
     d = jnp.where(contact, d, standoff)
     comp = jnp.where(contact, jnp.clip(foam - th + d, 0.0, foam), 0.0)
-    return PadPress(R, start + d * R[:, 2], contact, comp)
+    back = jnp.asarray(d, jnp.float32)
+    # with contact the deepest sensel's front met the surface ``stop_compression`` short of the
+    # uncompressed foam's place, so the sweep is known free up to there
+    ahead = jnp.where(contact, -params.stop_compression, travel - standoff).astype(jnp.float32)
+    return PadPress(R, start + d * R[:, 2], contact, comp, back, ahead, clear)
 
 
 def _rotate_onto(R: jax.Array, n: jax.Array) -> jax.Array:
@@ -174,6 +191,24 @@ def press_aligned(geom, obj, T_world_obj, R, t, pad: PadSpec, params: FollowPara
     return pr
 
 
+def swept_free_points(key: jax.Array, pr: PadPress, R_meas: jax.Array, t_meas: jax.Array, pad: PadSpec,
+                      n_sensels: int, n_depths: int):
+    """Free space of one press (an addition to the paper, whose edge following keeps none): the
+    foam's front moved along the pad's z through space with no surface in it, or the press would
+    have stopped there. For ``n_sensels`` random sensels (static), ``n_depths`` points each (static),
+    evenly spaced along the path the sensel's front swept (``pr.back`` behind its place at the
+    stop to ``pr.ahead`` beyond, :class:`PadPress`), placed by the measured pad pose
+    (R_meas, t_meas). A press from inside the object (``pr.clear`` False) gives none.
+    Returns (K, 3) world points and their mask (K,), K = n_sensels · n_depths."""
+    xy = jnp.asarray(pad.sensel_xy(), jnp.float32)
+    pick = jax.random.choice(key, xy.shape[0], (min(n_sensels, xy.shape[0]),), replace=False)
+    frac = (jnp.arange(n_depths, dtype=jnp.float32) + 0.5) / n_depths
+    v = -pr.back + (pr.back + pr.ahead) * frac                                       # (L,) along z
+    p = jnp.concatenate([jnp.repeat(xy[pick], n_depths, 0),
+                         jnp.tile(pad.foam + v, pick.shape[0])[:, None]], -1)         # pad frame
+    return p @ R_meas.T + t_meas, jnp.full(p.shape[0], pr.clear & (pr.back + pr.ahead > 0))
+
+
 class EdgeState(NamedTuple):
     """Cumulative edges and the sensor of one edge-following run (world frame).
 
@@ -209,7 +244,9 @@ class EdgeState(NamedTuple):
 
 
 class FollowInfo(NamedTuple):
-    """What one step saw: the press, the image's edges and contacts, and the move chosen."""
+    """What one step saw: the press, the image's edges and contacts, and the move chosen; free
+    (K, 3) world and free_mask (K,): the press's swept free space (:func:`swept_free_points`),
+    placed by the measured pad pose as the contacts are."""
 
     contact: jax.Array
     R: jax.Array
@@ -220,6 +257,8 @@ class FollowInfo(NamedTuple):
     contact_mask: jax.Array
     direction: jax.Array
     regained: jax.Array
+    free: jax.Array = None
+    free_mask: jax.Array = None
 
 
 def init_follow(R_world_pad: jax.Array, t_world_pad: jax.Array, params: FollowParams) -> EdgeState:
@@ -323,6 +362,7 @@ def follow_step(key: jax.Array, state: EdgeState, geom: TrueGeometry, obj: jax.A
                 pad: PadSpec = PAD_324) -> tuple[EdgeState, FollowInfo]:
     """One edge-following step (press, align, read, detect, merge, choose and move)."""
     k_read, k_model, k_pose_r, k_pose_t = jax.random.split(key, 4)
+    k_free = jax.random.fold_in(key, 4)             # its own key: the other draws stay as they were
     pr = press_aligned(geom, obj, T_world_obj, state.R, state.t, pad, params, state.standoff, state.travel)
     regain = state.regaining & pr.contact
 
@@ -378,7 +418,9 @@ def follow_step(key: jax.Array, state: EdgeState, geom: TrueGeometry, obj: jax.A
         n_contacts=st.n_contacts + n_new.astype(jnp.float32),
         heading=jnp.where(found, d, st.heading),
         done=st.done | (~found & (st.n_labels > 0)))
-    info = FollowInfo(pr.contact, pr.R, pr.t, img, edges, contacts, valid, jnp.where(found, d, 0.0), regain)
+    free, free_mask = swept_free_points(k_free, pr, R_meas, t_meas, pad, params.free_sensels, params.free_depths)
+    info = FollowInfo(pr.contact, pr.R, pr.t, img, edges, contacts, valid, jnp.where(found, d, 0.0), regain,
+                      free, free_mask)
     return st, info
 
 

@@ -4,6 +4,7 @@ object_candidates), against a cKDTree eq. 6 and NumPy pose products."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -111,3 +112,31 @@ def test_object_candidates_against_numpy():
     for c, (g, j) in zip((3, 5, 6), ((0, 0), (1, 0), (1, 1))):
         want = top_T[g, j] @ np.linalg.inv(T_obj_part[top_parts[g, j]])
         np.testing.assert_allclose(np.asarray(T[c]), want, atol=1e-5)
+
+
+def test_free_inside_term_counts_free_points_deep_inside_against_trimesh(db45):
+    """Eq. 10's inside rule alone: −λ per free point more than the margin inside the object
+    (trimesh's signed distance as the oracle; points within 3 mm of the margin's depth, where
+    the field's inside vote and distance are not exact, are left out of the sample)."""
+    from tactile_jax.estimation.likelihood import log_free_inside_likelihood
+    from tactile_jax.objects.catalog import make_object
+    rng = np.random.default_rng(5)
+    o = db45.names.index("cuboid")
+    mesh = make_object("cuboid")
+    fine = np.asarray(db45.fine_points[o])[np.asarray(db45.fine_mask[o])]
+    assert np.abs(mesh.nearest.signed_distance(fine[:200])).max() < 1e-3      # one frame
+    T = _pose([0.3, -0.2, 0.5], [0.01, 0.02, -0.03])
+    lo, hi = mesh.bounds
+    p_obj = np.concatenate([rng.uniform(lo - 0.03, hi + 0.03, (2000, 3)), rng.uniform(lo, hi, (2000, 3))])
+    depth = mesh.nearest.signed_distance(p_obj)                                # > 0 inside
+    margin, lam = 0.01, 0.02
+    keep = (np.abs(depth - margin) > 0.003) & (np.abs(depth) > 0.003)
+    p_obj, depth = p_obj[keep], depth[keep]
+    assert (depth > margin).sum() > 50 and (depth < 0).sum() > 50
+    free = p_obj @ T[:3, :3].T + T[:3, 3]
+    mask = rng.random(len(free)) < 0.9
+    f = jax.jit(lambda fr, m: log_free_inside_likelihood(db45.field, db45.fine_points, db45.fine_normals, o,
+                                                         jnp.asarray(T, jnp.float32), fr, m, margin, lam))
+    got = float(f(jnp.asarray(free, jnp.float32), jnp.asarray(mask)))
+    want = -lam * np.sum(mask & (depth > margin))
+    assert got == pytest.approx(want, abs=0.5 * lam), (got, want)

@@ -89,3 +89,25 @@ def test_explored_end_slots_are_reused():
     stored = np.asarray(new.end_open) & (np.asarray(new.end_label) == 1)
     assert stored.sum() == 2
     np.testing.assert_allclose(np.sort(np.asarray(new.ends)[stored][:, 0]), [0.2, 0.21], atol=1e-7)
+
+
+def test_swept_free_space_lies_outside_the_box_along_the_pad_path(traced):
+    """Every press's swept free points (FollowInfo.free) lie outside the box, up to the arm's
+    error (3 σ of 0.5 mm plus the 0.1° tilt over the pad), within the pad's footprint and behind
+    its uncompressed foam front at the stop."""
+    (st, info), _ = traced
+    pad = tj.sensing.PAD_324
+    h = SIZE / 2
+    for r in range(2):
+        m = np.asarray(info.free_mask[r])
+        assert m.sum() >= 0.9 * m.size                      # every press was clear, from outside
+        free = np.asarray(info.free[r])
+        depth = np.min(h - np.abs(free), axis=-1)           # > 0 inside the box
+        assert depth[m].max() < 0.002, depth[m].max()
+        assert (depth[m] < -0.005).mean() > 0.4             # most of the sweep is well away from it
+        for s in range(N_STEPS):
+            R, t = np.asarray(info.R[r, s]), np.asarray(info.t[r, s])
+            loc = (free[s][m[s]] - t) @ R
+            assert np.all(np.abs(loc[:, 0]) <= pad.size_x / 2 + 0.002)
+            assert np.all(np.abs(loc[:, 1]) <= pad.size_y / 2 + 0.002)
+            assert np.all(loc[:, 2] <= pad.foam + 0.002)
