@@ -79,7 +79,7 @@ class PartFittingParams:
     thresh_rot: float = float(np.radians(15.0))
     overlap_frac: float = 0.3
     overlap_dist: float = 0.005
-    quality_index: float = -(0.005 / 0.2) ** 2
+    quality_index: float = -0.000625                # −(5 mm / 20 cm)², as conf/estimator/parts.yaml writes it
     match_temperature: float = 1.0
     balance: float = 0.0
     distinct_weight: float = 0.0
