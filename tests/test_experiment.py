@@ -111,6 +111,18 @@ def test_parts_settings_are_checked():
     assert not any(v.run.finish_part for v in tj.experiment_from_config(composed("experiment=fig20")).variants)
 
 
+def test_a_variant_of_the_groups_estimator_takes_the_command_lines_overrides():
+    exp = tj.experiment_from_config(composed("experiment=fig14", "estimator.rescore_top=0"))
+    (b, r), = [(v.run.bricppf, v.run) for v in exp.variants if v.run.estimator == "bricppf"]
+    assert b.rescore_top == 0 and b.ransac.n_triplets * b.ransac.n_registrations == 3000
+    # the Batch RANSAC variant is another estimator: it keeps its own settings
+    ransac, = [v.run for v in exp.variants if v.run.estimator == "batch_ransac"]
+    assert ransac.bricppf.ransac.triplet_batch == 10
+    f20 = tj.experiment_from_config(composed("experiment=fig20", "estimator.fitting.k_tries=7"))
+    assert [v.run.recognition.fitting.k_tries for v in f20.variants] == [7, 7, 7]
+    assert [v.run.recognition.verify for v in f20.variants] == [False, True, True]
+
+
 def test_estimator_group_carries_the_paper_defaults():
     exp = tj.experiment_from_config(composed())
     assert exp.variants[0].run.bricppf == tj.BRICPPFParams()

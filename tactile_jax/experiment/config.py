@@ -326,7 +326,9 @@ class ExplorationGroup:
 class VariantGroup:
     """One entry of ``experiment.variants``: a ``label``, its ``estimator`` group and, optionally,
     its ``exploration`` (``strategy``, ``tries``, ``info_gain``: replacing the experiment's
-    exploration group's, so that one experiment compares strategies)."""
+    exploration group's, so that one experiment compares strategies). A variant's estimator of
+    the estimator group's ``name`` (or of no name) is that group with the variant's fields on
+    top, so ``estimator.*`` on the command line reaches it; one of another name stands alone."""
 
     label: str | None = None
     estimator: Any = None
@@ -368,6 +370,14 @@ class ConfigTree:
     hydra: Any = None
 
 
+def _merged(base: Mapping, top: Mapping) -> dict:
+    """``top`` over ``base``, nested mappings merged key by key."""
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merged(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+    return out
+
+
 def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     """The frozen :class:`ExperimentConfig` of a composed hydra config (as plain containers).
 
@@ -391,8 +401,13 @@ def experiment_from_config(cfg: Mapping) -> ExperimentConfig:
     info_gain = to_dict(explo.info_gain) if explo.info_gain is not None else None
     if exp.variants:
         vs = []
+        group = dict(tree.estimator or {})
         for i, v in enumerate(exp.variants):
-            est = v.estimator or {}
+            est = dict(v.estimator or {})
+            if est.get("name", group.get("name", "bricppf")) == group.get("name", "bricppf"):
+                # the estimator group's own estimator: its fields (and the command line's
+                # estimator.* overrides) hold where the variant sets none
+                est = _merged(group, est)
             label = v.label or est.get("name", "bricppf")
             v_args, v_gain = args, info_gain
             if v.exploration:
