@@ -24,7 +24,7 @@ from .estimation.batch_ransac import random_valid_subset
 from .estimation.bricppf import BRICPPFParams, Observation, polish
 from .estimation.diagnosis import truth_and_answer_scores
 from .estimation.part_recognition import (PartRecognitionParams, init_object_memory, init_slots, object_candidates,
-                                         object_score, parts_step, verify_objects)
+                                         object_score, parts_step, rank_in_context, verify_objects)
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .exploration.edge_following import FollowParams, follow_step, init_follow
@@ -250,8 +250,10 @@ class PartsRunConfig:
 
 class PartsRunResult(NamedTuple):
     """Per step (leading axis n_steps): obj, T_world_obj, score of the answer (eq. 11's weight of
-    the best hypothesis; with ``recognition.verify``, eq. 6 of the verified object); contact; cloud_size; part_top5: a correct part (one of the true object's) is among
-    the top five matches of the largest region, the measure of Fig. 19 left (§6.2.2 counts "at
+    the best hypothesis; with ``recognition.verify``, eq. 6 of the verified object); contact;
+    cloud_size; part_top5: a correct part (one of the true object's) is among the top five
+    matches of the largest region (with ``verify``, ranked in the context of the recognised
+    object: :func:`~tactile_jax.estimation.part_recognition.rank_in_context`), the measure of Fig. 19 left (§6.2.2 counts "at
     least one correct part ranked in the top five", pose unchecked); part_top5_placed: the same,
     with that part also placed within CheckPartPlacement's thresholds of its true pose (ours,
     stricter); explored: the largest share of a true part covered by that region (Fig. 19
@@ -364,9 +366,17 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
                   & (p_g >= 0) & use_f)
         R_j, t_j = jnp.where(finish, R_f, R_j), jnp.where(finish, t_f, t_j)
         st = command_jump(st, jump, R_j, t_j, sp.s_obj_max)
-        # Fig. 19 metrics on the largest region (slot 0)
+        # Fig. 19 metrics on the largest region (slot 0); with the verification, its parts ranked in
+        # the context of the recognised object
+        top_p0, top_T0 = pi.top_parts[0], pi.top_T_world_part[0]
+        if object_db is not None:
+            c_p, c_T = rank_in_context(jax.random.fold_in(k, 5), top_p0, top_T0, pi.obj, pi.T_world_obj,
+                                       cloud.points, pi.region_mask[0], pdb, part_db.part_object,
+                                       part_db.T_obj_part, rp)
+            top_p0 = jnp.where(rp.verify & pi.region_valid[0], c_p, top_p0)
+            top_T0 = jnp.where(rp.verify & pi.region_valid[0], c_T, top_T0)
         top5, top5_placed, explored = part_recognition_metrics(
-            obj, T_world_obj, pi.top_parts[0], pi.top_T_world_part[0], pi.region_valid[0], pi.region_mask[0],
+            obj, T_world_obj, top_p0, top_T0, pi.region_valid[0], pi.region_mask[0],
             cloud.points, part_db.part_object, part_db.T_obj_part, pdb.coarse_points, pdb.coarse_mask, rp.fitting)
         out_ = (pi.obj, pi.T_world_obj, pi.weight, info.contact, cloud.mask.sum(), top5, top5_placed,
                 explored, jnp.sum(pi.region_valid)) + diag

@@ -311,3 +311,37 @@ def verify_objects(key: jax.Array, memory: ObjectMemory, cand_obj: jax.Array, ca
     ok = jnp.isfinite(s_o[best])
     return (ObjectMemory(T_o, seen), jnp.where(ok, best, -1).astype(jnp.int32),
             jnp.where(ok, T_o[best], jnp.eye(4)), s_o[best])
+
+
+def rank_in_context(key: jax.Array, top_parts: jax.Array, top_T_world_part: jax.Array, obj: jax.Array,
+                    T_world_obj: jax.Array, contacts: jax.Array, region_mask: jax.Array, part_db,
+                    part_object: jax.Array, T_obj_part: jax.Array, params: PartRecognitionParams):
+    """One region's part ranking in the context of the recognised object (with ``verify``).
+
+    The region's own ranking (top_parts (k,), top_T_world_part (k, 4, 4), by eq. 6 on the region
+    alone) cannot tell apart parts that fit it equally (a straight edge fits many objects' edges).
+    The recognised object ``obj`` at ``T_world_obj`` (:func:`verify_objects`) places each of its
+    parts; those on which the region's contacts lie (eq. 6 of ``eval_contacts`` of them against
+    the part at that placement at least ``fitting.quality_index``, the part match evaluation's
+    quality test) come first, best fit first, then the region's own ranking. With no such part
+    (or no object) the ranking is the region's. Returns (parts (k,), poses (k, 4, 4))."""
+    P = part_object.shape[0]
+    k = top_parts.shape[0]
+    pc, mc = random_valid_subset(key, contacts, region_mask, params.bricppf.eval_contacts)
+    T_wp = jnp.einsum("ij,pjk->pik", T_world_obj, T_obj_part)
+    s = jax.vmap(lambda p, T: log_contact_likelihood(part_db.field, p, T, pc, mc, params.bricppf.d_outlier))(
+        jnp.arange(P), T_wp)
+    mine = (part_object == obj) & (obj >= 0) & jnp.any(mc) & (s >= params.fitting.quality_index)
+    # rank keys: the object's fitting parts in (1, 2], then the region's ranking in (−1, 0]
+    slot = jnp.where(top_parts >= 0, top_parts, P)
+    reg = jnp.full(P, -jnp.inf).at[slot].max(-jnp.arange(k) / k, mode="drop")
+    T_reg = jnp.tile(jnp.eye(4), (P, 1, 1)).at[slot].set(top_T_world_part, mode="drop")
+    key_ = jnp.maximum(jnp.where(mine, 2.0 + s, -jnp.inf), reg)
+    top, j = jax.lax.top_k(key_, min(k, P))
+    ok = jnp.isfinite(top)
+    parts = jnp.where(ok, j, -1).astype(jnp.int32)
+    T = jnp.where(mine[j][:, None, None], T_wp[j], T_reg[j])
+    if k > P:
+        parts = jnp.concatenate([parts, jnp.full(k - P, -1, jnp.int32)])
+        T = jnp.concatenate([T, jnp.tile(jnp.eye(4), (k - P, 1, 1))])
+    return parts, T

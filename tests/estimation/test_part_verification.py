@@ -140,3 +140,37 @@ def test_free_inside_term_counts_free_points_deep_inside_against_trimesh(db45):
     got = float(f(jnp.asarray(free, jnp.float32), jnp.asarray(mask)))
     want = -lam * np.sum(mask & (depth > margin))
     assert got == pytest.approx(want, abs=0.5 * lam), (got, want)
+
+
+def test_rank_in_context_puts_the_recognised_objects_fitting_part_first(db45):
+    """db45's 45 entries stand in for parts of three objects (part p of object p mod 3). The
+    region's contacts lie on part a at the recognised object's placement of it: a comes first,
+    the region's own ranking follows (a not repeated); the object's other parts, placed elsewhere,
+    do not fit and stay out; a wrong recognised object leaves the region's ranking as it was."""
+    from tactile_jax.estimation.part_recognition import rank_in_context
+    rng = np.random.default_rng(6)
+    P = db45.n_objects
+    part_object = np.arange(P) % 3
+    T_obj_part = np.stack([_pose(rng.normal(size=3), rng.normal(size=3) * 0.2) for _ in range(P)])
+    a = db45.names.index("cuboid")
+    T_world_obj = _pose([0.1, 0.4, -0.3], [0.0, 0.05, 0.02])
+    fine = np.asarray(db45.fine_points[a])[np.asarray(db45.fine_mask[a])]
+    T_wp = T_world_obj @ T_obj_part[a]
+    contacts = np.zeros((300, 3))
+    contacts[:250] = fine[rng.choice(len(fine), 250, replace=False)] @ T_wp[:3, :3].T + T_wp[:3, 3]
+    mask = np.arange(300) < 250
+    top = np.array([7, a, 11, -1, -1], np.int32)
+    top_T = np.stack([_pose(rng.normal(size=3), rng.normal(size=3)) for _ in range(5)])
+    f = jax.jit(lambda o: rank_in_context(jax.random.key(0), jnp.asarray(top), jnp.asarray(top_T, jnp.float32), o,
+                                          jnp.asarray(T_world_obj, jnp.float32), jnp.asarray(contacts, jnp.float32),
+                                          jnp.asarray(mask), db45, jnp.asarray(part_object),
+                                          jnp.asarray(T_obj_part, jnp.float32), PARAMS))
+    parts, T = f(jnp.int32(part_object[a]))
+    np.testing.assert_array_equal(np.asarray(parts), [a, 7, 11, -1, -1])
+    np.testing.assert_allclose(np.asarray(T[0]), T_wp, atol=1e-5)           # at the object's placement
+    np.testing.assert_allclose(np.asarray(T[1:3]), top_T[[0, 2]], atol=1e-6)
+    wrong, T_w = f(jnp.int32((part_object[a] + 1) % 3))
+    np.testing.assert_array_equal(np.asarray(wrong), [7, a, 11, -1, -1])
+    np.testing.assert_allclose(np.asarray(T_w[:3]), top_T[:3], atol=1e-6)
+    none, _ = f(jnp.int32(-1))
+    np.testing.assert_array_equal(np.asarray(none), [7, a, 11, -1, -1])
