@@ -119,8 +119,8 @@ def test_a_variant_of_the_groups_estimator_takes_the_command_lines_overrides():
     ransac, = [v.run for v in exp.variants if v.run.estimator == "batch_ransac"]
     assert ransac.bricppf.ransac.triplet_batch == 10
     f20 = tj.experiment_from_config(composed("experiment=fig20", "estimator.fitting.k_tries=7"))
-    assert [v.run.recognition.fitting.k_tries for v in f20.variants] == [7, 7, 7]
-    assert [v.run.recognition.verify for v in f20.variants] == [False, True, True]
+    assert [v.run.recognition.fitting.k_tries for v in f20.variants] == [7, 7]
+    assert [v.run.recognition.verify for v in f20.variants] == [False, True]
 
 
 def test_estimator_group_carries_the_paper_defaults():

@@ -25,12 +25,13 @@ def test_fig20_composes_as_fig19_does():
     f19, f20 = (tj.experiment_from_config(composed(f"experiment={f}", "scale=small")) for f in ("fig19", "fig20"))
     assert f20.objects == ("pitcher", "teapot", "martini_glass") and f20.by_parts and f20.db == "edges20"
     assert (f20.profile, f20.parts_scan, f20.variants[0]) == (f19.profile, f19.parts_scan, f19.variants[0])
-    # Fig. 20's other variants (whole-object verification, with and without free space) differ
-    # from the paper's only in traced values: the program that Fig. 19's run compiles serves them
-    assert [v.label for v in f20.variants] == ["parts", "parts + verification", "parts + verification + free space"]
-    assert [(v.run.recognition.verify, v.run.recognition.free_lam) for v in f20.variants] == [
-        (False, 0.0), (True, 0.0), (True, 0.02)]
-    assert {tj.static_part(v.run) for v in f20.variants} == {tj.static_part(f19.variants[0].run)}
+    # Fig. 20's other variant (whole-object verification) differs from the paper's only in traced
+    # values, and so does the verification's free-space term: the program that Fig. 19's run
+    # compiles serves them
+    assert [v.label for v in f20.variants] == ["parts", "parts + verification"]
+    assert [(v.run.recognition.verify, v.run.recognition.free_lam) for v in f20.variants] == [(False, 0.0), (True, 0.0)]
+    free = tj.experiment_from_config(composed("experiment=fig20", "scale=small", "estimator.free_lam=0.02"))
+    assert {tj.static_part(v.run) for v in f20.variants + free.variants} == {tj.static_part(f19.variants[0].run)}
 
 
 @pytest.mark.slow

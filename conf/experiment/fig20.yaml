@@ -17,6 +17,5 @@ experiment:
   variants:               # the paper's answer (eq. 11) and ours (the whole object's fit decides), same runs
     - {label: parts, estimator: {name: parts}}
     - {label: "parts + verification", estimator: {name: parts, verify: true}}
-    - {label: "parts + verification + free space", estimator: {name: parts, verify: true, free_lam: 0.02}}
   paper:
     - "80-100 % recognition in 15-20 exploration steps; pose error below 1 cm."
