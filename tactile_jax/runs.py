@@ -272,8 +272,8 @@ class PartsRunResult(NamedTuple):
     part_top5_placed: jax.Array
     explored: jax.Array
     n_regions: jax.Array
-    true_score: jax.Array = None
-    answer_score: jax.Array = None
+    true_score: jax.Array
+    answer_score: jax.Array
 
 
 def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T_world_obj: jax.Array,
@@ -330,13 +330,12 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
             # the whole object's fit decides between the poses the parts propose (its own key:
             # the paper's draws stay as they were)
             c_obj, c_T = object_candidates(pi, part_db.part_object, part_db.T_obj_part, n_obj)
-            memory, v_obj, v_T, v_s = verify_objects(jax.random.fold_in(k, 3), memory, c_obj, c_T,
-                                                     cloud.points, cloud.mask, object_db, rp, free, free_mask)
+            pc, mc = random_valid_subset(jax.random.fold_in(k, 3), cloud.points, cloud.mask, rp.bricppf.eval_contacts)
+            memory, v_obj, v_T, v_s = verify_objects(memory, c_obj, c_T, pc, mc, object_db, rp, free, free_mask)
             v = rp.verify
             pi = pi._replace(obj=jnp.where(v, v_obj, pi.obj), T_world_obj=jnp.where(v, v_T, pi.T_world_obj),
                              weight=jnp.where(v, v_s, pi.weight))
             # the diagnosis: truth and answer under the verification's weight, on its contacts
-            pc, mc = random_valid_subset(jax.random.fold_in(k, 3), cloud.points, cloud.mask, rp.bricppf.eval_contacts)
             T_t, _ = polish(object_db, rp.bricppf, obj, T_world_obj, pc, mc, None)
             T_t = jnp.where(jnp.all(jnp.isfinite(T_t)), T_t, T_world_obj)
             s_ta = jax.vmap(lambda o, T_: object_score(object_db, rp, o, T_, pc, mc, free, free_mask))(

@@ -276,23 +276,23 @@ def object_score(object_db, params: PartRecognitionParams, obj: jax.Array, T_wor
     return s
 
 
-def verify_objects(key: jax.Array, memory: ObjectMemory, cand_obj: jax.Array, cand_T: jax.Array,
-                   contacts: jax.Array, contact_mask: jax.Array, object_db, params: PartRecognitionParams,
-                   free: jax.Array | None = None, free_mask: jax.Array | None = None):
+def verify_objects(memory: ObjectMemory, cand_obj: jax.Array, cand_T: jax.Array, pc: jax.Array, mc: jax.Array,
+                   object_db, params: PartRecognitionParams, free: jax.Array | None = None,
+                   free_mask: jax.Array | None = None):
     """Whole-object verification (module docstring) of one run's step.
 
     memory: the verified poses so far (O objects); cand_obj (C,), cand_T (C, 4, 4): this step's
-    proposals (:func:`object_candidates`); contacts (M, 3) world, contact_mask (M,): every contact
-    of the run; object_db: the whole objects' database. Each proposal and each remembered pose is
-    polished by ICP (the per-particle ICP of BRICPPF, ``params.bricppf``) on ``eval_contacts``
-    random contacts and scored by eq. 6 on them, plus, with ``free`` (F, 3) world and
+    proposals (:func:`object_candidates`); pc (E, 3) world, mc (E,): the evaluation contacts
+    (``bricppf.eval_contacts`` random ones of the run's cloud, which the caller draws once and
+    also scores its diagnosis on); object_db: the whole objects' database. Each proposal and each
+    remembered pose is polished by ICP (the per-particle ICP of BRICPPF, ``params.bricppf``) on
+    them and scored by eq. 6 on them, plus, with ``free`` (F, 3) world and
     ``free_mask`` (F,) (the presses' swept free space), ``params.free_lam`` per free point deep
     inside it; every object keeps its best. Returns
     (memory, obj (), T_world_obj (4, 4), score ()); obj is −1 while nothing was proposed.
     """
     O = memory.seen.shape[0]
     bp = params.bricppf
-    pc, mc = random_valid_subset(key, contacts, contact_mask, bp.eval_contacts)
     objs = jnp.concatenate([jnp.where(memory.seen, jnp.arange(O, dtype=jnp.int32), -1), cand_obj])
     Ts = jnp.concatenate([memory.T_world_obj, cand_T])
 

@@ -227,7 +227,8 @@ def _summary_md(summary: dict, exp: dict) -> str:
     if diag:
         lines += ["", "Why runs miss (tactile_jax.estimation.diagnosis): the share of runs whose answer is "
                   "wrong although the true object at its true pose, polished by ICP, scores higher under "
-                  "eq. 6 × eq. 10 (recognition by parts: the verification's weight, `object_score`) (a **search** failure: never proposed, or lost in resampling) / wrong "
+                  "eq. 6 × eq. 10 (for recognition by parts, the verification's weight, `object_score`; "
+                  "a **search** failure: never proposed, or lost in resampling) / wrong "
                   "because the answer scores at least as high (a **model** failure: the data fit it as well).", "",
                   "| variant | object | " + " | ".join(f"step {s}" for s in steps) + " |",
                   "|---|---|" + "---:|" * len(steps)]

@@ -98,9 +98,9 @@ class PadPress(NamedTuple):
     t: jax.Array
     contact: jax.Array
     compression: jax.Array
-    back: jax.Array = None
-    ahead: jax.Array = None
-    clear: jax.Array = None
+    back: jax.Array
+    ahead: jax.Array
+    clear: jax.Array
 
 
 def _sensels(pad: PadSpec) -> jax.Array:
@@ -257,8 +257,8 @@ class FollowInfo(NamedTuple):
     contact_mask: jax.Array
     direction: jax.Array
     regained: jax.Array
-    free: jax.Array = None
-    free_mask: jax.Array = None
+    free: jax.Array
+    free_mask: jax.Array
 
 
 def init_follow(R_world_pad: jax.Array, t_world_pad: jax.Array, params: FollowParams) -> EdgeState:

@@ -49,10 +49,12 @@ def _scene(db45, seed=0):
 
 def test_verification_picks_the_object_whose_surface_holds_every_contact(db45):
     a, b, T_true, contacts, mask, cand_obj, cand_T = _scene(db45)
-    f = jax.jit(lambda k, mem, co, cT, c, m: verify_objects(k, mem, co, cT, c, m, db45, PARAMS))
+    # the 300 contacts fit in eval_contacts (512): the evaluation contacts are all of them
+    assert mask.sum() <= PARAMS.bricppf.eval_contacts
+    f = jax.jit(lambda mem, co, cT, c, m: verify_objects(mem, co, cT, c, m, db45, PARAMS))
     args = (jnp.asarray(cand_obj), jnp.asarray(cand_T, jnp.float32), jnp.asarray(contacts, jnp.float32),
             jnp.asarray(mask))
-    mem, obj, T, score = f(jax.random.key(0), init_object_memory(db45.n_objects), *args)
+    mem, obj, T, score = f(init_object_memory(db45.n_objects), *args)
     assert int(obj) == a
     T = np.asarray(T, float)
     D = np.linalg.inv(T_true) @ T
@@ -65,11 +67,11 @@ def test_verification_picks_the_object_whose_surface_holds_every_contact(db45):
     assert seen[a] and seen[b] and seen.sum() == 2
     # b's remembered pose scores below a's, and the memory answers alone when nothing new comes
     none = (jnp.full(3, -1, jnp.int32),) + args[1:]
-    mem2, obj2, T2, score2 = f(jax.random.key(1), mem, *none)
+    mem2, obj2, T2, score2 = f(mem, *none)
     assert int(obj2) == a and np.asarray(mem2.seen).sum() == 2
     np.testing.assert_allclose(np.asarray(T2), T, atol=5e-4)
     # with nothing proposed and nothing remembered: no answer
-    _, obj3, T3, score3 = f(jax.random.key(2), init_object_memory(db45.n_objects), *none)
+    _, obj3, T3, score3 = f(init_object_memory(db45.n_objects), *none)
     assert int(obj3) == -1 and not np.isfinite(float(score3))
     np.testing.assert_array_equal(np.asarray(T3), np.eye(4))
 
@@ -78,12 +80,11 @@ def test_verification_vmap_equals_single_calls(db45):
     scenes = [_scene(db45, s) for s in range(3)]
     stack = lambda i: jnp.asarray(np.stack([s[i] for s in scenes]))
     co, cT, c, m = stack(5), stack(6).astype(jnp.float32), stack(3).astype(jnp.float32), stack(4)
-    keys = jax.random.split(jax.random.key(3), 3)
     mem0 = init_object_memory(db45.n_objects)
-    f = lambda k, co_, cT_, c_, m_: verify_objects(k, mem0, co_, cT_, c_, m_, db45, PARAMS)
-    batched = jax.jit(jax.vmap(f))(keys, co, cT, c, m)
+    f = lambda co_, cT_, c_, m_: verify_objects(mem0, co_, cT_, c_, m_, db45, PARAMS)
+    batched = jax.jit(jax.vmap(f))(co, cT, c, m)
     for i in range(3):
-        single = jax.jit(f)(keys[i], co[i], cT[i], c[i], m[i])
+        single = jax.jit(f)(co[i], cT[i], c[i], m[i])
         for x, y in zip(jax.tree.leaves(single), jax.tree.leaves(batched)):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y)[i], atol=1e-5)
 
