@@ -1,6 +1,7 @@
 """The part database (§5.2): scanned by edge following with cone jumps, parts around edges."""
 
 import dataclasses
+import types
 
 import numpy as np
 import pytest
@@ -236,6 +237,21 @@ def test_parts_run_is_finite_and_vmap_equals_single_runs(db45, true45, part_db):
     np.testing.assert_array_equal(np.asarray(rb.obj[1]), np.asarray(r1.obj))
     np.testing.assert_array_equal(np.asarray(rb.part_top5[1]), np.asarray(r1.part_top5))
     np.testing.assert_allclose(np.asarray(rb.explored[1]), np.asarray(r1.explored), atol=1e-6)
+
+
+def test_parts_run_refuses_verification_without_the_objects_database(db45, true45, part_db):
+    """Before any work: ``recognition.verify`` needs the whole objects' database, and one of
+    another object count than the simulator's is refused, naming both counts."""
+    rec = dataclasses.replace(SMALL_REC, verify=True)
+    cfg = tj.PartsRunConfig(n_steps=1, scan=PARAMS, recognition=rec)
+    o, T = jnp.int32(db45.index("l_bracket")), jnp.eye(4)
+    with pytest.raises(ValueError, match=r"recognition\.verify needs the whole objects' database"):
+        tj.simulate_parts_run(jax.random.key(0), part_db, true45, tj.GROUND, o, T, cfg)
+    # the count is checked before anything of the database is read: a stand-in of one object fewer
+    fewer = types.SimpleNamespace(n_objects=db45.n_objects - 1)
+    with pytest.raises(ValueError, match=rf"object_db has {db45.n_objects - 1} objects, the simulator's geometry "
+                                         rf"{db45.n_objects}"):
+        tj.simulate_parts_run(jax.random.key(0), part_db, true45, tj.GROUND, o, T, cfg, object_db=fewer)
 
 
 def _eq6_numpy(part_fine: np.ndarray, T_world_part: np.ndarray, pts: np.ndarray, d_outlier: float) -> float:
