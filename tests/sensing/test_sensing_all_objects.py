@@ -76,8 +76,11 @@ def test_free_space_never_inside_an_object(db45, true45):
         fused, _ = jax.lax.scan(step, fused, jax.random.split(key, 3))
         return free_space_cloud(fused.occ, fused.cloud), fused.occ
 
-    (free, mask), occ = jax.jit(jax.vmap(run))(jax.random.split(jax.random.key(5), db45.n_objects),
-                                               jnp.arange(db45.n_objects))
+    # nine objects at a time (lax.map's batch_size: the same vmapped kernel, scanned over five
+    # batches): all 45 at once held 12.4 GB, which with the other worker's tests exhausted CI's 24 GiB
+    (free, mask), occ = jax.jit(lambda keys, objs: jax.lax.map(
+        lambda a: run(*a), (keys, objs), batch_size=9))(
+        jax.random.split(jax.random.key(5), db45.n_objects), jnp.arange(db45.n_objects))
     state, origin, res = np.asarray(occ.state), np.asarray(occ.origin), np.asarray(occ.res)
     clear = np.asarray(occ.clear)
     sample = np.random.default_rng(0)
@@ -121,7 +124,9 @@ def test_pad_first_grasps_make_contact_on_all_objects(db45, true45):
     n = 2 * db45.n_objects
     objs = jnp.arange(n) % db45.n_objects
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(3), i))(jnp.arange(n))
-    f = jax.jit(jax.vmap(grasp, in_axes=(0, 0, None)))
+    # 18 grasps at a time (lax.map's batch_size, the same vmapped kernel scanned over five
+    # batches): all 90 at once held 11.9 GB, too much beside the other CI worker's tests
+    f = jax.jit(lambda keys, objs, prof: jax.lax.map(lambda a: grasp(*a, prof), (keys, objs), batch_size=18))
     # the profiles as traced leaves of one dtype each (tj.traced): one compiled program serves both
     hit, per_pad, tries, *_ = map(np.asarray, f(keys, objs, tj.traced(UNDERWATER)))
     print(f"\nunderwater pad-first contact rate: {hit.mean():.3f}, mean tries {tries.mean():.2f}")
