@@ -9,6 +9,7 @@ params:
   normal_radius: 0.007    # PCA normal radius (m), paper §6.1.4
   feature_radius: 0.010   # FPFH radius (m), paper §6.1.4
   field_resolution: 64    # distance-field nodes per axis
+  wind_resolution: 32     # winding-number nodes per axis (the inside test of free space)
 parts:                    # the part database (§5.2), built from these objects by edge following
   n_steps: 300            # scan steps per object ("a few hundred iterations")
   surface_radius: 0.012   # surface points this close to an edge belong to its part (m)

@@ -16,3 +16,4 @@ params:
   normal_radius: 0.007
   feature_radius: 0.010
   field_resolution: 64
+  wind_resolution: 32

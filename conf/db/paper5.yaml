@@ -9,3 +9,4 @@ params:
   normal_radius: 0.007    # PCA normal radius (m), paper §6.1.4
   feature_radius: 0.010   # FPFH radius (m), paper §6.1.4
   field_resolution: 64    # distance-field nodes per axis
+  wind_resolution: 32     # winding-number nodes per axis (the inside test of free space)

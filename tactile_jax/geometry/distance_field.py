@@ -22,8 +22,10 @@ Lookups, for one point in the object frame (vmap for many):
   below; measured within 0.65 far cells (8 mm) of the truth up to ``d_outlier``.
   Beyond the far grid (more than 22 cm from the object): the lower bound below, which then is
   itself above ``d_outlier``, so eq. 5 saturates correctly.
-* :func:`field_inside` — whether a point lies inside the object, from the outward normals of
-  the fine-cloud points stored at the near-grid node nearest it (a vote of its K closest).
+* :func:`field_inside` — whether a point lies inside the object: the outward normals of the
+  fine-cloud points stored at the near-grid node nearest it (a vote of its K closest) *and* the
+  generalized winding number of the oriented cloud (the database's coarse cloud), tabulated at
+  build time on a coarser grid over the near grid's box (``wind``, default 32³).
 * :func:`field_nearest` — the accurate path (ICP correspondences, evaluation): the closest of
   the 6 × 8 candidate points stored at the 8 nodes around the query, i.e. a real cloud point and
   an upper bound of the distance; measured within 0.25 h of cKDTree over the 45 built-in
@@ -49,6 +51,11 @@ from .vec import sq_distances
 
 
 K_CLOSEST = 6
+# a point's share of the surface for the winding number: π r² / k over its k nearest neighbours
+WIND_AREA_K = 8
+# the winding number's kernel 1/r³ is cut off below this distance (m): nearer a node than this,
+# the sum is dominated by one point, and the vote decides there anyway (field_inside)
+_WIND_R_MIN = 5e-4
 
 
 class DistanceField(NamedTuple):
@@ -62,6 +69,11 @@ class DistanceField(NamedTuple):
       the high side of each axis, metres (at least the requested margin: the grid is a cube).
     far_dist: (Gf, Gf, Gf) float32 distance at the far-grid nodes.
     far_origin: (3,); far_cell: (); far_margin: (2, 3) — as above, for the far grid.
+    wind: (Gw, Gw, Gw) float32 generalized winding number of an oriented sample of the surface
+      (the database's coarse cloud) at Gw³ nodes
+      spanning the near grid's box (its spacing is cell · (G − 1) / (Gw − 1)); 1 inside a closed
+      surface, 0 outside (:func:`winding_numbers`). A field built without normals (an open part
+      patch, which encloses nothing) has ones at 2³ nodes: its inside test is the vote alone.
     """
 
     dist: jax.Array
@@ -73,6 +85,7 @@ class DistanceField(NamedTuple):
     far_origin: jax.Array
     far_cell: jax.Array
     far_margin: jax.Array
+    wind: jax.Array
 
 
 def _grid(lo, hi, resolution, margin):
@@ -86,20 +99,89 @@ def _grid(lo, hi, resolution, margin):
     return nodes, origin.astype(np.float32), np.float32(h), m.astype(np.float32)
 
 
+def point_areas(cloud: np.ndarray, k: int = WIND_AREA_K) -> np.ndarray:
+    """Each point's share of the sampled surface, (N,): π r_k² / k with r_k the distance to its
+    k-th nearest neighbour (k points on a disc of radius r_k of a uniformly sampled surface)."""
+    cloud = np.asarray(cloud, np.float64)
+    k = min(k, len(cloud) - 1)
+    if k < 1:
+        return np.full(len(cloud), np.pi * 1e-6)        # one point: a 1 mm disc, it encloses nothing
+    r = cKDTree(cloud).query(cloud, k=k + 1, workers=-1)[0][:, -1]
+    return np.pi * r * r / k
+
+
+@jax.jit
+def _winding_block(q: jax.Array, points: jax.Array, area_normals: jax.Array) -> jax.Array:
+    """w(q) = Σ_i a_i n_i · (p_i − q) / (4π |p_i − q|³) of a block of queries q (M, 3), (M,).
+
+    Per coordinate, not over a trailing axis of 3 (geometry.vec: it vectorises; 670 M pairs/s
+    on the 2-core CPU, 30× the per-query form)."""
+    d = [points[None, :, i] - q[:, i, None] for i in range(3)]                # (M, N) each
+    r2 = jnp.maximum(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], _WIND_R_MIN ** 2)
+    num = d[0] * area_normals[None, :, 0] + d[1] * area_normals[None, :, 1] + d[2] * area_normals[None, :, 2]
+    return jnp.sum(num * jax.lax.rsqrt(r2) ** 3, 1) / (4.0 * jnp.pi)
+
+
+def winding_numbers(points: np.ndarray, normals: np.ndarray, queries: np.ndarray,
+                    areas: np.ndarray | None = None) -> np.ndarray:
+    """Generalized winding number of an oriented point cloud at ``queries`` (NumPy in and out):
+    the solid angle the sampled surface subtends at each query, over 4π, with each point a
+    dipole of its area along its outward normal (the surface integral of the double layer,
+    discretised by the points). About 1 inside a closed surface and 0 outside it, and, unlike a
+    local test, right in a cavity open to the outside (a glass's bowl: the bowl's inner and
+    outer walls cancel) and deep inside thin parts. Where the scan never saw a surface (the
+    inside of a bent pipe) it cannot tell the cavity from solid.
+
+    Args:
+      points, normals: (N, 3) the cloud and its unit outward normals.
+      queries: (M, 3).
+      areas: (N,) each point's share of the surface; default :func:`point_areas`.
+    """
+    points = np.asarray(points, np.float64)
+    a = point_areas(points) if areas is None else np.asarray(areas, np.float64)
+    # padded to a multiple of 4,096 points (zero area: no contribution): one program per size
+    # bucket, not one per object
+    n = len(points)
+    cap = -(-n // 4096) * 4096
+    pts = np.zeros((cap, 3), np.float32)
+    an = np.zeros((cap, 3), np.float32)
+    pts[:n] = points
+    an[:n] = np.asarray(normals, np.float64) * a[:, None]
+    q = np.asarray(queries, np.float32).reshape(-1, 3)
+    m = len(q)
+    q = np.pad(q, ((0, -m % 1024), (0, 0)))
+    pts, an = jnp.asarray(pts), jnp.asarray(an)
+    # blocks of 1,024 queries: one program per point bucket, and (M, N) temporaries of ≤ 100 MB
+    w = [np.asarray(_winding_block(jnp.asarray(q[s:s + 1024]), pts, an)) for s in range(0, len(q), 1024)]
+    return np.concatenate(w)[:m].astype(np.float64)
+
+
 def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float = 0.02,
-                         far_resolution: int = 48, far_margin: float = 0.22) -> DistanceField:
+                         far_resolution: int = 48, far_margin: float = 0.22,
+                         wind_cloud: tuple[np.ndarray, np.ndarray] | None = None,
+                         wind_resolution: int = 32) -> DistanceField:
     """Exact node distances with a cKDTree (NumPy in, NumPy arrays out).
 
     Args:
       cloud: (N, 3) fine surface cloud in the object frame.
       resolution, margin: near-grid nodes per axis and reach beyond the cloud's box (metres).
       far_resolution, far_margin: the same for the far grid.
+      wind_cloud: ``(points, normals)``, an oriented sample of the same surface (the fine cloud,
+        or a sparser one: the database passes its coarse cloud, 4.5 mm, for a third of the
+        cost, as the table is read no nearer the surface than a wind cell), for the
+        winding-number table ``wind`` (:func:`winding_numbers`) at ``wind_resolution``³ nodes
+        over the near grid's box. Without it ``wind`` is ones (2³) and :func:`field_inside` is
+        the normals' vote alone.
     """
     cloud = np.asarray(cloud, np.float64)
     if len(cloud) == 0:
         raise ValueError("cannot build a distance field of an empty cloud")
-    if resolution < 2 or far_resolution < 2:
+    if resolution < 2 or far_resolution < 2 or wind_resolution < 2:
         raise ValueError("grid resolutions must be at least 2 nodes per axis")
+    if wind_cloud is not None and (np.ndim(wind_cloud[0]) != 2 or np.shape(wind_cloud[0])[1:] != (3,)
+                                   or np.shape(wind_cloud[1]) != np.shape(wind_cloud[0]) or not len(wind_cloud[0])):
+        raise ValueError("wind_cloud: expected (points, normals), both (N, 3) with N ≥ 1, got shapes "
+                         f"{np.shape(wind_cloud[0])} and {np.shape(wind_cloud[1])}")
     tree = cKDTree(cloud)
     lo, hi = cloud.min(0), cloud.max(0)
     k = min(K_CLOSEST, len(cloud))
@@ -112,9 +194,15 @@ def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float 
     fnodes, forigin, fh, fm = _grid(lo, hi, far_resolution, far_margin)
     fdist = tree.query(fnodes, workers=-1)[0]
     idx_dtype = np.uint16 if len(cloud) < np.iinfo(np.uint16).max else np.int32
+    if wind_cloud is None:
+        wind = np.ones((2, 2, 2), np.float32)
+    else:
+        ax = origin + float(h) * (resolution - 1) * np.linspace(0.0, 1.0, wind_resolution)[:, None]
+        wnodes = np.stack(np.meshgrid(ax[:, 0], ax[:, 1], ax[:, 2], indexing="ij"), -1).reshape(-1, 3)
+        wind = winding_numbers(*wind_cloud, wnodes).reshape((wind_resolution,) * 3).astype(np.float32)
     return DistanceField(dist[:, 0].reshape(shape).astype(np.float32),
                          idx.reshape(shape + (K_CLOSEST,)).astype(idx_dtype), origin, h, m,
-                         fdist.reshape((far_resolution,) * 3).astype(np.float32), forigin, fh, fm)
+                         fdist.reshape((far_resolution,) * 3).astype(np.float32), forigin, fh, fm, wind)
 
 
 def _safe_sqrt(x: jax.Array) -> jax.Array:
@@ -248,14 +336,24 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
 
 def field_inside(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: jax.Array,
                  obj: jax.Array | int | None = None) -> jax.Array:
-    """Whether one point p (3,, object frame) lies inside the object, (): a majority of the K
-    fine-cloud points stored at the near-grid node nearest p has p behind its outward normal,
-    (p − q)·n < 0. Outside the near grid (beyond the cloud's box and margin) it is outside.
+    """Whether one point p (3,, object frame) lies inside the object, (): both tests agree,
 
-    A vote, not one point: at an edge or a thin wall the nearest point's normal alone may face
-    away. Reliable from about a grid cell h off the surface (tested against trimesh's
-    inside test on the built-in objects); nearer, eq. 9 charges a point about as much whichever
-    side it is on.
+    * the **vote**: a majority of the K fine-cloud points stored at the near-grid node nearest p
+      has p behind its outward normal, (p − q)·n < 0 (a vote, not one point: at an edge or a thin
+      wall the nearest point's normal alone may face away). Local, so wrong in a cavity that
+      is open to the outside: in a glass's bowl, 1 cm and more above its bottom, it says inside;
+    * the **winding number** of the oriented cloud (``field.wind``, trilinear), above ½.
+      Global, so right in such a cavity, but smooth: within about a wind cell of the surface
+      the vote is the sharper of the two.
+
+    Outside the near grid (beyond the cloud's box and margin) p is outside. Measured over the 45
+    built-in objects (4,000 uniform points each in the near box, those ≥ 5 mm from the surface,
+    trimesh's inside test as the truth): the vote alone calls 279 outside points inside
+    (martini glass 115, pipe elbow 59, star prism 42, pitcher 28), both tests 84 (pipe elbow 59,
+    pitcher 25: cavities the scanner never saw into, which no test of the scan can tell) and
+    2 inside points outside; a wrong "inside" is the costly error (eq. 9/10 then charge the
+    true pose for free space). Nearer the surface than about a cell h, eq. 9 charges a point
+    about as much whichever side it is on.
 
     Args:
       cloud, normals: (N, 3) the fine cloud the field was built from and its outward normals,
@@ -269,7 +367,10 @@ def field_inside(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: 
     q = cloud[cand] if obj is None else cloud[obj, cand]
     n = normals[cand] if obj is None else normals[obj, cand]
     behind = jnp.sum(((p - q) * n).sum(-1) < 0.0)
-    return in_grid & (2 * behind > cand.shape[0])
+    gw = field.wind.shape[-1]
+    uw = jnp.clip(u * ((gw - 1) / (g - 1)), 0.0, gw - 1.0)            # the wind grid spans the same box
+    wound = trilinear(field.wind, uw, obj) > 0.5
+    return in_grid & (2 * behind > cand.shape[0]) & wound
 
 
 def select(fields: DistanceField, obj: jax.Array | int) -> DistanceField:

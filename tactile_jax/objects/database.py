@@ -52,7 +52,7 @@ from .meshio import LoadOptions, LoadReport, load_folder
 from ..config import from_dict
 from .scanner import ScannerConfig, check_positive_fields, scan_object
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2     # 2: the fields' winding-number table (field_wind)
 log = logging.getLogger(__name__)
 
 
@@ -65,6 +65,8 @@ class DatabaseParams:
     normal_k, feature_k: neighbourhood capacities for normals and features.
     field_resolution, field_margin: near distance-field grid (nodes per axis, reach).
     far_resolution, far_margin: far grid.
+    wind_resolution: nodes per axis of the fine cloud's winding-number table over the near
+      grid's box (the inside test of free space, geometry.field_inside).
     scanner: the laser scanner's settings.
     seed: the scanner's random seed (each object also folds in a hash of its name).
     """
@@ -79,6 +81,7 @@ class DatabaseParams:
     field_margin: float = 0.02
     far_resolution: int = 48
     far_margin: float = 0.22
+    wind_resolution: int = 32
     scanner: ScannerConfig = ScannerConfig()
     seed: int = 0
 
@@ -87,7 +90,7 @@ class DatabaseParams:
 
     def __post_init__(self):
         check_positive_fields(self, skip=("seed",))
-        for name in ("field_resolution", "far_resolution"):
+        for name in ("field_resolution", "far_resolution", "wind_resolution"):
             if getattr(self, name) < 8:
                 raise ValueError(f"{name}: a distance field needs at least 8 nodes per axis "
                                  f"(its cells would be wider than the objects' features), got {getattr(self, name)!r}")
@@ -244,7 +247,7 @@ def build_object(mesh: trimesh.Trimesh, params: DatabaseParams, rng: np.random.G
     coarse, coarse_n = voxel_filter(fine, params.coarse_res, fine_n)
     feats = compute_features(coarse, coarse_n, params.feature_radius, params.feature_k)
     fld = build_distance_field(fine, params.field_resolution, params.field_margin,
-                               params.far_resolution, params.far_margin)
+                               params.far_resolution, params.far_margin, (coarse, coarse_n), params.wind_resolution)
     return dict(fine=fine, fine_n=fine_n, coarse=coarse, coarse_n=coarse_n, feats=feats,
                 field=fld, n_scans=len(scan.positions))
 

@@ -112,12 +112,13 @@ def test_traced_object_id_compiles_once_and_vmap_matches_singles(db45, rng):
 
 
 def test_field_inside_against_trimesh_on_all_objects(db45, rng):
-    """field_inside (a vote of the normals stored at the nearest node) against trimesh's inside
-    test of the true meshes, for points more than a grid cell off the surface, in the box 3 cm
-    around each of the 45 objects: at least 99.5 % agree in all, and on the sphere, cuboid, nut and
-    mug every point does. Its known misses are points the laser scan did not see from the other
-    side (cavities, thin rims, apexes): they read inside. Jitted, vmapped over objects and points,
-    equal to single calls."""
+    """field_inside (the normals' vote at the nearest node and the winding-number table) against
+    trimesh's inside test of the true meshes, for points more than a grid cell off the surface,
+    in the box 3 cm around each of the 45 objects: at least 99.9 % agree in all, and every point
+    does on the solids (sphere, cuboid, nut, cone, star prism) and on the open cavities that the
+    vote alone reads as solid (martini glass, wine glass, cup, mug: the scan saw into them). Its
+    known misses are cavities the laser never saw into (the bent pipe's bore, the pitcher's
+    body): they read inside. Jitted, vmapped over objects and points, equal to single calls."""
     import trimesh
 
     from tactile_jax.geometry import field_inside
@@ -126,20 +127,52 @@ def test_field_inside_against_trimesh_on_all_objects(db45, rng):
     f = jax.jit(jax.vmap(lambda db, p, o: field_inside(db.field, db.fine_points, db.fine_normals, p, o),
                          in_axes=(None, 0, 0)))
     agree = total = 0
+    unseen = ("pipe_elbow", "pitcher")
     for o, name in enumerate(db45.names):
         mesh = make_object(name)
         lo, hi = mesh.bounds
         p = rng.uniform(lo - 0.03, hi + 0.03, (300, 3))
+        if name in ("martini_glass", "wine_glass", "cup"):      # and as many in the bowl's box
+            top = np.array([lo[0], lo[1], (lo[2] + hi[2]) / 2])
+            p = np.concatenate([p, np.random.default_rng(o).uniform(top, hi, (300, 3))])
         keep = np.abs(trimesh.proximity.signed_distance(mesh, p)) > float(db45.field.cell[o])
         got = np.asarray(f(db45, jnp.asarray(p, jnp.float32), jnp.full(len(p), o)))[keep]
         want = mesh.contains(p)[keep]
         agree += (got == want).sum()
         total += keep.sum()
         if name in ("sphere", "cuboid", "nut", "mug"):
-            assert want.any() and (~want).any()
+            assert want.any() and (~want).any(), name
+        if name not in unseen:
+            assert not (got & ~want).any(), (name, p[keep][got & ~want])     # nothing outside reads inside
+        if name in ("sphere", "cuboid", "nut", "cone_r4_h15", "star_prism", "mug", "martini_glass",
+                    "wine_glass", "cup"):
             np.testing.assert_array_equal(got, want, err_msg=name)
-    assert agree >= 0.995 * total, (agree, total)
+    assert agree >= 0.999 * total, (agree, total)
     o = db45.index("sphere")
     p = jnp.asarray([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]], jnp.float32)            # centre; far outside
     single = [bool(field_inside(db45.field, db45.fine_points, db45.fine_normals, q, o)) for q in p]
     assert single == [True, False] == np.asarray(f(db45, p, jnp.full(2, o))).tolist()
+
+
+def test_winding_numbers_against_a_numpy_sum_and_a_sphere():
+    """winding_numbers (JAX, blocks of 1,024 queries, padded points) equals the sum of its
+    definition in NumPy float64, Σ a n·(p − q) / (4π |p − q|³), to 1e-4; and for an oriented
+    sample of a sphere it is 1 ± 0.05 inside and 0 ± 0.05 outside, more than a point spacing off
+    the surface (float32, the default areas of point_areas)."""
+    from tactile_jax.geometry.distance_field import point_areas, winding_numbers
+
+    rng = np.random.default_rng(3)
+    n = rng.normal(size=(1500, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    pts = 0.05 * n
+    q = rng.uniform(-0.08, 0.08, (1100, 3))                # one full block of queries and a part
+    a = point_areas(pts)
+    assert abs(a.sum() / (4 * np.pi * 0.05 ** 2) - 1) < 0.15      # the shares add up to the area
+    d = pts[None] - q[:, None]
+    r = np.maximum(np.linalg.norm(d, axis=-1), 5e-4)
+    want = ((d * (n * a[:, None])[None]).sum(-1) / r ** 3).sum(1) / (4 * np.pi)
+    got = winding_numbers(pts, n, q)
+    np.testing.assert_allclose(got, want, atol=1e-4)
+    np.testing.assert_allclose(winding_numbers(pts, n, q, areas=a), got, atol=1e-6)
+    rq = np.linalg.norm(q, axis=1)
+    assert np.abs(got[rq < 0.04] - 1).max() < 0.05 and np.abs(got[rq > 0.06]).max() < 0.05
