@@ -47,11 +47,18 @@ def _scene(db45, seed=0):
     return a, b, T_true, contacts, mask, cand_obj, cand_T
 
 
-def test_verification_picks_the_object_whose_surface_holds_every_contact(db45):
+@pytest.fixture(scope="module")
+def verify(db45):
+    """verify_objects on db45, jitted once: the vmap test's single calls reuse the program of
+    the first test (same shapes)."""
+    return jax.jit(lambda mem, co, cT, c, m: verify_objects(mem, co, cT, c, m, db45, PARAMS))
+
+
+def test_verification_picks_the_object_whose_surface_holds_every_contact(db45, verify):
     a, b, T_true, contacts, mask, cand_obj, cand_T = _scene(db45)
     # the 300 contacts fit in eval_contacts (512): the evaluation contacts are all of them
     assert mask.sum() <= PARAMS.bricppf.eval_contacts
-    f = jax.jit(lambda mem, co, cT, c, m: verify_objects(mem, co, cT, c, m, db45, PARAMS))
+    f = verify
     args = (jnp.asarray(cand_obj), jnp.asarray(cand_T, jnp.float32), jnp.asarray(contacts, jnp.float32),
             jnp.asarray(mask))
     mem, obj, T, score = f(init_object_memory(db45.n_objects), *args)
@@ -76,15 +83,14 @@ def test_verification_picks_the_object_whose_surface_holds_every_contact(db45):
     np.testing.assert_array_equal(np.asarray(T3), np.eye(4))
 
 
-def test_verification_vmap_equals_single_calls(db45):
+def test_verification_vmap_equals_single_calls(db45, verify):
     scenes = [_scene(db45, s) for s in range(3)]
     stack = lambda i: jnp.asarray(np.stack([s[i] for s in scenes]))
     co, cT, c, m = stack(5), stack(6).astype(jnp.float32), stack(3).astype(jnp.float32), stack(4)
     mem0 = init_object_memory(db45.n_objects)
-    f = lambda co_, cT_, c_, m_: verify_objects(mem0, co_, cT_, c_, m_, db45, PARAMS)
-    batched = jax.jit(jax.vmap(f))(co, cT, c, m)
+    batched = jax.jit(jax.vmap(verify, in_axes=(None, 0, 0, 0, 0)))(mem0, co, cT, c, m)
     for i in range(3):
-        single = jax.jit(f)(co[i], cT[i], c[i], m[i])
+        single = verify(mem0, co[i], cT[i], c[i], m[i])
         for x, y in zip(jax.tree.leaves(single), jax.tree.leaves(batched)):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y)[i], atol=1e-5)
 
