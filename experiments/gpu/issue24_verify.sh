@@ -6,7 +6,9 @@
 #    edges20 part database (300 steps per object): the scan and the compile alone took 200 s on an
 #    H100 on 2026-12-23, so give at least 320 s.
 # 2. Optionally (T_20 > 0) Fig. 20 with the verification's free space (estimator.free_lam; off by
-#    default since field_inside fails in open cavities: edges_parts.md), T_20 seconds.
+#    default: with the normals' vote alone field_inside failed in open cavities; with the winding
+#    number of 2026-12-24 the medium CPU run no longer lost the martini glass, edges_parts.md),
+#    T_20 seconds (the part scan is cached by step 1 when both run in one call).
 export DB=edges20
 source experiments/gpu/common.sh
 VERIFY='{label: "parts + verification", estimator: {name: parts, verify: true}}'
