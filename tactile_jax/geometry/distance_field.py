@@ -72,8 +72,9 @@ class DistanceField(NamedTuple):
     wind: (Gw, Gw, Gw) float32 generalized winding number of an oriented sample of the surface
       (the database's coarse cloud) at Gw³ nodes
       spanning the near grid's box (its spacing is cell · (G − 1) / (Gw − 1)); 1 inside a closed
-      surface, 0 outside (:func:`winding_numbers`). A field built without normals (an open part
-      patch, which encloses nothing) has ones at 2³ nodes: its inside test is the vote alone.
+      surface, 0 outside (:func:`winding_numbers`). A field built without an oriented cloud
+      (``wind_cloud``; the part patches, which enclose nothing) has ones at 2³ nodes: its inside
+      test is the vote alone.
     """
 
     dist: jax.Array
@@ -151,7 +152,8 @@ def winding_numbers(points: np.ndarray, normals: np.ndarray, queries: np.ndarray
     m = len(q)
     q = np.pad(q, ((0, -m % 1024), (0, 0)))
     pts, an = jnp.asarray(pts), jnp.asarray(an)
-    # blocks of 1,024 queries: one program per point bucket, and (M, N) temporaries of ≤ 100 MB
+    # blocks of 1,024 queries: one program per point bucket, and (M, N) temporaries of 100 MB
+    # each at 24k points
     w = [np.asarray(_winding_block(jnp.asarray(q[s:s + 1024]), pts, an)) for s in range(0, len(q), 1024)]
     return np.concatenate(w)[:m].astype(np.float64)
 
@@ -168,7 +170,8 @@ def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float 
       far_resolution, far_margin: the same for the far grid.
       wind_cloud: ``(points, normals)``, an oriented sample of the same surface (the fine cloud,
         or a sparser one: the database passes its coarse cloud, 4.5 mm, for a third of the
-        cost, as the table is read no nearer the surface than a wind cell), for the
+        cost and the same inside test, measured; near the surface, where the two would
+        differ, the vote is the sharper test), for the
         winding-number table ``wind`` (:func:`winding_numbers`) at ``wind_resolution``³ nodes
         over the near grid's box. Without it ``wind`` is ones (2³) and :func:`field_inside` is
         the normals' vote alone.
