@@ -200,8 +200,7 @@ def build_distance_field(cloud: np.ndarray, resolution: int = 64, margin: float 
     if wind_cloud is None:
         wind = np.ones((2, 2, 2), np.float32)
     else:
-        ax = origin + float(h) * (resolution - 1) * np.linspace(0.0, 1.0, wind_resolution)[:, None]
-        wnodes = np.stack(np.meshgrid(ax[:, 0], ax[:, 1], ax[:, 2], indexing="ij"), -1).reshape(-1, 3)
+        wnodes = _grid(lo, hi, wind_resolution, margin)[0]             # the near grid's box
         wind = winding_numbers(*wind_cloud, wnodes).reshape((wind_resolution,) * 3).astype(np.float32)
     return DistanceField(dist[:, 0].reshape(shape).astype(np.float32),
                          idx.reshape(shape + (K_CLOSEST,)).astype(idx_dtype), origin, h, m,

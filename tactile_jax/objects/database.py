@@ -65,8 +65,8 @@ class DatabaseParams:
     normal_k, feature_k: neighbourhood capacities for normals and features.
     field_resolution, field_margin: near distance-field grid (nodes per axis, reach).
     far_resolution, far_margin: far grid.
-    wind_resolution: nodes per axis of the fine cloud's winding-number table over the near
-      grid's box (the inside test of free space, geometry.field_inside).
+    wind_resolution: nodes per axis of the winding-number table of the coarse cloud over the
+      near grid's box (the inside test of free space, geometry.field_inside).
     scanner: the laser scanner's settings.
     seed: the scanner's random seed (each object also folds in a hash of its name).
     """

@@ -176,3 +176,12 @@ def test_winding_numbers_against_a_numpy_sum_and_a_sphere():
     np.testing.assert_allclose(winding_numbers(pts, n, q, areas=a), got, atol=1e-6)
     rq = np.linalg.norm(q, axis=1)
     assert np.abs(got[rq < 0.04] - 1).max() < 0.05 and np.abs(got[rq > 0.06]).max() < 0.05
+
+
+def test_a_wind_cloud_of_the_wrong_shape_is_refused_before_the_build():
+    """build_distance_field names ``wind_cloud`` and both shapes when its points and normals
+    disagree or are empty, instead of tabulating a winding number of a misread cloud."""
+    cloud = np.random.default_rng(0).normal(size=(50, 3)) * 0.02
+    for wc in ((cloud, cloud[:49]), (cloud[:, :2], cloud[:, :2]), (cloud[:0], cloud[:0])):
+        with pytest.raises(ValueError, match=r"wind_cloud: expected \(points, normals\)"):
+            build_distance_field(cloud, 16, 0.02, 8, 0.22, wind_cloud=wc)

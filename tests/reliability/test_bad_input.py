@@ -109,6 +109,8 @@ VALUES = [  # (case, the config's overrides, message): issue 22, case 4; each pa
     ("ransac.d_outlier=0", {"estimator": {"ransac": {"d_outlier": 0}}}, r"^estimator\.ransac\.d_outlier"),
     ("db.params.field_resolution=3", {"db": {"params": {"field_resolution": 3}}},
      r"db\.params\.field_resolution: .*at least 8"),
+    ("db.params.wind_resolution=4", {"db": {"params": {"wind_resolution": 4}}},
+     r"db\.params\.wind_resolution: .*at least 8"),
 ]
 
 
