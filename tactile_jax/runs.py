@@ -252,8 +252,8 @@ class PartsRunResult(NamedTuple):
     """Per step (leading axis n_steps): obj, T_world_obj, score of the answer (eq. 11's weight of
     the best hypothesis; with ``recognition.verify``, eq. 6 of the verified object); contact;
     cloud_size; part_top5: a correct part (one of the true object's) is among the top five
-    matches of the largest region (with ``verify``, ranked in the context of the recognised
-    object: :func:`~tactile_jax.estimation.part_recognition.rank_in_context`), the measure of Fig. 19 left (§6.2.2 counts "at
+    matches of the largest region (with ``verify``, ranked in the context of the verified
+    objects: :func:`~tactile_jax.estimation.part_recognition.rank_in_context`), the measure of Fig. 19 left (§6.2.2 counts "at
     least one correct part ranked in the top five", pose unchecked); part_top5_placed: the same,
     with that part also placed within CheckPartPlacement's thresholds of its true pose (ours,
     stricter); explored: the largest share of a true part covered by that region (Fig. 19
@@ -366,12 +366,11 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         R_j, t_j = jnp.where(finish, R_f, R_j), jnp.where(finish, t_f, t_j)
         st = command_jump(st, jump, R_j, t_j, sp.s_obj_max)
         # Fig. 19 metrics on the largest region (slot 0); with the verification, its parts ranked in
-        # the context of the recognised object
+        # the context of the verified objects
         top_p0, top_T0 = pi.top_parts[0], pi.top_T_world_part[0]
         if object_db is not None:
-            c_p, c_T = rank_in_context(jax.random.fold_in(k, 5), top_p0, top_T0, pi.obj, pi.T_world_obj,
-                                       cloud.points, pi.region_mask[0], pdb, part_db.part_object,
-                                       part_db.T_obj_part, rp)
+            c_p, c_T = rank_in_context(jax.random.fold_in(k, 5), top_p0, top_T0, memory, cloud.points,
+                                       pi.region_mask[0], pdb, part_db.part_object, part_db.T_obj_part, rp)
             top_p0 = jnp.where(rp.verify & pi.region_valid[0], c_p, top_p0)
             top_T0 = jnp.where(rp.verify & pi.region_valid[0], c_T, top_T0)
         top5, top5_placed, explored = part_recognition_metrics(

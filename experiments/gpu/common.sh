@@ -4,7 +4,10 @@
 # builds the database $DB (default paper45).
 set -uo pipefail
 : "${OUT:?set OUT to a folder for the results}"
-pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true
+# the packages come as ./wheels, or (smaller to carry) as .gpu/site.tar.xz, the same wheels
+# unpacked into one site folder and compressed with xz
+if [ -f .gpu/site.tar.xz ]; then mkdir -p /tmp && tar xJf .gpu/site.tar.xz -C /tmp
+else pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true; fi
 export PYTHONPATH=/tmp/site:$PWD TACTILE_JAX_CACHE=/tmp/tjc PYTHONUNBUFFERED=1
 python3 -c "import tactile_jax" > "$OUT/import.log" 2>&1 || { echo "tactile_jax does not import (see import.log): carry every wheel"; exit 1; }
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/card.txt"

@@ -43,7 +43,8 @@ import jax
 import jax.numpy as jnp
 
 from ..config import param_tree, traced_field
-from ..geometry.se3 import inverse
+from ..geometry.distance_field import field_distance
+from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
 from .batch_ransac import RansacParams, random_valid_subset
 from .bricppf import (BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, polish,
@@ -62,7 +63,11 @@ class PartRecognitionParams:
     per region (Fig. 19 counts a region right when a correct part is among the top five).
     bricppf: BRICPPF per region, with the paper's triplet registration
     (``geometric_registrations=0``): whole-object BRICPPF's geometric registrations have not
-    been measured on parts."""
+    been measured on parts.
+    verify, free_lam, free_margin: the whole-object verification (module docstring) and its
+    free space; context_share: with ``verify``, a part of a verified object counts as a region's
+    in Fig. 19's ranking when this share of the region's contacts lie within
+    ``fitting.overlap_dist`` of it (:func:`rank_in_context`)."""
 
     n_regions: int = 4
     region_radius: float = 0.015
@@ -72,6 +77,7 @@ class PartRecognitionParams:
     verify: bool = traced_field(False)
     free_lam: float = 0.0
     free_margin: float = 0.01
+    context_share: float = 0.5
     bricppf: BRICPPFParams = field(default_factory=lambda: BRICPPFParams(
         ransac=RansacParams(prune_per_object=True, geometric_registrations=0)))
     fitting: PartFittingParams = field(default_factory=PartFittingParams)
@@ -239,14 +245,17 @@ def parts_step(key: jax.Array, slots: RegionSlots, edge_points, edge_label, cont
 
 class ObjectMemory(NamedTuple):
     """The verified pose of every database object so far (:func:`verify_objects`):
-    T_world_obj (O, 4, 4), seen (O,) bool (whether the object has been proposed)."""
+    T_world_obj (O, 4, 4), seen (O,) bool (whether the object has been proposed), score (O,) its
+    verification score on the latest step's contacts (−inf: not seen)."""
 
     T_world_obj: jax.Array
     seen: jax.Array
+    score: jax.Array
 
 
 def init_object_memory(n_objects: int) -> ObjectMemory:
-    return ObjectMemory(jnp.tile(jnp.eye(4), (n_objects, 1, 1)), jnp.zeros(n_objects, bool))
+    return ObjectMemory(jnp.tile(jnp.eye(4), (n_objects, 1, 1)), jnp.zeros(n_objects, bool),
+                        jnp.full(n_objects, -jnp.inf))
 
 
 def object_candidates(info: PartStepInfo, part_object: jax.Array, T_obj_part: jax.Array, n_objects: int):
@@ -309,38 +318,60 @@ def verify_objects(memory: ObjectMemory, cand_obj: jax.Array, cand_T: jax.Array,
     s_o = jnp.where(has, s_o, -jnp.inf)
     best = jnp.argmax(s_o)
     ok = jnp.isfinite(s_o[best])
-    return (ObjectMemory(T_o, seen), jnp.where(ok, best, -1).astype(jnp.int32),
+    return (ObjectMemory(T_o, seen, s_o), jnp.where(ok, best, -1).astype(jnp.int32),
             jnp.where(ok, T_o[best], jnp.eye(4)), s_o[best])
 
 
-def rank_in_context(key: jax.Array, top_parts: jax.Array, top_T_world_part: jax.Array, obj: jax.Array,
-                    T_world_obj: jax.Array, contacts: jax.Array, region_mask: jax.Array, part_db,
-                    part_object: jax.Array, T_obj_part: jax.Array, params: PartRecognitionParams):
-    """One region's part ranking in the context of the recognised object (with ``verify``).
+def rank_in_context(key: jax.Array, top_parts: jax.Array, top_T_world_part: jax.Array, memory: ObjectMemory,
+                    contacts: jax.Array, region_mask: jax.Array, part_db, part_object: jax.Array,
+                    T_obj_part: jax.Array, params: PartRecognitionParams):
+    """One region's part ranking in the context of the verified objects (with ``verify``).
 
     The region's own ranking (top_parts (k,), top_T_world_part (k, 4, 4), by eq. 6 on the region
     alone) cannot tell apart parts that fit it equally (a straight edge fits many objects' edges).
-    The recognised object ``obj`` at ``T_world_obj`` (:func:`verify_objects`) places each of its
-    parts; those on which the region's contacts lie (eq. 6 of ``eval_contacts`` of them against
-    the part at that placement at least ``fitting.quality_index``, the part match evaluation's
-    quality test) come first, best fit first, then the region's own ranking. With no such part
-    (or no object) the ranking is the region's. Returns (parts (k,), poses (k, 4, 4))."""
+    The verification (:func:`verify_objects`) holds every proposed object at its verified pose
+    and its score on all contacts (``memory``); each object places its parts there. A part is
+    the region's when the region's contacts lie on it at that placement: at least
+    ``context_share`` of them within ``fitting.overlap_dist`` of it (a region that spans a corner
+    lies half on each of two parts), or eq. 6 of them against it at least
+    ``fitting.quality_index`` (the part match evaluation's quality test). Each object's best such
+    part by eq. 6 comes first, the objects in the order of their verification scores (the
+    recognised object's first), then the region's own ranking; a part is not repeated. With no
+    verified object (or none with such a part) the ranking is the region's. Returns (parts (k,),
+    poses (k, 4, 4)). Not the paper's ranking: §6.2.2 ranks the part matches of the region alone."""
     P = part_object.shape[0]
+    O = memory.seen.shape[0]
     k = top_parts.shape[0]
+    fp = params.fitting
     pc, mc = random_valid_subset(key, contacts, region_mask, params.bricppf.eval_contacts)
-    T_wp = jnp.einsum("ij,pjk->pik", T_world_obj, T_obj_part)
-    s = jax.vmap(lambda p, T: log_contact_likelihood(part_db.field, p, T, pc, mc, params.bricppf.d_outlier))(
-        jnp.arange(P), T_wp)
-    mine = (part_object == obj) & (obj >= 0) & jnp.any(mc) & (s >= params.fitting.quality_index)
-    # rank keys: the object's fitting parts in (1, 2], then the region's ranking in (−1, 0]
+    T_wp = jnp.einsum("pij,pjk->pik", memory.T_world_obj[part_object], T_obj_part)
+
+    def fit(p, T):
+        d = jax.vmap(lambda x: field_distance(part_db.field, x, p))(transform(inverse(T), pc))
+        on = jnp.sum(mc & (d <= fp.overlap_dist)) / jnp.maximum(jnp.sum(mc), 1)
+        return log_contact_likelihood(part_db.field, p, T, pc, mc, params.bricppf.d_outlier), on
+
+    s, on = jax.vmap(fit)(jnp.arange(P), T_wp)
+    alive = memory.seen & jnp.isfinite(memory.score)
+    fits = (alive[part_object] & jnp.any(mc) & ((s >= fp.quality_index) | (on >= params.context_share)))
+    s_fit = jnp.where(fits, s, -jnp.inf)
+    # each object's best fitting part (ties: the lower index), its rank key from the object's score
+    best_s = jax.ops.segment_max(s_fit, part_object, num_segments=O)
+    cand = fits & (s_fit >= best_s[part_object])
+    first = jax.ops.segment_min(jnp.where(cand, jnp.arange(P), P), part_object, num_segments=O)
+    chosen = cand & (jnp.arange(P) == first[part_object])
+    order = jnp.argsort(-jnp.where(alive, memory.score, -jnp.inf))
+    rank = jnp.zeros(O, jnp.int32).at[order].set(jnp.arange(O, dtype=jnp.int32))
+    # rank keys: the objects' parts in (2, 3], then the region's ranking in (−1, 0]
+    key_obj = jnp.where(chosen, 2.0 + (O - rank[part_object]) / O, -jnp.inf)
     slot = jnp.where(top_parts >= 0, top_parts, P)
     reg = jnp.full(P, -jnp.inf).at[slot].max(-jnp.arange(k) / k, mode="drop")
     T_reg = jnp.tile(jnp.eye(4), (P, 1, 1)).at[slot].set(top_T_world_part, mode="drop")
-    key_ = jnp.maximum(jnp.where(mine, 2.0 + s, -jnp.inf), reg)
+    key_ = jnp.maximum(key_obj, reg)
     top, j = jax.lax.top_k(key_, min(k, P))
     ok = jnp.isfinite(top)
     parts = jnp.where(ok, j, -1).astype(jnp.int32)
-    T = jnp.where(mine[j][:, None, None], T_wp[j], T_reg[j])
+    T = jnp.where(chosen[j][:, None, None], T_wp[j], T_reg[j])
     if k > P:
         parts = jnp.concatenate([parts, jnp.full(k - P, -1, jnp.int32)])
         T = jnp.concatenate([T, jnp.tile(jnp.eye(4), (k - P, 1, 1))])

@@ -72,6 +72,10 @@ def test_verification_picks_the_object_whose_surface_holds_every_contact(db45, v
     assert abs(float(score) - _eq6(db45, a, T, contacts[mask])) < 2e-4
     seen = np.asarray(mem.seen)
     assert seen[a] and seen[b] and seen.sum() == 2
+    # the memory keeps every seen object's score of this step (a's is the answer's), −inf elsewhere
+    mem_s = np.asarray(mem.score)
+    assert mem_s[a] == pytest.approx(float(score), abs=1e-7) and np.isfinite(mem_s[b]) and mem_s[b] < mem_s[a]
+    assert np.all(np.isneginf(mem_s[~seen]))
     # b's remembered pose scores below a's, and the memory answers alone when nothing new comes
     none = (jnp.full(3, -1, jnp.int32),) + args[1:]
     mem2, obj2, T2, score2 = f(mem, *none)
@@ -149,35 +153,69 @@ def test_free_inside_term_counts_free_points_deep_inside_against_trimesh(db45):
     assert got == pytest.approx(want, abs=0.5 * lam), (got, want)
 
 
-def test_rank_in_context_puts_the_recognised_objects_fitting_part_first(db45):
+def _memory(n, entries):
+    """An ObjectMemory of n objects holding {object: (T_world_obj, score)}."""
+    from tactile_jax.estimation.part_recognition import ObjectMemory
+    T = np.tile(np.eye(4), (n, 1, 1))
+    seen, score = np.zeros(n, bool), np.full(n, -np.inf)
+    for o, (T_o, s_o) in entries.items():
+        T[o], seen[o], score[o] = T_o, True, s_o
+    return ObjectMemory(jnp.asarray(T, jnp.float32), jnp.asarray(seen), jnp.asarray(score, jnp.float32))
+
+
+def test_rank_in_context_puts_the_verified_objects_fitting_parts_first(db45):
     """db45's 45 entries stand in for parts of three objects (part p of object p mod 3). The
-    region's contacts lie on part a at the recognised object's placement of it: a comes first,
+    region's contacts lie on part a at the verified object's placement of it: a comes first,
     the region's own ranking follows (a not repeated); the object's other parts, placed elsewhere,
-    do not fit and stay out; a wrong recognised object leaves the region's ranking as it was."""
+    do not fit and stay out; a wrong verified object, or none, leaves the region's ranking as it
+    was. A region that lies half on part a and half on part b (of another object) is both parts'
+    by context_share (not by eq. 6, which the far half fails): the better-scored object's part
+    comes first."""
     from tactile_jax.estimation.part_recognition import rank_in_context
     rng = np.random.default_rng(6)
     P = db45.n_objects
     part_object = np.arange(P) % 3
     T_obj_part = np.stack([_pose(rng.normal(size=3), rng.normal(size=3) * 0.2) for _ in range(P)])
-    a = db45.names.index("cuboid")
+    a, b = db45.names.index("cuboid"), db45.names.index("sphere")
+    assert part_object[a] != part_object[b]
+    oa, ob = int(part_object[a]), int(part_object[b])
     T_world_obj = _pose([0.1, 0.4, -0.3], [0.0, 0.05, 0.02])
-    fine = np.asarray(db45.fine_points[a])[np.asarray(db45.fine_mask[a])]
-    T_wp = T_world_obj @ T_obj_part[a]
+    T_world_ob = _pose([-0.7, 0.2, 0.5], [0.3, -0.2, 0.1])              # b far from a
+
+    def on(o, T_wp, n):
+        fine = np.asarray(db45.fine_points[o])[np.asarray(db45.fine_mask[o])]
+        return fine[rng.choice(len(fine), n, replace=False)] @ T_wp[:3, :3].T + T_wp[:3, 3]
+
+    T_wa, T_wb = T_world_obj @ T_obj_part[a], T_world_ob @ T_obj_part[b]
     contacts = np.zeros((300, 3))
-    contacts[:250] = fine[rng.choice(len(fine), 250, replace=False)] @ T_wp[:3, :3].T + T_wp[:3, 3]
+    contacts[:250] = on(a, T_wa, 250)
     mask = np.arange(300) < 250
+    half = contacts.copy()
+    half[125:250] = on(b, T_wb, 125)
     top = np.array([7, a, 11, -1, -1], np.int32)
     top_T = np.stack([_pose(rng.normal(size=3), rng.normal(size=3)) for _ in range(5)])
-    f = jax.jit(lambda o: rank_in_context(jax.random.key(0), jnp.asarray(top), jnp.asarray(top_T, jnp.float32), o,
-                                          jnp.asarray(T_world_obj, jnp.float32), jnp.asarray(contacts, jnp.float32),
-                                          jnp.asarray(mask), db45, jnp.asarray(part_object),
-                                          jnp.asarray(T_obj_part, jnp.float32), PARAMS))
-    parts, T = f(jnp.int32(part_object[a]))
+    f = jax.jit(lambda mem, c, prm: rank_in_context(jax.random.key(0), jnp.asarray(top),
+                                                    jnp.asarray(top_T, jnp.float32), mem,
+                                                    jnp.asarray(c, jnp.float32), jnp.asarray(mask), db45,
+                                                    jnp.asarray(part_object), jnp.asarray(T_obj_part, jnp.float32),
+                                                    prm))
+    parts, T = f(_memory(3, {oa: (T_world_obj, -0.01)}), contacts, PARAMS)
     np.testing.assert_array_equal(np.asarray(parts), [a, 7, 11, -1, -1])
-    np.testing.assert_allclose(np.asarray(T[0]), T_wp, atol=1e-5)           # at the object's placement
+    np.testing.assert_allclose(np.asarray(T[0]), T_wa, atol=1e-5)               # at the object's placement
     np.testing.assert_allclose(np.asarray(T[1:3]), top_T[[0, 2]], atol=1e-6)
-    wrong, T_w = f(jnp.int32((part_object[a] + 1) % 3))
+    wrong, T_w = f(_memory(3, {(oa + 1) % 3: (T_world_obj, -0.01)}), contacts, PARAMS)
     np.testing.assert_array_equal(np.asarray(wrong), [7, a, 11, -1, -1])
     np.testing.assert_allclose(np.asarray(T_w[:3]), top_T[:3], atol=1e-6)
-    none, _ = f(jnp.int32(-1))
+    none, _ = f(_memory(3, {}), contacts, PARAMS)
     np.testing.assert_array_equal(np.asarray(none), [7, a, 11, -1, -1])
+    # half on a, half on b: both objects' parts, the better score (b's) first
+    both = _memory(3, {oa: (T_world_obj, -0.02), ob: (T_world_ob, -0.01)})
+    prm = PartRecognitionParams(context_share=0.4)
+    parts2, T2 = f(both, half, prm)
+    np.testing.assert_array_equal(np.asarray(parts2), [b, a, 7, 11, -1])
+    np.testing.assert_allclose(np.asarray(T2[0]), T_wb, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(T2[1]), T_wa, atol=1e-5)
+    # the share rule is what placed them: requiring every contact on the part leaves eq. 6 alone,
+    # which neither half passes
+    parts3, _ = f(both, half, PartRecognitionParams(context_share=1.0))
+    np.testing.assert_array_equal(np.asarray(parts3), [7, a, 11, -1, -1])
