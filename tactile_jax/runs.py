@@ -24,7 +24,8 @@ from .estimation.batch_ransac import random_valid_subset
 from .estimation.bricppf import BRICPPFParams, Observation, polish
 from .estimation.diagnosis import truth_and_answer_scores
 from .estimation.part_recognition import (PartRecognitionParams, init_object_memory, init_slots, object_candidates,
-                                         object_score, parts_step, rank_in_context, verify_objects)
+                                         object_score, parts_step, rank_in_context, ransac_candidates,
+                                         verify_objects)
 from .estimation.registry import estimator_names, get_estimator
 from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, steer_until_contact
 from .exploration.edge_following import FollowParams, follow_step, init_follow
@@ -330,6 +331,9 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
             # the whole object's fit decides between the poses the parts propose (its own key:
             # the paper's draws stay as they were)
             c_obj, c_T = object_candidates(pi, part_db.part_object, part_db.T_obj_part, n_obj)
+            if rp.object_proposals > 0:
+                r_obj, r_T = ransac_candidates(jax.random.fold_in(k, 7), cloud.points, cloud.mask, object_db, rp)
+                c_obj, c_T = jnp.concatenate([c_obj, r_obj]), jnp.concatenate([c_T, r_T])
             pc, mc = random_valid_subset(jax.random.fold_in(k, 3), cloud.points, cloud.mask, rp.bricppf.eval_contacts)
             memory, v_obj, v_T, v_s = verify_objects(memory, c_obj, c_T, pc, mc, object_db, rp, free, free_mask)
             v = rp.verify

@@ -32,6 +32,8 @@ top parts, and each object's verified pose of the previous steps) are polished b
 whole object's database entry and scored by eq. 6 over *all* contact points; each object keeps
 its best pose (an object memory, as the part memory keeps parts'), and the answer is the best
 object. So the parts still propose every pose, and the whole object's fit decides between them.
+With ``object_proposals`` > 0 whole-object Batch RANSAC on the run's cloud proposes poses too
+(:func:`ransac_candidates`).
 """
 
 from __future__ import annotations
@@ -42,11 +44,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..config import param_tree, traced_field
+from ..config import check_number, param_tree, traced_field
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
-from .batch_ransac import RansacParams, random_valid_subset
+from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
 from .bricppf import (BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, polish,
                       step_with_hypotheses)
 from .likelihood import log_contact_likelihood, log_free_inside_likelihood
@@ -67,7 +69,10 @@ class PartRecognitionParams:
     verify, free_lam, free_margin: the whole-object verification (module docstring) and its
     free space; context_share: with ``verify``, a part of a verified object counts as a region's
     in Fig. 19's ranking when this share of the region's contacts lie within
-    ``fitting.overlap_dist`` of it (:func:`rank_in_context`)."""
+    ``fitting.overlap_dist`` of it (:func:`rank_in_context`); object_proposals: with the
+    verification, the objects (at most this many, static; 0: none, the parts alone propose) whose
+    best pose by whole-object Batch RANSAC on the run's whole cloud (``object_ransac``, BRICPPF's
+    settings) joins the verification's proposals (:func:`ransac_candidates`)."""
 
     n_regions: int = 4
     region_radius: float = 0.015
@@ -78,9 +83,17 @@ class PartRecognitionParams:
     free_lam: float = 0.0
     free_margin: float = 0.01
     context_share: float = 0.5
+    object_proposals: int = 0
+    object_ransac: RansacParams = field(default_factory=lambda: BRICPPFParams().ransac)
     bricppf: BRICPPFParams = field(default_factory=lambda: BRICPPFParams(
         ransac=RansacParams(prune_per_object=True, geometric_registrations=0)))
     fitting: PartFittingParams = field(default_factory=PartFittingParams)
+
+    def __post_init__(self):
+        check_number("estimator.context_share", self.context_share, lo=0, hi=1,
+                     why="a share of the region's contacts")
+        check_number("estimator.object_proposals", self.object_proposals, lo=0,
+                     why="a count of objects; 0 turns the whole-object proposals off")
 
 
 class RegionSlots(NamedTuple):
@@ -272,6 +285,21 @@ def object_candidates(info: PartStepInfo, part_object: jax.Array, T_obj_part: ja
                        jax.vmap(inverse)(T_obj_part[pp]))
     o_reg = jnp.where(p >= 0, part_object[pp], -1).astype(jnp.int32)
     return jnp.concatenate([o_fit, o_reg]), jnp.concatenate([T_best, T_reg])
+
+
+def ransac_candidates(key: jax.Array, points: jax.Array, mask: jax.Array, object_db,
+                      params: PartRecognitionParams):
+    """Whole-object proposals for the verification (``object_proposals`` > 0; an addition to the
+    paper, whose Algorithm 2 proposes object poses from part matches alone). Batch RANSAC
+    (``object_ransac``) on the run's whole contact cloud, points (M, 3) world with mask (M,),
+    against the whole objects' database; the best hypothesis of each of the
+    ``object_proposals`` best objects. Parts propose an object's pose only through a part the
+    scan found and a region matched to it; a region that fits the wrong part (a rim arc taken for
+    a base's) proposes a wrong pose, and no later step may propose the right one. The whole
+    cloud's features propose the object's pose directly. Returns obj (m,) int32 (−1: fewer
+    objects with a valid hypothesis) and T_world_obj (m, 4, 4), m = ``object_proposals``."""
+    h = batch_ransac(key, object_db, points, mask, params.object_ransac)
+    return top_distinct_parts(h.obj, h.T_world_obj, h.log_w, params.object_proposals, object_db.n_objects)
 
 
 def object_score(object_db, params: PartRecognitionParams, obj: jax.Array, T_world_obj: jax.Array,

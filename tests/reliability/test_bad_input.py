@@ -111,6 +111,10 @@ VALUES = [  # (case, the config's overrides, message): issue 22, case 4; each pa
      r"db\.params\.field_resolution: .*at least 8"),
     ("db.params.wind_resolution=4", {"db": {"params": {"wind_resolution": 4}}},
      r"db\.params\.wind_resolution: .*at least 8"),
+    ("parts: context_share=2", {"estimator": {"name": "parts", "context_share": 2.0},
+                                "exploration": {"strategy": "edges"}}, r"estimator\.context_share: must be in \[0, 1\]"),
+    ("parts: object_proposals=-1", {"estimator": {"name": "parts", "object_proposals": -1},
+                                    "exploration": {"strategy": "edges"}}, r"estimator\.object_proposals: must be ≥ 0"),
 ]
 
 
