@@ -5,13 +5,13 @@
 #    whole-object Batch RANSAC proposing each step the best pose of the 8 best objects
 #    (estimator.object_proposals), T_20 seconds. Its first run scans the edges20 part database
 #    (300 steps per object, about 150 s of an H200's call on 2026-12-24).
-# 2. Fig. 19 at paper scale, the same two variants as issue24_verify.sh (the same runs), to read
-#    the top five ranked in the context of every verified object (rank_in_context), T_19 seconds.
+# 2. Fig. 19 at paper scale with the same variant, T_19 seconds (the runs' keys do not depend on
+#    the variant: the same runs as issue24_verify.sh's), its top five ranked in the context of
+#    every verified object (rank_in_context).
 export DB=edges20
 source experiments/gpu/common.sh
 PROP='{label: "parts + verification + free space + object proposals", estimator: {name: parts, verify: true, free_lam: 0.02, object_proposals: 8}}'
-VERIFY='{label: "parts + verification", estimator: {name: parts, verify: true}}'
 run_packed fig20 ${T_20:-330} experiment=fig20 scale=paper "experiment.variants=[$PROP]"
 [ "${T_19:-0}" != 0 ] && run_packed fig19 ${T_19} experiment=fig19 scale=paper experiment.n_runs=20 experiment.chunk=20 \
-  "experiment.variants=[{label: parts, estimator: {name: parts}}, $VERIFY]"
+  "experiment.variants=[$PROP]"
 true
