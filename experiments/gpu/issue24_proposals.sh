@@ -11,7 +11,10 @@
 export DB=edges20
 source experiments/gpu/common.sh
 PROP='{label: "parts + verification + free space + object proposals", estimator: {name: parts, verify: true, free_lam: 0.02, object_proposals: 8}}'
-run_packed fig20 ${T_20:-330} experiment=fig20 scale=paper "experiment.variants=[$PROP]"
+# the martini glass first: a call cut short keeps the finished chunks (the runs' keys follow the
+# object's database index, not its place in the list: the same runs in any order)
+run_packed fig20 ${T_20:-330} experiment=fig20 scale=paper "experiment.objects=[martini_glass,pitcher,teapot]" \
+  "experiment.variants=[$PROP]"
 [ "${T_19:-0}" != 0 ] && run_packed fig19 ${T_19} experiment=fig19 scale=paper experiment.n_runs=20 experiment.chunk=20 \
   "experiment.variants=[$PROP]"
 true

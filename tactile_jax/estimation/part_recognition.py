@@ -48,7 +48,7 @@ from ..config import check_number, param_tree, traced_field
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
-from .batch_ransac import RansacParams, batch_ransac, random_valid_subset
+from .batch_ransac import Hypotheses, RansacParams, batch_ransac, random_valid_subset
 from .bricppf import (BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, polish,
                       step_with_hypotheses)
 from .likelihood import log_contact_likelihood, log_free_inside_likelihood
@@ -299,7 +299,14 @@ def ransac_candidates(key: jax.Array, points: jax.Array, mask: jax.Array, object
     cloud's features propose the object's pose directly. Returns obj (m,) int32 (−1: fewer
     objects with a valid hypothesis) and T_world_obj (m, 4, 4), m = ``object_proposals``."""
     h = batch_ransac(key, object_db, points, mask, params.object_ransac)
-    return top_distinct_parts(h.obj, h.T_world_obj, h.log_w, params.object_proposals, object_db.n_objects)
+    return best_objects(h, params.object_proposals, object_db.n_objects)
+
+
+def best_objects(h: Hypotheses, m: int, n_objects: int):
+    """The best hypothesis of each of the ``m`` (static) best objects among Batch RANSAC's
+    hypotheses ``h`` (objects ranked by their best ``log_w``): obj (m,) int32 (−1 where fewer
+    objects have a valid hypothesis) and T_world_obj (m, 4, 4)."""
+    return top_distinct_parts(h.obj, h.T_world_obj, h.log_w, m, n_objects)
 
 
 def object_score(object_db, params: PartRecognitionParams, obj: jax.Array, T_world_obj: jax.Array,

@@ -221,14 +221,15 @@ def test_rank_in_context_puts_the_verified_objects_fitting_parts_first(db45):
     np.testing.assert_array_equal(np.asarray(parts3), [7, a, 11, -1, -1])
 
 
-def test_ransac_candidates_are_each_objects_best_batch_ransac_hypothesis(db45):
+def test_object_proposals_are_each_objects_best_batch_ransac_hypothesis(db45):
     """The whole-object proposals (object_proposals = 4): the best Batch RANSAC hypothesis of each
-    of the 4 best objects, against NumPy over the same call's hypotheses; on a clean, dense 5 cm
-    patch of the cuboid (a corner: the cubes fit it as well) the first proposal fits every
-    contact within 1 mm (root mean square)."""
+    of the 4 best objects, against NumPy over the same call's hypotheses, for 4 keys; on a clean,
+    dense 5 cm patch of the cuboid (a corner: the cubes fit it as well) the first proposal fits
+    every contact within 1 mm (root mean square) for at least 3 of the 4 keys (one draw of 15
+    triplets may miss)."""
     import dataclasses
     from tactile_jax.estimation.batch_ransac import batch_ransac
-    from tactile_jax.estimation.part_recognition import ransac_candidates
+    from tactile_jax.estimation.part_recognition import best_objects
     rng = np.random.default_rng(0)
     a = db45.names.index("cuboid")
     fine = np.asarray(db45.fine_points[a])[np.asarray(db45.fine_mask[a])]
@@ -239,17 +240,25 @@ def test_ransac_candidates_are_each_objects_best_batch_ransac_hypothesis(db45):
     contacts[:400] = patch @ T_true[:3, :3].T + T_true[:3, 3]
     mask = np.arange(512) < 400
     prm = dataclasses.replace(PARAMS, object_proposals=4)
-    k = jax.random.key(0)
-    f = jax.jit(lambda c, m: (batch_ransac(k, db45, c, m, prm.object_ransac), ransac_candidates(k, c, m, db45, prm)))
-    h, (obj, T) = f(jnp.asarray(contacts, jnp.float32), jnp.asarray(mask))
-    h_obj, h_T, h_w = np.asarray(h.obj), np.asarray(h.T_world_obj), np.asarray(h.log_w)
-    best = {}
-    for i in np.flatnonzero(np.isfinite(h_w)):
-        if h_obj[i] not in best or h_w[i] > h_w[best[h_obj[i]]]:
-            best[h_obj[i]] = i
-    order = sorted(best, key=lambda o: -h_w[best[o]])[:4]
-    assert len(order) == 4
-    np.testing.assert_array_equal(np.asarray(obj), order)
-    np.testing.assert_allclose(np.asarray(T), h_T[[best[o] for o in order]], atol=1e-6)
-    fit = _eq6(db45, int(obj[0]), np.asarray(T[0], float), contacts[mask])
-    assert fit > -(0.001 / PARAMS.bricppf.d_outlier) ** 2, (db45.names[int(obj[0])], fit)
+
+    # ransac_candidates is this composition; one Batch RANSAC in the program gives the oracle its
+    # input (the database an argument, not constants folded into the program: a shorter compile)
+    def f(db, k, c, m):
+        h = batch_ransac(k, db, c, m, prm.object_ransac)
+        return h, best_objects(h, prm.object_proposals, db.n_objects)
+    keys = jax.random.split(jax.random.key(0), 4)
+    hs, (objs, Ts) = jax.jit(jax.vmap(f, in_axes=(None, 0, None, None)))(
+        db45, keys, jnp.asarray(contacts, jnp.float32), jnp.asarray(mask))
+    fits = []
+    for j in range(4):
+        h_obj, h_T, h_w = (np.asarray(x[j]) for x in (hs.obj, hs.T_world_obj, hs.log_w))
+        best = {}
+        for i in np.flatnonzero(np.isfinite(h_w)):
+            if h_obj[i] not in best or h_w[i] > h_w[best[h_obj[i]]]:
+                best[h_obj[i]] = i
+        order = sorted(best, key=lambda o: -h_w[best[o]])[:4]
+        assert len(order) == 4
+        np.testing.assert_array_equal(np.asarray(objs[j]), order)
+        np.testing.assert_allclose(np.asarray(Ts[j]), h_T[[best[o] for o in order]], atol=1e-6)
+        fits.append(_eq6(db45, int(objs[j, 0]), np.asarray(Ts[j, 0], float), contacts[mask]))
+    assert sum(x > -(0.001 / PARAMS.bricppf.d_outlier) ** 2 for x in fits) >= 3, fits
