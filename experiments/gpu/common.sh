@@ -5,7 +5,9 @@
 set -uo pipefail
 : "${OUT:?set OUT to a folder for the results}"
 # the packages come as ./wheels, or (smaller to carry) as .gpu/site.tar.xz, the same wheels
-# unpacked into one site folder and compressed with xz
+# unpacked into one site folder and compressed with xz; made here with
+#   mkdir -p /tmp/wx && for w in wheels/*.whl; do unzip -q -o "$w" -d /tmp/wx/site; done
+#   mkdir -p .gpu && tar cJf .gpu/site.tar.xz -C /tmp/wx site
 if [ -f .gpu/site.tar.xz ]; then mkdir -p /tmp && tar xJf .gpu/site.tar.xz -C /tmp
 else pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true; fi
 export PYTHONPATH=/tmp/site:$PWD TACTILE_JAX_CACHE=/tmp/tjc PYTHONUNBUFFERED=1
