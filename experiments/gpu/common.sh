@@ -8,7 +8,7 @@ set -uo pipefail
 # unpacked into one site folder and compressed with xz; made here with
 #   mkdir -p /tmp/wx && for w in wheels/*.whl; do unzip -q -o "$w" -d /tmp/wx/site; done
 #   mkdir -p .gpu && tar cJf .gpu/site.tar.xz -C /tmp/wx site
-if [ -f .gpu/site.tar.xz ]; then mkdir -p /tmp && tar xJf .gpu/site.tar.xz -C /tmp
+if [ -f .gpu/site.tar.xz ]; then tar xJf .gpu/site.tar.xz -C /tmp
 else pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true; fi
 export PYTHONPATH=/tmp/site:$PWD TACTILE_JAX_CACHE=/tmp/tjc PYTHONUNBUFFERED=1
 python3 -c "import tactile_jax" > "$OUT/import.log" 2>&1 || { echo "tactile_jax does not import (see import.log): carry every wheel"; exit 1; }

@@ -41,17 +41,23 @@ def free_error(d: jax.Array, d_thresh) -> jax.Array:
     return jnp.where((d <= d_thresh) & (d_thresh > 0), (safe ** 2 - d ** 2) / safe ** 2, 0.0)
 
 
-def _distances(fields: DistanceField, obj, T_world_obj, p_world):
+def surface_distances(fields: DistanceField, obj, T_world_obj, p_world) -> jax.Array:
+    """Distances (P,) of world points (P, 3) to object ``obj`` at ``T_world_obj`` (its field)."""
     p_obj = transform(inverse(T_world_obj), p_world)
     return jax.vmap(lambda p: field_distance(fields, p, obj))(p_obj)
+
+
+def log_contact_likelihood_of_distances(d: jax.Array, mask: jax.Array, d_outlier: float = 0.2) -> jax.Array:
+    """Eq. 6/8 from the contacts' distances d (C,) with mask (C,); 0 when no point is valid."""
+    n = jnp.maximum(jnp.sum(mask), 1)
+    return -jnp.sum(jnp.where(mask, contact_error(d, d_outlier), 0.0)) / n
 
 
 def log_contact_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
                            contacts: jax.Array, mask: jax.Array, d_outlier: float = 0.2) -> jax.Array:
     """log p_cont (eq. 6/8) of contacts (C, 3) world with mask (C,); 0 when no point is valid."""
-    e = contact_error(_distances(fields, obj, T_world_obj, contacts), d_outlier)
-    n = jnp.maximum(jnp.sum(mask), 1)
-    return -jnp.sum(jnp.where(mask, e, 0.0)) / n
+    return log_contact_likelihood_of_distances(surface_distances(fields, obj, T_world_obj, contacts), mask,
+                                               d_outlier)
 
 
 def log_free_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
@@ -64,7 +70,7 @@ def log_free_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.
         depth: a free point inside the object (:func:`~tactile_jax.geometry.field_inside`) and
         more than ``margin`` from its surface then counts as d = 0.
     """
-    d = _distances(fields, obj, T_world_obj, free)
+    d = surface_distances(fields, obj, T_world_obj, free)
     if inside is not None:
         fine, normals, margin = inside
         p_obj = transform(inverse(T_world_obj), free)
@@ -81,7 +87,7 @@ def log_free_inside_likelihood(fields: DistanceField, fine_points: jax.Array, fi
     (Q, 3) world, mask (Q,), that lie inside the hypothesis's object more than ``margin`` from its
     surface. For free space known to be free right up to the true surface (a pad's press), where
     eq. 9's charge on free points *near* a surface would fall on the truth itself."""
-    d = _distances(fields, obj, T_world_obj, free)
+    d = surface_distances(fields, obj, T_world_obj, free)
     p_obj = transform(inverse(T_world_obj), free)
     within = jax.vmap(lambda p: field_inside(fields, fine_points, fine_normals, p, obj))(p_obj)
     return -lam * jnp.sum(mask & within & (d > margin)).astype(free.dtype)

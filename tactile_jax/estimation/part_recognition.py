@@ -45,13 +45,13 @@ import jax
 import jax.numpy as jnp
 
 from ..config import check_number, param_tree, traced_field
-from ..geometry.distance_field import field_distance
-from ..geometry.se3 import inverse, transform
+from ..geometry.se3 import inverse
 from ..geometry.vec import sq_distances
 from .batch_ransac import Hypotheses, RansacParams, batch_ransac, random_valid_subset
 from .bricppf import (BRICPPFParams, Observation, ParticleState, contact_weight, dead_state, polish,
                       step_with_hypotheses)
-from .likelihood import log_contact_likelihood, log_free_inside_likelihood
+from .likelihood import (log_contact_likelihood, log_contact_likelihood_of_distances, log_free_inside_likelihood,
+                         surface_distances)
 from .part_fitting import (PartFittingParams, PartHypotheses, PartMatches, balanced_matches, best_hypothesis,
                            best_of_each_part, match_prior, overlap_fraction, part_fitting, region_recognised,
                            top_distinct_parts, top_matches)
@@ -382,9 +382,9 @@ def rank_in_context(key: jax.Array, top_parts: jax.Array, top_T_world_part: jax.
     T_wp = jnp.einsum("pij,pjk->pik", memory.T_world_obj[part_object], T_obj_part)
 
     def fit(p, T):
-        d = jax.vmap(lambda x: field_distance(part_db.field, x, p))(transform(inverse(T), pc))
+        d = surface_distances(part_db.field, p, T, pc)        # one field lookup serves both tests
         on = jnp.sum(mc & (d <= fp.overlap_dist)) / jnp.maximum(jnp.sum(mc), 1)
-        return log_contact_likelihood(part_db.field, p, T, pc, mc, params.bricppf.d_outlier), on
+        return log_contact_likelihood_of_distances(d, mc, params.bricppf.d_outlier), on
 
     s, on = jax.vmap(fit)(jnp.arange(P), T_wp)
     alive = memory.seen & jnp.isfinite(memory.score)
