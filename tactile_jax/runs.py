@@ -31,7 +31,7 @@ from .exploration import cone_directions, cone_pad_grasp, random_pad_grasp, stee
 from .exploration.edge_following import FollowParams, follow_step, init_follow
 from .exploration.info_gain import InfoGainParams, info_gain_pad_grasp
 from .exploration.edge_scan import (PartScanParams, ScanState, command_jump, finish_jump, jump_pose, needs_jump,
-                                    part_jump, sweep_instead)
+                                    part_jump, sweep_instead, disagreement_jump)
 from .geometry.se3 import check_pose, inverse
 from .metrics import part_recognition_metrics
 from .sensing.edge_segments import split_at_corners
@@ -359,6 +359,13 @@ def simulate_parts_run(key: jax.Array, part_db, geom, profile, obj: jax.Array, T
         R_j, t_j = part_jump(k_j, st, cloud, T_world_obj, dirs, sp, pi.obj, pi.T_world_obj,
                              part_db.part_object, part_db.T_obj_part, rp.region_radius,
                              config.explore_recognised)
+        if object_db is not None:
+            # or where the two best verified objects disagree most (recognition.disagreement_jump)
+            use_d, R_d, t_d = disagreement_jump(memory.score, memory.T_world_obj, object_db.coarse_points,
+                                                object_db.coarse_mask, object_db.field, cloud, rp.region_radius,
+                                                rp.fitting.overlap_dist, sp.s_obj_max, st.R[:, 0])
+            dis = config.explore_recognised & rp.verify & rp.disagreement_jump & use_d
+            R_j, t_j = jnp.where(dis, R_d, R_j), jnp.where(dis, t_d, t_j)
         # finishing a part (config.finish_part): the edge ended before its region was recognised
         g = jnp.argmax(on_current)
         p_g, T_g = pi.top_parts[g, 0], pi.top_T_world_part[g, 0]

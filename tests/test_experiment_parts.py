@@ -31,7 +31,11 @@ def test_fig20_composes_as_fig19_does():
     assert [v.label for v in f20.variants] == ["parts", "parts + verification"]
     assert [(v.run.recognition.verify, v.run.recognition.free_lam) for v in f20.variants] == [(False, 0.0), (True, 0.0)]
     free = tj.experiment_from_config(composed("experiment=fig20", "scale=small", "estimator.free_lam=0.02"))
-    assert {tj.static_part(v.run) for v in f20.variants + free.variants} == {tj.static_part(f19.variants[0].run)}
+    # and so do the jumps to where the two best verified objects disagree
+    dis = tj.experiment_from_config(composed("experiment=fig20", "scale=small", "estimator.disagreement_jump=true"))
+    assert all(v.run.recognition.disagreement_jump for v in dis.variants)
+    assert ({tj.static_part(v.run) for v in f20.variants + free.variants + dis.variants}
+            == {tj.static_part(f19.variants[0].run)})
 
 
 @pytest.mark.slow

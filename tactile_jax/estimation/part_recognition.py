@@ -72,7 +72,11 @@ class PartRecognitionParams:
     ``fitting.overlap_dist`` of it (:func:`rank_in_context`); object_proposals: with the
     verification, the objects (at most this many, static; 0: none, the parts alone propose) whose
     best pose by whole-object Batch RANSAC on the run's whole cloud (``object_ransac``, BRICPPF's
-    settings) joins the verification's proposals (:func:`ransac_candidates`)."""
+    settings) joins the verification's proposals (:func:`ransac_candidates`);
+    disagreement_jump: with the verification, a recognition run's jumps go to where its two
+    best verified objects disagree most
+    (:func:`~tactile_jax.exploration.edge_scan.disagreement_jump`), not to the answer's least
+    explored part (traced; off: the jumps of the recorded figures)."""
 
     n_regions: int = 4
     region_radius: float = 0.015
@@ -84,6 +88,7 @@ class PartRecognitionParams:
     free_margin: float = 0.01
     context_share: float = 0.5
     object_proposals: int = 0
+    disagreement_jump: bool = traced_field(False)
     object_ransac: RansacParams = field(default_factory=lambda: BRICPPFParams().ransac)
     bricppf: BRICPPFParams = field(default_factory=lambda: BRICPPFParams(
         ransac=RansacParams(prune_per_object=True, geometric_registrations=0)))

@@ -16,6 +16,7 @@ from .edge_following import (EdgeState, FollowInfo, FollowParams, PadPress, foll
                              init_follow, merge_edges, press, press_aligned)
 from .info_gain import (InfoGainChoice, InfoGainParams, distinct_hypotheses, expected_information_gain,
                         info_gain_pad_grasp, plan_gain, predicted_log_likelihood)
-from .edge_scan import (PartScanParams, ScanInfo, ScanState, build_part_database, command_jump, finish_jump,
+from .edge_scan import (PartScanParams, ScanInfo, ScanState, build_part_database, command_jump, disagreement_jump,
+                        finish_jump,
                         jump_pose, load_part_database, needs_jump, part_jump, scan_by_edges, scan_step,
                         sweep_instead)

@@ -5,7 +5,8 @@ An object is explored with the simulated 324-sensel pad: edge following
 (:mod:`.edge_following`) while a cumulative edge has open end points, and a jump by the widest
 unexplored cone (§4.1.3, :func:`~tactile_jax.exploration.cone.cone_target`) of the contact cloud
 once none is left (or contact is lost). A recognition run may jump instead to the recognised
-object's least explored part (:func:`part_jump`). The scan is one ``lax.scan`` per object,
+object's least explored part (:func:`part_jump`), or to where the two best whole-object
+hypotheses disagree (:func:`disagreement_jump`). The scan is one ``lax.scan`` per object,
 vmapped over objects; :func:`scan_database` turns the scans into the parts of a
 :class:`~tactile_jax.objects.parts.PartDatabase`, and :func:`load_part_database` caches it.
 """
@@ -22,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..config import check_number, param_tree
+from ..geometry.distance_field import DistanceField, field_distance
 from ..geometry.se3 import frame_from_z
 from ..geometry.vec import sq_distances
 from ..files import check_writable_dir
@@ -184,11 +186,60 @@ def finish_jump(cloud: ContactCloud, part_coarse_points: jax.Array, part_coarse_
     d = jnp.where(part_coarse_mask & jnp.isfinite(d), d, -1.0)
     k = jnp.argmax(d)
     use = d[k] > min_gap
-    centre = (T_world_part @ T_part_obj)[:3, 3]
-    out = p_world[k] - centre
+    R, t = _press_at(p_world[k], (T_world_part @ T_part_obj)[:3, 3], s_obj_max, heading)
+    return use, R, t
+
+
+def _press_at(p_world: jax.Array, centre: jax.Array, s_obj_max, heading: jax.Array):
+    """The pad pose (R, t) of a press at point p_world: half ``s_obj_max`` out from it along the
+    line from its object's centre, facing it, its x axis near ``heading``."""
+    out = p_world - centre
     n = jnp.sqrt(jnp.sum(out ** 2))
     out = jnp.where(n > 1e-6, out / jnp.where(n > 1e-6, n, 1.0), jnp.array([0.0, 0.0, 1.0]))
-    return use, frame_from_z(-out, heading), p_world[k] + 0.5 * s_obj_max * out
+    return frame_from_z(-out, heading), p_world + 0.5 * s_obj_max * out
+
+
+def disagreement_jump(score: jax.Array, T_world_obj: jax.Array, coarse_points: jax.Array, coarse_mask: jax.Array,
+                      field: DistanceField, cloud: ContactCloud, min_gap, min_disagreement, s_obj_max,
+                      heading: jax.Array):
+    """Where the two best whole-object hypotheses disagree most (an addition to the paper; the
+    feedback of Fig. 10 with two hypotheses instead of one): of object a's database points
+    placed at a's pose and object b's at b's, the point farthest from the other object's surface
+    (its distance field), among those farther than ``min_gap`` from every contact; the pad
+    half ``s_obj_max`` out from it along the line from its object's centre, facing it.
+
+    A press there touches where one hypothesis says surface and the other says none (or a
+    surface ``d`` away), so its contact or its free space tells the two apart; the jump of
+    :func:`part_jump` goes to the best hypothesis's least explored part, which may be where the
+    second best agrees with it. score (O,): each object's verification score (−inf: not a
+    hypothesis); T_world_obj (O, 4, 4) its pose; coarse_points (O, N, 3), coarse_mask (O, N),
+    field: the whole objects' database clouds and distance fields (object frames).
+
+    Returns (use, R, t): ``use`` is False when fewer than two objects have a finite score, or
+    no unexplored point lies farther than ``min_disagreement`` from the other's surface."""
+    s2, ab = jax.lax.top_k(score, 2)
+    both = jnp.all(jnp.isfinite(s2))
+
+    def placed(o):
+        T = T_world_obj[o]
+        return coarse_points[o] @ T[:3, :3].T + T[:3, 3]
+
+    def distance_to(o, p_world):
+        T = T_world_obj[o]
+        p_obj = (p_world - T[:3, 3]) @ T[:3, :3]
+        return jax.vmap(lambda q: field_distance(field, q, o))(p_obj)
+
+    a, b = ab[0], ab[1]
+    p_a, p_b = placed(a), placed(b)
+    p = jnp.concatenate([p_a, p_b])
+    d = jnp.concatenate([distance_to(b, p_a), distance_to(a, p_b)])
+    d_c = jnp.sqrt(jnp.min(jnp.where(cloud.mask[None] > 0, sq_distances(p, cloud.points), 1e6), axis=1))
+    valid = jnp.concatenate([coarse_mask[a], coarse_mask[b]]) & (d_c > min_gap) & jnp.isfinite(d)
+    d = jnp.where(valid, d, -1.0)
+    k = jnp.argmax(d)
+    centre = jnp.where(k < p_a.shape[0], T_world_obj[a][:3, 3], T_world_obj[b][:3, 3])
+    R, t = _press_at(p[k], centre, s_obj_max, heading)
+    return both & (d[k] > min_disagreement), R, t
 
 
 def scan_step(key, s: ScanState, geom, obj, T_world_obj, profile, directions, params: PartScanParams,

@@ -383,6 +383,61 @@ def test_finish_jump_aims_at_the_part_point_farthest_from_the_contacts(rng):
     assert np.isfinite(np.asarray(batch[1])).all() and np.isfinite(np.asarray(batch[2])).all()
 
 
+def test_disagreement_jump_aims_where_the_two_best_objects_differ_most(db45, rng):
+    """disagreement_jump against cKDTree on the database's fine clouds: a 6 cm cube (best) and an
+    8 cm cube (second) at one pose differ most near the big cube's corners (√3 cm at a corner); with the top
+    half covered by contacts, the press goes to a bottom corner, half s_obj_max out from it
+    along the line from the centre, facing it. Nothing to do with one hypothesis, a threshold
+    above the largest difference, or every point explored; vmap equals single calls."""
+    from tactile_jax.exploration import disagreement_jump
+    a, b = db45.index("cube_6cm"), db45.index("cube_8cm")
+    O = db45.n_objects
+    T = np.eye(4, dtype=np.float32)
+    T[:3, :3], T[:3, 3] = Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.05
+    Ts = np.tile(np.eye(4, dtype=np.float32), (O, 1, 1))
+    Ts[a] = Ts[b] = T
+    score = np.full(O, -np.inf, np.float32)
+    score[a], score[b] = -1e-4, -2e-4
+
+    def world(o, which):
+        m = np.asarray(getattr(db45, which + "_mask")[o])
+        return np.asarray(getattr(db45, which + "_points")[o])[m] @ T[:3, :3].T + T[:3, 3]
+
+    pa, pb = world(a, "coarse"), world(b, "coarse")
+    pts = np.concatenate([pa, pb])
+    d = np.concatenate([cKDTree(world(b, "fine")).query(pa)[0], cKDTree(world(a, "fine")).query(pb)[0]])
+    z_obj = (pts - T[:3, 3]) @ T[:3, :3][:, 2]
+    clouds = []
+    for covered in (pb[(pb - T[:3, 3]) @ T[:3, :3][:, 2] > 0], pts, pts[:0]):
+        c = np.zeros((4096, 3), np.float32)
+        c[:len(covered)] = covered
+        clouds.append(ContactCloud(jnp.asarray(c), jnp.asarray((np.arange(4096) < len(covered)).astype(np.float32)),
+                                   jnp.array(False)))
+    heading = jnp.asarray([1.0, 0.0, 0.0])
+    f = jax.jit(lambda sc, cl, thr: disagreement_jump(sc, jnp.asarray(Ts), db45.coarse_points, db45.coarse_mask,
+                                                      db45.field, cl, 0.015, thr, 0.2, heading))
+    use, R, t = f(jnp.asarray(score), clouds[0], 0.005)
+    free = cKDTree(np.asarray(clouds[0].points[:int(clouds[0].mask.sum())])).query(pts)[0] > 0.015
+    out = (pts - T[:3, 3]) / np.linalg.norm(pts - T[:3, 3], axis=1, keepdims=True)
+    k = np.argmin(np.linalg.norm(pts + 0.1 * out - np.asarray(t), axis=1))
+    assert bool(use) and free[k] and z_obj[k] < -0.03
+    assert 0.014 < d[free].max() <= np.sqrt(3) * 0.01 and d[k] > d[free].max() - 1.5e-3   # near a corner
+    np.testing.assert_allclose(np.asarray(t), pts[k] + 0.1 * out[k], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(R)[:, 2], -out[k], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(R).T @ np.asarray(R), np.eye(3), atol=1e-5)
+    one = score.copy()
+    one[b] = -np.inf
+    assert not bool(f(jnp.asarray(one), clouds[0], 0.005)[0])               # one hypothesis
+    assert not bool(f(jnp.asarray(score), clouds[0], 0.025)[0])             # nowhere 2.5 cm apart
+    assert not bool(f(jnp.asarray(score), clouds[1], 0.005)[0])             # all explored
+    assert bool(f(jnp.asarray(score), clouds[2], 0.005)[0])                 # no contacts yet
+    clouds_b = jax.tree.map(lambda *x: jnp.stack(x), *clouds)
+    batch = jax.vmap(lambda cl: f(jnp.asarray(score), cl, 0.005))(clouds_b)
+    for i, cl in enumerate(clouds):
+        for x, y in zip(batch, f(jnp.asarray(score), cl, 0.005)):
+            np.testing.assert_allclose(np.asarray(x[i]), np.asarray(y), atol=1e-6)
+
+
 def test_sweep_instead_of_a_jump_after_a_face():
     from tactile_jax.exploration import init_follow, sweep_instead
     p = PartScanParams(max_sweeps=2, sweep_step=0.02)
