@@ -5,7 +5,8 @@ share of runs missed by search and by the model (the summaries' "Why runs miss" 
 
 Each LABEL (without "=") names one setting; its DIRs (folders written by ``python -m experiments.run``) are
 pooled, for instance one folder per object of the same setting. ``DIR@PREFIX`` keeps only the
-variants of that folder whose label starts with PREFIX (``paper/fig13@case d``); a folder of
+variants of that folder whose label starts with PREFIX (``paper/fig13@case d``; ``@parts$`` the
+variant labelled exactly ``parts``); a folder of
 several variants needs it, since pooling different estimators would mean nothing. Settings that ran different
 numbers of steps are compared over the steps they share. Prints the Markdown table of every
 step, or of ``--steps`` (and writes it with ``--md``).
@@ -27,6 +28,13 @@ sys.path.insert(0, str(ROOT))
 import tactile_jax as tj  # noqa: E402
 
 
+def _picks(label: str, prefix: str | None) -> bool:
+    """Whether a variant label is kept: all without a prefix; a prefix ending in "$" is the whole label."""
+    if prefix is None:
+        return True
+    return label == prefix[:-1] if prefix.endswith("$") else label.startswith(prefix)
+
+
 def _one_variant(f: Path, variants: set, prefix: str | None) -> None:
     """Refuses a folder of several variants unless a prefix picks one, and a prefix that picks none."""
     if prefix is not None and not variants:
@@ -40,7 +48,7 @@ def _from_runs(f: Path, prefix: str | None = None):
     runs: dict = {}
     with open(f, newline="") as fh:
         for r in csv.DictReader(fh):
-            if prefix is not None and not r["variant"].startswith(prefix):
+            if not _picks(r["variant"], prefix):
                 continue
             runs.setdefault((r["variant"], r["object"], int(r["run"])), {})[int(r["step"])] = r
     _one_variant(f, {v for v, _, _ in runs}, prefix)
@@ -62,7 +70,7 @@ def _from_summary(f: Path, prefix: str | None = None):
     """The same from a summary.json alone (a folder whose runs.csv did not come back): its one
     pooled group ("all", or the only group), with the shares turned back into counts."""
     s = json.loads(f.read_text())
-    groups = [g for g in s["groups"] if prefix is None or str(g.get("variant", "")).startswith(prefix)]
+    groups = [g for g in s["groups"] if _picks(str(g.get("variant", "")), prefix)]
     _one_variant(f, {g.get("variant") for g in groups}, prefix)
     groups = [g for g in groups if g["object"] == "all"] or groups
     if len(groups) != 1 or "search_failures" not in groups[0]:

@@ -2,6 +2,7 @@
 its part database are built (24 scan steps per object at this scale), then Fig. 19's command
 writes its records, summary, tables and figures; Fig. 20's composition is checked against it."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -28,14 +29,13 @@ def test_fig20_composes_as_fig19_does():
     # Fig. 20's other variant (whole-object verification) differs from the paper's only in traced
     # values, and so does the verification's free-space term: the program that Fig. 19's run
     # compiles serves them
-    assert [v.label for v in f20.variants] == ["parts", "parts + verification"]
-    assert [(v.run.recognition.verify, v.run.recognition.free_lam) for v in f20.variants] == [(False, 0.0), (True, 0.0)]
-    free = tj.experiment_from_config(composed("experiment=fig20", "scale=small", "estimator.free_lam=0.02"))
-    # and so do the jumps to where the two best verified objects disagree
-    dis = tj.experiment_from_config(composed("experiment=fig20", "scale=small", "estimator.disagreement_jump=true"))
-    assert all(v.run.recognition.disagreement_jump for v in dis.variants)
-    assert ({tj.static_part(v.run) for v in f20.variants + free.variants + dis.variants}
-            == {tj.static_part(f19.variants[0].run)})
+    assert [v.label for v in f20.variants] == [v.label for v in f19.variants] == ["parts", "parts + verification"]
+    rec = [v.run.recognition for v in f20.variants]
+    assert ([(r.verify, r.free_lam, r.disagreement_jump, r.object_proposals) for r in rec]
+            == [(False, 0.0, False, 8), (True, 0.02, True, 8)])
+    # the paper's variant computes the whole-object proposals too (a static count), so that one
+    # program serves both
+    assert {tj.static_part(v.run) for v in f20.variants + f19.variants} == {tj.static_part(f19.variants[0].run)}
 
 
 @pytest.mark.slow
@@ -48,6 +48,10 @@ def test_parts_figure_at_small_scale(edges20, cache_dir, tmp_path, monkeypatch):
     # parts runs are run-bound on 2 cores, about 8 s per run-step)
     exp = tj.experiment_from_config(composed(f"experiment={fig}", "scale=small", "experiment.n_runs=1",
                                              "experiment.objects=[cube_8cm,l_bracket]"))
+    # its verification variant, which runs every part of the one program the paper's variant
+    # runs too (the paper's answer differs in traced values only: test_fig20_composes_as_fig19_does)
+    exp = dataclasses.replace(exp, variants=exp.variants[1:])
+    assert exp.variants[0].run.recognition.verify
     assert exp.by_parts and exp.db == "edges20" and exp.parts_scan.n_steps == 24
     tj.run_experiment(exp, tmp_path, db=edges20, progress=False)
 

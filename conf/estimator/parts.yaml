@@ -9,7 +9,7 @@ verify: false             # true: the whole object's eq. 6 fit over all contacts
 free_lam: 0.0             # the verification's free space: λ per swept free point deep inside a hypothesis (0: contacts alone)
 free_margin: 0.01         # ... deeper than this inside its surface (m)
 context_share: 0.5        # with verify, Fig. 19 ranks a verified object's part the region's when this share of its contacts lie on it
-object_proposals: 0       # with verify, whole-object Batch RANSAC on the run's cloud proposes the best pose of this many objects (0: the parts alone)
+object_proposals: 8       # with verify, whole-object Batch RANSAC on the run's cloud proposes the best pose of this many objects (0: the parts alone)
 disagreement_jump: false  # with verify, jumps go where the two best verified objects disagree most (not the answer's least explored part)
 bricppf:                  # BRICPPF per region, paper parameters
   n_particles: 100

@@ -14,6 +14,9 @@ experiment:
   n_steps: 20
   chunk: 5
   pose_offset: 0.05
-  variants: null
+  variants:               # the paper's answer (eq. 11) and ours (the whole object's fit decides, the presses'
+                          # free space, jumps to where the two best objects disagree), same runs
+    - {label: parts, estimator: {name: parts}}
+    - {label: "parts + verification", estimator: {name: parts, verify: true, free_lam: 0.02, disagreement_jump: true}}
   paper:
     - "About 80 % part recognition (top five) in 8 exploration steps, with 40 % of the part surface explored (20 runs)."

@@ -14,8 +14,7 @@ experiment:
   n_steps: 20
   chunk: 10
   pose_offset: 0.05
-  variants:               # the paper's answer (eq. 11) and ours (the whole object's fit decides), same runs
+  variants:               # the paper's answer (eq. 11) and ours (the whole object's fit decides, the presses'
+                          # free space, jumps to where the two best objects disagree), same runs
     - {label: parts, estimator: {name: parts}}
-    - {label: "parts + verification", estimator: {name: parts, verify: true}}
-  paper:
-    - "80-100 % recognition in 15-20 exploration steps; pose error below 1 cm."
+    - {label: "parts + verification", estimator: {name: parts, verify: true, free_lam: 0.02, disagreement_jump: true}}
