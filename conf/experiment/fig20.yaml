@@ -18,3 +18,5 @@ experiment:
                           # free space, jumps to where the two best objects disagree), same runs
     - {label: parts, estimator: {name: parts}}
     - {label: "parts + verification", estimator: {name: parts, verify: true, free_lam: 0.02, disagreement_jump: true}}
+  paper:
+    - "80-100 % recognition in 15-20 exploration steps; pose error below 1 cm."
