@@ -5,9 +5,8 @@
 set -uo pipefail
 : "${OUT:?set OUT to a folder for the results}"
 # the packages come as ./wheels, or (smaller to carry) as .gpu/site.tar.xz, the same wheels
-# unpacked into one site folder and compressed with xz; made here with
-#   mkdir -p /tmp/wx && for w in wheels/*.whl; do unzip -q -o "$w" -d /tmp/wx/site; done
-#   mkdir -p .gpu && tar cJf .gpu/site.tar.xz -C /tmp/wx site
+# unpacked into one site folder and compressed with xz; both are made here, at constraints.txt's
+# versions, by  bash experiments/gpu/wheels.sh  (then carry [".gpu"])
 if [ -f .gpu/site.tar.xz ]; then tar xJf .gpu/site.tar.xz -C /tmp
 else pip install -q --no-deps --target /tmp/site wheels/*.whl 2>&1 | tail -2 || true; fi
 export PYTHONPATH=/tmp/site:$PWD TACTILE_JAX_CACHE=/tmp/tjc PYTHONUNBUFFERED=1
