@@ -125,9 +125,11 @@ def selection_table(db, r, a) -> None:
     k = W // O nearest of each object's Nc rows (distances included), ms per run-step, and the
     share of the (feature, object) selections whose set of rows equals ``top_k``'s.
 
-    - ``top_k``: ``prune_per_object``, what Batch RANSAC runs (``jax.lax.top_k`` per object);
-    - blocked: ``top_k`` within blocks of 512 rows, then over each object's blocks' candidates
-      (exact; the same rows as ``top_k``, shorter sorts);
+    - ``top_k`` per object over its Nc padded slots (``prune_per_object``, what Batch RANSAC runs
+      by default; the reference of the last column);
+    - ``blocked_selection``: ``top_k`` within the database's object-aligned blocks of 512 real
+      rows, then over each object's blocks' candidates (exact: the same rows up to float32
+      ties, shorter sorts over the rows that exist);
     - ``sort of packed keys``: each distance's order-preserving bits with its row index in the
       low bits, one single-operand ``lax.sort`` per object (a key sort, which a GPU backend may
       run as a radix sort), the first k kept; the index bits replace the lowest mantissa bits,
@@ -147,29 +149,18 @@ def selection_table(db, r, a) -> None:
     count = jnp.sum(db.coarse_mask, 1)
     offset = (jnp.cumsum(count) - count)[:, None]
 
-    def library(f):
+    def library(f, blocked=False):
         # Batch RANSAC's own stage 3, its rows turned back into indices within each object
-        return prune_per_object(db, f, r.w_prune)[0].reshape(O, k) - offset
+        return prune_per_object(db, f, r.w_prune, blocked)[0].reshape(O, k) - offset
 
     def packed(f):
         key = (_ordered_bits(dist(f)) & ~low) | jnp.arange(Nc, dtype=jnp.uint32)
         return (jax.lax.sort(key, dimension=-1)[..., :k] & low).astype(jnp.int32)
 
-    block = 512
-    n_blocks = -(-Nc // block)
-
-    def blocked(f):
-        # top-k per block of 512 rows, then per object over its blocks' candidates: exact (the
-        # k nearest of an object are among its blocks' k nearest), with shorter sorts
-        d = jnp.pad(dist(f), ((0, 0), (0, n_blocks * block - Nc)), constant_values=jnp.inf)
-        neg, i = jax.lax.top_k(-d.reshape(O, n_blocks, block), min(k, block))
-        i = i + (jnp.arange(n_blocks) * block)[None, :, None]
-        _, j = jax.lax.top_k(neg.reshape(O, -1), k)
-        return jnp.take_along_axis(i.reshape(O, -1), j, -1)
-
     methods = {
-        "top_k (prune_per_object)": library,
-        f"top_k per block of {block}, then per object": blocked,
+        "top_k per object over its padded slots (prune_per_object)": library,
+        f"top_k per block of {db.feat_blocks.shape[1]} real rows, then per object (blocked_selection)":
+            lambda f: library(f, True),
         "sort of packed keys": packed,
         "approx_min_k (recall 0.95)": lambda f: jax.lax.approx_min_k(dist(f), k, recall_target=0.95)[1],
     }

@@ -24,6 +24,9 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # large databases (issue 25): > 0 keeps that quota only for the M objects nearest to each
   # triplet, W // M rows each (0: every object, W // O rows each; at 1,000 objects that is 3)
   object_shortlist: 0
+  # rank each object's rows in blocks of 512 real rows, then per object, instead of one sort
+  # over its padded slots (the same rows; off: the faster on a CPU, issue 25 measures the GPU)
+  blocked_selection: false
   # of each triplet's R registrations, this many fix one triplet point to a pruned row and draw
   # the other two from that row's whole object by distance alone (an addition to the paper; -1:
   # all R; 0: the paper's registration, every point from its pruned rows). On a smooth body the

@@ -82,6 +82,9 @@ class RansacParams:
     O = 1,000 the plain quota is 3 rows per object, so a triplet's candidates almost never hold
     three consistent rows of the true object; a shortlist of M = 45 keeps the 66 rows per object
     that the 45-object database has (:func:`prune_shortlist`). M ≥ O is the plain quota.
+    blocked_selection: with ``prune_per_object``, rank each object's rows in the database's
+    object-aligned blocks of real rows instead of over its padded slots (static; the same rows,
+    :func:`prune_blocked`; off: one ``top_k`` per object, the faster on a CPU).
     geometric_registrations: of each triplet's R registrations, this many (static; −1: all R;
     0, the default here, is the paper's registration) fix only one triplet point to a pruned row
     and draw the other two from the whole of that row's object by distance alone
@@ -132,6 +135,7 @@ class RansacParams:
     refine_iter: int = 15
     prune_per_object: bool = False
     object_shortlist: int = 0
+    blocked_selection: bool = False
     geometric_registrations: int = 0
     triplets_within_grasp: bool = False
     features_within_grasp: bool = False
@@ -246,20 +250,56 @@ def per_object_quota(w: int, n_objects: int, n_coarse: int) -> int:
     return max(1, min(w // n_objects, n_coarse))
 
 
-def prune_per_object(db, f: jax.Array, w: int) -> tuple[jax.Array, jax.Array]:
+def prune_per_object(db, f: jax.Array, w: int, blocked: bool = False) -> tuple[jax.Array, jax.Array]:
     """Rows (O·k,) of the k = :func:`per_object_quota` nearest features to f (33,) of each of the
-    O objects (the database's per-object features (O, Nc, 33)), and which of them are real (O·k,):
-    a slot is not where its object has fewer than k coarse points or is marked unknown."""
+    O objects, nearest first, and which of them are real (O·k,): a slot is not where its object
+    has fewer than k coarse points or is marked unknown (its row is then the object's first).
+
+    One ``top_k`` over each object's Nc padded slots (the database's (O, Nc, 33) features), or,
+    with ``blocked`` (static; ``ransac.blocked_selection``), :func:`prune_blocked`: the same rows
+    over the rows that exist, in shorter sorts."""
     O, Nc = db.coarse_mask.shape
     k = per_object_quota(w, O, Nc)
+    if blocked and k <= db.feat_blocks.shape[1]:
+        return prune_blocked(db, f, k)
     d2 = feature_sq_distances(db.features, f)                                      # (O, Nc)
     ok = db.coarse_mask & db.known[:, None]
     _, idx = jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)                        # (O, k)
     real = jnp.take_along_axis(ok, idx, 1)
     # rows are object by object, each object's valid coarse points first (assemble_arrays)
     count = jnp.sum(db.coarse_mask, 1)
-    offset = jnp.cumsum(count) - count
-    return (offset[:, None] + idx).reshape(-1).astype(jnp.int32), real.reshape(-1)
+    first = (jnp.cumsum(count) - count)[:, None]
+    return jnp.where(real, first + idx, first).reshape(-1).astype(jnp.int32), real.reshape(-1)
+
+
+def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
+    """:func:`prune_per_object` (k rows per object, k at most the block length; static) in two
+    rounds over the database's object-aligned blocks (``db.feat_blocks``,
+    :func:`~tactile_jax.objects.database.feature_blocks`): the k nearest of each block of real
+    rows, then the k nearest of each object among its blocks' candidates (an object's k nearest
+    lie among its blocks' k nearest). One ``top_k`` per object ranks O · Nc entries (45 × 6,747
+    for paper45, 3.3 times the 93,134 rows, since the largest object sets Nc); the blocks rank
+    the rows that exist, in sorts of 512 and of Bmax · k entries. Ties go to the lower row in
+    both rounds, as ``top_k``'s do, so the rows are those of one ``top_k`` per object up to rows
+    whose float32 distances tie to rounding (the two products round differently). On a 2-core
+    CPU it is the slower (194 against 146 ms per run-step at 2 runs; XLA's CPU ``top_k`` is a
+    partial sort, ``experiments/bench_profile.py --selection-only``), hence off by default
+    until a GPU measures it."""
+    O = db.coarse_mask.shape[0]
+    blocks, per_object = db.feat_blocks, db.object_blocks                          # (B, L), (O, Bmax)
+    count = jnp.sum(db.coarse_mask, 1)
+    row = jnp.maximum(blocks, 0)
+    ok = (blocks >= 0) & db.known[db.feat_obj[row]]
+    # the gather does not depend on f: under vmap over features and runs it runs once
+    neg, i = jax.lax.top_k(jnp.where(ok, -feature_sq_distances(db.feat_matrix[row], f), -jnp.inf), k)
+    cand = jnp.take_along_axis(row, i, 1)                                          # (B, k)
+    b = jnp.maximum(per_object, 0)
+    neg = jnp.where((per_object >= 0)[..., None], neg[b], -jnp.inf).reshape(O, -1)  # (O, Bmax·k)
+    neg, j = jax.lax.top_k(neg, k)                                                 # (O, k)
+    real = neg > -jnp.inf
+    first = (jnp.cumsum(count) - count)[:, None]                                  # each object's first row
+    rows = jnp.where(real, jnp.take_along_axis(cand[b].reshape(O, -1), j, 1), first)
+    return rows.reshape(-1).astype(jnp.int32), real.reshape(-1)
 
 
 def prune_shortlist(db, f3: jax.Array, w: int, m: int) -> tuple[jax.Array, jax.Array]:
@@ -455,7 +495,7 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
         # the memory, which a 1,000-object index cannot spare per run
         rows, rows_ok = jax.lax.map(lambda f3: prune_shortlist(db, f3, W, params.object_shortlist), f)
     elif params.prune_per_object:
-        rows, rows_ok = jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W)))(f)
+        rows, rows_ok = jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W, params.blocked_selection)))(f)
     else:
         row_ok = db.known[db.feat_obj]
         rows = jax.vmap(jax.vmap(lambda f_: prune(db.feat_matrix, f_, W, row_ok)))(f)   # (N, 3, W)

@@ -120,6 +120,12 @@ class ObjectDatabase:
       extents: (O, 3) bounding-box sides of the meshes.
       mesh_vertices: (O, V, 3), mesh_faces: (O, T, 3) int32 padded with zeros;
         mesh_n_vertices, mesh_n_faces: (O,) int32 counts — the true geometry, for sensing.
+      feat_blocks: (B, FEATURE_BLOCK) int32, the rows of ``feat_matrix`` cut into blocks of
+        :data:`FEATURE_BLOCK` rows that each hold one object's rows only (−1 past the object's
+        last); object_blocks: (O, Bmax) int32, each object's blocks (−1 past its last). Derived
+        from ``coarse_mask`` at construction (never stored in the cache): Batch RANSAC's per-object
+        selection ranks the B · FEATURE_BLOCK real rows (93,134 in 205 blocks for paper45) instead
+        of the O · Nc padded ones (45 × 6,747), :func:`feature_blocks`.
       known: (O,) bool, the objects an estimator may answer (all by default). An object marked
         unknown (:meth:`without`) stays in every array, so the simulator can still touch it and a
         run program compiled for this database serves it unchanged (the mask is data), but Batch
@@ -148,10 +154,19 @@ class ObjectDatabase:
     params: DatabaseParams = dataclasses.field(metadata=dict(static=True))
     info: tuple = dataclasses.field(default=(), metadata=dict(static=True))
     known: jax.Array | None = None
+    feat_blocks: jax.Array | None = None
+    object_blocks: jax.Array | None = None
 
     def __post_init__(self):
         if self.known is None:      # every object answerable; a traced value passes untouched
             object.__setattr__(self, "known", jnp.ones(len(self.names), bool))
+        if self.feat_blocks is None or self.object_blocks is None:
+            if isinstance(self.coarse_mask, jax.core.Tracer):
+                raise ValueError("ObjectDatabase: feat_blocks and object_blocks are derived from a "
+                                 "concrete coarse_mask; build the database outside jit and pass it in")
+            blocks, per_object = feature_blocks(np.asarray(self.coarse_mask).sum(1))
+            object.__setattr__(self, "feat_blocks", jnp.asarray(blocks))
+            object.__setattr__(self, "object_blocks", jnp.asarray(per_object))
 
     @property
     def n_objects(self) -> int:
@@ -212,6 +227,30 @@ class ObjectDatabase:
             "cache_file": info.get("cache_file"),
             "skipped": [list(x) for x in info.get("skipped", ())],
         }
+
+
+#: rows per block of :func:`feature_blocks` (static): at least the per-object quota W // O from
+#: 6 objects up (66 rows at 45), and short enough that a block's sort is cheap
+FEATURE_BLOCK = 512
+
+
+def feature_blocks(counts, block: int = FEATURE_BLOCK) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of a feature index laid out object by object (``counts[o]`` rows of object o, in
+    order, as :func:`assemble_arrays` lays them) cut into blocks of ``block`` rows that never
+    straddle two objects: (B, block) int32 rows, −1 past an object's last row, and (O, Bmax)
+    int32 the block ids of each object, −1 past its last (Bmax ≥ 1; an object without rows has
+    none). B = Σ ceil(counts / block) (NumPy; fixed by the database, so static in a program)."""
+    counts = np.asarray(counts, np.int64)
+    offset = np.cumsum(counts) - counts
+    n_blocks = -(-counts // block)
+    rows, per_object = [], np.full((len(counts), max(1, int(n_blocks.max(initial=0)))), -1, np.int32)
+    for o, (c, off, nb) in enumerate(zip(counts, offset, n_blocks)):
+        for j in range(nb):
+            r = np.arange(j * block, (j + 1) * block)
+            per_object[o, j] = len(rows)
+            rows.append(np.where(r < c, off + r, -1))
+    table = np.asarray(rows, np.int32).reshape(-1, block) if rows else np.full((1, block), -1, np.int32)
+    return table, per_object
 
 
 # ----------------------------------------------------------------------------- build

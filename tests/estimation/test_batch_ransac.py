@@ -10,6 +10,7 @@ from scipy.stats import chisquare
 from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, cloud_features, hashed_choice,
                                                  prune, prune_per_object, prune_shortlist, sample_triplet)
 from tactile_jax.estimation.reference import cloud_features_np
+from tactile_jax.objects.database import feature_blocks
 
 from ..programs import RUN_BOUND
 from .clouds import partial_view
@@ -52,6 +53,50 @@ def test_prune_per_object_keeps_each_objects_nearest_rows(db45, rng):
         want = np.sort(d[o])[:k]
         # the same set up to float32 ties at the boundary
         assert np.abs(np.sort(d[o, got]) - want).max() < 1e-2 * want.max()
+
+
+def test_feature_blocks_cut_each_objects_rows_without_straddling():
+    """The block table against a hand count: rows 0-4 of object 0 (5), none of object 1, rows 5-12
+    of object 2 (8), in blocks of 4."""
+    rows, per_object = feature_blocks([5, 0, 8], block=4)
+    np.testing.assert_array_equal(rows, [[0, 1, 2, 3], [4, -1, -1, -1], [5, 6, 7, 8], [9, 10, 11, 12]])
+    np.testing.assert_array_equal(per_object, [[0, 1], [-1, -1], [2, 3]])
+
+
+@pytest.mark.parametrize("w", [3000, 450, 45 * 512])
+def test_blocked_selection_equals_one_top_k_per_object(db45, rng, w):
+    """The two-round selection over object-aligned blocks (``blocked_selection``) keeps, of every object, the rows of one
+    ``top_k`` over its padded slots, nearest first, under jit and vmap, with an object marked
+    unknown; at a quota of a whole block (w = 45 × 512) as well. Rows whose float32 distances
+    tie to rounding may trade places: the ranking drops the constant |f|² (|x|² − 2 x·f, values
+    of about 2·10⁴ for distances of about 10), so float32 resolves distances to about 10⁻⁶ of
+    |x|² + |f|² (a few 10⁻³ near, more far), and the two programs' products round differently.
+    The distances are compared in float64 to twice that resolution."""
+    F = np.asarray(db45.feat_matrix, np.float64)
+    f = (F[rng.integers(0, len(F), 6)] + 0.5 * rng.normal(size=(6, 33))).astype(np.float32)
+    f[1] = F[7]                                                     # a row of object 0 (the pitcher)
+    db = db45.without("mug")
+    O, k = db.n_objects, w // db.n_objects
+    sel = jax.jit(jax.vmap(prune_per_object, (None, 0, None, None)), static_argnums=(2, 3))
+    got = [np.asarray(a) for a in sel(db, jnp.asarray(f), w, True)]
+    want = [np.asarray(a) for a in sel(db, jnp.asarray(f), w, False)]
+    np.testing.assert_array_equal(got[1], want[1])
+    feat_obj = np.asarray(db.feat_obj)
+    scale = (F ** 2).sum(1).max()
+    for i in range(len(f)):
+        d = ((F - f[i]) ** 2).sum(1)
+        tol = 2e-6 * (scale + (f[i].astype(np.float64) ** 2).sum())
+        rows, real = got[0][i].reshape(O, k), got[1][i].reshape(O, k)
+        np.testing.assert_array_equal(feat_obj[rows], np.repeat(np.arange(O), k).reshape(O, k))
+        dg, dw = np.where(real, d[rows], 0), np.where(real, d[want[0][i].reshape(O, k)], 0)
+        np.testing.assert_allclose(np.sort(dg, 1), np.sort(dw, 1), atol=tol)
+        assert (np.diff(dg, axis=1)[real[:, 1:]] >= -tol).all()      # nearest first
+        if i == 1:                                                  # its own row first, at distance 0
+            assert rows[feat_obj[7], 0] == 7
+    rows, real = (np.asarray(a) for a in prune_per_object(db, jnp.asarray(f[2]), w, True))   # one call, unbatched
+    d, tol = ((F - f[2]) ** 2).sum(1), 2e-6 * (scale + (f[2].astype(np.float64) ** 2).sum())
+    np.testing.assert_array_equal(real, got[1][2])
+    np.testing.assert_allclose(np.sort(np.where(real, d[rows], 0)), np.sort(np.where(real, d[got[0][2]], 0)), atol=tol)
 
 
 def test_prune_shortlist_keeps_the_quota_of_the_objects_nearest_to_the_triplet(db45, rng):

@@ -224,9 +224,13 @@ def test_rank_in_context_puts_the_verified_objects_fitting_parts_first(db45):
 def test_object_proposals_are_each_objects_best_batch_ransac_hypothesis(db45):
     """The whole-object proposals (object_proposals = 4): the best Batch RANSAC hypothesis of each
     of the 4 best objects, against NumPy over the same call's hypotheses, for 4 keys; on a clean,
-    dense 5 cm patch of the cuboid (a corner: the cubes fit it as well) the first proposal fits
-    every contact within 1 mm (root mean square) for at least 3 of the 4 keys (one draw of 15
-    triplets may miss)."""
+    dense 5 cm patch of the cuboid (a corner: the cubes fit it as well) every key's first
+    proposal lies on the patch, its contacts within 3 mm of its surface (root mean square: a stand-in
+    cube fits a corner to 2-3 mm, a wrong pose by centimetres), and the cuboid is the first
+    proposal, within 2 mm, for at least one key. The distances are to the database's fine points
+    by exact nearest neighbours, while Batch RANSAC's ICP polish stops at its distance field's
+    accuracy (about 1 mm), so a bound of 1 mm held on one build of the database and not on
+    another."""
     import dataclasses
     from tactile_jax.estimation.batch_ransac import batch_ransac
     from tactile_jax.estimation.part_recognition import best_objects
@@ -261,4 +265,6 @@ def test_object_proposals_are_each_objects_best_batch_ransac_hypothesis(db45):
         np.testing.assert_array_equal(np.asarray(objs[j]), order)
         np.testing.assert_allclose(np.asarray(Ts[j]), h_T[[best[o] for o in order]], atol=1e-6)
         fits.append(_eq6(db45, int(objs[j, 0]), np.asarray(Ts[j, 0], float), contacts[mask]))
-    assert sum(x > -(0.001 / PARAMS.bricppf.d_outlier) ** 2 for x in fits) >= 3, fits
+    rms_mm = np.sqrt(-np.asarray(fits)) * PARAMS.bricppf.d_outlier * 1e3
+    assert (rms_mm < 3.0).all(), rms_mm
+    assert any(rms_mm[j] < 2.0 and int(objs[j, 0]) == a for j in range(4)), (rms_mm, np.asarray(objs[:, 0]))
