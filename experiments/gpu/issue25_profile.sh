@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Issue 25: where a run-step goes on the GPU, with the defaults and with the feature pruning's
 # alternatives, then the whole-run benchmark; on the offline GPU machine from the repository
-# root with ./wheels carried:  OUT=/some/folder bash experiments/gpu/issue25_profile.sh
-# First stage 3's selection alone by top_k, blocked top_k, packed-key sort and approx_min_k
-# (T_SELECT); then each bench_profile.py call compiles seven programs (about 3 minutes on an H100); T_* limits
+# root with .gpu carried (bash experiments/gpu/wheels.sh first):  OUT=/some/folder bash experiments/gpu/issue25_profile.sh
+# First stage 3's selection alone by top_k, top_k over object-aligned blocks of real rows
+# (ransac.blocked_selection), packed-key sort and approx_min_k (T_SELECT); T_BLOCKED profiles
+# the whole step with blocked_selection on; then each bench_profile.py call compiles seven programs (about 3 minutes on an H100); T_* limits
 # them (0 skips one). RUNS / STEPS size bench_estimator.py (10,000 runs x 5 steps at about 400
 # run-steps/s with today's defaults take 2-3 minutes after a compile of about one).
 source experiments/gpu/common.sh
@@ -15,6 +16,7 @@ prof() {  # name, limit, bench_profile.py options
 }
 [ "${T_SELECT:-90}" != 0 ] && prof selection ${T_SELECT:-90} --selection-only
 [ "${T_DEFAULT:-200}" != 0 ] && prof profile_default ${T_DEFAULT:-200}
+[ "${T_BLOCKED:-0}" != 0 ] && prof profile_blocked ${T_BLOCKED} --param ransac.blocked_selection=true
 [ "${T_GLOBAL:-200}" != 0 ] && prof profile_global_top_w ${T_GLOBAL:-200} --param ransac.prune_per_object=false
 [ "${T_SHORTLIST:-0}" != 0 ] && prof profile_shortlist10 ${T_SHORTLIST} --param ransac.object_shortlist=10
 if [ "${T_BENCH:-0}" != 0 ]; then

@@ -37,11 +37,12 @@ def test_likelihoods_match_ckdtree_oracle(db45, rng):
     free = rng.normal(size=(B, Q, 3)) * 0.1 + Ts[:, None, :3, 3]
     cmask = rng.random((B, C)) < 0.8
     qmask = rng.random((B, Q)) < 0.8
-    f = jax.jit(jax.vmap(lambda o, T, c, cm, q, qm: jnp.stack([
-        log_contact_likelihood(db45.field, o, T, c, cm, 0.2),
-        log_free_likelihood(db45.field, o, T, q, qm, 0.02, 0.02),
-        log_likelihood(db45.field, o, T, c, cm, q, qm)])))
-    got = np.asarray(f(jnp.asarray(objs), jnp.asarray(Ts, jnp.float32), jnp.asarray(contacts, jnp.float32),
+    # the fields an argument, not constants folded into the program (a shorter compile)
+    f = jax.jit(jax.vmap(lambda fld, o, T, c, cm, q, qm: jnp.stack([
+        log_contact_likelihood(fld, o, T, c, cm, 0.2),
+        log_free_likelihood(fld, o, T, q, qm, 0.02, 0.02),
+        log_likelihood(fld, o, T, c, cm, q, qm)]), (None, 0, 0, 0, 0, 0, 0)))
+    got = np.asarray(f(db45.field, jnp.asarray(objs), jnp.asarray(Ts, jnp.float32), jnp.asarray(contacts, jnp.float32),
                        jnp.asarray(cmask), jnp.asarray(free, jnp.float32), jnp.asarray(qmask)))
     for b in range(B):
         tree = cKDTree(fine[objs[b]][fmask[objs[b]]])
@@ -223,9 +224,10 @@ def test_wrist_correction_recovers_each_grasps_shift_against_a_numpy_oracle(db45
         np.testing.assert_allclose(float(cost), kappa * sq / mask.sum(), rtol=1e-3)
         # vmap over two hypotheses equals single calls
         T2 = np.stack([T, np.eye(4, dtype=np.float32)])
-        mv, cv = jax.jit(jax.vmap(lambda T_: wrist_corrected(db45.field, db45.fine_points, db45.fine_normals, o, T_,
-                                                              jnp.asarray(p_world), jnp.asarray(mask),
-                                                              jnp.asarray(grasp), s_pt, s_w)))(jnp.asarray(T2))
+        mv, cv = jax.jit(jax.vmap(lambda db, T_: wrist_corrected(db.field, db.fine_points, db.fine_normals, o, T_,
+                                                                  jnp.asarray(p_world), jnp.asarray(mask),
+                                                                  jnp.asarray(grasp), s_pt, s_w),
+                                  (None, 0)))(db45, jnp.asarray(T2))
         for i in range(2):
             m1, c1 = f(db45, o, jnp.asarray(T2[i]), jnp.asarray(p_world), jnp.asarray(mask), jnp.asarray(grasp))
             np.testing.assert_allclose(np.asarray(mv[i]), np.asarray(m1), atol=1e-6)
@@ -280,11 +282,13 @@ def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, 
     T0 = (T_true @ delta).astype(np.float32)
     mask = jnp.ones(300, bool)
     iters = 15
-    # three programs: with the offsets (single and vmapped over starts) and without them
-    one = lambda T, g: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask, db45.fine_normals,
-                           max_iter=iters, tol=0.0, grasp=g, kappa=kappa)
+    # three programs: with the offsets (single and vmapped over starts) and without them; the
+    # database is an argument, not constants folded into each program (minutes of compile)
+    geo = (db45.field, db45.fine_points, db45.fine_normals)
+    one = lambda geo, T, g: icp(geo[0], geo[1], o, T, jnp.asarray(p_world), mask, geo[2],
+                                max_iter=iters, tol=0.0, grasp=g, kappa=kappa)
     run = jax.jit(one)
-    T_w, info_w = run(jnp.asarray(T0), jnp.asarray(grasp))
+    T_w, info_w = run(geo, jnp.asarray(T0), jnp.asarray(grasp))
     T_w = np.asarray(T_w)
     T_o, t_o = _icp_with_shifts_oracle(fine, nrm, T0.astype(np.float64), p_world.astype(np.float64), grasp, kappa, iters)
     step = np.linalg.inv(T_o) @ T_w
@@ -298,15 +302,15 @@ def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, 
     # reaches it and fits the patches to their noise; plain ICP cannot fit mutually shifted patches.
     T_ref = T_true @ _pose(np.eye(3), shift.mean(0))
     add = lambda T: np.linalg.norm((fine @ T[:3, :3].T + T[:3, 3]) - (fine @ T_ref[:3, :3].T + T_ref[:3, 3]), axis=1).mean()
-    T_plain, info_p = jax.jit(lambda T: icp(db45.field, db45.fine_points, o, T, jnp.asarray(p_world), mask,
-                                            db45.fine_normals, max_iter=iters, tol=0.0))(jnp.asarray(T0))
+    T_plain, info_p = jax.jit(lambda geo, T: icp(geo[0], geo[1], o, T, jnp.asarray(p_world), mask,
+                                                 geo[2], max_iter=iters, tol=0.0))(geo, jnp.asarray(T0))
     print(f"\nADD to the identifiable pose: {add(T_w) * 1e3:.2f} mm with offsets, {add(np.asarray(T_plain)) * 1e3:.2f} "
           f"without; RMS {float(info_w.rms) * 1e3:.2f} / {float(info_p.rms) * 1e3:.2f} mm")
     assert add(T_w) < 0.3e-3 and float(info_w.rms) < 0.5e-3 < 2 * 0.5e-3 < float(info_p.rms)
     # vmap over two starts equals single calls
     T2 = np.stack([T0, T_true.astype(np.float32)])
-    Tv = np.asarray(jax.jit(jax.vmap(lambda T: one(T, jnp.asarray(grasp))[0]))(jnp.asarray(T2)))
+    Tv = np.asarray(jax.jit(jax.vmap(lambda geo, T: one(geo, T, jnp.asarray(grasp))[0], (None, 0)))(geo, jnp.asarray(T2)))
     np.testing.assert_allclose(Tv[0], T_w, atol=1e-5)
-    np.testing.assert_allclose(Tv[1], np.asarray(run(jnp.asarray(T2[1]), jnp.asarray(grasp))[0]), atol=1e-5)
+    np.testing.assert_allclose(Tv[1], np.asarray(run(geo, jnp.asarray(T2[1]), jnp.asarray(grasp))[0]), atol=1e-5)
     with pytest.raises(ValueError, match="fine_normals and kappa"):
         icp(db45.field, db45.fine_points, o, jnp.asarray(T0), jnp.asarray(p_world), mask, grasp=jnp.asarray(grasp))

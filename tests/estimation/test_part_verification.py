@@ -1,6 +1,8 @@
 """Whole-object verification of recognition by parts (part_recognition.verify_objects,
 object_candidates), against a cKDTree eq. 6 and NumPy pose products."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -51,7 +53,9 @@ def _scene(db45, seed=0):
 def verify(db45):
     """verify_objects on db45, jitted once: the vmap test's single calls reuse the program of
     the first test (same shapes)."""
-    return jax.jit(lambda mem, co, cT, c, m: verify_objects(mem, co, cT, c, m, db45, PARAMS))
+    # the database an argument, not constants folded into the program (a shorter compile)
+    f = jax.jit(lambda db, mem, co, cT, c, m: verify_objects(mem, co, cT, c, m, db, PARAMS))
+    return functools.partial(f, db45)
 
 
 def test_verification_picks_the_object_whose_surface_holds_every_contact(db45, verify):
@@ -92,7 +96,7 @@ def test_verification_vmap_equals_single_calls(db45, verify):
     stack = lambda i: jnp.asarray(np.stack([s[i] for s in scenes]))
     co, cT, c, m = stack(5), stack(6).astype(jnp.float32), stack(3).astype(jnp.float32), stack(4)
     mem0 = init_object_memory(db45.n_objects)
-    batched = jax.jit(jax.vmap(verify, in_axes=(None, 0, 0, 0, 0)))(mem0, co, cT, c, m)
+    batched = jax.jit(jax.vmap(verify.func, in_axes=(None, None, 0, 0, 0, 0)))(db45, mem0, co, cT, c, m)
     for i in range(3):
         single = verify(mem0, co[i], cT[i], c[i], m[i])
         for x, y in zip(jax.tree.leaves(single), jax.tree.leaves(batched)):
@@ -146,9 +150,9 @@ def test_free_inside_term_counts_free_points_deep_inside_against_trimesh(db45):
     assert (depth > margin).sum() > 50 and (depth < 0).sum() > 50
     free = p_obj @ T[:3, :3].T + T[:3, 3]
     mask = rng.random(len(free)) < 0.9
-    f = jax.jit(lambda fr, m: log_free_inside_likelihood(db45.field, db45.fine_points, db45.fine_normals, o,
-                                                         jnp.asarray(T, jnp.float32), fr, m, margin, lam))
-    got = float(f(jnp.asarray(free, jnp.float32), jnp.asarray(mask)))
+    f = jax.jit(lambda db, fr, m: log_free_inside_likelihood(db.field, db.fine_points, db.fine_normals, o,
+                                                             jnp.asarray(T, jnp.float32), fr, m, margin, lam))
+    got = float(f(db45, jnp.asarray(free, jnp.float32), jnp.asarray(mask)))
     want = -lam * np.sum(mask & (depth > margin))
     assert got == pytest.approx(want, abs=0.5 * lam), (got, want)
 

@@ -51,12 +51,13 @@ def test_likelihoods_equal_the_reference_to_1e4(db45, ref45, rng, batch):
     contacts = rng.normal(size=(B, C, 3)) * scale + Ts[:, None, :3, 3]
     free = rng.normal(size=(B, Q, 3)) * 0.05 + Ts[:, None, :3, 3]
     cm, qm = rng.random((B, C)) < 0.8, rng.random((B, Q)) < 0.8
-    f = jax.jit(jnp.vectorize(lambda o, T, c, m, q, n: jnp.stack([
-        log_contact_likelihood(db45.field, o, T, c, m, 0.2),
-        log_free_likelihood(db45.field, o, T, q, n, 0.02, 0.02)]),
-        signature="(),(4,4),(c,3),(c),(q,3),(q)->(2)"))
+    # the fields an argument, not constants folded into the program (a shorter compile)
+    f = jax.jit(lambda fld, *a: jnp.vectorize(lambda o, T, c, m, q, n: jnp.stack([
+        log_contact_likelihood(fld, o, T, c, m, 0.2),
+        log_free_likelihood(fld, o, T, q, n, 0.02, 0.02)]),
+        signature="(),(4,4),(c,3),(c),(q,3),(q)->(2)")(*a))
     rs = lambda a, tail: jnp.asarray(a.reshape(batch + tail))
-    got = np.asarray(f(rs(objs, ()), rs(Ts.astype(np.float32), (4, 4)),
+    got = np.asarray(f(db45.field, rs(objs, ()), rs(Ts.astype(np.float32), (4, 4)),
                        rs(contacts.astype(np.float32), (C, 3)), rs(cm, (C,)),
                        rs(free.astype(np.float32), (Q, 3)), rs(qm, (Q,)))).reshape(B, 2)
     # float32 inputs for both, so only the arithmetic differs

@@ -1,6 +1,7 @@
 """The part database (§5.2): scanned by edge following with cone jumps, parts around edges."""
 
 import dataclasses
+import functools
 import types
 
 import numpy as np
@@ -414,8 +415,10 @@ def test_disagreement_jump_aims_where_the_two_best_objects_differ_most(db45, rng
         clouds.append(ContactCloud(jnp.asarray(c), jnp.asarray((np.arange(4096) < len(covered)).astype(np.float32)),
                                    jnp.array(False)))
     heading = jnp.asarray([1.0, 0.0, 0.0])
-    f = jax.jit(lambda sc, cl, thr: disagreement_jump(sc, jnp.asarray(Ts), db45.coarse_points, db45.coarse_mask,
-                                                      db45.field, cl, 0.015, thr, 0.2, heading))
+    # the database an argument, not constants folded into the program
+    f = jax.jit(lambda db, sc, cl, thr: disagreement_jump(sc, jnp.asarray(Ts), db.coarse_points, db.coarse_mask,
+                                                          db.field, cl, 0.015, thr, 0.2, heading))
+    f = functools.partial(f, db45)
     use, R, t = f(jnp.asarray(score), clouds[0], 0.005)
     free = cKDTree(np.asarray(clouds[0].points[:int(clouds[0].mask.sum())])).query(pts)[0] > 0.015
     out = (pts - T[:3, 3]) / np.linalg.norm(pts - T[:3, 3], axis=1, keepdims=True)

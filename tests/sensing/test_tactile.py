@@ -1,3 +1,5 @@
+import functools
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -65,12 +67,12 @@ def world(tmp_path_factory):
 
 
 def _grasp_fn(gripper, geom, prof):
+    """Random palm-first grasps, vmapped over (key, object), jitted once; the true geometry is an
+    argument, not constants folded into the program (a shorter compile)."""
     sensel_xy = jnp.asarray(gripper.pad.sensel_xy(), jnp.float32)
 
-    @jax.jit
-    @jax.vmap
     @chex.assert_max_traces(n=1)
-    def run(key, obj):
+    def one(geom, key, obj):
         k_pose, k_read, k_model = jax.random.split(key, 3)
         T_obj = jnp.eye(4)
         T_eef = random_wrist_pose(k_pose, jnp.zeros(3))
@@ -80,7 +82,7 @@ def _grasp_fn(gripper, geom, prof):
         p, v = contact_points_pad(k_model, e, sensel_xy, prof, FOAM)
         return contact_points_world(p, g.pad_R, g.pad_t), v, touched, g
 
-    return run
+    return functools.partial(jax.jit(jax.vmap(one, in_axes=(None, 0, 0))), geom)
 
 
 def test_grasps_compression_matches_trimesh_and_contacts_lie_on_surface(world):
