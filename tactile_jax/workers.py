@@ -100,14 +100,16 @@ def map_objects(fn: Callable[[Any], Any], items: Sequence[Any], names: Sequence[
                 bar.update()
             return out
         import multiprocessing as mp
-        from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         from concurrent.futures.process import BrokenProcessPool
         with _cpu_environment(), \
                 ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_cpu_only) as pool:
             futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
             pending = set(futures)
             while pending:
-                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                # each object as it ends: the bar moves, and a failure stops the rest at once
+                # (FIRST_EXCEPTION would return only then, or when every object had ended)
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
                     i = futures[f]
                     e = f.exception()

@@ -4,6 +4,7 @@ processes equal, array for array, to a serial build."""
 
 import dataclasses
 import math
+import time
 
 import jax
 import numpy as np
@@ -30,12 +31,28 @@ def test_map_objects_serially_keeps_order_names_the_failing_object_and_checks_it
         build_database({"cube_6cm": catalog.make_object("cube_6cm")}, use_cache=False, jobs=-2)
 
 
+def _sleep_then(x: float) -> float:
+    time.sleep(x)
+    return x
+
+
 @pytest.mark.slow      # process starts: about 6 s alone, 14 s beside the rest of make test (make test-slow)
-def test_map_objects_in_processes_keeps_order_and_names_the_failing_object():
+def test_map_objects_in_processes_keeps_order_and_names_the_failing_object(monkeypatch):
+    """Also: the progress bar counts each object as it ends (a fast object is counted while a
+    slow one still runs), not all of them at the end."""
     xs = [9.0, 1.0, 4.0, 16.0, 25.0]
     assert map_objects(math.sqrt, xs, list("abcde"), jobs=2, progress=False) == [3.0, 1.0, 2.0, 4.0, 5.0]
     with pytest.raises(RuntimeError, match="roots: object 'c' failed: math domain error"):
         map_objects(math.sqrt, [1.0, 4.0, -1.0], ["a", "b", "c"], jobs=2, desc="roots", progress=False)
+    ticks = []
+
+    class Bar:
+        def __init__(self, *a, **k): pass
+        def update(self, n=1): ticks.append(time.monotonic())
+        def close(self): pass
+    monkeypatch.setattr("tqdm.auto.tqdm", Bar)
+    assert map_objects(_sleep_then, [3.0, 0.0], ["slow", "fast"], jobs=2) == [3.0, 0.0]
+    assert len(ticks) == 2 and ticks[1] - ticks[0] > 1.5, ticks
 
 
 @pytest.mark.slow      # 12 s of process starts and builds (make test-slow)
