@@ -124,7 +124,7 @@ class ObjectDatabase:
         :data:`FEATURE_BLOCK` rows that each hold one object's rows only (−1 past the object's
         last); object_blocks: (O, Bmax) int32, each object's blocks (−1 past its last). Derived
         from ``coarse_mask`` at construction (never stored in the cache): Batch RANSAC's per-object
-        selection ranks the B · FEATURE_BLOCK real rows (93,134 in 205 blocks for paper45) instead
+        selection ranks the B · FEATURE_BLOCK real rows (93,134 in 207 blocks for paper45) instead
         of the O · Nc padded ones (45 × 6,747), :func:`feature_blocks`.
       known: (O,) bool, the objects an estimator may answer (all by default). An object marked
         unknown (:meth:`without`) stays in every array, so the simulator can still touch it and a
@@ -161,10 +161,13 @@ class ObjectDatabase:
         if self.known is None:      # every object answerable; a traced value passes untouched
             object.__setattr__(self, "known", jnp.ones(len(self.names), bool))
         if self.feat_blocks is None or self.object_blocks is None:
-            if isinstance(self.coarse_mask, jax.core.Tracer):
+            try:
+                counts = np.asarray(self.coarse_mask).sum(1)
+            except TypeError as e:     # a tracer (JAX's conversion errors are TypeErrors)
                 raise ValueError("ObjectDatabase: feat_blocks and object_blocks are derived from a "
-                                 "concrete coarse_mask; build the database outside jit and pass it in")
-            blocks, per_object = feature_blocks(np.asarray(self.coarse_mask).sum(1))
+                                 "concrete coarse_mask; build the database outside jit and pass it "
+                                 "in") from e
+            blocks, per_object = feature_blocks(counts)
             object.__setattr__(self, "feat_blocks", jnp.asarray(blocks))
             object.__setattr__(self, "object_blocks", jnp.asarray(per_object))
 
