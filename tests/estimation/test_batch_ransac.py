@@ -63,6 +63,16 @@ def test_feature_blocks_cut_each_objects_rows_without_straddling():
     np.testing.assert_array_equal(per_object, [[0, 1], [-1, -1], [2, 3]])
 
 
+def test_the_block_table_is_derived_outside_jit_or_refused(db45):
+    """A database rebuilt inside a traced function without its block table cannot derive it (its
+    coarse mask is a tracer): a clear error, not a wrong table."""
+    import dataclasses
+    blocks = -(-np.asarray(db45.coarse_mask).sum(1) // 512)
+    assert db45.feat_blocks.shape == (blocks.sum(), 512) and db45.object_blocks.shape == (45, blocks.max())
+    with pytest.raises(ValueError, match="derived from a concrete coarse_mask"):
+        jax.jit(lambda m: dataclasses.replace(db45, coarse_mask=m, feat_blocks=None).n_objects)(db45.coarse_mask)
+
+
 @pytest.mark.parametrize("w", [3000, 450, 45 * 512])
 def test_blocked_selection_equals_one_top_k_per_object(db45, rng, w):
     """The two-round selection over object-aligned blocks (``blocked_selection``) keeps, of every object, the rows of one
