@@ -39,7 +39,8 @@ import numpy as np
 
 import tactile_jax as tj
 from benchlib import emit_table, pad_grasp_and_fuse, pitcher_observation, timed
-from tactile_jax.estimation.batch_ransac import feature_sq_distances, per_object_quota, prune_per_object
+from tactile_jax.estimation.batch_ransac import (feature_sq_distances, first_rows, per_object_quota,
+                                                 prune_per_object)
 
 
 def main() -> None:
@@ -146,8 +147,7 @@ def selection_table(db, r, a) -> None:
     def dist(f):
         return jnp.where(ok, feature_sq_distances(db.features, f), jnp.inf)
 
-    count = jnp.sum(db.coarse_mask, 1)
-    offset = (jnp.cumsum(count) - count)[:, None]
+    offset = first_rows(db)[:, None]
 
     def library(f, blocked=False):
         # Batch RANSAC's own stage 3, its rows turned back into indices within each object

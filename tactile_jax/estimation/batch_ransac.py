@@ -250,6 +250,13 @@ def per_object_quota(w: int, n_objects: int, n_coarse: int) -> int:
     return max(1, min(w // n_objects, n_coarse))
 
 
+def first_rows(db) -> jax.Array:
+    """(O,) the row of each object's first feature in ``feat_matrix``: rows are object by object,
+    each object's valid coarse points first (assemble_arrays)."""
+    count = jnp.sum(db.coarse_mask, 1)
+    return jnp.cumsum(count) - count
+
+
 def prune_per_object(db, f: jax.Array, w: int, blocked: bool = False) -> tuple[jax.Array, jax.Array]:
     """Rows (O·k,) of the k = :func:`per_object_quota` nearest features to f (33,) of each of the
     O objects, nearest first, and which of them are real (O·k,): a slot is not where its object
@@ -266,9 +273,7 @@ def prune_per_object(db, f: jax.Array, w: int, blocked: bool = False) -> tuple[j
     ok = db.coarse_mask & db.known[:, None]
     _, idx = jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)                        # (O, k)
     real = jnp.take_along_axis(ok, idx, 1)
-    # rows are object by object, each object's valid coarse points first (assemble_arrays)
-    count = jnp.sum(db.coarse_mask, 1)
-    first = (jnp.cumsum(count) - count)[:, None]
+    first = first_rows(db)[:, None]
     return jnp.where(real, first + idx, first).reshape(-1).astype(jnp.int32), real.reshape(-1)
 
 
@@ -287,7 +292,6 @@ def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
     until a GPU measures it."""
     O = db.coarse_mask.shape[0]
     blocks, per_object = db.feat_blocks, db.object_blocks                          # (B, L), (O, Bmax)
-    count = jnp.sum(db.coarse_mask, 1)
     row = jnp.maximum(blocks, 0)
     ok = (blocks >= 0) & db.known[db.feat_obj[row]]
     # the gather does not depend on f: under vmap over features and runs it runs once
@@ -297,8 +301,7 @@ def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
     neg = jnp.where((per_object >= 0)[..., None], neg[b], -jnp.inf).reshape(O, -1)  # (O, Bmax·k)
     neg, j = jax.lax.top_k(neg, k)                                                 # (O, k)
     real = neg > -jnp.inf
-    first = (jnp.cumsum(count) - count)[:, None]                                  # each object's first row
-    rows = jnp.where(real, jnp.take_along_axis(cand[b].reshape(O, -1), j, 1), first)
+    rows = jnp.where(real, jnp.take_along_axis(cand[b].reshape(O, -1), j, 1), first_rows(db)[:, None])
     return rows.reshape(-1).astype(jnp.int32), real.reshape(-1)
 
 
@@ -320,8 +323,7 @@ def prune_shortlist(db, f3: jax.Array, w: int, m: int) -> tuple[jax.Array, jax.A
     ok_m = ok[objs]                                                               # (M, Nc)
     d2 = jax.vmap(lambda f: jnp.where(ok_m, feature_sq_distances(db.features[objs], f), jnp.inf))(f3)
     neg, idx = jax.lax.top_k(-d2, k)                                              # (3, M, k)
-    count = jnp.sum(db.coarse_mask, 1)
-    offset = (jnp.cumsum(count) - count)[objs]
+    offset = first_rows(db)[objs]
     return (offset[None, :, None] + idx).reshape(3, -1).astype(jnp.int32), jnp.isfinite(neg).reshape(3, -1)
 
 

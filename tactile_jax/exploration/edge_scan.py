@@ -24,7 +24,7 @@ import numpy as np
 
 from ..config import check_number, param_tree
 from ..geometry.distance_field import DistanceField, field_distance
-from ..geometry.se3 import frame_from_z
+from ..geometry.se3 import frame_from_z, inverse, transform
 from ..geometry.vec import sq_distances
 from ..files import check_writable_dir
 from ..objects.database import default_cache_dir
@@ -220,13 +220,10 @@ def disagreement_jump(score: jax.Array, T_world_obj: jax.Array, coarse_points: j
     s2, ab = jax.lax.top_k(score, 2)
     both = jnp.all(jnp.isfinite(s2))
 
-    def placed(o):
-        T = T_world_obj[o]
-        return coarse_points[o] @ T[:3, :3].T + T[:3, 3]
+    placed = lambda o: transform(T_world_obj[o], coarse_points[o])
 
     def distance_to(o, p_world):
-        T = T_world_obj[o]
-        p_obj = (p_world - T[:3, 3]) @ T[:3, :3]
+        p_obj = transform(inverse(T_world_obj[o]), p_world)
         return jax.vmap(lambda q: field_distance(field, q, o))(p_obj)
 
     a, b = ab[0], ab[1]

@@ -154,8 +154,9 @@ class ObjectDatabase:
     params: DatabaseParams = dataclasses.field(metadata=dict(static=True))
     info: tuple = dataclasses.field(default=(), metadata=dict(static=True))
     known: jax.Array | None = None
-    feat_blocks: jax.Array | None = None
-    object_blocks: jax.Array | None = None
+    # derived from coarse_mask (see __post_init__), so no cache file stores them
+    feat_blocks: jax.Array | None = dataclasses.field(default=None, metadata=dict(derived=True))
+    object_blocks: jax.Array | None = dataclasses.field(default=None, metadata=dict(derived=True))
 
     def __post_init__(self):
         if self.known is None:      # every object answerable; a traced value passes untouched

@@ -160,9 +160,9 @@ def assemble_part_database(db, parts: list[Part]) -> PartDatabase:
 
 def _database_arrays(d) -> dict[str, np.ndarray]:
     """The arrays of an ObjectDatabase under the names of its cache file (the inverse of
-    ``database_from_arrays``)."""
+    ``database_from_arrays``); fields derived at construction are left out."""
     out = {f.name: np.asarray(getattr(d, f.name)) for f in dataclasses.fields(d)
-           if not f.metadata.get("static") and f.name != "field"}
+           if not f.metadata.get("static") and not f.metadata.get("derived") and f.name != "field"}
     out.update({"field_" + k: np.asarray(v) for k, v in d.field._asdict().items()})
     return out
 
