@@ -11,6 +11,7 @@ icp_iter: 10          # ICP per particle (§4.4.4 "Role of ICP"), with a limit o
 icp_max_translation: 0.03
 icp_max_rotation: 0.2617993877991494   # 15°
 eval_contacts: 512    # contact points used for ICP and scoring
+icp_contacts: 0       # ICP on the first this many of them only (a random subset; 0: all, the paper)
 ess_frac: 0.5         # adaptive tempering of the resampling weights; 0: the paper's plain draws
 ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   n_triplets: 15

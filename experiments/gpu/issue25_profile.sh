@@ -4,7 +4,8 @@
 # root with .gpu carried (bash experiments/gpu/wheels.sh first):  OUT=/some/folder bash experiments/gpu/issue25_profile.sh
 # First stage 3's selection alone by top_k, top_k over object-aligned blocks of real rows
 # (ransac.blocked_selection), packed-key sort and approx_min_k (T_SELECT); T_BLOCKED profiles
-# the whole step with blocked_selection on; then each bench_profile.py call compiles seven programs (about 3 minutes on an H100); T_* limits
+# the whole step with blocked_selection on, T_ICP with ICP on ICP_CONTACTS (128) of the 512
+# evaluation contacts (icp_contacts); then each bench_profile.py call compiles seven programs (about 3 minutes on an H100); T_* limits
 # them (0 skips one). RUNS / STEPS size bench_estimator.py (10,000 runs x 5 steps at about 400
 # run-steps/s with today's defaults take 2-3 minutes after a compile of about one).
 source experiments/gpu/common.sh
@@ -18,6 +19,7 @@ prof() {  # name, limit, bench_profile.py options
 [ "${T_DEFAULT:-200}" != 0 ] && prof profile_default ${T_DEFAULT:-200}
 [ "${T_BLOCKED:-0}" != 0 ] && prof profile_blocked ${T_BLOCKED} --param ransac.blocked_selection=true
 [ "${T_GLOBAL:-200}" != 0 ] && prof profile_global_top_w ${T_GLOBAL:-200} --param ransac.prune_per_object=false
+[ "${T_ICP:-0}" != 0 ] && prof profile_icp${ICP_CONTACTS:-128} ${T_ICP} --param icp_contacts=${ICP_CONTACTS:-128}
 [ "${T_SHORTLIST:-0}" != 0 ] && prof profile_shortlist10 ${T_SHORTLIST} --param ransac.object_shortlist=10
 if [ "${T_BENCH:-0}" != 0 ]; then
   t0=$(date +%s)

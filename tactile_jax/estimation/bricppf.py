@@ -55,6 +55,13 @@ class BRICPPFParams:
     ``geometric_registrations=0`` is the paper's registration).
     icp_iter, icp_max_translation, icp_max_rotation: ICP per particle (§4.4.4 "Role of ICP").
     eval_contacts: contact points used for ICP and scoring.
+    icp_contacts: ICP (line 5) fits only the first this many of them (static; 0: all
+      ``eval_contacts``, the paper's ICP on the whole subset). They are a random subset of the
+      evaluation contacts (the valid ones come first, in random order), and the particle is still
+      weighed on all ``eval_contacts``: six degrees of freedom inside ICP's 3 cm / 15° limit are
+      fixed by far fewer points than the weighing needs to tell objects apart, and ICP's
+      correspondences are most of a particle's cost (issue 25: the particle stage is a fifth of
+      a run-step on the GPU).
     ess_frac: adaptive tempering of the resampling weights (an addition to the paper; 0 turns it
       off). With d_outlier = 20 cm, eq. 5-8 give log weights that differ by 1e-4 between a fit
       of 0.5 mm and one of 3 mm, so drawing ∝ w is nearly uniform: the best Batch RANSAC
@@ -118,6 +125,7 @@ class BRICPPFParams:
     icp_max_translation: float = 0.03
     icp_max_rotation: float = float(np.radians(15.0))
     eval_contacts: int = 512
+    icp_contacts: int = 0
     ess_frac: float = 0.5
     free_inside: bool = static_field(False)
     inside_margin: float = 0.01
@@ -157,6 +165,8 @@ class BRICPPFParams:
                              "set estimator.wrist_correction=true too, or wrist_icp=false")
         check_number("estimator.eval_contacts", self.eval_contacts, lo=1,
                      why="0 contact points score every pose perfectly")
+        check_number("estimator.icp_contacts", self.icp_contacts, lo=0,
+                     why="a count of contact points; 0: all eval_contacts")
 
 
 class ParticleState(NamedTuple):
@@ -313,6 +323,9 @@ def polish(db, params: BRICPPFParams, obj: jax.Array, T_world_obj: jax.Array, pc
     also fits each grasp's wrist offset with ``params.wrist_icp`` (``gc``: their grasp ids).
     The diagnosis polishes the truth with it, so truth and particles are refined alike.
     Returns (T_world_obj (4, 4), :class:`~tactile_jax.estimation.icp.ICPInfo`)."""
+    if params.icp_contacts:                       # a random subset: the valid contacts come first
+        k = params.icp_contacts
+        pc, mc, gc = pc[:k], mc[:k], (None if gc is None else gc[:k])
     wrist = (dict(grasp=gc, kappa=wrist_kappa(params.point_sigma, params.wrist_sigma))
              if params.wrist_icp and gc is not None else {})
     return icp(db.field, db.fine_points, obj, T_world_obj, pc, mc, db.fine_normals,

@@ -76,6 +76,7 @@ def _manifest(exp: ExperimentConfig) -> dict:
         if run.get("finish_part") is False:           # and exploration.finish_part off (issue 24)
             run.pop("finish_part")
         _pop_default(run, "blocked_selection", False)  # and the padded per-object selection (issue 25)
+        _pop_default(run, "icp_contacts", 0)           # and ICP on every evaluation contact (issue 25)
         if (est.get("ransac") or {}).get("object_shortlist") == 0:    # and no object shortlist (issue 25)
             est["ransac"].pop("object_shortlist")
         if (est.get("ransac") or {}).get("geometric_registrations") == 0:   # and the paper's registration (issue 23)
@@ -95,7 +96,7 @@ def _pop_default(d, key: str, default) -> None:
     """``key`` removed wherever it holds ``default`` in the nested dicts of ``d`` (an option that
     every estimator's Batch RANSAC carries, at its default: folders written before it resume)."""
     if isinstance(d, dict):
-        if key in d and d[key] is default:
+        if key in d and type(d[key]) is type(default) and d[key] == default:   # 0 is not False
             d.pop(key)
         for v in d.values():
             _pop_default(v, key, default)

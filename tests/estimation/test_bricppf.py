@@ -128,3 +128,39 @@ def test_rescore_top_draws_new_particles_from_the_best_hypotheses_by_eq6(db45, r
     assert out[0].obj.shape == state.obj.shape
     with pytest.raises(ValueError, match="rescore_top"):
         BRICPPFParams(rescore_top=-1)
+
+
+def test_icp_contacts_fits_a_random_subset_and_recovers_the_pose(db45, rng):
+    """``icp_contacts`` = k: a particle's ICP (:func:`polish`) is ICP on the first k evaluation
+    contacts, which are k of the valid ones (equal, up to round-off, to calling ICP on those k
+    points), and on a clean partial view of the pitcher moved by 1.6 cm and 8° it brings the
+    pose as close to the truth as ICP on all of them does (each within 0.5 mm ADD-S, from 5+ mm);
+    one program holds the three fits (the database an argument, not a constant)."""
+    import dataclasses
+    from tactile_jax.estimation.bricppf import evaluation_contacts, polish
+    from tactile_jax.estimation.icp import icp
+    from tactile_jax.geometry.se3 import make_pose, so3_exp
+    o = db45.index("pitcher")
+    obs, T = _observation(db45, o, rng)
+    sub = dataclasses.replace(PARAMS, icp_contacts=64)
+    with pytest.raises(ValueError, match=r"estimator\.icp_contacts: must be ≥ 0"):
+        BRICPPFParams(icp_contacts=-1)
+    axis = np.array([0.6, -0.8, 0.0])
+    T0 = jnp.asarray(T, jnp.float32) @ make_pose(so3_exp(jnp.asarray(np.radians(8.0) * axis, jnp.float32)),
+                                                 jnp.asarray([0.01, -0.01, 0.008], jnp.float32))
+
+    @jax.jit
+    def fits(db, ob, T_start):
+        pc, mc, gc = evaluation_contacts(jax.random.key(5), ob, sub)
+        T_all, _ = polish(db, PARAMS, jnp.int32(o), T_start, pc, mc, gc)
+        T_sub, info = polish(db, sub, jnp.int32(o), T_start, pc, mc, gc)
+        T_ref, _ = icp(db.field, db.fine_points, jnp.int32(o), T_start, pc[:64], mc[:64], db.fine_normals,
+                       max_iter=PARAMS.icp_iter, max_translation=PARAMS.icp_max_translation,
+                       max_rotation=PARAMS.icp_max_rotation)
+        return T_all, T_sub, T_ref, info.inliers, jnp.sum(mc[:64])
+
+    T_all, T_sub, T_ref, inliers, valid = (np.asarray(a) for a in fits(db45, obs, T0))
+    assert int(valid) == 64 and int(inliers) <= 64      # 64 valid points, and ICP saw only those
+    np.testing.assert_allclose(T_sub, T_ref, atol=1e-5)
+    assert _adds(db45, o, T, np.asarray(T0)) > 5e-3
+    assert _adds(db45, o, T, T_all) < 0.5e-3 and _adds(db45, o, T, T_sub) < 0.5e-3
