@@ -5,7 +5,7 @@
 # First stage 3's selection alone by top_k, top_k over object-aligned blocks of real rows
 # (ransac.blocked_selection), packed-key sort and approx_min_k (T_SELECT); T_BLOCKED profiles
 # the whole step with blocked_selection on, T_ICP with ICP on ICP_CONTACTS (128) of the 512
-# evaluation contacts (icp_contacts); then each bench_profile.py call compiles seven programs (about 3 minutes on an H100); T_* limits
+# evaluation contacts (icp_contacts), T_BOTH with both (their stages are separate rows); then each bench_profile.py call compiles seven programs (about 3 minutes on an H100); T_* limits
 # them (0 skips one). RUNS / STEPS size bench_estimator.py (10,000 runs x 5 steps at about 400
 # run-steps/s with today's defaults take 2-3 minutes after a compile of about one).
 source experiments/gpu/common.sh
@@ -20,6 +20,7 @@ prof() {  # name, limit, bench_profile.py options
 [ "${T_BLOCKED:-0}" != 0 ] && prof profile_blocked ${T_BLOCKED} --param ransac.blocked_selection=true
 [ "${T_GLOBAL:-200}" != 0 ] && prof profile_global_top_w ${T_GLOBAL:-200} --param ransac.prune_per_object=false
 [ "${T_ICP:-0}" != 0 ] && prof profile_icp${ICP_CONTACTS:-128} ${T_ICP} --param icp_contacts=${ICP_CONTACTS:-128}
+[ "${T_BOTH:-0}" != 0 ] && prof profile_blocked_icp${ICP_CONTACTS:-128} ${T_BOTH} --param ransac.blocked_selection=true --param icp_contacts=${ICP_CONTACTS:-128}
 [ "${T_SHORTLIST:-0}" != 0 ] && prof profile_shortlist10 ${T_SHORTLIST} --param ransac.object_shortlist=10
 if [ "${T_BENCH:-0}" != 0 ]; then
   t0=$(date +%s)
