@@ -167,6 +167,9 @@ class BRICPPFParams:
                      why="0 contact points score every pose perfectly")
         check_number("estimator.icp_contacts", self.icp_contacts, lo=0,
                      why="a count of contact points; 0: all eval_contacts")
+        if self.icp_contacts > self.eval_contacts:
+            raise ValueError(f"estimator.icp_contacts: ICP fits a subset of the {self.eval_contacts} evaluation "
+                             f"contacts, not {self.icp_contacts}; set at most eval_contacts, or 0 for all")
 
 
 class ParticleState(NamedTuple):

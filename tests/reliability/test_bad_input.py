@@ -103,6 +103,8 @@ VALUES = [  # (case, the config's overrides, message): issue 22, case 4; each pa
     ("eval_contacts=0 (was: a perfect score at 23 mm)", {"estimator": {"eval_contacts": 0}},
      r"^estimator\.eval_contacts: must be ≥ 1"),
     ("icp_iter=-3", {"estimator": {"icp_iter": -3}}, r"^estimator\.icp_iter: must be ≥ 0"),
+    ("icp_contacts above eval_contacts", {"estimator": {"icp_contacts": 600}},
+     r"^estimator\.icp_contacts: ICP fits a subset of the 512 evaluation contacts, not 600"),
     ("sigma_pos<0", {"estimator": {"sigma_pos": -0.01}}, r"^estimator\.sigma_pos"),
     ("lam<0", {"estimator": {"lam": -1}}, r"^estimator\.lam: must be ≥ 0"),
     ("res_free=0", {"estimator": {"res_free": 0}}, r"^estimator\.res_free: must be > 0"),
