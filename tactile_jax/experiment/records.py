@@ -93,8 +93,9 @@ def _manifest(exp: ExperimentConfig) -> dict:
 
 
 def _pop_default(d, key: str, default) -> None:
-    """``key`` removed wherever it holds ``default`` in the nested dicts of ``d`` (an option that
-    every estimator's Batch RANSAC carries, at its default: folders written before it resume)."""
+    """``key`` removed wherever it holds ``default`` (the same type and value) in the nested dicts
+    of ``d``: an option that every estimator of a variant carries (Batch RANSAC's, or BRICPPF's,
+    also inside recognition by parts), at its default, so that folders written before it resume."""
     if isinstance(d, dict):
         if key in d and type(d[key]) is type(default) and d[key] == default:   # 0 is not False
             d.pop(key)
