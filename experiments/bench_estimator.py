@@ -3,7 +3,8 @@ estimator step alone against the NumPy/SciPy reference; prints two tables.
 
     python experiments/bench_estimator.py [--runs 1,4] [--steps 10] [--estimators bricppf,batch_ransac]
                                           [--chunk 1000|auto] [--repeats 3] [--step-batch 1,100]
-                                          [--reference-steps 2] [--out results.md]
+                                          [--reference-steps 2] [--param KEY=VALUE ...]
+                                          [--out results.md]
 
 Each run explores one of the 45 objects at a random pose (ground profile, random pad-first grasps)
 for ``--steps`` steps with paper parameters (BRICPPF: n_p = 100, Ψ = 0.8, 3000 RANSAC samples per
@@ -22,6 +23,7 @@ float64, cKDTree, one particle at a time) against the jitted JAX step vmapped ov
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import resource
 import time
 
@@ -30,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
-from benchlib import emit_table, pitcher_observation, with_triplet_batch
+from benchlib import emit_table, pitcher_observation, with_params, with_triplet_batch
 
 ref_np = tj.estimation.reference
 GROUND = tj.GROUND
@@ -91,6 +93,9 @@ def main() -> None:
     ap.add_argument("--step-batch", default="1,4")
     ap.add_argument("--reference-steps", type=int, default=2)
     ap.add_argument("--triplet-batch", type=int, default=0)
+    ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                    help="a BRICPPF parameter of the whole runs (ransac.KEY for Batch RANSAC's; repeatable), "
+                         "e.g. --param ransac.blocked_selection=true --param icp_contacts=128")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     db = tj.load_database("paper45", progress=False)
@@ -99,6 +104,8 @@ def main() -> None:
     rows = []
     for est in [e for e in a.estimators.split(",") if e]:      # --estimators "": the step table only
         cfg = with_triplet_batch(tj.RunConfig(n_steps=a.steps, estimator=est), a.triplet_batch)
+        if a.param:
+            cfg = dataclasses.replace(cfg, bricppf=with_params(cfg.bricppf, a.param))
 
         @jax.jit
         def runs(ids, objs, T):
@@ -150,7 +157,7 @@ def main() -> None:
                          n * a.steps / sum(dts[:n_chunks]), t_first, peak_bytes() / 2**30, correct / n))
             print(rows[-1], flush=True)
     if rows:
-        emit_table("estimator benchmark", ["estimator", "runs", "steps", "chunk", "timed chunks",
+        emit_table("estimator benchmark" + (f", {' '.join(a.param)}" if a.param else ""), ["estimator", "runs", "steps", "chunk", "timed chunks",
                                            "run-steps/s (median of chunks)", "min / max", "all runs",
                                            "first call incl. compile (s)", "peak memory (GiB)",
                                            "top-1 at last step"],

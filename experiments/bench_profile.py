@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tactile_jax as tj
-from benchlib import emit_table, pad_grasp_and_fuse, pitcher_observation, timed
+from benchlib import emit_table, pad_grasp_and_fuse, pitcher_observation, timed, with_params
 from tactile_jax.estimation.batch_ransac import (feature_sq_distances, first_rows, per_object_quota,
                                                  prune_per_object)
 
@@ -176,23 +176,6 @@ def selection_table(db, r, a) -> None:
     emit_table(f"stage 3's selection: k = {k} of {Nc} rows for each of {O} objects and {3 * r.n_triplets} "
                f"features per run, {a.batch} runs at once", ["method", "ms per run-step",
                                                             "selections equal to top_k's"], rows, a.out)
-
-
-def with_params(p, assignments: list[str]):
-    """``p`` (BRICPPFParams) with each ``KEY=VALUE`` set (``ransac.KEY`` inside Batch RANSAC's);
-    values are read as YAML scalars (true, 10, 0.5). A wrong key fails with the valid ones."""
-    import yaml
-    for item in assignments:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--param {item!r}: write KEY=VALUE, e.g. ransac.prune_per_object=false")
-        target, name = (p.ransac, key[len("ransac."):]) if key.startswith("ransac.") else (p, key)
-        fields = {f.name for f in dataclasses.fields(target)}
-        if name not in fields:
-            raise SystemExit(f"--param {key}: no such field; {type(target).__name__} has {sorted(fields)}")
-        new = dataclasses.replace(target, **{name: yaml.safe_load(value)})
-        p = dataclasses.replace(p, ransac=new) if target is p.ransac else new
-    return p
 
 
 def k_scalar(k: jax.Array) -> jax.Array:

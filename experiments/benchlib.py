@@ -46,6 +46,23 @@ def with_triplet_batch(cfg, triplet_batch: int):
         p, ransac=dataclasses.replace(p.ransac, triplet_batch=triplet_batch)))
 
 
+def with_params(p, assignments: list[str]):
+    """``p`` (BRICPPFParams) with each ``KEY=VALUE`` set (``ransac.KEY`` inside Batch RANSAC's);
+    values are read as YAML scalars (true, 10, 0.5). A wrong key fails with the valid ones."""
+    import yaml
+    for item in assignments:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--param {item!r}: write KEY=VALUE, e.g. ransac.prune_per_object=false")
+        target, name = (p.ransac, key[len("ransac."):]) if key.startswith("ransac.") else (p, key)
+        fields = {f.name for f in dataclasses.fields(target)}
+        if name not in fields:
+            raise SystemExit(f"--param {key}: no such field; {type(target).__name__} has {sorted(fields)}")
+        new = dataclasses.replace(target, **{name: yaml.safe_load(value)})
+        p = dataclasses.replace(p, ransac=new) if target is p.ransac else new
+    return p
+
+
 def compose_config(overrides: list[str]) -> dict:
     """The hydra config of ``conf/`` (as ``python -m experiments.run`` composes it) with
     ``overrides``, as plain containers."""
