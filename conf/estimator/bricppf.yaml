@@ -11,7 +11,7 @@ icp_iter: 10          # ICP per particle (§4.4.4 "Role of ICP"), with a limit o
 icp_max_translation: 0.03
 icp_max_rotation: 0.2617993877991494   # 15°
 eval_contacts: 512    # contact points used for ICP and scoring
-icp_contacts: 0       # ICP on the first this many of them only (a random subset; 0: all, the paper)
+icp_contacts: 128     # ICP on the first this many of them only (a random subset, at most eval_contacts; 0: all, the paper)
 ess_frac: 0.5         # adaptive tempering of the resampling weights; 0: the paper's plain draws
 ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   n_triplets: 15
@@ -26,8 +26,9 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # triplet, W // M rows each (0: every object, W // O rows each; at 1,000 objects that is 3)
   object_shortlist: 0
   # rank each object's rows in blocks of 512 real rows, then per object, instead of one sort
-  # over its padded slots (the same rows; off: the faster on a CPU, issue 25 measures the GPU)
-  blocked_selection: false
+  # over its padded slots (the same rows; 4x faster on a GPU, a little slower on a CPU);
+  # null: on unless the backend is a CPU
+  blocked_selection: null
   # of each triplet's R registrations, this many fix one triplet point to a pruned row and draw
   # the other two from that row's whole object by distance alone (an addition to the paper; -1:
   # all R; 0: the paper's registration, every point from its pruned rows). On a smooth body the

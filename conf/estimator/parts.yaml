@@ -14,6 +14,7 @@ disagreement_jump: false  # with verify, jumps go where the two best verified ob
 bricppf:                  # BRICPPF per region, paper parameters
   n_particles: 100
   psi: 0.8
+  icp_contacts: 0         # ICP on every evaluation contact (the subset is measured on whole objects only)
   ransac:                 # the per-object quota, and the paper's registration: the geometric
     prune_per_object: true  # registrations of whole-object BRICPPF are not measured on parts
     geometric_registrations: 0

@@ -84,7 +84,11 @@ class RansacParams:
     that the 45-object database has (:func:`prune_shortlist`). M ≥ O is the plain quota.
     blocked_selection: with ``prune_per_object``, rank each object's rows in the database's
     object-aligned blocks of real rows instead of over its padded slots (static; the same rows,
-    :func:`prune_blocked`; off: one ``top_k`` per object, the faster on a CPU).
+    :func:`prune_blocked`; off: one ``top_k`` per object). None, the default, picks the faster
+    for the backend (:func:`use_blocked_selection`): on wherever the default backend is not a
+    CPU (on an H200 it selects in 0.29 instead of 1.22 ms per run-step, 64 runs, paper45, every
+    selection equal), off on a CPU, where one ``top_k`` per object is the faster (146 against
+    194 ms per run-step at 2 runs) and compiles the smaller program.
     geometric_registrations: of each triplet's R registrations, this many (static; −1: all R;
     0, the default here, is the paper's registration) fix only one triplet point to a pruned row
     and draw the other two from the whole of that row's object by distance alone
@@ -135,7 +139,7 @@ class RansacParams:
     refine_iter: int = 15
     prune_per_object: bool = False
     object_shortlist: int = 0
-    blocked_selection: bool = False
+    blocked_selection: bool | None = None
     geometric_registrations: int = 0
     triplets_within_grasp: bool = False
     features_within_grasp: bool = False
@@ -257,17 +261,24 @@ def first_rows(db) -> jax.Array:
     return jnp.cumsum(count) - count
 
 
-def prune_per_object(db, f: jax.Array, w: int, blocked: bool = False) -> tuple[jax.Array, jax.Array]:
+def use_blocked_selection(blocked: bool | None) -> bool:
+    """Whether stage 3 ranks in blocks (``ransac.blocked_selection``): the flag where it is set;
+    where it is None, on unless the default backend is a CPU (the faster on each, issue 25).
+    The two give the same rows, so the choice changes time, not answers."""
+    return jax.default_backend() != "cpu" if blocked is None else bool(blocked)
+
+
+def prune_per_object(db, f: jax.Array, w: int, blocked: bool | None = False) -> tuple[jax.Array, jax.Array]:
     """Rows (O·k,) of the k = :func:`per_object_quota` nearest features to f (33,) of each of the
     O objects, nearest first, and which of them are real (O·k,): a slot is not where its object
     has fewer than k coarse points or is marked unknown (its row is then the object's first).
 
     One ``top_k`` over each object's Nc padded slots (the database's (O, Nc, 33) features), or,
-    with ``blocked`` (static; ``ransac.blocked_selection``), :func:`prune_blocked`: the same rows
-    over the rows that exist, in shorter sorts."""
+    with ``blocked`` (static; ``ransac.blocked_selection``; None: :func:`use_blocked_selection`),
+    :func:`prune_blocked`: the same rows over the rows that exist, in shorter sorts."""
     O, Nc = db.coarse_mask.shape
     k = per_object_quota(w, O, Nc)
-    if blocked and k <= db.feat_blocks.shape[1]:
+    if use_blocked_selection(blocked) and k <= db.feat_blocks.shape[1]:
         return prune_blocked(db, f, k)
     d2 = feature_sq_distances(db.features, f)                                      # (O, Nc)
     ok = db.coarse_mask & db.known[:, None]
@@ -286,10 +297,12 @@ def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
     for paper45, 3.3 times the 93,134 rows, since the largest object sets Nc); the blocks rank
     the rows that exist, in sorts of 512 and of Bmax · k entries. Ties go to the lower row in
     both rounds, as ``top_k``'s do, so the rows are those of one ``top_k`` per object up to rows
-    whose float32 distances tie to rounding (the two products round differently). On a 2-core
-    CPU it is the slower (194 against 146 ms per run-step at 2 runs; XLA's CPU ``top_k`` is a
-    partial sort, ``experiments/bench_profile.py --selection-only``), hence off by default
-    until a GPU measures it."""
+    whose float32 distances tie to rounding (the two products round differently). On a GPU,
+    where ``top_k`` sorts each row whole, it is 4.1 times the faster (H200, 64 runs: 0.294
+    against 1.216 ms per run-step, every selection equal, ``experiments/bench_profile.py
+    --selection-only``), hence the default; on a 2-core CPU it is the slower (194 against 146
+    ms per run-step at 2 runs; XLA's CPU ``top_k`` is a partial sort), hence on by default
+    everywhere but on a CPU."""
     O = db.coarse_mask.shape[0]
     blocks, per_object = db.feat_blocks, db.object_blocks                          # (B, L), (O, Bmax)
     row = jnp.maximum(blocks, 0)

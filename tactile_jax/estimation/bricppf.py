@@ -55,13 +55,17 @@ class BRICPPFParams:
     ``geometric_registrations=0`` is the paper's registration).
     icp_iter, icp_max_translation, icp_max_rotation: ICP per particle (§4.4.4 "Role of ICP").
     eval_contacts: contact points used for ICP and scoring.
-    icp_contacts: ICP (line 5) fits only the first this many of them (static; 0: all
-      ``eval_contacts``, the paper's ICP on the whole subset). They are a random subset of the
-      evaluation contacts (the valid ones come first, in random order), and the particle is still
-      weighed on all ``eval_contacts``: six degrees of freedom inside ICP's 3 cm / 15° limit are
-      fixed by far fewer points than the weighing needs to tell objects apart, and ICP's
-      correspondences are most of a particle's cost (issue 25: the particle stage is a fifth of
-      a run-step on the GPU).
+    icp_contacts: ICP (line 5) fits only the first this many of them (static; at most
+      ``eval_contacts``; 0: all ``eval_contacts``, the paper's ICP on the whole subset; the
+      default 128 departs from it). They are a random subset of the evaluation contacts (the
+      valid ones come first, in random order), and the particle is still weighed on all
+      ``eval_contacts``: six degrees of freedom inside ICP's 3 cm / 15° limit are fixed by far
+      fewer points than the weighing needs to tell objects apart, and ICP's correspondences are
+      most of a particle's cost. Measured (issue 25, ``experiments/results/icp_contacts/``): on an
+      H200 the particle stage 0.44 → 0.17 ms per run-step; at paper scale (3 objects × 20 runs
+      × 20 steps, the same keys) Fig. 17 gives the same answer in all 1,200 run-steps, Fig. 15
+      (underwater) 954 against 940 correct of 1,200, 0.9 first at step 9 against 8, within
+      the intervals.
     ess_frac: adaptive tempering of the resampling weights (an addition to the paper; 0 turns it
       off). With d_outlier = 20 cm, eq. 5-8 give log weights that differ by 1e-4 between a fit
       of 0.5 mm and one of 3 mm, so drawing ∝ w is nearly uniform: the best Batch RANSAC
@@ -125,7 +129,7 @@ class BRICPPFParams:
     icp_max_translation: float = 0.03
     icp_max_rotation: float = float(np.radians(15.0))
     eval_contacts: int = 512
-    icp_contacts: int = 0
+    icp_contacts: int = 128
     ess_frac: float = 0.5
     free_inside: bool = static_field(False)
     inside_margin: float = 0.01

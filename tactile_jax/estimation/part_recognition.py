@@ -64,7 +64,8 @@ class PartRecognitionParams:
     form its region (m); min_region_points: fewer and the slot is empty; top_k: parts reported
     per region (Fig. 19 counts a region right when a correct part is among the top five).
     bricppf: BRICPPF per region, with the paper's triplet registration
-    (``geometric_registrations=0``): whole-object BRICPPF's geometric registrations have not
+    (``geometric_registrations=0``) and the paper's ICP on every evaluation contact
+    (``icp_contacts=0``): whole-object BRICPPF's geometric registrations and ICP subset have not
     been measured on parts.
     verify, free_lam, free_margin: the whole-object verification (module docstring) and its
     free space; context_share: with ``verify``, a part of a verified object counts as a region's
@@ -91,7 +92,7 @@ class PartRecognitionParams:
     disagreement_jump: bool = traced_field(False)
     object_ransac: RansacParams = field(default_factory=lambda: BRICPPFParams().ransac)
     bricppf: BRICPPFParams = field(default_factory=lambda: BRICPPFParams(
-        ransac=RansacParams(prune_per_object=True, geometric_registrations=0)))
+        ransac=RansacParams(prune_per_object=True, geometric_registrations=0), icp_contacts=0))
     fitting: PartFittingParams = field(default_factory=PartFittingParams)
 
     def __post_init__(self):

@@ -75,7 +75,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
                 fit.pop(k)
         if run.get("finish_part") is False:           # and exploration.finish_part off (issue 24)
             run.pop("finish_part")
-        _pop_default(run, "blocked_selection", False)  # and the padded per-object selection (issue 25)
+        _pop_default(run, "blocked_selection", False)  # and the padded per-object selection (issue 25),
+        _pop_default(run, "blocked_selection", None)   # or the choice by backend: the same rows either way
         _pop_default(run, "icp_contacts", 0)           # and ICP on every evaluation contact (issue 25)
         if (est.get("ransac") or {}).get("object_shortlist") == 0:    # and no object shortlist (issue 25)
             est["ransac"].pop("object_shortlist")

@@ -8,7 +8,8 @@ import pytest
 from scipy.stats import chisquare
 
 from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, cloud_features, hashed_choice,
-                                                 prune, prune_per_object, prune_shortlist, sample_triplet)
+                                                 prune, prune_per_object, prune_shortlist, sample_triplet,
+                                                 use_blocked_selection)
 from tactile_jax.estimation.reference import cloud_features_np
 from tactile_jax.objects.database import feature_blocks
 
@@ -71,6 +72,16 @@ def test_the_block_table_is_derived_outside_jit_or_refused(db45):
     assert db45.feat_blocks.shape == (blocks.sum(), 512) and db45.object_blocks.shape == (45, blocks.max())
     with pytest.raises(ValueError, match="derived from a concrete coarse_mask"):
         jax.jit(lambda m: dataclasses.replace(db45, coarse_mask=m, feat_blocks=None).n_objects)(db45.coarse_mask)
+
+
+def test_blocked_selection_by_default_follows_the_backend(monkeypatch):
+    """``ransac.blocked_selection`` = None (the default) ranks in blocks on a GPU and per object
+    on a CPU, the faster of the two on each (issue 25's measurements); a set flag wins."""
+    assert RansacParams().blocked_selection is None
+    for backend, want in (("cpu", False), ("gpu", True), ("tpu", True)):
+        monkeypatch.setattr(jax, "default_backend", lambda b=backend: b)
+        assert use_blocked_selection(None) is want
+        assert use_blocked_selection(True) is True and use_blocked_selection(False) is False
 
 
 @pytest.mark.parametrize("w", [3000, 450, 45 * 512])
