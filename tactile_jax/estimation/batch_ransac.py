@@ -300,9 +300,9 @@ def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
     whose float32 distances tie to rounding (the two products round differently). On a GPU,
     where ``top_k`` sorts each row whole, it is 4.1 times the faster (H200, 64 runs: 0.294
     against 1.216 ms per run-step, every selection equal, ``experiments/bench_profile.py
-    --selection-only``), hence the default; on a 2-core CPU it is the slower (194 against 146
-    ms per run-step at 2 runs; XLA's CPU ``top_k`` is a partial sort), hence on by default
-    everywhere but on a CPU."""
+    --selection-only``); on a 2-core CPU it is the slower (194 against 146 ms per run-step at
+    2 runs; XLA's CPU ``top_k`` is a partial sort). Hence on by default everywhere but on a
+    CPU (:func:`use_blocked_selection`)."""
     O = db.coarse_mask.shape[0]
     blocks, per_object = db.feat_blocks, db.object_blocks                          # (B, L), (O, Bmax)
     row = jnp.maximum(blocks, 0)
