@@ -38,13 +38,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 import tactile_jax as tj
 
 
 def object_floors(db, n_points: int = 2048, d_outlier: float = 0.2) -> dict[str, dict[str, float]]:
     """Per object of ``db`` (catalog objects, by name): the field distances (mm) of points on its
-    true surface, summarised as the trimmed RMS (nearest 90 %), the RMS and the median."""
+    true surface, summarised as the trimmed RMS (nearest 90 %), the RMS and the median; beside
+    them, for where the floor comes from, the trimmed RMS of the exact distance to the nearest
+    stored fine point (SciPy's cKDTree) and of the point-to-plane distance at that point (its
+    stored normal), and the near grid's node spacing h. The field interpolates unsigned node
+    distances trilinearly, which overestimates near the surface (the distance has a kink
+    there), on top of the stored points' spacing."""
     one = jax.jit(jax.vmap(lambda o, q: tj.estimation.answer_fit(db, o, jnp.eye(4), q[None],
                                                                  jnp.ones(1, bool), d_outlier)[0],
                            (None, 0)))
@@ -53,8 +59,14 @@ def object_floors(db, n_points: int = 2048, d_outlier: float = 0.2) -> dict[str,
         pts, _ = trimesh.sample.sample_surface(tj.make_object(name), n_points, seed=i)
         d = np.sort(np.asarray(one(jnp.int32(i), jnp.asarray(pts, jnp.float32)))) * 1e3
         keep = d[: int(0.9 * len(d))]
+        m = np.asarray(db.fine_mask[i])
+        fp, fn = np.asarray(db.fine_points[i])[m], np.asarray(db.fine_normals[i])[m]
+        near, j = cKDTree(fp).query(pts)
+        plane = np.abs(((pts - fp[j]) * fn[j]).sum(1))
+        trim = lambda x: float(np.sqrt((np.sort(x)[: int(0.9 * len(x))] ** 2).mean()) * 1e3)
         out[name] = dict(floor_mm=float(np.sqrt((keep ** 2).mean())), rms_mm=float(np.sqrt((d ** 2).mean())),
-                         median_mm=float(np.median(d)))
+                         median_mm=float(np.median(d)), nearest_point_mm=trim(near), point_to_plane_mm=trim(plane),
+                         cell_mm=float(np.asarray(db.field.cell)[i] * 1e3))
     return out
 
 
@@ -150,7 +162,12 @@ def main() -> None:
               "highest first: " + ", ".join(f"{n} {v['floor_mm']:.2f} / {v['rms_mm']:.2f} / {v['median_mm']:.2f}"
                                             for n, v in top[:8])
               + f"; lowest {top[-1][0]} {top[-1][1]['floor_mm']:.2f}; median over the objects "
-              f"{np.median([v['floor_mm'] for v in floors.values()]):.2f}."]
+              f"{np.median([v['floor_mm'] for v in floors.values()]):.2f}.", "",
+              "Where the floor comes from (trimmed RMS, mm, median over the objects): the field "
+              f"{np.median([v['floor_mm'] for v in floors.values()]):.2f}, the exact distance to the nearest stored "
+              f"point {np.median([v['nearest_point_mm'] for v in floors.values()]):.2f}, the point-to-plane distance "
+              f"at that point {np.median([v['point_to_plane_mm'] for v in floors.values()]):.2f}; node spacing h "
+              f"{np.median([v['cell_mm'] for v in floors.values()]):.2f}."]
     md = "\n".join(lines) + "\n"
     (a.out / "floor.md").write_text(md)
     print(md)
