@@ -10,8 +10,8 @@ object has a floor that depends on its point spacing (its size). Where two objec
 differ by half a millimetre, one threshold calls the object with the higher floor unknown
 first (the pitcher, issue 25).
 
-1. For every object of paper45: 2,048 points sampled uniformly on its true mesh (trimesh, a
-   fixed seed per object), each point's field distance at the identity pose (the same
+1. For every object of paper45: 2,048 points sampled uniformly on its true mesh (the mesh the
+   database was built from, ``db.mesh``; trimesh, a fixed seed per object), each point's field distance at the identity pose (the same
    ``answer_fit`` on one point, capped at d_outlier), and their RMS over the nearest 90 %
    (``floor_mm``: the trimmed RMS, since regions the scanner never saw, such as the inside of
    the pitcher's handle, have no stored points and would dominate a plain RMS), with the plain
@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
+from tqdm.auto import tqdm
 
 import tactile_jax as tj
 
@@ -54,28 +55,21 @@ def object_floors(db, n_points: int = 2048, d_outlier: float = 0.2) -> dict[str,
     one = jax.jit(jax.vmap(lambda o, q: tj.estimation.answer_fit(db, o, jnp.eye(4), q[None],
                                                                  jnp.ones(1, bool), d_outlier)[0],
                            (None, 0)))
+    def trim(x):                                       # mm: the RMS of the nearest 90 %
+        return float(np.sqrt((np.sort(x)[: int(0.9 * len(x))] ** 2).mean()) * 1e3)
+
     out = {}
-    for i, name in enumerate(tqdm_names(db.names)):
-        pts, _ = trimesh.sample.sample_surface(tj.make_object(name), n_points, seed=i)
-        d = np.sort(np.asarray(one(jnp.int32(i), jnp.asarray(pts, jnp.float32)))) * 1e3
-        keep = d[: int(0.9 * len(d))]
+    for i, name in enumerate(tqdm(db.names, desc="field floors", unit="obj")):
+        pts, _ = trimesh.sample.sample_surface(db.mesh(i), n_points, seed=i)
+        d = np.asarray(one(jnp.int32(i), jnp.asarray(pts, jnp.float32)))
         m = np.asarray(db.fine_mask[i])
         fp, fn = np.asarray(db.fine_points[i])[m], np.asarray(db.fine_normals[i])[m]
         near, j = cKDTree(fp).query(pts)
         plane = np.abs(((pts - fp[j]) * fn[j]).sum(1))
-        trim = lambda x: float(np.sqrt((np.sort(x)[: int(0.9 * len(x))] ** 2).mean()) * 1e3)
-        out[name] = dict(floor_mm=float(np.sqrt((keep ** 2).mean())), rms_mm=float(np.sqrt((d ** 2).mean())),
-                         median_mm=float(np.median(d)), nearest_point_mm=trim(near), point_to_plane_mm=trim(plane),
-                         cell_mm=float(np.asarray(db.field.cell)[i] * 1e3))
+        out[name] = dict(floor_mm=trim(d), rms_mm=float(np.sqrt((d ** 2).mean()) * 1e3),
+                         median_mm=float(np.median(d) * 1e3), nearest_point_mm=trim(near),
+                         point_to_plane_mm=trim(plane), cell_mm=float(np.asarray(db.field.cell)[i] * 1e3))
     return out
-
-
-def tqdm_names(names):
-    try:
-        from tqdm import tqdm
-        return tqdm(names, desc="field floors", unit="obj")
-    except ImportError:                                # tqdm is optional here
-        return names
 
 
 def kind(row) -> str:
@@ -127,6 +121,7 @@ def main() -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "floor.json").write_text(json.dumps(floors, indent=1))
     rows = read_runs(a.runs)
+    held_rows = [read_runs(p) for p in a.held_out]
     steps = sorted({int(r["step"]) for r in rows})
     lines = ["| score | " + " | ".join(f"AUROC step {s}" for s in steps) + " |",
              "|---|" + "---:|" * len(steps)]
@@ -153,21 +148,21 @@ def main() -> None:
             rest = sc if label == "all known" else [(k, o, x) for k, o, x in sc
                                                     if k == "never" or o not in chosen]
             r = rates(rest, t)
-            held = [float(np.mean(np.array([x for _, _, x in scores(read_runs(p), floors, a.at, excess)]) > t))
-                    for p in a.held_out]
+            held = [float(np.mean(np.array([x for _, _, x in scores(h, floors, a.at, excess)]) > t))
+                    for h in held_rows]
             lines.append(f"| {name} | {label} | {t:.3f} | {r['known']:.2f} | {r['left out']:.2f} | "
                          f"{r['never']:.2f} | " + " | ".join(f"{h:.3f}" for h in held) + " |")
     top = sorted(floors.items(), key=lambda kv: -kv[1]["floor_mm"])
+    median = {k: np.median([v[k] for v in floors.values()]) for k in next(iter(floors.values()))}
     lines += ["", "Floors (mm; trimmed RMS / RMS / median of the field distances of true-surface points), "
               "highest first: " + ", ".join(f"{n} {v['floor_mm']:.2f} / {v['rms_mm']:.2f} / {v['median_mm']:.2f}"
                                             for n, v in top[:8])
               + f"; lowest {top[-1][0]} {top[-1][1]['floor_mm']:.2f}; median over the objects "
-              f"{np.median([v['floor_mm'] for v in floors.values()]):.2f}.", "",
+              f"{median['floor_mm']:.2f}.", "",
               "Where the floor comes from (trimmed RMS, mm, median over the objects): the field "
-              f"{np.median([v['floor_mm'] for v in floors.values()]):.2f}, the exact distance to the nearest stored "
-              f"point {np.median([v['nearest_point_mm'] for v in floors.values()]):.2f}, the point-to-plane distance "
-              f"at that point {np.median([v['point_to_plane_mm'] for v in floors.values()]):.2f}; node spacing h "
-              f"{np.median([v['cell_mm'] for v in floors.values()]):.2f}."]
+              f"{median['floor_mm']:.2f}, the exact distance to the nearest stored point "
+              f"{median['nearest_point_mm']:.2f}, the point-to-plane distance at that point "
+              f"{median['point_to_plane_mm']:.2f}; node spacing h {median['cell_mm']:.2f}."]
     md = "\n".join(lines) + "\n"
     (a.out / "floor.md").write_text(md)
     print(md)
