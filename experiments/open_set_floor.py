@@ -5,8 +5,8 @@
 The open-set decision reads the answer's fit (``fit_mm``: the RMS distance of the contacts to
 the answer's surface, through the answer's distance field; ``tj.estimation.answer_fit``) against
 one threshold for all objects. Points *on* an object's true surface are not at distance 0 in its
-field: the field reports the distance to the nearest of its stored surface points, so each
-object has a floor that depends on its point spacing (its size). Where two objects' floors
+field: the field interpolates unsigned distances to its stored surface points between grid
+nodes, so each object has a floor set by its point spacing and its node spacing (its size). Where two objects' floors
 differ by half a millimetre, one threshold calls the object with the higher floor unknown
 first (the pitcher, issue 25).
 
