@@ -42,14 +42,17 @@ class Variant:
 
 #: the fit (mm) above which an answer is "not in the database", per sensor profile: chosen on
 #: known objects only, so that at most 5 % of their runs are called unknown after 10 grasps
-#: (experiments/open_set.py; experiments/results/open_set.md, 2026-12-22: ground from 144 known
-#: runs at step 10, the open-set protocol's 24 on a CPU and Figs. 17-18's 120 at paper scale on
-#: a GPU; 4.2 % of them above it, 0.96 of the left-out and all never-in runs). None: no decision
-#: by default; underwater the known runs are recognised at 0.54 after 10 grasps (2026-12-22) and
-#: the fit separates too little (AUROC 0.73: 38 % of the left-out runs caught).
-UNKNOWN_FIT_MM = {"ground": 1.69, "underwater": None}
-#: the fit statistic the calibrated thresholds are of: the RMS (at step 10 its AUROC is 0.995,
-#: the 90th percentile's 0.991 and the largest distance's 0.993, open_set.md)
+#: (experiments/open_set.py; experiments/results/open_set.md, 2026-12-24: ground from the
+#: whole protocol on one GPU, 900 known runs of the 45 catalog objects at step 10, at today's
+#: defaults; 0.97 of the 900 left-out and 0.95 of the 400 never-in runs above it; 1.7 % of the
+#: 60 held-out Fig. 17 runs). None: no decision by default; underwater (paper free space) the
+#: known runs are recognised at 0.60 after 10 grasps and the fit separates too little (AUROC
+#: 0.66: 24 % of the left-out runs caught at the 5 % threshold).
+UNKNOWN_FIT_MM = {"ground": 1.79, "underwater": None}
+#: the fit statistic the calibrated thresholds are of: the RMS. On the GPU protocol at step 10
+#: its AUROC is 0.986, the 90th percentile's 0.981 and the largest distance's 0.992, but the
+#: largest distance's threshold (2.74 mm) called 5-12 % of held-out known runs unknown against
+#: the RMS's 1.7-4 % (open_set.md): one far contact moves a maximum, not an RMS
 DEFAULT_FIT_STATISTIC = "rms"
 
 
