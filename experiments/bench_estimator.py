@@ -137,6 +137,7 @@ def main() -> None:
                 jax.block_until_ready(runs(ids[:c], objs[:c], T[:c]))
                 compiled.add(c)
             t_first = time.perf_counter() - t0
+            print(f"{est}: {n} runs, chunk {c}: first call (compile included) {t_first:.1f} s", flush=True)
             # one untimed chunk after the compile: the first execution of a program also loads
             # its kernels and sizes its buffers, which a one-chunk timing would count as work
             jax.block_until_ready(runs(ids[:c], objs[:c], T[:c]))
