@@ -470,3 +470,13 @@ def test_a_sweep_over_values_seeds_and_profiles_compiles_one_run_program(tiny_ru
     # is sensed (the same object, the pitcher, in each pair)
     assert answers[0.01, "ground", 0] != answers[0.01, "underwater", 0]
     assert answers[0.01, "ground", 0] != answers[0.01, "ground", 1]
+
+
+def test_eq5_on_surfels_is_read_from_the_config_and_a_negative_radius_refused():
+    exp = tj.experiment_from_config(composed("experiment=fig15", "estimator.contact_surfel=true",
+                                             "estimator.surfel_radius=0.0015"))
+    b, = [v.run.bricppf for v in exp.variants]
+    assert b.contact_surfel and b.surfel_radius == 0.0015
+    assert not tj.experiment_from_config(composed("experiment=fig15")).variants[0].run.bricppf.contact_surfel
+    with pytest.raises(tj.ConfigError, match=r"surfel_radius"):
+        tj.experiment_from_config(composed("experiment=fig15", "estimator.surfel_radius=-0.001"))

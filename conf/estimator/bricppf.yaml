@@ -58,3 +58,8 @@ wrist_correction: false
 wrist_icp: false
 wrist_sigma: 0.005
 point_sigma: 0.0013
+# eq. 5 on the surface the stored points sample rather than on the points (each a disk of
+# surfel_radius m in its tangent plane; tactile_jax.geometry.field_surfel_distance): a contact on
+# the true surface then reads 0.1-0.4 mm instead of the field's 1-2 mm (an addition to the paper)
+contact_surfel: false
+surfel_radius: 0.001

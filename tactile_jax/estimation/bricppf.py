@@ -114,6 +114,17 @@ class BRICPPFParams:
       60 ``underwater6`` runs: 0.87 at step 5 (0.82 without), within the interval, at 1.5× the
       cost per step on the 2-core CPU (1.39 against 0.88 s per run-step); at paper scale with
       ``rescore_top`` (H100, 2026-12-22) 0.93 against 0.92 without it, so it stays off.
+    contact_surfel: the particle weight's eq. 5 reads the distance to the *surface* the stored
+      points sample, each point a disk of ``surfel_radius`` (m, traced) in its tangent plane
+      (:func:`~tactile_jax.geometry.field_surfel_distance`; static, off: the paper's distance to
+      the points, through the field). The field puts points of the true surface 0.96-2.42 mm
+      from it (median 1.29 mm over paper45, as much as ``point_sigma``, and different per
+      object); the disks 0.1-0.4 mm. It applies where particles and the rescored hypotheses are
+      weighed (eq. 6 × eq. 10), not to Batch RANSAC's own eq. 6. Measured on Figs. 15 (two
+      seeds) and 17 (3 objects × 8 runs × 10 steps each, the same keys; 2-core CPU, 2026-12-24,
+      ``experiments/results/surfel.md``): 516 against 497 correct run-steps of 720, most of it
+      at step 1, within the noise of 24 runs a row (one seed goes the other way), at the same
+      cost per run-step. Off until a paper-scale run on a GPU says more.
     """
 
     n_particles: int = 100
@@ -138,6 +149,8 @@ class BRICPPFParams:
     rescore_top: int = static_field(64)
     wrist_sigma: float = 0.005
     point_sigma: float = 0.0013
+    contact_surfel: bool = static_field(False)
+    surfel_radius: float = 0.001
 
     @property
     def d_thresh(self) -> float:
@@ -160,7 +173,7 @@ class BRICPPFParams:
         check_number("estimator.d_outlier", self.d_outlier, lo=0, lo_open=True,
                      why="eq. 5 divides by it: 0 makes every distance an outlier")
         for name in ("sigma_pos", "sigma_rot", "icp_max_translation", "icp_max_rotation", "inside_margin",
-                     "wrist_sigma", "point_sigma"):
+                     "wrist_sigma", "point_sigma", "surfel_radius"):
             check_number(f"estimator.{name}", getattr(self, name), lo=0)
         check_number("estimator.icp_iter", self.icp_iter, lo=0)
         check_number("estimator.rescore_top", self.rescore_top, lo=0)
@@ -253,7 +266,8 @@ def contact_free_weight(db, params, obj, T, pc, mc, obs: Observation, gc=None) -
         pc, cost = wrist_corrected(db.field, db.fine_points, db.fine_normals, obj, T, pc, mc, gc,
                                    params.point_sigma, params.wrist_sigma)
         prior = -cost / params.d_outlier ** 2
-    return (prior + log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier)
+    surfel = (db.fine_points, db.fine_normals, params.surfel_radius) if params.contact_surfel else None
+    return (prior + log_contact_likelihood(db.field, obj, T, pc, mc, params.d_outlier, surfel)
             + log_free_likelihood(db.field, obj, T, obs.free, obs.free_mask, d_thresh, params.lam,
                                   (db.fine_points, db.fine_normals, params.inside_margin) if params.free_inside else None))
 

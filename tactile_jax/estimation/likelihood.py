@@ -25,7 +25,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..geometry.distance_field import DistanceField, field_distance, field_inside, field_nearest
+from ..geometry.distance_field import DistanceField, field_distance, field_inside, field_nearest, field_surfel_distance
 from ..geometry.se3 import inverse, transform
 from .icp import grasp_shifts, same_grasp
 
@@ -41,10 +41,16 @@ def free_error(d: jax.Array, d_thresh) -> jax.Array:
     return jnp.where((d <= d_thresh) & (d_thresh > 0), (safe ** 2 - d ** 2) / safe ** 2, 0.0)
 
 
-def surface_distances(fields: DistanceField, obj, T_world_obj, p_world) -> jax.Array:
-    """Distances (P,) of world points (P, 3) to object ``obj`` at ``T_world_obj`` (its field)."""
+def surface_distances(fields: DistanceField, obj, T_world_obj, p_world, surfel=None) -> jax.Array:
+    """Distances (P,) of world points (P, 3) to object ``obj`` at ``T_world_obj``: its field's
+    (:func:`~tactile_jax.field_distance`), or with ``surfel = (fine_points, fine_normals,
+    radius)`` the distance to the stored points' disks (:func:`~tactile_jax.geometry.
+    field_surfel_distance`)."""
     p_obj = transform(inverse(T_world_obj), p_world)
-    return jax.vmap(lambda p: field_distance(fields, p, obj))(p_obj)
+    if surfel is None:
+        return jax.vmap(lambda p: field_distance(fields, p, obj))(p_obj)
+    fine, normals, radius = surfel
+    return jax.vmap(lambda p: field_surfel_distance(fields, fine, normals, p, radius, obj))(p_obj)
 
 
 def log_contact_likelihood_of_distances(d: jax.Array, mask: jax.Array, d_outlier: float = 0.2) -> jax.Array:
@@ -54,10 +60,12 @@ def log_contact_likelihood_of_distances(d: jax.Array, mask: jax.Array, d_outlier
 
 
 def log_contact_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,
-                           contacts: jax.Array, mask: jax.Array, d_outlier: float = 0.2) -> jax.Array:
-    """log p_cont (eq. 6/8) of contacts (C, 3) world with mask (C,); 0 when no point is valid."""
-    return log_contact_likelihood_of_distances(surface_distances(fields, obj, T_world_obj, contacts), mask,
-                                               d_outlier)
+                           contacts: jax.Array, mask: jax.Array, d_outlier: float = 0.2,
+                           surfel=None) -> jax.Array:
+    """log p_cont (eq. 6/8) of contacts (C, 3) world with mask (C,); 0 when no point is valid.
+    ``surfel``: as :func:`surface_distances`."""
+    return log_contact_likelihood_of_distances(surface_distances(fields, obj, T_world_obj, contacts, surfel),
+                                               mask, d_outlier)
 
 
 def log_free_likelihood(fields: DistanceField, obj: jax.Array, T_world_obj: jax.Array,

@@ -1,6 +1,7 @@
 """Geometry kernels: SE(3), voxel filter, neighbourhoods, normals, FPFH, distance fields, ray casting."""
 
 from .distance_field import (DistanceField, build_distance_field, field_distance, field_inside, field_nearest,
+                             field_surfel_distance,
                              point_areas, winding_numbers)
 from .descriptors import PFH_DIM, SPIN_DIM, pfh, spin_image
 from .fpfh import FPFH_DIM, fpfh, spfh

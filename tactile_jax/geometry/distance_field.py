@@ -336,6 +336,46 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
     return _safe_sqrt(d2[j]), cand[j]
 
 
+def field_surfel_distance(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: jax.Array,
+                          radius, obj: jax.Array | int | None = None) -> jax.Array:
+    """Distance from one point p (3,, object frame) to the *surface* the fine cloud samples, ().
+
+    :func:`field_distance` is the distance to the cloud's points, interpolated between nodes:
+    a point on the true surface between stored points reads 0.96-2.42 mm (trimmed RMS over 2,048
+    surface samples per paper45 object, median 1.29 mm; ``experiments/open_set_floor.py``),
+    half of it the gap to the nearest stored point and half the interpolation of a kinked
+    function. Here each stored point stands for a disk (a *surfel*) of ``radius`` in its
+    tangent plane, and the distance is to the nearest point's disk:
+    ``sqrt((n·δ)² + max(0, |δ_t| − radius)²)``, δ = p − q, q the nearest of the K points stored
+    at the near-grid node nearest p (as :func:`field_inside` reads them: 6 candidates, not
+    :func:`field_nearest`'s 48, the same floors on the six objects measured and a fraction of
+    the gathers) and n its outward normal, δ_t the tangential part of δ. On the
+    surface that is the point-to-plane distance (0.06 mm median of the same samples); off it,
+    the distance to a disk, never more than to q. The result is the smaller of this and
+    :func:`field_distance`, so that where the nearest candidate is far (outside the near grid,
+    whose edge node it then reads) the field's bounds still hold. ``radius`` may be traced
+    (about half the stored points' spacing; beyond it a point is charged as off the surface).
+    An addition to the paper, whose eq. 5 reads a k-d tree's point distances.
+
+    Args:
+      cloud, normals: (N, 3) the fine cloud and its outward normals, or (O, N, 3) with ``obj``.
+    """
+    d_field = field_distance(field, p, obj)
+    g = field.dist.shape[-1]
+    u = (p - _leaf(field.origin, obj)) / _leaf(field.cell, obj)
+    i = jnp.clip(jnp.round(u), 0, g - 1).astype(jnp.int32)
+    cand = _at(field.closest, obj, i[0], i[1], i[2]).astype(jnp.int32)             # (K,)
+    pts = cloud[cand] if obj is None else cloud[obj, cand]
+    j = cand[jnp.argmin(sq_distances(p[None], pts)[0])]
+    q = cloud[j] if obj is None else cloud[obj, j]
+    n = normals[j] if obj is None else normals[obj, j]
+    delta = p - q
+    dn = jnp.dot(delta, n)
+    t = _safe_sqrt(jnp.maximum(jnp.dot(delta, delta) - dn * dn, 0.0))
+    gap = jnp.maximum(t - radius, 0.0)
+    return jnp.minimum(d_field, _safe_sqrt(dn * dn + gap * gap))
+
+
 def field_inside(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: jax.Array,
                  obj: jax.Array | int | None = None) -> jax.Array:
     """Whether one point p (3,, object frame) lies inside the object, (): both tests agree,

@@ -314,3 +314,40 @@ def test_icp_fitting_wrist_offsets_matches_a_numpy_oracle_and_undoes_them(db45, 
     np.testing.assert_allclose(Tv[1], np.asarray(run(geo, jnp.asarray(T2[1]), jnp.asarray(grasp))[0]), atol=1e-5)
     with pytest.raises(ValueError, match="fine_normals and kappa"):
         icp(db45.field, db45.fine_points, o, jnp.asarray(T0), jnp.asarray(p_world), mask, grasp=jnp.asarray(grasp))
+
+
+def test_surfel_contacts_sharpen_eq6_at_the_true_pose_against_a_numpy_oracle(db45, rng):
+    """log_contact_likelihood with ``surfel``: eq. 6 on the disk distances (a NumPy oracle with
+    cKDTree's nearest point), and sharper than on the field: contacts sampled on the true mesh
+    fit the true pose better, and a 3 mm shift along the surface normal costs more relative to it."""
+    import trimesh
+    from tactile_jax.geometry import field_distance
+
+    i = db45.names.index("cuboid")
+    mesh = db45.mesh(i)
+    on, _ = trimesh.sample.sample_surface(mesh, 200, seed=3)
+    T = _pose(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 0.05)
+    world = on @ T[:3, :3].T + T[:3, 3]
+    mask = jnp.ones(200, bool)
+    surfel = (db45.fine_points, db45.fine_normals, 0.001)
+    args = (db45.field, jnp.int32(i), jnp.asarray(T, jnp.float32), jnp.asarray(world, jnp.float32), mask, 0.2)
+    ll = jax.jit(lambda f, o, T_, p, m, d, s: log_contact_likelihood(f, o, T_, p, m, d, s))
+    got = float(ll(*args, surfel))
+    # the oracle: the same disks, at cKDTree's exact nearest stored point
+    m = np.asarray(db45.fine_mask[i])
+    fp, fn = np.asarray(db45.fine_points[i])[m], np.asarray(db45.fine_normals[i])[m]
+    _, j = cKDTree(fp).query(on)
+    delta = on - fp[j]
+    dn = (delta * fn[j]).sum(1)
+    t = np.sqrt(np.maximum((delta * delta).sum(1) - dn ** 2, 0.0))
+    disk = np.sqrt(dn ** 2 + np.maximum(t - 0.001, 0.0) ** 2)
+    d_field = np.asarray(jax.vmap(lambda p: field_distance(db45.field, p, i))(jnp.asarray(on, jnp.float32)))
+    want = -np.mean(np.minimum(disk, d_field) ** 2) / 0.2 ** 2
+    assert got == pytest.approx(want, rel=0.05, abs=1e-9)
+    plain = float(ll(*args, None))
+    assert -got < 0.2 * -plain                                   # the true surface fits far better
+    shift = np.eye(4)
+    shift[2, 3] = 0.003
+    args_s = args[:2] + (jnp.asarray(T @ shift, jnp.float32),) + args[3:]
+    # eq. 6 of a 3 mm error against the truth's: a larger ratio once the floor is gone
+    assert float(ll(*args_s, surfel)) / got > 3 * float(ll(*args_s, None)) / plain

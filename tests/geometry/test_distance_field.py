@@ -185,3 +185,75 @@ def test_a_wind_cloud_of_the_wrong_shape_is_refused_before_the_build():
     for wc in ((cloud, cloud[:49]), (cloud[:, :2], cloud[:, :2]), (cloud[:0], cloud[:0])):
         with pytest.raises(ValueError, match=r"wind_cloud: expected \(points, normals\)"):
             build_distance_field(cloud, 16, 0.02, 8, 0.22, wind_cloud=wc)
+
+
+def _disk_distance_np(q, p, n, radius):
+    """The surfel distance of NumPy: to the disk of ``radius`` at p with normal n."""
+    delta = q - p
+    dn = (delta * n).sum(-1)
+    t = np.sqrt(np.maximum((delta * delta).sum(-1) - dn * dn, 0.0))
+    return np.sqrt(dn * dn + np.maximum(t - radius, 0.0) ** 2)
+
+
+def test_surfel_distance_against_a_kdtree_oracle_and_the_true_surface(db45, rng):
+    """field_surfel_distance = min(field, disk distance at the nearest stored point): against
+    NumPy with cKDTree's exact nearest point, under jit with a traced radius (one program for
+    every radius), vmap equal to single calls, and on points sampled on the true meshes far
+    below the field's own floor (the reason it exists)."""
+    import trimesh
+    from tactile_jax.geometry import field_surfel_distance
+
+    # the database is an argument, not a closure: a closed-over database is folded into the
+    # program as constants, which XLA then spends its time on
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def surfel_(field, points, normals, obj, q, radius):
+        return jax.vmap(lambda p: field_surfel_distance(field, points, normals, p, radius, obj))(q)
+
+    def surfel(obj, q, radius):
+        return surfel_(db45.field, db45.fine_points, db45.fine_normals, obj, q, radius)
+
+    fast_ = jax.jit(jax.vmap(lambda f, o, p: field_distance(f, p, o), (None, None, 0)))
+
+    def fast(obj, q):
+        return fast_(db45.field, obj, q)
+    chex.clear_trace_counter()
+    for name in ("sphere", "mug"):
+        i = db45.names.index(name)
+        mesh = db45.mesh(i)
+        on, face = trimesh.sample.sample_surface(mesh, 512, seed=i)
+        off = on + mesh.face_normals[face] * rng.uniform(0.001, 0.01, (512, 1))     # 1-10 mm outside
+        q = np.concatenate([on, off]).astype(np.float32)
+        m = np.asarray(db45.fine_mask[i])
+        fp, fn = np.asarray(db45.fine_points[i])[m], np.asarray(db45.fine_normals[i])[m]
+        _, j = cKDTree(fp).query(q)
+        d_field = np.asarray(fast(i, jnp.asarray(q)))
+        h = float(db45.field.cell[i])
+        for radius in (0.0, 0.001):
+            got = np.asarray(surfel(jnp.int32(i), jnp.asarray(q), jnp.float32(radius)))
+            want = np.minimum(d_field, _disk_distance_np(q, fp[j], fn[j], radius))
+            err = np.abs(got - want)
+            # field_nearest's candidate is the exact nearest point in nearly all queries; where it
+            # is another one (as near within 0.25 h), its disk differs by about that much
+            assert np.mean(err < 1e-5) > 0.98, (name, radius, np.mean(err < 1e-5))
+            assert err.max() < 0.3 * h, (name, radius, err.max() / h)
+            assert np.all(got <= d_field + 1e-7)                          # never above the field
+        # on the true surface: the field reads 1-2 mm, the disks a few tenths of a millimetre
+        on_d = np.sort(got[:512])[:460]                                   # the nearest 90 %
+        floor_field = np.sqrt((np.sort(d_field[:512])[:460] ** 2).mean())
+        floor_surfel = np.sqrt((on_d ** 2).mean())
+        assert floor_surfel < 0.4e-3 and floor_surfel < 0.4 * floor_field, (name, floor_surfel, floor_field)
+        # 1-10 mm outside: within a third of a millimetre of the exact distance in most queries
+        exact = np.abs(trimesh.proximity.signed_distance(mesh, q[512:512 + 128]))
+        assert np.median(np.abs(got[512:512 + 128] - exact)) < 0.3e-3, name
+    # vmap equals single calls
+    one_ = jax.jit(lambda f, c, n, o, p, r: field_surfel_distance(f, c, n, p, r, o))
+    args = (db45.field, db45.fine_points, db45.fine_normals)
+    ids = jnp.asarray(rng.integers(0, 45, 16), jnp.int32)
+    pts = jnp.asarray(rng.uniform(-0.1, 0.1, (16, 3)), jnp.float32)
+    batched = jax.vmap(one_, (None, None, None, 0, 0, None))(*args, ids, pts, 0.001)
+    singles = np.array([float(one_(*args, ids[k], pts[k], 0.001)) for k in range(16)])
+    np.testing.assert_allclose(np.asarray(batched), singles, rtol=1e-6, atol=1e-8)
+    # a finite gradient where the query sits on a stored point (δ = 0: the double where)
+    g = jax.grad(lambda p: one_(*args, jnp.int32(0), p, 0.001))(db45.fine_points[0, 0])
+    assert bool(jnp.isfinite(g).all())
