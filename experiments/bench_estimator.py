@@ -117,7 +117,7 @@ def main() -> None:
         # cause of an illegal-address error on a GPU at 100 runs), so the chunk is capped.
         rp = cfg.bricppf.ransac
         entries = (rp.triplet_batch or rp.n_triplets) * rp.n_registrations * 3 * rp.w_prune
-        cap = max(1, (2**31 - 1) // entries)
+        cap = rp.max_runs_per_call
         if a.chunk == "auto":
             chunk = auto_chunk(runs, db.n_objects, cap)
         else:

@@ -187,10 +187,35 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
         return _run_experiment(exp, out, db, progress, devices, max_chunks, plot)
 
 
+def chunk_runs(exp: ExperimentConfig, n_devices: int) -> int:
+    """The runs one compiled call holds: ``experiment.chunk`` (or, at least two objects' worth,
+    whole objects of one variant), rounded up to a multiple of the devices it is sharded over."""
+    per_chunk = max(1, exp.chunk // exp.n_runs)
+    size = min(exp.chunk, exp.n_runs) if per_chunk == 1 else per_chunk * exp.n_runs
+    return -(-size // n_devices) * n_devices
+
+
+def check_chunk(exp: ExperimentConfig, n_devices: int) -> None:
+    """Refuse, before any work, a chunk whose runs per device exceed Batch RANSAC's
+    :attr:`~tactile_jax.estimation.RansacParams.max_runs_per_call` in a whole-object variant."""
+    per_device = chunk_runs(exp, n_devices) // n_devices
+    for v in exp.variants:
+        rp = getattr(getattr(v.run, "bricppf", None), "ransac", None)
+        if rp is not None and per_device > rp.max_runs_per_call:
+            raise ConfigError(
+                f"experiment.chunk: {per_device} runs per device in variant {v.label!r}, but Batch RANSAC "
+                f"ranks {(rp.triplet_batch or rp.n_triplets) * rp.n_registrations * 3 * rp.w_prune:,} candidate "
+                f"entries per run, and past 2^31 in one call its 32-bit indexing overflows: set experiment.chunk "
+                f"to at most {rp.max_runs_per_call * n_devices}, or estimator.ransac.triplet_batch lower "
+                f"(registers that many triplets at a time; 3 allows "
+                f"{dataclasses.replace(rp, triplet_batch=3).max_runs_per_call} runs per device)")
+
+
 def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     from jax.sharding import Mesh
     from ..sensing import Gripper, PAD_72, PAD_324, true_geometry_from_database
 
+    check_chunk(exp, len(devices) if devices is not None else jax.local_device_count())
     claim_out_dir(out, exp)
     rec_dir = out / "records"
     rec_dir.mkdir(exist_ok=True)
@@ -225,8 +250,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     # a chunk holds part of one object's runs, or (chunk ≥ 2 · n_runs) the runs of several whole
     # objects of one variant, so that an experiment over many objects fills a large device
     per_chunk = max(1, exp.chunk // exp.n_runs)
-    size = min(exp.chunk, exp.n_runs) if per_chunk == 1 else per_chunk * exp.n_runs
-    chunk = -(-size // n_dev) * n_dev                                  # a multiple of the devices
+    chunk = chunk_runs(exp, n_dev)                                     # a multiple of the devices
 
     rows_done, damaged = read_records_setting_aside_damaged(out, exp.n_steps)
     for msg in damaged:

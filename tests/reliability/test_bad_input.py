@@ -4,6 +4,7 @@ an error that names the argument and says how to fix it. One row per case.
 The checks read only shapes and concrete values, so a stand-in geometry of five objects is
 enough: an error raised here is raised before anything is traced or computed."""
 
+import dataclasses
 from types import SimpleNamespace
 
 import jax
@@ -219,3 +220,21 @@ def test_the_exploration_radius_follows_the_largest_object(recwarn):
     assert fitted[0].s_obj_max == pytest.approx(0.45) and fitted[1].scan.s_obj_max == pytest.approx(0.45)
     assert scan.s_obj_max == pytest.approx(0.45)
     assert tj.static_part(fitted[0]) == tj.static_part(runs[0])        # the same compiled program
+
+
+def test_a_chunk_past_the_candidate_rankings_32_bit_bound_is_refused_before_any_work(tmp_path):
+    """Batch RANSAC ranks (triplet_batch or N) × R × 3 × W candidate entries per run in one
+    kernel; past 2³¹ in one call a GPU's 32-bit indexing overflows. The runner refuses such a
+    chunk before it claims the folder or loads the database, and says what to set."""
+    rp = tj.estimation.RansacParams()
+    assert rp.max_runs_per_call == (2**31 - 1) // (15 * 200 * 3 * 3000) == 79
+    assert dataclasses.replace(rp, triplet_batch=3).max_runs_per_call == (2**31 - 1) // (3 * 200 * 3 * 3000)
+    cfg = {"db": {"objects": "paper45"}, "estimator": {"name": "bricppf"},
+           "experiment": {"name": "x", "objects": ["mug"], "n_runs": 100, "chunk": 100}}
+    exp = tj.experiment_from_config(cfg)
+    with pytest.raises(tj.ConfigError, match=r"experiment\.chunk: 100 runs per device .* at most 79, or "
+                                             r"estimator\.ransac\.triplet_batch lower .* 3 allows 397"):
+        tj.run_experiment(exp, tmp_path / "out", devices=jax.local_devices()[:1])
+    assert not (tmp_path / "out" / "experiment.json").exists()        # nothing claimed
+    cfg["estimator"]["ransac"] = {"triplet_batch": 3}                 # the fix it names lifts the bound
+    assert tj.experiment_from_config(cfg).variants[0].run.bricppf.ransac.max_runs_per_call == 397
