@@ -122,9 +122,10 @@ class BRICPPFParams:
       object); the disks 0.1-0.4 mm. It applies where particles and the rescored hypotheses are
       weighed (eq. 6 × eq. 10), not to Batch RANSAC's own eq. 6. Measured on Figs. 15 (two
       seeds) and 17 (3 objects × 8 runs × 10 steps each, the same keys; 2-core CPU, 2026-12-24,
-      ``experiments/results/surfel.md``): 516 against 497 correct run-steps of 720, most of it
-      at step 1, within the noise of 24 runs a row (one seed goes the other way), at the same
-      cost per run-step. Off until a paper-scale run on a GPU says more.
+      ``experiments/results/surfel.md``): 516 against 497 correct run-steps of 720, at the same
+      cost per run-step; on Fig. 15 over four seeds (96 runs) 24 against 5 right after the
+      first grasp, where one patch fits the truth and a stand-in within the floor, and the
+      same from step 3 on. Off until a paper-scale run on a GPU says more.
     """
 
     n_particles: int = 100
