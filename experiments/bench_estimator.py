@@ -116,7 +116,7 @@ def main() -> None:
         # kernel; past 2³¹ entries in a vmapped chunk, 32-bit indexing can overflow (the likely
         # cause of an illegal-address error on a GPU at 100 runs), so the chunk is capped.
         rp = cfg.bricppf.ransac
-        entries = (rp.triplet_batch or rp.n_triplets) * rp.n_registrations * 3 * rp.w_prune
+        entries = rp.candidate_entries
         cap = rp.max_runs_per_call
         if a.chunk == "auto":
             chunk = auto_chunk(runs, db.n_objects, cap)

@@ -145,14 +145,18 @@ class RansacParams:
     features_within_grasp: bool = False
 
     @property
+    def candidate_entries(self) -> int:
+        """The entries the candidate ranking handles per run in one fused kernel:
+        ``(triplet_batch or n_triplets) × n_registrations × 3 × w_prune``."""
+        return (self.triplet_batch or self.n_triplets) * self.n_registrations * 3 * self.w_prune
+
+    @property
     def max_runs_per_call(self) -> int:
-        """The most runs one vmapped call may hold: the candidate ranking handles
-        ``(triplet_batch or n_triplets) × n_registrations × 3 × w_prune`` entries per run in one
-        fused kernel, and past 2³¹ entries in a call its 32-bit indexing can overflow (an
-        illegal-address error on an H100 at 100 runs of the paper's settings). 79 runs at the
-        paper's N, R and W; a smaller ``triplet_batch`` raises it (397 runs at 3)."""
-        entries = (self.triplet_batch or self.n_triplets) * self.n_registrations * 3 * self.w_prune
-        return max(1, (2**31 - 1) // entries)
+        """The most runs one vmapped call may hold: past 2³¹ :attr:`candidate_entries` in a call
+        the ranking's 32-bit indexing can overflow (an illegal-address error on an H100 at 100
+        runs of the paper's settings). 79 runs at the paper's N, R and W; a smaller
+        ``triplet_batch`` raises it (397 runs at 3)."""
+        return max(1, (2**31 - 1) // self.candidate_entries)
 
     def __post_init__(self):
         for name in ("n_triplets", "n_registrations", "w_prune", "eval_points", "screen_points",

@@ -204,7 +204,7 @@ def check_chunk(exp: ExperimentConfig, n_devices: int) -> None:
         if rp is not None and per_device > rp.max_runs_per_call:
             raise ConfigError(
                 f"experiment.chunk: {per_device} runs per device in variant {v.label!r}, but Batch RANSAC "
-                f"ranks {(rp.triplet_batch or rp.n_triplets) * rp.n_registrations * 3 * rp.w_prune:,} candidate "
+                f"ranks {rp.candidate_entries:,} candidate "
                 f"entries per run, and past 2^31 in one call its 32-bit indexing overflows: set experiment.chunk "
                 f"to at most {rp.max_runs_per_call * n_devices}, or estimator.ransac.triplet_batch lower "
                 f"(registers that many triplets at a time; 3 allows "

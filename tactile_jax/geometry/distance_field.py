@@ -336,6 +336,15 @@ def field_nearest(field: DistanceField, cloud: jax.Array, p: jax.Array,
     return _safe_sqrt(d2[j]), cand[j]
 
 
+def _node_candidates(field: DistanceField, p: jax.Array, obj):
+    """p's node coordinates u (3,) and the K cloud indices (K,) int32 stored at the near-grid
+    node nearest p (clamped into the grid)."""
+    g = field.dist.shape[-1]
+    u = (p - _leaf(field.origin, obj)) / _leaf(field.cell, obj)
+    i = jnp.clip(jnp.round(u), 0, g - 1).astype(jnp.int32)
+    return u, _at(field.closest, obj, i[0], i[1], i[2]).astype(jnp.int32)
+
+
 def field_surfel_distance(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: jax.Array,
                           radius, obj: jax.Array | int | None = None) -> jax.Array:
     """Distance from one point p (3,, object frame) to the *surface* the fine cloud samples, ().
@@ -361,15 +370,11 @@ def field_surfel_distance(field: DistanceField, cloud: jax.Array, normals: jax.A
       cloud, normals: (N, 3) the fine cloud and its outward normals, or (O, N, 3) with ``obj``.
     """
     d_field = field_distance(field, p, obj)
-    g = field.dist.shape[-1]
-    u = (p - _leaf(field.origin, obj)) / _leaf(field.cell, obj)
-    i = jnp.clip(jnp.round(u), 0, g - 1).astype(jnp.int32)
-    cand = _at(field.closest, obj, i[0], i[1], i[2]).astype(jnp.int32)             # (K,)
+    _, cand = _node_candidates(field, p, obj)
     pts = cloud[cand] if obj is None else cloud[obj, cand]
-    j = cand[jnp.argmin(sq_distances(p[None], pts)[0])]
-    q = cloud[j] if obj is None else cloud[obj, j]
-    n = normals[j] if obj is None else normals[obj, j]
-    delta = p - q
+    k = jnp.argmin(sq_distances(p[None], pts)[0])
+    n = normals[cand[k]] if obj is None else normals[obj, cand[k]]
+    delta = p - pts[k]
     dn = jnp.dot(delta, n)
     t = _safe_sqrt(jnp.maximum(jnp.dot(delta, delta) - dn * dn, 0.0))
     gap = jnp.maximum(t - radius, 0.0)
@@ -402,10 +407,8 @@ def field_inside(field: DistanceField, cloud: jax.Array, normals: jax.Array, p: 
         or (O, N, 3) with ``obj``.
     """
     g = field.dist.shape[-1]
-    u = (p - _leaf(field.origin, obj)) / _leaf(field.cell, obj)
+    u, cand = _node_candidates(field, p, obj)
     in_grid = jnp.all((u >= 0.0) & (u <= g - 1.0))
-    i = jnp.clip(jnp.round(u), 0, g - 1).astype(jnp.int32)
-    cand = _at(field.closest, obj, i[0], i[1], i[2]).astype(jnp.int32)             # (K,)
     q = cloud[cand] if obj is None else cloud[obj, cand]
     n = normals[cand] if obj is None else normals[obj, cand]
     behind = jnp.sum(((p - q) * n).sum(-1) < 0.0)
