@@ -101,6 +101,8 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
     t0 = time.perf_counter()
     world = tj.true_geometry_from_database(db, jobs=a.jobs)
     t_world = time.perf_counter() - t0
+    # the stages' times as they end: a time-boxed device call that is cut still tells where it was
+    print(f"{db.n_objects} objects: database {t_db:.1f} s, true geometry {t_world:.1f} s", file=sys.stderr, flush=True)
     cache_file = Path(info["cache_file"]) if info.get("cache_file") else None
     row = dict(objects=db.n_objects, subset=subset, random=n_random,
                db_seconds=round(t_db, 1), db_built=built, world_seconds=round(t_world, 1),
@@ -118,6 +120,7 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
     p = est.bricppf.ransac if hasattr(est, "bricppf") else None
     if p is not None:
         row["prune_ms"] = round(1e3 * time_pruning(db, p), 2)
+        print(f"{db.n_objects} objects: pruning {row['prune_ms']} ms per run-step", file=sys.stderr, flush=True)
         row["prune_per_object"] = bool(p.prune_per_object)
         shortlist = p.object_shortlist if 0 < p.object_shortlist < db.n_objects else db.n_objects
         row["shortlist"] = shortlist

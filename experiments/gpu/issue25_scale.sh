@@ -23,5 +23,9 @@ timeout ${T_SCALE:-480} python3 experiments/scale.py --sizes ${SIZES:-1000,200} 
   > "$OUT/scale.log" 2>&1
 stamp "scale (rc $?)" $t0
 cp /tmp/scale/scale.json /tmp/scale/scale.md /tmp/scale/scale.png "$OUT/" 2>/dev/null
-for d in /tmp/scale/db*; do [ -f "$d/summary.md" ] && cp "$d/summary.md" "$OUT/$(basename $d)_summary.md"; done
+for d in /tmp/scale/db*; do
+  [ -f "$d/summary.md" ] && cp "$d/summary.md" "$OUT/$(basename $d)_summary.md"
+  # a size cut by T_SCALE keeps its finished chunks' records (CSVs: one per chunk that ended)
+  [ -f "$d/summary.md" ] || { mkdir -p "$OUT/$(basename $d)_records"; find "$d" -name '*.csv' -exec cp {} "$OUT/$(basename $d)_records/" \; ; }
+done
 true
