@@ -17,7 +17,7 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["map_objects", "default_jobs", "uses_processes", "mesh_to_send", "mesh_received"]
+__all__ = ["map_objects", "default_jobs", "uses_processes", "mesh_to_send", "mesh_received", "worker_environment"]
 
 
 def default_jobs() -> int:
@@ -62,19 +62,47 @@ def _cpu_only() -> None:
     jax.config.update("jax_platforms", "cpu")
 
 
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def worker_environment(jobs: int, cpus: int | None = None) -> dict[str, str]:
+    """The environment variables a spawned worker of a ``jobs``-process pool starts with: JAX on
+    the CPU, and each process's thread pools (XLA's, OpenMP's, BLAS's) cut to its share of the
+    ``cpus`` (default :func:`default_jobs`), at least one thread (XLA's only where the share is
+    one thread, as with ``jobs=0``).
+
+    Without the cut every process starts one thread per CPU in each pool, so ``jobs`` processes
+    run ``jobs`` × CPUs compute threads: on a 16-core GPU machine the 999-object build took
+    329 s with 16 processes, 5.3 s per object and process, where this project's 2-core machine
+    takes 1.7 s with 2 (2026-12-24; that build ran before the cut). On the 2-core machine the cut
+    makes a 25-object build (paper5 + 20 random objects, 2 processes) 14 % faster, 31.3 → 26.9 s,
+    bit-identical."""
+    cpus = default_jobs() if cpus is None else cpus
+    threads = max(1, cpus // max(1, jobs))
+    env = {"JAX_PLATFORMS": "cpu", **{v: str(threads) for v in _THREAD_VARS}}
+    if threads == 1:
+        # XLA's CPU client has no documented thread-count setting; these two flags are the
+        # known way to run its programs on one thread (jax issues 743 and 1539)
+        xla = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        env["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {xla}".strip()
+    return env
+
+
 @contextlib.contextmanager
-def _cpu_environment():
-    # spawned workers start with JAX_PLATFORMS=cpu (this process's jax read its own at import,
-    # so the change does not move it); restored afterwards
-    before = os.environ.get("JAX_PLATFORMS")
-    os.environ["JAX_PLATFORMS"] = "cpu"
+def _cpu_environment(jobs: int):
+    # spawned workers start with worker_environment(jobs) (this process's jax and BLAS read
+    # theirs at import and keep them); this process's own variables are restored afterwards
+    env = worker_environment(jobs)
+    before = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
     try:
         yield
     finally:
-        if before is None:
-            os.environ.pop("JAX_PLATFORMS", None)
-        else:
-            os.environ["JAX_PLATFORMS"] = before
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def map_objects(fn: Callable[[Any], Any], items: Sequence[Any], names: Sequence[str], jobs: int = 1,
@@ -102,7 +130,7 @@ def map_objects(fn: Callable[[Any], Any], items: Sequence[Any], names: Sequence[
         import multiprocessing as mp
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         from concurrent.futures.process import BrokenProcessPool
-        with _cpu_environment(), \
+        with _cpu_environment(jobs), \
                 ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_cpu_only) as pool:
             futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
             pending = set(futures)

@@ -13,7 +13,7 @@ import pytest
 from tactile_jax.objects import catalog
 from tactile_jax.objects.database import DatabaseParams, build_database
 from tactile_jax.sensing import build_true_geometry
-from tactile_jax.workers import default_jobs, map_objects
+from tactile_jax.workers import default_jobs, map_objects, worker_environment
 
 
 def test_map_objects_serially_keeps_order_names_the_failing_object_and_checks_its_arguments():
@@ -29,6 +29,24 @@ def test_map_objects_serially_keeps_order_names_the_failing_object_and_checks_it
     assert default_jobs() >= 1
     with pytest.raises(ValueError, match="jobs must be an integer"):
         build_database({"cube_6cm": catalog.make_object("cube_6cm")}, use_cache=False, jobs=-2)
+
+
+def test_worker_environment_cuts_each_process_to_its_share_of_the_cpus(monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", "--xla_dump_to=/tmp/x")
+    one = worker_environment(16, cpus=16)
+    assert one["JAX_PLATFORMS"] == "cpu"
+    assert {one[v] for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")} == {"1"}
+    # the caller's own XLA flags are kept, the single-thread pair appended
+    assert one["XLA_FLAGS"].split() == ["--xla_dump_to=/tmp/x", "--xla_cpu_multi_thread_eigen=false",
+                                        "intra_op_parallelism_threads=1"]
+    four = worker_environment(4, cpus=16)
+    assert four["OMP_NUM_THREADS"] == "4" and "XLA_FLAGS" not in four      # XLA keeps its own pool
+    assert worker_environment(32, cpus=16)["OMP_NUM_THREADS"] == "1"        # never below one thread
+
+
+def _env(name: str):
+    import os
+    return os.environ.get(name)
 
 
 def _sleep_then(x: float) -> float:
@@ -53,6 +71,13 @@ def test_map_objects_in_processes_keeps_order_and_names_the_failing_object(monke
     monkeypatch.setattr("tqdm.auto.tqdm", Bar)
     assert map_objects(_sleep_then, [3.0, 0.0], ["slow", "fast"], jobs=2) == [3.0, 0.0]
     assert len(ticks) == 2 and ticks[1] - ticks[0] > 1.5, ticks
+    # the workers start with their share of the threads; this process's variables are restored
+    import os
+    before = os.environ.get("OMP_NUM_THREADS")
+    want = worker_environment(2)
+    got = map_objects(_env, ["OMP_NUM_THREADS", "JAX_PLATFORMS"], ["omp", "jax"], jobs=2, progress=False)
+    assert got == [want["OMP_NUM_THREADS"], "cpu"]
+    assert os.environ.get("OMP_NUM_THREADS") == before
 
 
 @pytest.mark.slow      # 12 s of process starts and builds (make test-slow)
