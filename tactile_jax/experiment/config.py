@@ -45,10 +45,14 @@ class Variant:
 #: (experiments/open_set.py; experiments/results/open_set.md, 2026-12-24: ground from the
 #: whole protocol on one GPU, 900 known runs of the 45 catalog objects at step 10, at today's
 #: defaults; 0.97 of the 900 left-out and 0.95 of the 400 never-in runs above it; 1.7 % of the
-#: 60 held-out Fig. 17 runs). None: no decision by default; underwater (paper free space) the
-#: known runs are recognised at 0.60 after 10 grasps and the fit separates too little (AUROC
-#: 0.66: 24 % of the left-out runs caught at the 5 % threshold).
-UNKNOWN_FIT_MM = {"ground": 1.79, "underwater": None}
+#: 60 held-out Fig. 17 runs). Underwater from the whole protocol on one H100 at 20 steps with
+#: certified free space (Fig. 15's best setting, where the known runs are recognised at 0.91
+#: after 10 grasps): 5 % of the 900 known runs above 5.57 mm, 0.58 of the left-out and 0.36 of
+#: the never-in runs (AUROC 0.86; the issue's 0.9 is not reached: the underwater contacts' fit
+#: of a stand-in object is within the noise of the true one's). With the paper's free space it
+#: is conservative: 0.2 % of the known and never-in runs and 9 % of the left-out runs above it.
+#: A profile without an entry has no decision by default.
+UNKNOWN_FIT_MM = {"ground": 1.79, "underwater": 5.57}
 #: the fit statistic the calibrated thresholds are of: the RMS. On the GPU protocol at step 10
 #: its AUROC is 0.986, the 90th percentile's 0.981 and the largest distance's 0.992, but the
 #: largest distance's threshold (2.74 mm) called 5-12 % of held-out known runs unknown against
