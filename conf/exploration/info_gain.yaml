@@ -13,3 +13,4 @@ info_gain:
   scale: 1.0           # weight of the predicted log-likelihood
   tol_pos: 0.003       # particles within this (m) and tol_rot (rad) of each other are one hypothesis
   tol_rot: 0.1
+  contact_bonus: 0.0  # nats per expected contact added to the gain (0: the pure gain)

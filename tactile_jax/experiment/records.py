@@ -92,6 +92,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
             fusion.pop("grasp_ids")
         if run.get("strategy") != "info_gain":        # next-best touch's settings, read by it alone (issue 26)
             run.pop("info_gain", None)
+        elif (run.get("info_gain") or {}).get("contact_bonus") == 0.0:   # and the pure gain
+            run["info_gain"].pop("contact_bonus")
     return {"format": 1, "experiment": d}
 
 

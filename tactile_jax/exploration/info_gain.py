@@ -21,6 +21,14 @@ against every hypothesis of the filter in one call:
    the expected fall of the entropy of the hypothesis weights, the expectation taken over which
    hypothesis is true (each predicts one noise-free observation). The best candidate is
    executed on the true object.
+
+Beyond the gain, a candidate may be credited with the contacts it is expected to add
+(``contact_bonus`` nats per contact, times Σ_i w_i |contacts of y_i|; 0 by default, the pure
+gain). The reason is measured: on Fig. 17's protocol with the geometric registrations, what an
+early grasp is worth is mostly the new surface it gives Batch RANSAC's search, and the pure
+gain's grasps, which touch where the (mostly wrong) hypotheses disagree, added fewer contacts
+than random grasps (199 against 242 by step 6) and reached 0.9 two steps later
+(experiments/results/active/README.md).
 """
 
 from __future__ import annotations
@@ -155,6 +163,9 @@ class InfoGainParams:
     grasp is believed to update the weights), tol_pos (m) and tol_rot (rad), within which two
     particles are one hypothesis.
 
+    contact_bonus (nats per contact, ≥ 0) credits a candidate with the contacts its predicted
+    observations hold, weighted by their hypotheses (module docstring); 0: the pure gain.
+
     d_contact is the sensor's scale (5 mm: the EEF error and the contact model's), not the
     filter's d_outlier (20 cm, which keeps the weights of a whole cumulative cloud smooth): with
     d_outlier a grasp that puts 20 contacts 4 cm off a hypothesis's surface would cost it 0.8
@@ -169,11 +180,15 @@ class InfoGainParams:
     scale: float = 1.0
     tol_pos: float = 0.003
     tol_rot: float = 0.1
+    contact_bonus: float = 0.0
 
     def __post_init__(self):
-        check_positive_fields(self, skip=("d_free",))       # counts ≥ 1, thresholds and scale > 0
+        check_positive_fields(self, skip=("d_free", "contact_bonus"))   # counts ≥ 1, thresholds and scale > 0
         if not (isinstance(self.d_free, (int, float)) and self.d_free >= 0):
             raise ValueError(f"d_free: expected a number ≥ 0 (0: untouched pads say nothing), got {self.d_free!r}")
+        if not (isinstance(self.contact_bonus, (int, float)) and self.contact_bonus >= 0):
+            raise ValueError(f"contact_bonus: expected a number ≥ 0 (nats per expected contact; 0: the "
+                             f"pure information gain), got {self.contact_bonus!r}")
 
 
 class InfoGainChoice(NamedTuple):
@@ -195,9 +210,10 @@ def _stack(a, b):
 
 def plan_gain(plan: GraspPlan, gripper, model, field, hyp_obj: jax.Array, hyp_T: jax.Array,
               hyp_log_w: jax.Array, profile, params: InfoGainParams) -> jax.Array:
-    """() expected information gain of one grasp plan over the hypotheses (obj (M,) with −1 in
-    empty slots, T_world_obj (M, 4, 4), log_w (M,)): the grasp simulated, noise off, on each
-    hypothesis's model (steps 2-4 of the module docstring)."""
+    """() score of one grasp plan over the hypotheses (obj (M,) with −1 in empty slots,
+    T_world_obj (M, 4, 4), log_w (M,)): the grasp simulated, noise off, on each hypothesis's
+    model (steps 2-4 of the module docstring); its expected information gain, plus
+    ``params.contact_bonus`` × the expected number of its contacts."""
     quiet = profile.noiseless()
     active = jnp.repeat(jnp.asarray(profile.active, bool), gripper.pad.n_sensels)
 
@@ -217,7 +233,9 @@ def plan_gain(plan: GraspPlan, gripper, model, field, hyp_obj: jax.Array, hyp_T:
             field, jnp.maximum(o, 0), T, points, contact, free, params.d_contact, params.d_free))(hyp_obj, hyp_T)
 
     pts, con, free = jax.vmap(predict)(hyp_obj, hyp_T)           # (M, S, ...): y_i
-    return expected_information_gain(hyp_log_w, jax.vmap(loglik)(pts, con, free))   # (M, M) rows y_i
+    eig = expected_information_gain(hyp_log_w, jax.vmap(loglik)(pts, con, free))   # (M, M) rows y_i
+    w = jnp.exp(_normalise(hyp_log_w))                           # 0 in empty slots
+    return eig + params.contact_bonus * jnp.sum(w * jnp.sum(con, axis=1))
 
 
 def info_gain_pad_grasp(key: jax.Array, gripper, model, field, belief, cloud, directions: jax.Array,

@@ -115,18 +115,28 @@ def test_a_grasp_that_separates_two_hypotheses_gains_more_than_one_where_they_ag
     hyp = (jnp.array([h, s]), jnp.stack([jnp.eye(4), jnp.eye(4).at[2, 3].set(-0.02)]), jnp.log(jnp.array([0.5, 0.5])))
 
     @jax.jit
-    def gain(geom, field, p, facing):
+    def gain(geom, field, p, facing, params):
         # 16 draws of the pre-grasp (closing, roll, offset) at the one target, planned on the
         # hemisphere: the first clear one
         plan = plan_pad_grasp(jax.random.key(1), g, geom, jnp.int32(h), jnp.eye(4), jnp.tile(p, (16, 1)),
                               jnp.tile(facing, (16, 1)), UNDERWATER.lead_pad)
-        return plan_gain(plan, g, geom, field, *hyp, UNDERWATER, InfoGainParams()), plan.clear
+        return plan_gain(plan, g, geom, field, *hyp, UNDERWATER, params), plan.clear
 
-    dome, dome_clear = gain(true45, db45.field, jnp.array([0.0, 0.0, 0.03]), jnp.array([0.0, 0.0, -1.0]))
-    flat, flat_clear = gain(true45, db45.field, jnp.array([0.0, 0.0, -0.03]), jnp.array([0.0, 0.0, 1.0]))
+    pure = InfoGainParams()
+    at = {"dome": (jnp.array([0.0, 0.0, 0.03]), jnp.array([0.0, 0.0, -1.0])),
+          "flat": (jnp.array([0.0, 0.0, -0.03]), jnp.array([0.0, 0.0, 1.0]))}
+    dome, dome_clear = gain(true45, db45.field, *at["dome"], pure)
+    flat, flat_clear = gain(true45, db45.field, *at["flat"], pure)
     assert bool(dome_clear) and bool(flat_clear)
     assert 0.5 * np.log(2) - 1e-3 <= float(flat) <= np.log(2) + 1e-5, float(flat)
     assert float(dome) < 0.25 * float(flat), (float(dome), float(flat))
+    # contact_bonus (traced: the same program) adds bonus × Σ_i w_i · contacts(y_i): with
+    # weights ½ the added count is a positive multiple of ½. On the dome both hypotheses predict
+    # contacts; on the flat face only the hemisphere does (the sphere's hand would be inside it)
+    for where, pure_gain in (("dome", dome), ("flat", flat)):
+        bonus, _ = gain(true45, db45.field, *at[where], InfoGainParams(contact_bonus=0.25))
+        added = (float(bonus) - float(pure_gain)) / 0.25
+        assert added >= 1.0 and abs(2 * added - round(2 * added)) < 1e-3, (where, added)
 
 
 @pytest.mark.slow      # a next-best-touch program of its own, 35 s of make test's 15 minutes: make test-slow
@@ -164,7 +174,8 @@ def test_bad_settings_name_their_field():
     from tactile_jax.exploration import InfoGainParams
     from tactile_jax.runs import RunConfig
     for bad, field in (({"n_candidates": 0}, "n_candidates"), ({"scale": -1.0}, "scale"),
-                       ({"d_free": -0.1}, "d_free"), ({"n_hypotheses": 2.5}, "n_hypotheses")):
+                       ({"d_free": -0.1}, "d_free"), ({"n_hypotheses": 2.5}, "n_hypotheses"),
+                       ({"contact_bonus": -0.5}, "contact_bonus")):
         with pytest.raises(ConfigError, match=f"exploration.info_gain.{field}"):
             from_dict(InfoGainParams, bad, "exploration.info_gain")
     with pytest.raises(ValueError, match="estimator=bricppf"):
