@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 import tactile_jax as tj  # noqa: E402
 from benchlib import compose_config, publish, timed  # noqa: E402
 from tactile_jax.estimation.batch_ransac import (per_object_quota, prune, prune_per_object,  # noqa: E402
-                                                 prune_shortlist)
+                                                 prune_shortlist, use_blocked_selection)
 
 STEPS_REPORTED = (5, 10, 20)
 
@@ -79,7 +79,9 @@ def time_pruning(db, p, repeats: int = 5) -> float:
     if p.prune_per_object and 0 < p.object_shortlist < db.n_objects:
         f = jax.jit(lambda d, x: jax.lax.map(lambda f3: prune_shortlist(d, f3, p.w_prune, p.object_shortlist)[0], x))
     elif p.prune_per_object:
-        f = jax.jit(lambda d, x: jax.vmap(jax.vmap(lambda f1: prune_per_object(d, f1, p.w_prune)[0]))(x))
+        # the selection the runs use: in blocks unless the backend is a CPU (ransac.blocked_selection)
+        f = jax.jit(lambda d, x: jax.vmap(jax.vmap(
+            lambda f1: prune_per_object(d, f1, p.w_prune, p.blocked_selection)[0]))(x))
     else:
         f = jax.jit(lambda d, x: jax.vmap(jax.vmap(lambda f1: prune(d.feat_matrix, f1, p.w_prune)))(x))
     return timed(f, db, q, repeats=repeats)
@@ -122,6 +124,7 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
         row["prune_ms"] = round(1e3 * time_pruning(db, p), 2)
         print(f"{db.n_objects} objects: pruning {row['prune_ms']} ms per run-step", file=sys.stderr, flush=True)
         row["prune_per_object"] = bool(p.prune_per_object)
+        row["blocked_selection"] = bool(p.prune_per_object and use_blocked_selection(p.blocked_selection))
         shortlist = p.object_shortlist if 0 < p.object_shortlist < db.n_objects else db.n_objects
         row["shortlist"] = shortlist
         row["quota"] = per_object_quota(p.w_prune, shortlist, db.coarse_mask.shape[1]) \
@@ -131,7 +134,8 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
     tj.run_experiment(exp, out, db=db, progress=not a.quiet, plot=False)
     row["experiment_seconds"] = round(time.perf_counter() - t0, 1)
     s = json.loads((out / "summary.json").read_text())
-    g = next(g for g in s["groups"] if g["object"] == "all")
+    # the pooled group ("all"), or the only one where a single object ran
+    g = next((g for g in s["groups"] if g["object"] == "all"), s["groups"][0])
     row["runs"] = g["runs"]
     for k in STEPS_REPORTED:
         if k <= s["n_steps"]:
@@ -150,7 +154,8 @@ def _quota(r: dict) -> str:
     if not r.get("quota"):
         return ""
     m = r.get("shortlist", r["objects"])
-    return f" ({r['quota']} rows × {m} objects{' shortlisted' if m < r['objects'] else ''})"
+    return (f" ({r['quota']} rows × {m} objects{' shortlisted' if m < r['objects'] else ''}"
+            f"{', in blocks' if r.get('blocked_selection') else ''})")
 
 
 def markdown(rows: list[dict], machine: str, a) -> str:
@@ -177,7 +182,9 @@ def markdown(rows: list[dict], machine: str, a) -> str:
     lines += ["", "Build: wall seconds of this call (with `--jobs` CPU processes), or *cached* when the cache held it. "
               "True geometry: wall seconds, from its cache when it had it. Pruning: stage 3 of Batch RANSAC "
               "alone for one run-step (3·N query features against the whole index; with BRICPPF's per-object "
-              "quota, the k nearest rows of each object, or of each of the M objects an object shortlist keeps). Top-1 [95 % Wilson interval] over "
+              "quota, the k nearest rows of each object, or of each of the M objects an object shortlist keeps; "
+              "*in blocks* where the runs rank each object's rows in blocks of real rows, "
+              "`ransac.blocked_selection`). Top-1 [95 % Wilson interval] over "
               f"{a.n_objects} paper45 objects sampled with seed {a.seed}, the same at every size."]
     return "\n".join(lines) + "\n"
 
