@@ -30,6 +30,8 @@ from tactile_jax.exploration import (InfoGainParams, cone_directions, info_gain_
 ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
 ap.add_argument("object", nargs="?", default="pitcher")
 ap.add_argument("--out", type=Path, default=None)
+ap.add_argument("--plan-targets", type=int, default=InfoGainParams().plan_targets,
+                help="surface targets each candidate's planner tries (exploration.info_gain.plan_targets)")
 a = ap.parse_args()
 
 db = tj.load_database("paper45", progress=False)
@@ -81,8 +83,8 @@ for case in ("truth among the hypotheses", "truth absent"):
             Ts.append(T)
         b = (jnp.array(objs, jnp.int32), jnp.array(np.stack(Ts), jnp.float32), jnp.array(lw, jnp.float32))
         key = jax.random.key(100 + trial)
-        g0, plans = choose(key, *b, InfoGainParams())
-        g1, _ = choose(key, *b, InfoGainParams(contact_bonus=1.0))
+        g0, plans = choose(key, *b, InfoGainParams(plan_targets=a.plan_targets))
+        g1, _ = choose(key, *b, InfoGainParams(plan_targets=a.plan_targets, contact_bonus=1.0))
         pred, exe = np.asarray(g1 - g0), np.asarray(execute(jax.random.key(7 + trial), plans))
         ok = np.asarray(plans.clear) & np.isfinite(pred)
         pred_all += pred[ok].tolist(); exe_all += exe[ok].tolist()
@@ -100,4 +102,4 @@ n, clear = (np.asarray(x) for x in random_exec(jax.random.key(3)))
 out["random grasps on the true object"] = dict(exec_mean=float(n[clear].mean()), exec_sd=float(n[clear].std()), grasps=int(clear.sum()))
 print(json.dumps(out["random grasps on the true object"]))
 if a.out:
-    tj.files.write_json_atomic(a.out, dict(object=a.object, **out))
+    tj.files.write_json_atomic(a.out, dict(object=a.object, plan_targets=a.plan_targets, **out))
