@@ -82,7 +82,7 @@ def worker_environment(jobs: int, cpus: int | None = None) -> dict[str, str]:
     env = {"JAX_PLATFORMS": "cpu", **{v: str(threads) for v in _THREAD_VARS}}
     if threads == 1:
         # XLA's CPU client has no documented thread-count setting; these two flags are the
-        # known way to run its programs on one thread (jax issues 743 and 1539)
+        # known way to run its programs on one thread
         xla = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
         env["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {xla}".strip()
     return env
