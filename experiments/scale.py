@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 import tactile_jax as tj  # noqa: E402
 from benchlib import compose_config, publish, timed  # noqa: E402
 from tactile_jax.estimation.batch_ransac import (per_object_quota, prune, prune_per_object,  # noqa: E402
-                                                 prune_shortlist, use_blocked_selection)
+                                                 prune_shortlist, selects_in_blocks)
 
 STEPS_REPORTED = (5, 10, 20)
 
@@ -124,11 +124,13 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
         row["prune_ms"] = round(1e3 * time_pruning(db, p), 2)
         print(f"{db.n_objects} objects: pruning {row['prune_ms']} ms per run-step", file=sys.stderr, flush=True)
         row["prune_per_object"] = bool(p.prune_per_object)
-        row["blocked_selection"] = bool(p.prune_per_object and use_blocked_selection(p.blocked_selection))
         shortlist = p.object_shortlist if 0 < p.object_shortlist < db.n_objects else db.n_objects
         row["shortlist"] = shortlist
         row["quota"] = per_object_quota(p.w_prune, shortlist, db.coarse_mask.shape[1]) \
             if p.prune_per_object else None
+        # as prune_per_object decides it (the shortlist path never ranks in blocks)
+        row["blocked_selection"] = bool(p.prune_per_object and shortlist == db.n_objects
+                                        and selects_in_blocks(db, row["quota"], p.blocked_selection))
     out = a.out / f"db{n}"
     t0 = time.perf_counter()
     tj.run_experiment(exp, out, db=db, progress=not a.quiet, plot=False)

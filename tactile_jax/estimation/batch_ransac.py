@@ -282,6 +282,13 @@ def use_blocked_selection(blocked: bool | None) -> bool:
     return jax.default_backend() != "cpu" if blocked is None else bool(blocked)
 
 
+def selects_in_blocks(db, k: int, blocked: bool | None) -> bool:
+    """Whether :func:`prune_per_object` ranks a quota of k rows per object in blocks
+    (:func:`prune_blocked`): where ``blocked`` asks for it (:func:`use_blocked_selection`) and k
+    fits one block."""
+    return use_blocked_selection(blocked) and k <= db.feat_blocks.shape[1]
+
+
 def prune_per_object(db, f: jax.Array, w: int, blocked: bool | None = False) -> tuple[jax.Array, jax.Array]:
     """Rows (O·k,) of the k = :func:`per_object_quota` nearest features to f (33,) of each of the
     O objects, nearest first, and which of them are real (O·k,): a slot is not where its object
@@ -292,7 +299,7 @@ def prune_per_object(db, f: jax.Array, w: int, blocked: bool | None = False) -> 
     :func:`prune_blocked`: the same rows over the rows that exist, in shorter sorts."""
     O, Nc = db.coarse_mask.shape
     k = per_object_quota(w, O, Nc)
-    if use_blocked_selection(blocked) and k <= db.feat_blocks.shape[1]:
+    if selects_in_blocks(db, k, blocked):
         return prune_blocked(db, f, k)
     d2 = feature_sq_distances(db.features, f)                                      # (O, Nc)
     ok = db.coarse_mask & db.known[:, None]

@@ -187,10 +187,16 @@ def run_experiment(exp: ExperimentConfig, out_dir: str | os.PathLike, db=None, p
         return _run_experiment(exp, out, db, progress, devices, max_chunks, plot)
 
 
+def objects_per_chunk(exp: ExperimentConfig) -> int:
+    """The whole objects of one variant a chunk holds: ``experiment.chunk // n_runs`` (1: a
+    chunk holds part of one object's runs)."""
+    return max(1, exp.chunk // exp.n_runs)
+
+
 def chunk_runs(exp: ExperimentConfig, n_devices: int) -> int:
     """The runs one compiled call holds: ``experiment.chunk`` (or, at least two objects' worth,
     whole objects of one variant), rounded up to a multiple of the devices it is sharded over."""
-    per_chunk = max(1, exp.chunk // exp.n_runs)
+    per_chunk = objects_per_chunk(exp)
     size = min(exp.chunk, exp.n_runs) if per_chunk == 1 else per_chunk * exp.n_runs
     return -(-size // n_devices) * n_devices
 
@@ -249,7 +255,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     n_dev = len(devs)
     # a chunk holds part of one object's runs, or (chunk ≥ 2 · n_runs) the runs of several whole
     # objects of one variant, so that an experiment over many objects fills a large device
-    per_chunk = max(1, exp.chunk // exp.n_runs)
+    per_chunk = objects_per_chunk(exp)
     chunk = chunk_runs(exp, n_dev)                                     # a multiple of the devices
 
     rows_done, damaged = read_records_setting_aside_damaged(out, exp.n_steps)
