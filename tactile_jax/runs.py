@@ -76,6 +76,10 @@ class RunConfig:
         if self.strategy == "info_gain" and self.estimator != "bricppf":
             raise ValueError(f"exploration.strategy: info_gain reads the filter's particles, so it needs "
                              f"estimator=bricppf, not {self.estimator!r}")
+        share = self.bricppf.ransac.focus_share
+        if self.estimator == "batch_ransac" and isinstance(share, (int, float)) and share != 0:
+            raise ValueError("estimator.ransac.focus_share: Batch RANSAC alone holds no particles whose objects "
+                             "its registrations could start from; use estimator=bricppf, or focus_share=0")
         if self.estimator not in estimator_names():
             get_estimator(self.estimator)             # the error names the known ones
         if self.n_steps < 1 or self.tries < 1:

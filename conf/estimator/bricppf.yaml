@@ -45,6 +45,11 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # the normal and feature radii underwater; the run keeps grasp ids for it). Off: on underwater6
   # it gave 0.78 at step 5 against 0.82 (CPU, 60 runs), within the intervals
   features_within_grasp: false
+  # this share of the registrations (in [0, 1]) starts from the pruned rows of the objects the
+  # live particles hold, the rest from every object (an addition to the paper, for large
+  # databases: with the per-object quota a registration proposes the true object once in O
+  # draws, so 1,000 objects starve the search; experiments/results/scale.md); 0: the paper's
+  focus_share: 0.0
 # lines 11-14 draw the new particles from the M best Batch RANSAC hypotheses by eq. 6, weighed
 # as particles (eq. 6 x eq. 10), instead of from all of them by eq. 6 (an addition to the paper;
 # 0: the paper's draw). At paper scale on an H100 it lifted underwater6 from 0.77 to 0.85 at

@@ -117,6 +117,17 @@ class RansacParams:
     ``triplets_within_grasp``. On the same 60 ``underwater6`` runs: 0.78 at step 5 against
     0.82, within the interval, so it stays off: the features are not what the wrist error
     costs the search.
+    focus_share: the share of registrations (traced, in [0, 1]; 0, the default, is the paper's
+    uniform search) whose first row is drawn only among the pruned rows of the objects a
+    ``focus`` mask names, which BRICPPF sets to the objects its live particles hold (an addition
+    to the paper, for large databases). With the per-object quota a registration's first row is
+    of the true object with probability 1/O whatever W is, so at O = 1,000 a step's 3,000
+    registrations propose it about three times; once the filter holds it, a focused share
+    proposes it about O / (held objects) times as often. Where the mask names no candidate row
+    the registration draws from all of them. It needs ``prune_per_object`` (its candidates). Measured at 0.5 on the 2-core CPU's 999-object
+    protocol (18 runs, ``experiments/results/scale.md``): 0.61 against 0.78 at step 10, within
+    the intervals; until the filter holds the true object, a focused draw is one the uniform
+    search no longer makes. So it stays 0.
     """
 
     n_triplets: int = 15
@@ -143,6 +154,7 @@ class RansacParams:
     geometric_registrations: int = 0
     triplets_within_grasp: bool = False
     features_within_grasp: bool = False
+    focus_share: float = 0.0
 
     @property
     def candidate_entries(self) -> int:
@@ -177,6 +189,11 @@ class RansacParams:
         for name in ("dist_tol", "normal_radius", "feature_radius"):
             check_number(f"ransac.{name}", getattr(self, name), lo=0, lo_open=True)
         check_number("ransac.min_spacing", self.min_spacing, lo=0)
+        check_number("ransac.focus_share", self.focus_share, lo=0, hi=1,
+                     why="the share of registrations drawn among the objects the filter holds")
+        if isinstance(self.focus_share, (int, float)) and self.focus_share > 0 and not self.prune_per_object:
+            raise ValueError("ransac.focus_share: starts registrations from the per-object prune's rows of the "
+                             "objects the filter holds; set ransac.prune_per_object=true as well (or focus_share=0)")
 
 
 #: The paper's cases a-d of Fig. 13: (N, R).
@@ -383,8 +400,31 @@ def hashed_choice(seed: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.argmax(jnp.where(mask, rank, jnp.uint32(0)))
 
 
+def held_rows(rows_ok: jax.Array | None, row_obj: jax.Array, focus: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Which of a triplet's candidate rows (``rows_ok`` (3, W), their objects ``row_obj`` (3, W))
+    are of an object the mask ``focus`` (O,) holds, (3, W), and whether each point has one, (3,):
+    computed once per triplet, not per registration. A focus draws among the per-object prune's
+    candidates: without them (``rows_ok`` None) it is refused."""
+    if rows_ok is None:
+        raise ValueError("a focus needs the candidates rows_ok of the per-object prune (ransac.prune_per_object)")
+    held = rows_ok & focus[row_obj]
+    return held, held.any(axis=1)
+
+
+def start_row(u: jax.Array, key: jax.Array, ok: jax.Array, held: jax.Array, held_any: jax.Array,
+              focus_share) -> jax.Array:
+    """Index of one registration's first row among W candidates ``ok`` (W,), from the uint32
+    ``u``: with probability ``focus_share`` (drawn from ``key``) among the ``held`` ones (W,)
+    where there are any (``held_any``), else among all (:class:`RansacParams`). One ranking of
+    the W entries, as without a focus (the candidate ranking's size, which bounds the runs per
+    call, is unchanged), and without the focused draw the very row the unfocused search draws."""
+    take = (jax.random.uniform(key) < focus_share) & held_any
+    return hashed_choice(u, jnp.where(take, held, ok))
+
+
 def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n: int, dist_tol: float,
-                     rows_ok: jax.Array | None = None, n_geometric: int = 0):
+                     rows_ok: jax.Array | None = None, n_geometric: int = 0,
+                     focus: jax.Array | None = None, focus_share=0.0):
     """R = ``n`` registrations of one cloud triplet p_world (3, 3) against pruned rows (3, W),
     of which only those where ``rows_ok`` (3, W) holds are candidates (all if None).
 
@@ -393,6 +433,10 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
     rows, and draws the other two points' partners from every coarse point of that row's object,
     by the inter-point distances alone.
 
+    ``focus`` (O,) bool and ``focus_share``: a share of the registrations draws its first row
+    among the candidates of the objects ``focus`` holds (:func:`start_row`; it needs
+    ``rows_ok``, the per-object prune's candidates); None: none.
+
     Returns obj (n,), T_world_obj (n, 4, 4) and validity (n,).
     """
     n_geometric = n if n_geometric < 0 else n_geometric
@@ -400,8 +444,9 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
         raise ValueError(f"register_triplet: n_geometric={n_geometric} of only n={n} registrations")
     if n_geometric:
         k_f, k_g = jax.random.split(key)
-        f = register_triplet(k_f, db, rows, p_world, n - n_geometric, dist_tol, rows_ok) if n > n_geometric else None
-        g = register_geometric(k_g, db, rows, p_world, n_geometric, dist_tol, rows_ok)
+        f = (register_triplet(k_f, db, rows, p_world, n - n_geometric, dist_tol, rows_ok, 0, focus, focus_share)
+             if n > n_geometric else None)
+        g = register_geometric(k_g, db, rows, p_world, n_geometric, dist_tol, rows_ok, focus, focus_share)
         return g if f is None else jax.tree.map(lambda a, b: jnp.concatenate([a, b]), f, g)
     obj = db.feat_obj[rows]                                              # (3, W)
     q = db.coarse_points[obj, db.feat_point[rows]]                       # (3, W, 3) object frame
@@ -409,13 +454,16 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
     d13 = jnp.linalg.norm(p_world[0] - p_world[2])
     d23 = jnp.linalg.norm(p_world[1] - p_world[2])
     W = rows.shape[1]
+    if focus is not None:
+        held, held_any = held_rows(rows_ok, obj, focus)
 
     def one(k):
         u = jax.random.bits(k, (3,), jnp.uint32)
         if rows_ok is None:
             a, a_ok = (u[0] % W).astype(jnp.int32), True
         else:
-            a = hashed_choice(u[0], rows_ok[0])
+            a = (hashed_choice(u[0], rows_ok[0]) if focus is None else
+                 start_row(u[0], jax.random.fold_in(k, 1), rows_ok[0], held[0], held_any[0], focus_share))
             a_ok = rows_ok[0, a]
         o, qa = obj[0, a], q[0, a]
         ok_b = (obj[1] == o) & (jnp.abs(jnp.linalg.norm(q[1] - qa, axis=-1) - d12) < dist_tol)
@@ -433,7 +481,7 @@ def register_triplet(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n:
 
 
 def register_geometric(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, n: int, dist_tol: float,
-                       rows_ok: jax.Array | None = None):
+                       rows_ok: jax.Array | None = None, focus: jax.Array | None = None, focus_share=0.0):
     """``n`` geometric registrations of one cloud triplet p_world (3, 3): registration i fixes
     point j = i mod 3 to a uniformly drawn candidate of its pruned rows (3, W) (where ``rows_ok``
     holds), then draws the partner of point j+1 uniformly among the object's coarse points at the
@@ -441,8 +489,11 @@ def register_geometric(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, 
     distances. Only one of the three points leans on its feature, so a triplet on a featureless
     surface, whose true rows survive the pruning for only some of its points, still yields the
     true object near its pose. The cost is the object's coarse points (up to Nc) per draw
-    instead of W. Returns obj (n,), T_world_obj (n, 4, 4) and validity (n,)."""
+    instead of W. ``focus``, ``focus_share``: as :func:`register_triplet`. Returns obj (n,),
+    T_world_obj (n, 4, 4) and validity (n,)."""
     W = rows.shape[1]
+    if focus is not None:
+        held, held_any = held_rows(rows_ok, db.feat_obj[rows], focus)
 
     def one(k, i):
         j = i % 3
@@ -452,7 +503,8 @@ def register_geometric(key: jax.Array, db, rows: jax.Array, p_world: jax.Array, 
                          jnp.linalg.norm(p[1] - p[2]))
         u = jax.random.bits(k, (3,), jnp.uint32)
         r_ok = jnp.ones((W,), bool) if rows_ok is None else rows_ok[j]
-        a = hashed_choice(u[0], r_ok)
+        a = (hashed_choice(u[0], r_ok) if focus is None else
+             start_row(u[0], jax.random.fold_in(k, 1), r_ok, held[j], held_any[j], focus_share))
         row = rows[j, a]
         o = db.feat_obj[row]
         Q, M = db.coarse_points[o], db.coarse_mask[o]                       # (Nc, 3) object frame
@@ -540,9 +592,11 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
 
 
 def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
-                 params: RansacParams = RansacParams(), grasp: jax.Array | None = None) -> Hypotheses:
+                 params: RansacParams = RansacParams(), grasp: jax.Array | None = None,
+                 focus: jax.Array | None = None) -> Hypotheses:
     """All N·R weighted hypotheses of Batch RANSAC for one cloud (M, 3) world with mask (M,)
-    (and, for ``params.triplets_within_grasp`` or ``features_within_grasp``, each point's grasp (M,)).
+    (and, for ``params.triplets_within_grasp`` or ``features_within_grasp``, each point's grasp (M,);
+    ``focus`` (O,) bool: the objects ``params.focus_share`` of the registrations start from).
 
     Args:
       key: PRNG key (split into triplet, registration and evaluation sub-keys).
@@ -556,7 +610,8 @@ def batch_ransac(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     N, R = params.n_triplets, params.n_registrations
     # one triplet's R registrations hold R × W candidate masks: chunk the triplets if asked to
     reg = lambda a: register_triplet(a[0], db, a[1], points[a[2]], R, params.dist_tol,
-                                     a[3] if params.prune_per_object else None, params.geometric_registrations)
+                                     a[3] if params.prune_per_object else None, params.geometric_registrations,
+                                     focus if params.prune_per_object else None, params.focus_share)
     args = (jax.random.split(k_reg, N), rows, idx, rows_ok)
     if 0 < params.triplet_batch < N:
         obj, T, ok = jax.lax.map(reg, args, batch_size=params.triplet_batch)

@@ -404,7 +404,9 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
     # lines 11-14: (1 − Ψ)·n_p from Batch RANSAC ∝ its weights (eq. 6). Kept particles that are
     # dead (no hypothesis yet, or lost) are replaced by the best RANSAC hypotheses instead: at the
     # first step every particle is dead, and this is the initialisation X_0 (line 1).
-    h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac, obs.contact_grasp)
+    # the objects the live particles hold, where ransac.focus_share of the registrations start
+    held = jnp.zeros(db.coarse_mask.shape[0], jnp.int32).at[jnp.maximum(state.obj, 0)].max(alive.astype(jnp.int32))
+    h = batch_ransac(k_ransac, db, obs.contacts, obs.contact_mask, params.ransac, obs.contact_grasp, held > 0)
     h_ok = jnp.isfinite(h.log_w)
     weigh = jax.vmap(lambda o, T_: weight_fn(db, params, o, T_, pc, mc, obs, gc))
     # the pool the new particles come from: every hypothesis by eq. 6 (the paper), or the M best

@@ -341,3 +341,61 @@ def test_features_within_grasp_see_only_their_own_grasps_patch():
     with pytest.raises(ValueError, match="features_within_grasp"):
         batch_ransac(jax.random.key(0), None, jnp.asarray(pts), jnp.asarray(mask),
                      RansacParams(features_within_grasp=True))
+
+
+def test_focused_registrations_start_from_the_held_objects(db45, rng):
+    """``focus_share`` s of the registrations draw their first row among the rows of the objects
+    the ``focus`` mask holds, the rest among all candidates: with k of W rows of the held object
+    o, a share s + (1 − s)·k/W of the registrations is of o (binomial, 4σ), for the geometric and
+    the paper's registration alike; s = 0, and a mask that holds none of the rows' objects, give
+    exactly the search without a mask; the mask follows the candidates (``rows_ok``), and a focus
+    without them, or a share without the per-object prune or outside [0, 1], is refused by
+    name; vmapped equals single calls."""
+    from tactile_jax.estimation.batch_ransac import register_geometric, register_triplet
+    feat_obj = np.asarray(db45.feat_obj)
+    o = db45.index("mug")
+    W, k = 12, 3
+    own, rest = np.flatnonzero(feat_obj == o), np.flatnonzero(feat_obj != o)
+    rows = np.stack([np.concatenate([rng.choice(own, k, replace=False), rng.choice(rest, W - k, replace=False)])
+                     for _ in range(3)])
+    rows = jnp.asarray(rows, jnp.int32)
+    p_world = jnp.asarray(rng.normal(size=(3, 3)) * 0.03, jnp.float32)
+    focus = jnp.zeros(db45.n_objects, bool).at[o].set(True)
+    n = 3 * 1000
+    geo = jax.jit(lambda key, f, s, ok: register_geometric(key, db45, rows, p_world, n, 0.003, ok, f, s))
+    all_ok = jnp.ones((3, W), bool)
+    pap = jax.jit(lambda key, f, s: register_triplet(key, db45, rows, p_world, n, 0.003, all_ok, 0, f, s))
+    key = jax.random.key(7)
+    for s in (1.0, 0.5):
+        for out in (geo(key, focus, s, all_ok), pap(key, focus, s)):
+            got = int((np.asarray(out[0]) == o).sum())
+            p = s + (1 - s) * k / W
+            assert abs(got - p * n) < 4 * np.sqrt(n * p * (1 - p)) + 1, (s, got, p * n)
+    # share 0, or a mask naming no row's object: the unmasked search, draw for draw
+    none_held = jnp.zeros(db45.n_objects, bool).at[np.setdiff1d(np.arange(db45.n_objects),
+                                                                  feat_obj[np.asarray(rows)].ravel())[0]].set(True)
+    plain_geo = jax.jit(lambda key: register_geometric(key, db45, rows, p_world, n, 0.003, all_ok))(key)
+    plain_pap = jax.jit(lambda key: register_triplet(key, db45, rows, p_world, n, 0.003, all_ok))(key)
+    for f, s in ((focus, 0.0), (none_held, 1.0)):
+        for a_, b_ in zip(geo(key, f, s, all_ok), plain_geo):
+            np.testing.assert_array_equal(np.asarray(a_), np.asarray(b_))
+        for a_, b_ in zip(pap(key, f, s), plain_pap):
+            np.testing.assert_array_equal(np.asarray(a_), np.asarray(b_))
+    # the held object's rows that are not candidates are never drawn: with none of them left,
+    # every registration draws among all the candidates
+    no_own = all_ok.at[:, :k].set(False)
+    assert not (np.asarray(geo(key, focus, 1.0, no_own)[0]) == o).any()
+    # vmapped over keys equals single calls
+    one = lambda kk: register_geometric(kk, db45, rows, p_world, 30, 0.003, all_ok, focus, 0.5)
+    keys = jax.random.split(jax.random.key(8), 2)
+    vm = jax.jit(jax.vmap(one))(keys)
+    for i in range(2):
+        for a_, b_ in zip(vm, jax.jit(one)(keys[i])):
+            np.testing.assert_allclose(np.asarray(a_[i]), np.asarray(b_), atol=1e-5)
+    with pytest.raises(ValueError, match=r"ransac\.focus_share"):
+        RansacParams(focus_share=1.5, prune_per_object=True)
+    # the focus draws among the per-object prune's candidates: without them it is refused
+    with pytest.raises(ValueError, match=r"ransac\.focus_share: .*prune_per_object=true"):
+        RansacParams(focus_share=0.5)
+    with pytest.raises(ValueError, match="rows_ok"):
+        register_triplet(key, db45, rows, p_world, 3, 0.003, None, 0, focus, 0.5)

@@ -164,3 +164,45 @@ def test_icp_contacts_fits_a_random_subset_and_recovers_the_pose(db45, rng):
     np.testing.assert_allclose(T_sub, T_ref, atol=1e-5)
     assert _adds(db45, o, T, np.asarray(T0)) > 5e-3
     assert _adds(db45, o, T, T_all) < 0.5e-3 and _adds(db45, o, T, T_sub) < 0.5e-3
+
+
+def test_focus_share_starts_the_registrations_from_the_particles_objects(db45, rng):
+    """BRICPPF hands Batch RANSAC the objects its live particles hold: with every particle on the
+    mug and ``ransac.focus_share`` = 1, every valid hypothesis of the step is of the mug, with
+    0 they come from several objects, and both run in one compiled program (the share is
+    traced); Batch RANSAC alone, which has no particles, refuses a share by name."""
+    import dataclasses
+    from tactile_jax.estimation.bricppf import ParticleState, step_with_hypotheses
+    from tactile_jax.config import ConfigError
+    from tactile_jax.experiment.config import estimator_run_config
+    o = db45.index("pitcher")
+    obs, T = _observation(db45, o, rng)
+    mug, n = db45.index("mug"), PARAMS.n_particles
+    state = ParticleState(jnp.full(n, mug, jnp.int32), jnp.tile(jnp.asarray(T, jnp.float32), (n, 1, 1)),
+                          jnp.full(n, -np.log(n), jnp.float32), jnp.zeros(n, jnp.float32))
+    traces = [0]
+
+    def f(k, s, ob, d, p):
+        traces[0] += 1
+        return step_with_hypotheses(k, s, ob, d, p)
+
+    prog = jax.jit(f)
+    base = dataclasses.replace(PARAMS.ransac, prune_per_object=True, geometric_registrations=-1)
+    objs = {}
+    for share in (1.0, 0.0):
+        p = dataclasses.replace(PARAMS, ransac=dataclasses.replace(base, focus_share=share))
+        _, _, h = prog(jax.random.key(3), state, obs, db45, p)
+        ok = np.isfinite(np.asarray(h.log_w))
+        assert ok.sum() > 10
+        objs[share] = set(np.asarray(h.obj)[ok].tolist())
+    assert objs[1.0] == {mug} and len(objs[0.0]) > 1
+    assert traces[0] == 1
+    with pytest.raises(ConfigError, match=r"estimator\.ransac\.focus_share"):
+        estimator_run_config({"name": "batch_ransac", "case": "a", "ransac": {"focus_share": 0.5}}, 2, "random", 1)
+    with pytest.raises(ConfigError, match=r"estimator\.ransac\.focus_share: Batch RANSAC alone"):
+        estimator_run_config({"name": "batch_ransac", "case": "a",
+                              "ransac": {"focus_share": 0.5, "prune_per_object": True}}, 2, "random", 1)
+    from tactile_jax.runs import RunConfig                       # and from Python, not only a config file
+    with pytest.raises(ValueError, match=r"estimator\.ransac\.focus_share: Batch RANSAC alone"):
+        RunConfig(estimator="batch_ransac", bricppf=dataclasses.replace(
+            PARAMS, ransac=dataclasses.replace(base, focus_share=0.5)))
