@@ -14,3 +14,5 @@ info_gain:
   tol_pos: 0.003       # particles within this (m) and tol_rot (rad) of each other are one hypothesis
   tol_rot: 0.1
   contact_bonus: 0.0  # nats per expected contact added to the gain (0: the pure gain)
+  anchored: 0          # of the random candidates, how many aim near the contact cloud (at anchor_distance)
+  anchor_distance: 0.02   # m from the cloud's nearest point, for the anchored candidates

@@ -93,8 +93,12 @@ def _manifest(exp: ExperimentConfig) -> dict:
             fusion.pop("grasp_ids")
         if run.get("strategy") != "info_gain":        # next-best touch's settings, read by it alone (issue 26)
             run.pop("info_gain", None)
-        elif (run.get("info_gain") or {}).get("contact_bonus") == 0.0:   # and the pure gain
-            run["info_gain"].pop("contact_bonus")
+        else:
+            ig = run.get("info_gain") or {}
+            if ig.get("contact_bonus") == 0.0:             # and the pure gain
+                ig.pop("contact_bonus")
+            if ig.get("anchored") == 0 and ig.get("anchor_distance") == 0.02:   # and no anchored candidates
+                ig.pop("anchored"), ig.pop("anchor_distance")
     return {"format": 1, "experiment": d}
 
 

@@ -43,9 +43,10 @@ from ..config import param_tree, static_field
 from ..estimation.likelihood import contact_error, free_error
 from ..geometry.distance_field import field_distance
 from ..geometry.se3 import inverse, transform
+from ..geometry.vec import sq_distances
 from ..objects.scanner import check_positive_fields
 from ..sensing.measure import measure
-from .surface_grasp import GraspPlan, cone_pad_grasp, random_pad_grasp
+from .surface_grasp import GraspPlan, cone_pad_grasp, plan_pad_grasp, random_pad_grasp, random_surface_targets
 
 
 def _entropy(log_p: jax.Array) -> jax.Array:
@@ -166,6 +167,18 @@ class InfoGainParams:
     contact_bonus (nats per contact, ≥ 0) credits a candidate with the contacts its predicted
     observations hold, weighted by their hypotheses (module docstring); 0: the pure gain.
 
+    anchored (static, 0 to the random half of n_candidates; 0 by default): that many of the
+    random candidates aim at the hypothesis's surface where it lies ``anchor_distance`` (m,
+    traced) from the robot's contact cloud (:func:`anchored_targets`) instead of anywhere on it.
+    A hypothesis was fitted to the cloud, so near it its surface is where the object on the
+    table is; far from it, a wrong hypothesis's surface is empty air or inside the object, and a
+    grasp aimed there touches little (experiments/results/active/README.md: candidates planned
+    on the hypotheses touched 6-13 contacts on the true object where random grasps on it
+    touched 20-34). Measured on the CPU's active protocol (12 runs, all 8 random candidates
+    anchored): the grasps added *fewer* new contacts than the pure gain's (203 at 2 cm, 190 at
+    5 cm, against 225 by step 6), touched surface giving no new voxel, and the rates stayed
+    within the intervals; so it stays 0.
+
     d_contact is the sensor's scale (5 mm: the EEF error and the contact model's), not the
     filter's d_outlier (20 cm, which keeps the weights of a whole cumulative cloud smooth): with
     d_outlier a grasp that puts 20 contacts 4 cm off a hypothesis's surface would cost it 0.8
@@ -181,9 +194,19 @@ class InfoGainParams:
     tol_pos: float = 0.003
     tol_rot: float = 0.1
     contact_bonus: float = 0.0
+    anchored: int = static_field(0)
+    anchor_distance: float = 0.02
 
     def __post_init__(self):
-        check_positive_fields(self, skip=("d_free", "contact_bonus"))   # counts ≥ 1, thresholds and scale > 0
+        # counts ≥ 1, thresholds and scale > 0
+        check_positive_fields(self, skip=("d_free", "contact_bonus", "anchored", "anchor_distance"))
+        k_rand = self.n_candidates - self.n_candidates // 2
+        if not (isinstance(self.anchored, int) and not isinstance(self.anchored, bool) and 0 <= self.anchored <= k_rand):
+            raise ValueError(f"anchored: expected a count of the random candidates, 0 to {k_rand} "
+                             f"(n_candidates {self.n_candidates} less its cone half), got {self.anchored!r}")
+        if not (isinstance(self.anchor_distance, (int, float)) and self.anchor_distance >= 0):
+            raise ValueError(f"anchor_distance: expected a distance ≥ 0 (m) from the contact cloud, "
+                             f"got {self.anchor_distance!r}")
         if not (isinstance(self.d_free, (int, float)) and self.d_free >= 0):
             raise ValueError(f"d_free: expected a number ≥ 0 (0: untouched pads say nothing), got {self.d_free!r}")
         if not (isinstance(self.contact_bonus, (int, float)) and self.contact_bonus >= 0):
@@ -202,6 +225,20 @@ class InfoGainChoice(NamedTuple):
     hyp_obj: jax.Array
     hyp_T: jax.Array
     hyp_log_w: jax.Array
+
+
+def anchored_targets(key: jax.Array, geom, obj: jax.Array, T_world_obj: jax.Array, cloud, n: int,
+                     distance, pool: int = 4) -> tuple[jax.Array, jax.Array]:
+    """``n`` (static) points of one hypothesis's surface (the model ``obj`` at ``T_world_obj``)
+    and their outward normals, (n, 3) world, chosen among ``pool · n`` random ones as those whose
+    distance to the nearest point of the contact ``cloud`` is nearest ``distance`` (m). With an
+    empty cloud every point ties and the first n random ones are taken."""
+    p, nrm = random_surface_targets(key, geom, obj, T_world_obj, pool * n)
+    d2 = jnp.where(cloud.mask[None, :], sq_distances(p, cloud.points), jnp.inf)
+    d = jnp.sqrt(jnp.min(d2, axis=1))
+    off = jnp.where(jnp.isfinite(d), jnp.abs(d - distance), 0.0)
+    _, idx = jax.lax.top_k(-off, n)
+    return p[idx], nrm[idx]
 
 
 def _stack(a, b):
@@ -275,7 +312,16 @@ def info_gain_pad_grasp(key: jax.Array, gripper, model, field, belief, cloud, di
         return cone_pad_grasp(k, gripper, model, o_plan[slot(i)], T_h[slot(i)], cloud, directions, centre,
                               profile.lead_pad, s_obj_max, n_candidates=params.plan_targets)
 
-    plans = jax.vmap(plan_random)(keys[:k_rand], jnp.arange(k_rand))
+    def plan_anchored(k, i):
+        k_t, k_p = jax.random.split(k)
+        o, T = o_plan[slot(i)], T_h[slot(i)]
+        p, nrm = anchored_targets(k_t, model, o, T, cloud, params.plan_targets, params.anchor_distance)
+        return plan_pad_grasp(k_p, gripper, model, o, T, p, -nrm, profile.lead_pad)
+
+    n_free = k_rand - params.anchored
+    plans = jax.vmap(plan_random)(keys[:n_free], jnp.arange(n_free))
+    if params.anchored:
+        plans = _stack(plans, jax.vmap(plan_anchored)(keys[n_free:k_rand], jnp.arange(n_free, k_rand)))
     if k_cone:
         plans = _stack(plans, jax.vmap(plan_cone)(keys[k_rand:], jnp.arange(k_cone)))
     # candidates scored score_batch at a time: a vmap over all K held K · M simulated grasps per

@@ -141,8 +141,8 @@ def test_a_grasp_that_separates_two_hypotheses_gains_more_than_one_where_they_ag
 
 @pytest.mark.slow      # a next-best-touch program of its own, 35 s of make test's 15 minutes: make test-slow
 def test_next_best_touch_never_reads_the_object_on_the_table(db45, true45):
-    """The choice from a belief of sphere and hemisphere is the same whatever the table object's
-    geometry holds: here the mug's entry of the geometry (the object on the table, no
+    """The choice from a belief of sphere and hemisphere (random, anchored and cone candidates) is
+    the same whatever the table object's geometry holds: here the mug's entry of the geometry (the object on the table, no
     hypothesis) is replaced by the cuboid's, and the chosen grasp, its gain and every
     candidate's gain stay bit for bit. The gains are finite where a candidate is clear."""
     from tactile_jax.exploration import InfoGainParams, cone_directions
@@ -153,7 +153,9 @@ def test_next_best_touch_never_reads_the_object_on_the_table(db45, true45):
     h, s, mug, cub = (db45.index(n) for n in ("hemisphere", "sphere", "mug", "cuboid"))
     T = jnp.stack([jnp.eye(4), jnp.eye(4).at[2, 3].set(-0.02)] * 4)
     belief = (jnp.array([h, s] * 4, jnp.int32), T, jnp.log(jnp.full(8, 1 / 8)))
-    cfg = RunConfig(strategy="info_gain", info_gain=InfoGainParams(n_candidates=4, n_hypotheses=2, plan_targets=8))
+    # one of the two random candidates aimed near the contact cloud (anchored): both planners
+    cfg = RunConfig(strategy="info_gain", info_gain=InfoGainParams(n_candidates=4, n_hypotheses=2, plan_targets=8,
+                                                                   anchored=1))
     cloud = init_fused(jnp.zeros(3), cfg.fusion).cloud
     swapped = jax.tree.map(lambda a: a.at[mug].set(a[cub]) if a.ndim and a.shape[0] == db45.n_objects else a, true45)
     f = jax.jit(lambda geom: next_best_touch(jax.random.key(2), cloud, geom, g, UNDERWATER, cfg, cone_directions(),
@@ -175,8 +177,45 @@ def test_bad_settings_name_their_field():
     from tactile_jax.runs import RunConfig
     for bad, field in (({"n_candidates": 0}, "n_candidates"), ({"scale": -1.0}, "scale"),
                        ({"d_free": -0.1}, "d_free"), ({"n_hypotheses": 2.5}, "n_hypotheses"),
-                       ({"contact_bonus": -0.5}, "contact_bonus")):
+                       ({"contact_bonus": -0.5}, "contact_bonus"), ({"anchored": 9}, "anchored"),
+                       ({"anchor_distance": -0.01}, "anchor_distance")):
         with pytest.raises(ConfigError, match=f"exploration.info_gain.{field}"):
             from_dict(InfoGainParams, bad, "exploration.info_gain")
     with pytest.raises(ValueError, match="estimator=bricppf"):
         RunConfig(strategy="info_gain", estimator="batch_ransac")
+
+
+def test_anchored_targets_lie_at_the_distance_asked_from_the_cloud(db45, true45):
+    """anchored_targets against a SciPy oracle: of the pool of random surface points of the
+    hypothesis (the same draw as random_surface_targets), the n whose nearest-cloud distance
+    (cKDTree over the cloud's filled slots) is nearest the distance asked; an empty cloud takes
+    the first n of the pool; under jit, vmapped over keys equal to single calls."""
+    from scipy.spatial import cKDTree
+    from tactile_jax.exploration.info_gain import anchored_targets
+    from tactile_jax.exploration.surface_grasp import random_surface_targets
+    from tactile_jax.sensing.fusion import add_points, empty_cloud
+    o = db45.index("mug")
+    T = jnp.eye(4).at[:3, 3].set(jnp.array([0.02, -0.01, 0.0]))
+    pts = np.asarray(random_surface_targets(jax.random.key(9), true45, o, T, 40)[0])[:20]
+    cloud = add_points(empty_cloud(256), jnp.asarray(pts), jnp.ones(20, bool), 0.003)
+    n, pool, dist = 6, 4, 0.02
+    f = jax.jit(lambda k, c, d: anchored_targets(k, true45, o, T, c, n, d, pool))
+    key = jax.random.key(3)
+    p, nrm = map(np.asarray, f(key, cloud, dist))
+    cand, cand_n = map(np.asarray, random_surface_targets(key, true45, o, T, pool * n))
+    filled = np.asarray(cloud.points)[np.asarray(cloud.mask)]
+    d = cKDTree(filled).query(cand)[0]
+    want = np.sort(np.abs(d - dist))[:n]
+    got = np.abs(cKDTree(filled).query(p)[0] - dist)
+    np.testing.assert_allclose(np.sort(got), want, atol=1e-5)
+    # each chosen point is one of the pool's, with its own normal
+    j = [int(np.argmin(np.linalg.norm(cand - q, axis=1))) for q in p]
+    np.testing.assert_allclose(cand[j], p, atol=1e-6)
+    np.testing.assert_allclose(cand_n[j], nrm, atol=1e-6)
+    # an empty cloud: the pool's first n
+    p0 = np.asarray(f(key, empty_cloud(256), dist)[0])
+    np.testing.assert_allclose(np.sort(p0, axis=0), np.sort(cand[:n], axis=0), atol=1e-6)
+    keys = jax.random.split(jax.random.key(4), 2)
+    vm = jax.jit(jax.vmap(lambda k: anchored_targets(k, true45, o, T, cloud, n, dist, pool)))(keys)
+    for i in range(2):
+        np.testing.assert_allclose(np.asarray(vm[0][i]), np.asarray(f(keys[i], cloud, dist)[0]), atol=1e-6)
