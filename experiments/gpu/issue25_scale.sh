@@ -8,7 +8,9 @@
 # objects × RUNS (20) runs × STEPS (20) steps, in chunks of CHUNK (20: at 1,000 objects the
 # per-object pruning holds 45 × O × 7,219 feature distances, 1.3 GB, per run), the builds in one
 # CPU process per core; T_SCALE (480) seconds in all (scale.json is written after every size, so
-# what finished comes back).
+# what finished comes back). EXTRA: hydra overrides of the runs (EXTRA="estimator.ransac.n_registrations=2000"
+# with CHUNK=5); SCALE_OUT: the results folder on the device (/tmp/scale; a second setting on a
+# warm machine, whose cache keeps the databases, wants its own).
 source experiments/gpu/common.sh
 # the meshes may travel as one tar (wheels, the tree and 500 loose meshes exceed the 64 MiB carry):
 # python -m tactile_jax.db fetch ... then tar czf .gpu/pybullet.tgz -C .gpu pybullet
@@ -19,11 +21,12 @@ mkdir -p /tmp/tjc/pybullet/random_000-099
 for i in $(seq -f "%03g" 0 99); do cp .gpu/pybullet/random_000-499/random_$i.stl /tmp/tjc/pybullet/random_000-099/; done
 t0=$(date +%s)
 timeout ${T_SCALE:-480} python3 experiments/scale.py --sizes ${SIZES:-1000,200} --objects ${OBJECTS:-10} \
-  --runs ${RUNS:-20} --steps ${STEPS:-20} --jobs 0 --out /tmp/scale -q experiment.chunk=${CHUNK:-20} \
-  > "$OUT/scale.log" 2>&1
+  --runs ${RUNS:-20} --steps ${STEPS:-20} --jobs 0 --out ${SCALE_OUT:-/tmp/scale} -q experiment.chunk=${CHUNK:-20} \
+  ${EXTRA:-} > "$OUT/scale.log" 2>&1
 stamp "scale (rc $?)" $t0
-cp /tmp/scale/scale.json /tmp/scale/scale.md /tmp/scale/scale.png "$OUT/" 2>/dev/null
-for d in /tmp/scale/db*; do
+so=${SCALE_OUT:-/tmp/scale}
+cp $so/scale.json $so/scale.md $so/scale.png "$OUT/" 2>/dev/null
+for d in $so/db*; do
   [ -f "$d/summary.md" ] && cp "$d/summary.md" "$OUT/$(basename $d)_summary.md"
   # a size cut by T_SCALE keeps its finished chunks' records (CSVs: one per chunk that ended)
   [ -f "$d/summary.md" ] || { mkdir -p "$OUT/$(basename $d)_records"; find "$d" -name '*.csv' -exec cp {} "$OUT/$(basename $d)_records/" \; ; }

@@ -20,11 +20,13 @@ python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
 python3 -m pip wheel -q --no-deps -w wheels antlr4-python3-runtime==4.9.3 2>&1 | grep -v "^WARNING: Location" || true
 tmp=$(mktemp -d)
 for w in wheels/*.whl; do python3 -m zipfile -e "$w" "$tmp/site"; done
-# MuJoCo's viewer app and docs are never imported here (import mujoco does not load them): left
-# out, 5 MB less compressed, so that the carried tree (the repository, this archive and 500
-# pybullet meshes for issue25_scale.sh) stays under the device's 64 MiB
-rm -rf "$tmp/site/mujoco/studio" "$tmp/site/mujoco/doc"
-mkdir -p .gpu && tar cJf .gpu/site.tar.xz -C "$tmp" site && rm -rf "$tmp"
+# MuJoCo's viewer app and docs, MJX's test meshes and every package's tests are never imported
+# here (import mujoco does not load them): left out, 11 MB less compressed, so that the carried
+# tree (the repository, this archive and 500 pybullet meshes for issue25_scale.sh) stays under
+# the device's 64 MiB
+rm -rf "$tmp/site/mujoco/studio" "$tmp/site/mujoco/doc" "$tmp/site/mujoco/mjx/test_data"
+find "$tmp/site" -type d -name tests -prune -exec rm -rf {} +
+mkdir -p .gpu && tar cf - -C "$tmp" site | xz -9e -T0 > .gpu/site.tar.xz && rm -rf "$tmp"
 # the check common.sh makes on the device, here: every top-level package pyproject needs is there
 listing=$(tar tJf .gpu/site.tar.xz | cut -d/ -f2 | cut -d. -f1 | sort -u)
 for m in mujoco trimesh hydra omegaconf rtree manifold3d shapely networkx charset_normalizer \
