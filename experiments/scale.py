@@ -43,8 +43,8 @@ sys.path.insert(0, str(ROOT))
 
 import tactile_jax as tj  # noqa: E402
 from benchlib import compose_config, publish, timed  # noqa: E402
-from tactile_jax.estimation.batch_ransac import (per_object_quota, prune, prune_per_object,  # noqa: E402
-                                                 prune_shortlist, selects_in_blocks)
+from tactile_jax.estimation.batch_ransac import (cloud_shortlist, per_object_quota, prune, prune_objects,  # noqa: E402
+                                                 prune_per_object, prune_shortlist, selects_in_blocks)
 
 STEPS_REPORTED = (5, 10, 20)
 
@@ -76,7 +76,12 @@ def time_pruning(db, p, repeats: int = 5) -> float:
     q = q.reshape(p.n_triplets, 3, -1)
     # the database is an argument, never a closed-over constant: at 999 objects a constant
     # database made a 2 GiB program that XLA spent minutes folding (2026-12-22, H100)
-    if p.prune_per_object and 0 < p.object_shortlist < db.n_objects:
+    if p.prune_per_object and 0 < p.object_shortlist < db.n_objects and p.shortlist_scope == "cloud":
+        def f_cloud(d, x):
+            objs = cloud_shortlist(d, x, jnp.ones(x.shape[0], bool), p.object_shortlist)
+            return jax.lax.map(lambda f3: prune_objects(d, f3, p.w_prune, objs)[0], x)
+        f = jax.jit(f_cloud)
+    elif p.prune_per_object and 0 < p.object_shortlist < db.n_objects:
         f = jax.jit(lambda d, x: jax.lax.map(lambda f3: prune_shortlist(d, f3, p.w_prune, p.object_shortlist)[0], x))
     elif p.prune_per_object:
         # the selection the runs use: in blocks unless the backend is a CPU (ransac.blocked_selection)
@@ -126,6 +131,7 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
         row["prune_per_object"] = bool(p.prune_per_object)
         shortlist = p.object_shortlist if 0 < p.object_shortlist < db.n_objects else db.n_objects
         row["shortlist"] = shortlist
+        row["shortlist_scope"] = p.shortlist_scope if shortlist < db.n_objects else None
         row["quota"] = per_object_quota(p.w_prune, shortlist, db.coarse_mask.shape[1]) \
             if p.prune_per_object else None
         # as prune_per_object decides it (the shortlist path never ranks in blocks)

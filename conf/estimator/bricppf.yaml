@@ -25,6 +25,9 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # large databases (issue 25): > 0 keeps that quota only for the M objects nearest to each
   # triplet, W // M rows each (0: every object, W // O rows each; at 1,000 objects that is 3)
   object_shortlist: 0
+  # where that shortlist is chosen: triplet (each triplet by its three points) or cloud (once per
+  # step, the M objects that best explain all of the cloud's triplet points)
+  shortlist_scope: triplet
   # rank each object's rows in blocks of 512 real rows, then per object, instead of one sort
   # over its padded slots (the same rows; 4x faster on a GPU, a little slower on a CPU);
   # null: on unless the backend is a CPU

@@ -11,7 +11,8 @@
 3. *Feature pruning*: the W nearest rows of the cumulative feature index (exact ``top_k``), or,
    with ``prune_per_object`` (BRICPPF's default, an addition to the paper), the W // O nearest
    rows of each of the O objects, or, with ``object_shortlist`` M as well (large databases), the
-   W // M nearest rows of each of the M objects nearest to the triplet.
+   W // M nearest rows of each of the M objects nearest to the triplet (or, with
+   ``shortlist_scope="cloud"``, to all of the cloud's triplets).
 4. *Triplet registration*, R times per triplet: one candidate from each pruned set, from the same
    object, with inter-point distances within ``dist_tol`` of the cloud triplet's; the first is drawn
    uniformly, the others uniformly among the consistent ones. The pose is a closed-form Kabsch.
@@ -82,6 +83,12 @@ class RansacParams:
     O = 1,000 the plain quota is 3 rows per object, so a triplet's candidates almost never hold
     three consistent rows of the true object; a shortlist of M = 45 keeps the 66 rows per object
     that the 45-object database has (:func:`prune_shortlist`). M ≥ O is the plain quota.
+    shortlist_scope: where that shortlist is chosen (static): ``"triplet"`` (the default), for
+    each triplet by its three points, or ``"cloud"``, once per cloud and step, the M objects
+    that best explain all 3·N points of its N triplets (:func:`cloud_shortlist`), so that a
+    triplet on a featureless patch still takes its rows from the objects the rest of the cloud
+    points to. At 200 objects the triplet's shortlist lost the true object on such patches
+    (``experiments/results/scale.md``), which is what the cloud's aims to avoid.
     blocked_selection: with ``prune_per_object``, rank each object's rows in the database's
     object-aligned blocks of real rows instead of over its padded slots (static; the same rows,
     :func:`prune_blocked`; off: one ``top_k`` per object). None, the default, picks the faster
@@ -150,6 +157,7 @@ class RansacParams:
     refine_iter: int = 15
     prune_per_object: bool = False
     object_shortlist: int = 0
+    shortlist_scope: str = "triplet"
     blocked_selection: bool | None = None
     geometric_registrations: int = 0
     triplets_within_grasp: bool = False
@@ -181,6 +189,9 @@ class RansacParams:
         if not -1 <= self.geometric_registrations <= self.n_registrations:
             raise ValueError(f"ransac.geometric_registrations: must be between 0 and n_registrations "
                              f"({self.n_registrations}), or −1 for all of them; got {self.geometric_registrations}")
+        if self.shortlist_scope not in ("triplet", "cloud"):
+            raise ValueError(f"ransac.shortlist_scope: expected 'triplet' (each triplet its own objects) or "
+                             f"'cloud' (one shortlist per cloud), got {self.shortlist_scope!r}")
         if self.object_shortlist > 0 and not self.prune_per_object:
             raise ValueError("ransac.object_shortlist: shortlists the objects of the per-object prune; set "
                              "ransac.prune_per_object=true as well (or object_shortlist=0)")
@@ -356,26 +367,56 @@ def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
     return rows.reshape(-1).astype(jnp.int32), real.reshape(-1)
 
 
-def prune_shortlist(db, f3: jax.Array, w: int, m: int) -> tuple[jax.Array, jax.Array]:
-    """Rows (3, M·k) and which are real (3, M·k) for one triplet's features f3 (3, 33): the
-    M = min(m, O) objects whose nearest features lie nearest to the triplet (score: the sum
-    over its three points of the point's nearest squared feature distance in the object; a
-    triplet needs all three in one object), then the k = :func:`per_object_quota` (W, M) nearest
-    rows of each of those objects, for each point. Objects marked unknown, or with no coarse
-    point, score +inf and are never candidates (their slots are not real)."""
-    O, Nc = db.coarse_mask.shape
-    M = min(m, O)
-    k = per_object_quota(w, M, Nc)
+def nearest_in_objects(db, f: jax.Array) -> jax.Array:
+    """(O,) the nearest squared feature distance of f (33,) among each object's rows; +inf for an
+    object marked unknown or with no coarse point (never a candidate)."""
     ok = db.coarse_mask & db.known[:, None]                                       # (O, Nc)
-    # the score needs only each object's nearest row (a min over all O · Nc rows); the top-k
-    # (a sort) runs on the M shortlisted objects only
-    near = jax.vmap(lambda f: jnp.min(jnp.where(ok, feature_sq_distances(db.features, f), jnp.inf), 1))(f3)
-    _, objs = jax.lax.top_k(-jnp.sum(near, 0), M)                                 # (M,)
-    ok_m = ok[objs]                                                               # (M, Nc)
+    return jnp.min(jnp.where(ok, feature_sq_distances(db.features, f), jnp.inf), 1)
+
+
+def prune_objects(db, f3: jax.Array, w: int, objs: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Rows (3, M·k) and which are real (3, M·k) for one triplet's features f3 (3, 33): the
+    k = :func:`per_object_quota` (W, M) nearest rows of each of the M objects ``objs`` (M,), for
+    each point. Slots of an object marked unknown, or past its coarse points, are not real."""
+    Nc = db.coarse_mask.shape[1]
+    k = per_object_quota(w, objs.shape[0], Nc)
+    ok_m = (db.coarse_mask & db.known[:, None])[objs]                             # (M, Nc)
     d2 = jax.vmap(lambda f: jnp.where(ok_m, feature_sq_distances(db.features[objs], f), jnp.inf))(f3)
     neg, idx = jax.lax.top_k(-d2, k)                                              # (3, M, k)
     offset = first_rows(db)[objs]
     return (offset[None, :, None] + idx).reshape(3, -1).astype(jnp.int32), jnp.isfinite(neg).reshape(3, -1)
+
+
+def prune_shortlist(db, f3: jax.Array, w: int, m: int) -> tuple[jax.Array, jax.Array]:
+    """Rows (3, M·k) and which are real (3, M·k) for one triplet's features f3 (3, 33): the
+    M = min(m, O) objects whose nearest features lie nearest to the triplet (score: the sum
+    over its three points of the point's nearest squared feature distance in the object; a
+    triplet needs all three in one object), then :func:`prune_objects` of those. Objects marked
+    unknown, or with no coarse point, score +inf and are never candidates (their slots are not
+    real)."""
+    M = min(m, db.coarse_mask.shape[0])
+    # the score needs only each object's nearest row (a min over all O · Nc rows); the top-k
+    # (a sort) runs on the M shortlisted objects only
+    near = jax.vmap(lambda f: nearest_in_objects(db, f))(f3)                      # (3, O)
+    _, objs = jax.lax.top_k(-jnp.sum(near, 0), M)                                 # (M,)
+    return prune_objects(db, f3, w, objs)
+
+
+def cloud_shortlist(db, f: jax.Array, tri_ok: jax.Array, m: int) -> jax.Array:
+    """The M = min(m, O) objects (M,) that best explain all of a cloud's triplet points at once
+    (``shortlist_scope="cloud"``): features f (N, 3, 33) of the N triplets, of which those where
+    ``tri_ok`` (N,) holds count. Score: the sum over those 3·N points of each point's nearest
+    squared feature distance in the object. The object on the table holds every patch the hand
+    touched, so its score is near the least, whereas a triplet's three points alone are often
+    matched as well by many objects (:func:`prune_shortlist`). Objects marked unknown, or with
+    no coarse point, are never shortlisted ahead of a known one."""
+    M = min(m, db.coarse_mask.shape[0])
+    # one triplet at a time: the (3, O, Nc) distances of all N at once would not fit per run
+    near = jax.lax.map(lambda f3: jax.vmap(lambda f_: nearest_in_objects(db, f_))(f3), f)   # (N, 3, O)
+    never = jnp.isinf(near[0, 0])                   # unknown or empty objects: +inf for every f
+    score = jnp.sum(jnp.where(tri_ok[:, None, None] & ~never[None, None], near, 0.0), (0, 1))
+    _, objs = jax.lax.top_k(-jnp.where(never, jnp.inf, score), M)
+    return objs
 
 
 def _mix32(x: jax.Array) -> jax.Array:
@@ -578,7 +619,10 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     # objects marked unknown (db.known, the open-set protocol) are never candidates
     f = feats.features[idx]                                              # (N, 3, 33)
     O = db.coarse_mask.shape[0]
-    if params.prune_per_object and 0 < params.object_shortlist < O:
+    if params.prune_per_object and 0 < params.object_shortlist < O and params.shortlist_scope == "cloud":
+        objs = cloud_shortlist(db, f, tri_ok, params.object_shortlist)
+        rows, rows_ok = jax.lax.map(lambda f3: prune_objects(db, f3, W, objs), f)
+    elif params.prune_per_object and 0 < params.object_shortlist < O:
         # one triplet at a time: the (3, O, Nc) distances of all N at once would hold N times
         # the memory, which a 1,000-object index cannot spare per run
         rows, rows_ok = jax.lax.map(lambda f3: prune_shortlist(db, f3, W, params.object_shortlist), f)

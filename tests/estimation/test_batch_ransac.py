@@ -7,8 +7,9 @@ import pytest
 
 from scipy.stats import chisquare
 
-from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, cloud_features, hashed_choice,
-                                                 prune, prune_per_object, prune_shortlist, sample_triplet,
+from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, cloud_features, cloud_shortlist,
+                                                 hashed_choice, prune, prune_objects, prune_per_object,
+                                                 prune_shortlist, sample_triplet,
                                                  use_blocked_selection)
 from tactile_jax.estimation.reference import cloud_features_np
 from tactile_jax.objects.database import feature_blocks
@@ -147,6 +148,35 @@ def test_prune_shortlist_keeps_the_quota_of_the_objects_nearest_to_the_triplet(d
     np.testing.assert_array_equal(np.sort(np.asarray(full), 1), np.sort(plain, 1))
     with pytest.raises(ValueError, match="prune_per_object=true as well"):
         RansacParams(object_shortlist=10)
+
+
+def test_cloud_shortlist_ranks_objects_by_all_triplet_points(db45, rng):
+    """``shortlist_scope="cloud"``: the M objects of least nearest feature distance summed over
+    every point of the valid triplets (NumPy oracle; an invalid triplet counts for nothing), an
+    unknown object never among them; under jit, and the triplets' rows are then those objects'
+    quota (:func:`prune_objects`, checked against the per-triplet shortlist's rows)."""
+    F, m = np.asarray(db45.features), np.asarray(db45.coarse_mask)
+    mug, pitcher = db45.index("mug"), db45.index("pitcher")
+    f = (F[mug, rng.integers(0, m[mug].sum(), (4, 3))] + 0.3 * rng.normal(size=(4, 3, 33))).astype(np.float32)
+    f[3] = F[pitcher, :3]                                               # an invalid triplet: ignored
+    tri_ok = np.array([True, True, True, False])
+    near = np.empty((4, 3, F.shape[0]))                                 # (N, 3, O)
+    for i, j in np.ndindex(4, 3):
+        near[i, j] = np.where(m, ((F - f[i, j]) ** 2).sum(-1), np.inf).min(-1)
+    score = near[tri_ok].sum((0, 1))
+    M = 10
+    got = np.asarray(jax.jit(cloud_shortlist, static_argnums=3)(db45, jnp.asarray(f), jnp.asarray(tri_ok), M))
+    assert got[0] == mug
+    assert set(got.tolist()) == set(np.argsort(score, kind="stable")[:M].tolist())
+    db = db45.without("mug")
+    got = np.asarray(jax.jit(cloud_shortlist, static_argnums=3)(db, jnp.asarray(f), jnp.asarray(tri_ok), M))
+    score[mug] = np.inf
+    assert mug not in got and set(got.tolist()) == set(np.argsort(score, kind="stable")[:M].tolist())
+    rows, real = jax.jit(prune_objects, static_argnums=2)(db, jnp.asarray(f[0]), 3000, jnp.asarray(got))
+    assert rows.shape == (3, M * (3000 // M)) and np.asarray(real).all()
+    assert set(np.asarray(db.feat_obj)[np.asarray(rows)].ravel().tolist()) == set(got.tolist())
+    with pytest.raises(ValueError, match="shortlist_scope"):
+        RansacParams(prune_per_object=True, object_shortlist=10, shortlist_scope="object")
 
 
 def test_hashed_choice_is_uniform_over_the_true_entries(rng):
