@@ -363,18 +363,33 @@ def default_cache_dir() -> Path:
 @contextlib.contextmanager
 def cache_lock(path: str | os.PathLike):
     """An exclusive lock on ``<path>.lock`` across processes (POSIX; elsewhere no lock), held
-    while one process builds a cache file that others would otherwise build too."""
+    while one process builds a cache file that others would otherwise build too. The holder
+    writes its process id into the file. A process that finds the lock held by its own parent
+    raises instead of waiting: that is a build's worker process importing an unguarded script
+    again (its parent waits on the workers, which would wait on the parent's lock forever)."""
     path = Path(path)
     try:
         import fcntl
         path.parent.mkdir(parents=True, exist_ok=True)
-        f = open(path.with_suffix(".lock"), "w")
+        f = open(path.with_suffix(".lock"), "a+")
     except (ImportError, OSError):
         yield
         return
     with f:
-        fcntl.flock(f, fcntl.LOCK_EX)
         try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip()
+            if holder == str(os.getppid()):
+                raise RuntimeError(
+                    f"{path.name}: the parent process ({holder}) holds this cache's lock while it waits for this "
+                    "one: a worker process of a parallel build (jobs > 1) is running the main script again. Put "
+                    "the script's top level under `if __name__ == \"__main__\":` (worker processes import the "
+                    "main module), or build with jobs=1") from None
+            fcntl.flock(f, fcntl.LOCK_EX)        # another build of the same file: wait for it
+        try:
+            f.seek(0), f.truncate(), f.write(str(os.getpid())), f.flush()
             yield
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)

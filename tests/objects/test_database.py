@@ -54,6 +54,26 @@ def test_cache_hit_skips_the_build(cache_dir, db45, monkeypatch):
     assert summary["n_feature_points"] == db45.summary()["n_feature_points"]
 
 
+def test_cache_lock_refuses_a_worker_whose_parent_holds_it(tmp_path):
+    """A child process that finds the cache lock held by its parent (a parallel build's worker
+    running an unguarded script again) raises with the fix instead of waiting forever; the
+    holder's process id is in the lock file, and the lock is free again afterwards."""
+    import os
+    import subprocess
+    import sys
+    path = tmp_path / "db-x.npz"
+    child = ("import sys\nfrom tactile_jax.objects.database import cache_lock\n"
+             "try:\n    cache_lock(sys.argv[1]).__enter__()\nexcept RuntimeError as e:\n"
+             "    print(e); sys.exit(3)\n")
+    with dbmod.cache_lock(path):
+        assert path.with_suffix(".lock").read_text() == str(os.getpid())
+        r = subprocess.run([sys.executable, "-c", child, str(path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 3, r.stderr
+    assert "db-x.npz" in r.stdout and '__name__ == "__main__"' in r.stdout and "jobs=1" in r.stdout
+    with dbmod.cache_lock(path):                 # released: taken again at once
+        pass
+
+
 def test_cache_key_depends_on_meshes_and_parameters():
     meshes = tj.make_subset("paper5")
     k = dbmod.database_key(meshes, tj.DatabaseParams())
