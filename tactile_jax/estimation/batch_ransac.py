@@ -88,7 +88,10 @@ class RansacParams:
     that best explain all 3·N points of its N triplets (:func:`cloud_shortlist`), so that a
     triplet on a featureless patch still takes its rows from the objects the rest of the cloud
     points to. At 200 objects the triplet's shortlist lost the true object on such patches
-    (``experiments/results/scale.md``), which is what the cloud's aims to avoid.
+    (``experiments/results/scale.md``), which is what the cloud's aims to avoid. Measured at 999
+    objects on the CPU (M = 45, 18 runs) it did worse, 0.06 against 0.78 top-1 at step 10 without
+    a shortlist. A sum of nearest distances over a cloud's points ranks objects by their row
+    count (the answers were the largest variants), so it stays off by default.
     blocked_selection: with ``prune_per_object``, rank each object's rows in the database's
     object-aligned blocks of real rows instead of over its padded slots (static; the same rows,
     :func:`prune_blocked`; off: one ``top_k`` per object). None, the default, picks the faster
