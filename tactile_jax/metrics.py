@@ -83,8 +83,8 @@ def pose_error_symmetric(db, obj_true: jax.Array, T_true: jax.Array, obj_est: ja
     a trailing axis of 3). The experiments use 1,024 query points (:data:`ADDS_QUERY_POINTS`,
     20× cheaper: 9 ms); an object with fewer fine points
     than ``n_query`` is exact, and for a larger one this is a systematic sample of the mean
-    (measured on the 45 objects a few mm off: within 2.7 % of the exact value, 0.1 mm at 4 mm;
-    tests/test_metrics.py).
+    (measured on the 45 objects a few mm off: within 2.7-4.0 % of the exact value, at most 2.1
+    standard errors of a random sample of as many points; tests/test_metrics.py).
     """
     a, b, m = _clouds(db, obj_true, T_true, T_est)
     qm = m

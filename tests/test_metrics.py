@@ -162,8 +162,11 @@ def test_pose_hit_uses_add_or_adds_by_symmetry(db45, rng):
 
 def test_strided_adds_is_exact_on_its_sample_and_close_to_the_full_mean(db45, rng):
     """The experiments' ADD-S (1,024 query points, ``n_query``) on all 45 objects at poses a few
-    mm and degrees off: equal to cKDTree over the same strided sample, and within 3 % (or 0.02 mm)
-    of the exact mean over every fine point."""
+    mm and degrees off: equal to cKDTree over the same strided sample, and within four standard
+    errors of a 1,024-point sample (or 0.02 mm) of the exact mean over every fine point. The
+    bound is statistical, not a fixed share: the scanned fine points differ slightly between
+    CPUs, and on one machine the bowl's sample was 4.0 % (2.1 standard errors) off where the
+    largest on another was 2.7 %."""
     from tactile_jax.metrics import ADDS_QUERY_POINTS as Q
     n = db45.n_objects
     objs = np.arange(n, dtype=np.int32)
@@ -182,7 +185,8 @@ def test_strided_adds_is_exact_on_its_sample_and_close_to_the_full_mean(db45, rn
         sample = d[k] if len(P) <= Q else d[(k * len(P)) // Q]
         assert vs[i] and es[i] == pytest.approx(min(sample.mean(), POSE_ERROR_CAP), abs=2e-6)
         exact = min(d.mean(), POSE_ERROR_CAP)
-        assert abs(es[i] - exact) <= max(0.03 * exact, 2e-5), (db45.names[i], es[i], exact)
+        se = d.std() / np.sqrt(min(Q, len(P)))          # of a random sample of that many points
+        assert abs(es[i] - exact) <= max(4 * se, 2e-5), (db45.names[i], es[i], exact, se)
         rel.append(abs(es[i] - exact) / exact)
     assert max(rel) > 0                                   # the sample is a sample for the large ones
 
