@@ -43,8 +43,8 @@ sys.path.insert(0, str(ROOT))
 
 import tactile_jax as tj  # noqa: E402
 from benchlib import compose_config, publish, timed  # noqa: E402
-from tactile_jax.estimation.batch_ransac import (cloud_shortlist, per_object_quota, prune, prune_objects,  # noqa: E402
-                                                 prune_per_object, prune_shortlist, selects_in_blocks)
+from tactile_jax.estimation.batch_ransac import (per_object_quota, prune_triplets,  # noqa: E402
+                                                 selects_in_blocks)
 
 STEPS_REPORTED = (5, 10, 20)
 
@@ -76,19 +76,8 @@ def time_pruning(db, p, repeats: int = 5) -> float:
     q = q.reshape(p.n_triplets, 3, -1)
     # the database is an argument, never a closed-over constant: at 999 objects a constant
     # database made a 2 GiB program that XLA spent minutes folding (2026-12-22, H100)
-    if p.prune_per_object and 0 < p.object_shortlist < db.n_objects and p.shortlist_scope == "cloud":
-        def f_cloud(d, x):
-            objs = cloud_shortlist(d, x, jnp.ones(x.shape[0], bool), p.object_shortlist)
-            return jax.lax.map(lambda f3: prune_objects(d, f3, p.w_prune, objs)[0], x)
-        f = jax.jit(f_cloud)
-    elif p.prune_per_object and 0 < p.object_shortlist < db.n_objects:
-        f = jax.jit(lambda d, x: jax.lax.map(lambda f3: prune_shortlist(d, f3, p.w_prune, p.object_shortlist)[0], x))
-    elif p.prune_per_object:
-        # the selection the runs use: in blocks unless the backend is a CPU (ransac.blocked_selection)
-        f = jax.jit(lambda d, x: jax.vmap(jax.vmap(
-            lambda f1: prune_per_object(d, f1, p.w_prune, p.blocked_selection)[0]))(x))
-    else:
-        f = jax.jit(lambda d, x: jax.vmap(jax.vmap(lambda f1: prune(d.feat_matrix, f1, p.w_prune)))(x))
+    # every triplet found: the cloud shortlist's score then reads all 3·N features
+    f = jax.jit(lambda d, x: prune_triplets(d, x, jnp.ones(x.shape[0], bool), p))
     return timed(f, db, q, repeats=repeats)
 
 

@@ -417,9 +417,31 @@ def cloud_shortlist(db, f: jax.Array, tri_ok: jax.Array, m: int) -> jax.Array:
     # one triplet at a time: the (3, O, Nc) distances of all N at once would not fit per run
     near = jax.lax.map(lambda f3: jax.vmap(lambda f_: nearest_in_objects(db, f_))(f3), f)   # (N, 3, O)
     never = jnp.isinf(near[0, 0])                   # unknown or empty objects: +inf for every f
-    score = jnp.sum(jnp.where(tri_ok[:, None, None] & ~never[None, None], near, 0.0), (0, 1))
+    score = jnp.sum(jnp.where(tri_ok[:, None, None], near, 0.0), (0, 1))
     _, objs = jax.lax.top_k(-jnp.where(never, jnp.inf, score), M)
     return objs
+
+
+def prune_triplets(db, f: jax.Array, tri_ok: jax.Array, params: RansacParams) -> tuple[jax.Array, jax.Array]:
+    """Stage 3 for a cloud's N triplets, features f (N, 3, 33) of which those where ``tri_ok``
+    (N,) holds were found: the pruned rows (N, 3, W') of each triplet point and which of them
+    are candidates (N, 3, W'; W' is W, or the quota's k slots per object kept), as ``params``
+    choose (the module docstring's stage 3: the exact top-W, the per-object quota, or a
+    shortlist of objects per triplet or per cloud). Objects marked unknown (db.known, the
+    open-set protocol) are never candidates."""
+    W, O = min(params.w_prune, db.feat_matrix.shape[0]), db.coarse_mask.shape[0]
+    if params.prune_per_object and 0 < params.object_shortlist < O:
+        if params.shortlist_scope == "cloud":
+            objs = cloud_shortlist(db, f, tri_ok, params.object_shortlist)
+            return jax.lax.map(lambda f3: prune_objects(db, f3, W, objs), f)
+        # one triplet at a time: the (3, O, Nc) distances of all N at once would hold N times
+        # the memory, which a 1,000-object index cannot spare per run
+        return jax.lax.map(lambda f3: prune_shortlist(db, f3, W, params.object_shortlist), f)
+    if params.prune_per_object:
+        return jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W, params.blocked_selection)))(f)
+    row_ok = db.known[db.feat_obj]
+    rows = jax.vmap(jax.vmap(lambda f_: prune(db.feat_matrix, f_, W, row_ok)))(f)   # (N, 3, W)
+    return rows, jnp.ones(rows.shape, bool)
 
 
 def _mix32(x: jax.Array) -> jax.Array:
@@ -616,25 +638,11 @@ def propose_triplets(key: jax.Array, db, points: jax.Array, mask: jax.Array,
     extent = jnp.max(jnp.where(mask.any(), hi - lo, 0.0))
     # a first small patch still yields triplets, but never closer than a quarter of min_spacing
     spacing = jnp.maximum(jnp.minimum(params.min_spacing, 0.3 * extent), 0.25 * params.min_spacing)
-    N, W = params.n_triplets, min(params.w_prune, db.feat_matrix.shape[0])
+    N = params.n_triplets
     idx, tri_ok = jax.vmap(lambda k: sample_triplet(k, points, feats.interior, spacing, grasp))(
         jax.random.split(k_tri, N))                                      # (N, 3), (N,)
-    # objects marked unknown (db.known, the open-set protocol) are never candidates
     f = feats.features[idx]                                              # (N, 3, 33)
-    O = db.coarse_mask.shape[0]
-    if params.prune_per_object and 0 < params.object_shortlist < O and params.shortlist_scope == "cloud":
-        objs = cloud_shortlist(db, f, tri_ok, params.object_shortlist)
-        rows, rows_ok = jax.lax.map(lambda f3: prune_objects(db, f3, W, objs), f)
-    elif params.prune_per_object and 0 < params.object_shortlist < O:
-        # one triplet at a time: the (3, O, Nc) distances of all N at once would hold N times
-        # the memory, which a 1,000-object index cannot spare per run
-        rows, rows_ok = jax.lax.map(lambda f3: prune_shortlist(db, f3, W, params.object_shortlist), f)
-    elif params.prune_per_object:
-        rows, rows_ok = jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W, params.blocked_selection)))(f)
-    else:
-        row_ok = db.known[db.feat_obj]
-        rows = jax.vmap(jax.vmap(lambda f_: prune(db.feat_matrix, f_, W, row_ok)))(f)   # (N, 3, W)
-        rows_ok = jnp.ones(rows.shape, bool)
+    rows, rows_ok = prune_triplets(db, f, tri_ok, params)
     return Triplets(points, mask, feats, idx, tri_ok, rows, rows_ok)
 
 
