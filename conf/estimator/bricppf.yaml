@@ -52,6 +52,7 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # live particles hold, the rest from every object (an addition to the paper, for large
   # databases: with the per-object quota a registration proposes the true object once in O
   # draws, so 1,000 objects starve the search; experiments/results/scale.md); 0: the paper's
+  # uniform search (at 0.5 on the CPU's 999-object protocol: 0.61 against 0.78, so it stays 0)
   focus_share: 0.0
 # lines 11-14 draw the new particles from the M best Batch RANSAC hypotheses by eq. 6, weighed
 # as particles (eq. 6 x eq. 10), instead of from all of them by eq. 6 (an addition to the paper;

@@ -134,8 +134,9 @@ class RansacParams:
     of the true object with probability 1/O whatever W is, so at O = 1,000 a step's 3,000
     registrations propose it about three times; once the filter holds it, a focused share
     proposes it about O / (held objects) times as often. Where the mask names no candidate row
-    the registration draws from all of them. It needs ``prune_per_object`` (its candidates). Measured at 0.5 on the 2-core CPU's 999-object
-    protocol (18 runs, ``experiments/results/scale.md``): 0.61 against 0.78 at step 10, within
+    the registration draws from all of them. It needs ``prune_per_object`` (its candidates).
+    Measured at 0.5 on the 2-core CPU's 999-object protocol (18 runs,
+    ``experiments/results/scale.md``): 0.61 against 0.78 at step 10, within
     the intervals; until the filter holds the true object, a focused draw is one the uniform
     search no longer makes. So it stays 0.
     """

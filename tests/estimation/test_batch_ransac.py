@@ -154,7 +154,7 @@ def test_cloud_shortlist_ranks_objects_by_all_triplet_points(db45, rng):
     """``shortlist_scope="cloud"``: the M objects of least nearest feature distance summed over
     every point of the valid triplets (NumPy oracle; an invalid triplet counts for nothing), an
     unknown object never among them; under jit, and the triplets' rows are then those objects'
-    quota (:func:`prune_objects`, checked against the per-triplet shortlist's rows)."""
+    quota (:func:`prune_objects`: its rows are of those objects only, all of them real)."""
     F, m = np.asarray(db45.features), np.asarray(db45.coarse_mask)
     mug, pitcher = db45.index("mug"), db45.index("pitcher")
     f = (F[mug, rng.integers(0, m[mug].sum(), (4, 3))] + 0.3 * rng.normal(size=(4, 3, 33))).astype(np.float32)

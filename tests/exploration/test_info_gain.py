@@ -142,9 +142,10 @@ def test_a_grasp_that_separates_two_hypotheses_gains_more_than_one_where_they_ag
 @pytest.mark.slow      # a next-best-touch program of its own, 35 s of make test's 15 minutes: make test-slow
 def test_next_best_touch_never_reads_the_object_on_the_table(db45, true45):
     """The choice from a belief of sphere and hemisphere (random, anchored and cone candidates) is
-    the same whatever the table object's geometry holds: here the mug's entry of the geometry (the object on the table, no
-    hypothesis) is replaced by the cuboid's, and the chosen grasp, its gain and every
-    candidate's gain stay bit for bit. The gains are finite where a candidate is clear."""
+    the same whatever the table object's geometry holds: here the mug's entry of the geometry
+    (the object on the table, no hypothesis) is replaced by the cuboid's, and the chosen grasp,
+    its gain and every candidate's gain stay bit for bit. The gains are finite where a candidate
+    is clear."""
     from tactile_jax.exploration import InfoGainParams, cone_directions
     from tactile_jax.runs import RunConfig, next_best_touch
     from tactile_jax.sensing import UNDERWATER, Gripper
