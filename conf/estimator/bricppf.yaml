@@ -72,3 +72,9 @@ point_sigma: 0.0013
 # the true surface then reads 0.1-0.4 mm instead of the field's 1-2 mm (an addition to the paper)
 contact_surfel: false
 surfel_radius: 0.001
+# each step the best particle of each of the transfer_top best objects lends its pose to that
+# object's transfer_k nearest objects by shape in their own frames (db.neighbours), polished by
+# ICP and weighed as particles, beside the rescore_top hypotheses (an addition to the paper, for
+# databases of related objects such as a catalog's variants; 0: off). Needs rescore_top > 0
+transfer_top: 0
+transfer_k: 4

@@ -126,6 +126,20 @@ class BRICPPFParams:
       cost per run-step; on Fig. 15 over four seeds (96 runs) 24 against 5 right after the
       first grasp, where one patch fits the truth and a stand-in within the floor, and the
       same from step 3 on. Off until a paper-scale run on a GPU says more.
+    transfer_top: J (static; 0, the default: off, the paper). An addition to the paper for
+      databases of related objects: each step the best particle of each of the J best objects
+      the particles hold lends its pose to that object's ``transfer_k`` shape neighbours
+      (``db.neighbours``, :meth:`~tactile_jax.objects.ObjectDatabase.with_neighbours`, which
+      :func:`~tactile_jax.run_experiment` computes): the pose is polished by ICP on each
+      neighbour, weighed as a particle, and the J · K candidates join the pool the new particles
+      are drawn from beside Batch RANSAC's ``rescore_top`` best (lines 11-14). At 1,000 objects
+      two-thirds of the wrong answers at step 10 are a proportion variant of the true object
+      (H100, 2026-12-25, ``experiments/results/scale.md``): a search failure whose pose is nearly
+      right but whose object is the sibling, which Batch RANSAC must otherwise find afresh
+      among 1.6 M feature rows. It needs ``rescore_top`` > 0 (the pool is then weighed as
+      particles are) and comparable object frames (a catalog's variants share the bounding-box
+      centre as origin); between unrelated meshes it only costs J · K more particles per step.
+    transfer_k: K (static; 4): neighbours tried per lending particle.
     """
 
     n_particles: int = 100
@@ -152,6 +166,8 @@ class BRICPPFParams:
     point_sigma: float = 0.0013
     contact_surfel: bool = static_field(False)
     surfel_radius: float = 0.001
+    transfer_top: int = static_field(0)
+    transfer_k: int = static_field(4)
 
     @property
     def d_thresh(self) -> float:
@@ -178,6 +194,11 @@ class BRICPPFParams:
             check_number(f"estimator.{name}", getattr(self, name), lo=0)
         check_number("estimator.icp_iter", self.icp_iter, lo=0)
         check_number("estimator.rescore_top", self.rescore_top, lo=0)
+        check_number("estimator.transfer_top", self.transfer_top, lo=0)
+        check_number("estimator.transfer_k", self.transfer_k, lo=1, why="neighbour objects per lending particle")
+        if self.transfer_top and not self.rescore_top:
+            raise ValueError("estimator.transfer_top: its candidates join the pool of rescored hypotheses, "
+                             "weighed as particles; set estimator.rescore_top > 0 as well (or transfer_top=0)")
         if self.wrist_icp and not self.wrist_correction:
             raise ValueError("estimator.wrist_icp: fits the wrist offsets of wrist_correction in ICP; "
                              "set estimator.wrist_correction=true too, or wrist_icp=false")
@@ -355,6 +376,44 @@ def polish(db, params: BRICPPFParams, obj: jax.Array, T_world_obj: jax.Array, pc
                max_rotation=params.icp_max_rotation, **wrist)
 
 
+def transfer_candidates(db, params: BRICPPFParams, obj: jax.Array, T_world_obj: jax.Array, score: jax.Array,
+                        pc: jax.Array, mc: jax.Array, obs: Observation, gc, weight_fn=None):
+    """The ``transfer_top`` candidates of a step (see :class:`BRICPPFParams`): from the weighed
+    particles (obj (n,), T_world_obj (n, 4, 4), score (n,), −inf where dead), the best particle
+    of each of the J best objects; each lends its pose to its object's K neighbours
+    (``db.neighbours``), polished by ICP on the neighbour and weighed by ``weight_fn``
+    (:func:`contact_free_weight` by default). An object marked unknown, a missing neighbour (−1)
+    or a dead lender gives −inf. Returns obj (J·K,) int32, T_world_obj (J·K, 4, 4), score (J·K,)."""
+    if db.neighbours is None:
+        raise ValueError("estimator.transfer_top: the database has no neighbour table; use "
+                         f"db.with_neighbours({params.transfer_k}) (run_experiment does it)")
+    if db.neighbours.shape[1] < params.transfer_k:
+        raise ValueError(f"estimator.transfer_k: {params.transfer_k} neighbours asked for, the database's table has "
+                         f"{db.neighbours.shape[1]}; use db.with_neighbours({params.transfer_k})")
+    weight_fn = contact_free_weight if weight_fn is None else weight_fn
+    n_obj, n, J, K = db.coarse_mask.shape[0], obj.shape[0], min(params.transfer_top, db.coarse_mask.shape[0]), params.transfer_k
+    o = jnp.maximum(obj, 0)
+    best = jnp.full(n_obj, -jnp.inf, score.dtype).at[o].max(score)            # (O,) each object's best
+    is_best = jnp.isfinite(score) & (score == best[o])
+    lender = jnp.full(n_obj, -1, jnp.int32).at[o].max(jnp.where(is_best, jnp.arange(n, dtype=jnp.int32), -1))
+    top_s, top_o = jax.lax.top_k(best, J)                                       # (J,)
+    src = lender[top_o]
+    ok = jnp.isfinite(top_s) & (src >= 0)
+    nb = db.neighbours[top_o, :K]                                               # (J, K)
+    c_obj = nb.reshape(-1)
+    c_ok = jnp.repeat(ok, K) & (c_obj >= 0) & db.known[jnp.maximum(c_obj, 0)]
+    c_obj = jnp.maximum(c_obj, 0).astype(jnp.int32)
+    T0 = jnp.repeat(T_world_obj[jnp.maximum(src, 0)], K, axis=0)               # (J·K, 4, 4)
+
+    def one(o_, T_):
+        T_icp, _ = polish(db, params, o_, T_, pc, mc, gc)
+        return T_icp, weight_fn(db, params, o_, T_icp, pc, mc, obs, gc)
+
+    T_c, s_c = jax.vmap(one)(c_obj, T0)
+    good = c_ok & jnp.isfinite(s_c) & jnp.all(jnp.isfinite(T_c), axis=(1, 2))
+    return c_obj, jnp.where(good[:, None, None], T_c, T0), jnp.where(good, s_c, -jnp.inf)
+
+
 def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation, db,
                          params: BRICPPFParams = BRICPPFParams(), weight_fn=contact_free_weight):
     """:func:`step`, also returning the step's Batch RANSAC hypotheses (lines 11-14), all N·R of
@@ -417,10 +476,18 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
         pool_w = jnp.where(h_ok[pool] & jnp.isfinite(pool_w), pool_w, -jnp.inf)
     else:
         pool, pool_w = jnp.arange(h.log_w.shape[0]), jnp.where(h_ok, h.log_w, -jnp.inf)
+    pool_obj, pool_T, pool_ok = h.obj[pool], h.T_world_obj[pool], h_ok[pool]
+    if params.transfer_top:        # the particles' poses lent to their objects' shape neighbours
+        t_obj, t_T, t_w = transfer_candidates(db, params, jnp.maximum(state.obj, 0), T_new, score, pc, mc, obs, gc,
+                                              weight_fn)
+        pool_obj = jnp.concatenate([pool_obj, t_obj])
+        pool_T = jnp.concatenate([pool_T, t_T])
+        pool_w = jnp.concatenate([pool_w, t_w])
+        pool_ok = jnp.concatenate([pool_ok, jnp.isfinite(t_w)])
     n_new = n - n_keep
     dead = ~jnp.isfinite(s_k)
     if n_keep:
-        k_top = min(n_keep, pool.shape[0])
+        k_top = min(n_keep, pool_w.shape[0])
         _, top = jax.lax.top_k(pool_w, k_top)
         j = jnp.cumsum(dead) - 1                                             # j-th dead ← j-th best
         fill = top[jnp.clip(j, 0, k_top - 1)]
@@ -429,14 +496,14 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
         fill, dead_ok = jnp.zeros(0, jnp.int32), jnp.zeros(0, bool)
     pick = jax.random.categorical(k_draw, temper(pool_w, n_new, params.ess_frac), shape=(n_new,))
     src_pool = jnp.concatenate([fill, pick])                               # (n,) index into the pool
-    src = pool[src_pool]                                                   # (n,) hypothesis index
     from_ransac = jnp.concatenate([dead, jnp.ones(n_new, bool)])
-    s_r = pool_w[src_pool] if params.rescore_top else weigh(h.obj[src], h.T_world_obj[src])
-    src_ok = h_ok[src] & jnp.concatenate([dead_ok, jnp.ones(n_new, bool)])
+    new_obj, new_T = pool_obj[src_pool], pool_T[src_pool]
+    s_r = pool_w[src_pool] if params.rescore_top else weigh(new_obj, new_T)
+    src_ok = pool_ok[src_pool] & jnp.concatenate([dead_ok, jnp.ones(n_new, bool)])
     s_r = jnp.where(src_ok & jnp.isfinite(s_r), s_r, -jnp.inf)
     pad = lambda a: jnp.concatenate([a, a[:1].repeat(n_new, 0)]) if n_new else a
-    obj_k = jnp.where(from_ransac, h.obj[src], pad(obj_k))
-    T_k = jnp.where(from_ransac[:, None, None], h.T_world_obj[src], pad(T_k))
+    obj_k = jnp.where(from_ransac, new_obj, pad(obj_k))
+    T_k = jnp.where(from_ransac[:, None, None], new_T, pad(T_k))
     s_k = jnp.where(from_ransac, s_r, pad(s_k))
 
     # lines 15-16: uniform weights

@@ -217,6 +217,17 @@ def check_chunk(exp: ExperimentConfig, n_devices: int) -> None:
                 f"{dataclasses.replace(rp, triplet_batch=3).max_runs_per_call} runs per device)")
 
 
+def database_for(db, cfg):
+    """The database a run configuration's program reads: with the shape-neighbour table that
+    ``estimator.transfer_top`` needs (computed here, once per database and K), without one
+    otherwise, so that a variant's program, and its persisted copy, do not depend on which other
+    variants share the experiment."""
+    p = getattr(cfg, "bricppf", None)
+    if p is not None and cfg.estimator == "bricppf" and p.transfer_top:
+        return db.with_neighbours(p.transfer_k)
+    return dataclasses.replace(db, neighbours=None) if db.neighbours is not None else db
+
+
 def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     from jax.sharding import Mesh
     from ..sensing import Gripper, PAD_72, PAD_324, true_geometry_from_database
@@ -285,7 +296,8 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
     for vi, pairs in todo:
         v = exp.variants[vi]
         if vi not in runners:
-            runners[vi] = _runner(db, world, gripper, profile, run_cfgs[vi], exp.seed, mesh, part_db, exp.db_shard)
+            runners[vi] = _runner(database_for(db, run_cfgs[vi]), world, gripper, profile, run_cfgs[vi], exp.seed,
+                                  mesh, part_db, exp.db_shard)
         first = vi not in compiled                # this call may compile (or reuse a runner)
         compiled.add(vi)
         n = len(pairs)

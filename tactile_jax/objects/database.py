@@ -42,7 +42,7 @@ import trimesh
 
 from ..files import check_writable_dir, set_aside, write_atomic, write_json_atomic
 from ..workers import map_objects, mesh_received, mesh_to_send, uses_processes
-from ..geometry.distance_field import DistanceField, build_distance_field
+from ..geometry.distance_field import DistanceField, build_distance_field, field_distance
 from ..geometry.fpfh import FPFH_DIM, fpfh
 from ..geometry.neighbors import radius_neighbors_kdtree
 from ..geometry.normals import estimate_normals, orient_normals
@@ -131,6 +131,10 @@ class ObjectDatabase:
         run program compiled for this database serves it unchanged (the mask is data), but Batch
         RANSAC never proposes it, so no BRICPPF particle is ever of it: the database as if the
         object had not been scanned, for the open-set protocol (leave-one-out).
+      neighbours: (O, K) int32 or None: each object's K nearest objects by shape in their own
+        frames (:func:`shape_distances`; −1 where fewer than K others exist), which BRICPPF's
+        ``transfer_top`` tries a good particle's pose on. None until :meth:`with_neighbours`
+        computes it (derived, never cached).
     Static metadata: names, params, info (build statistics).
     """
 
@@ -157,6 +161,7 @@ class ObjectDatabase:
     # derived from coarse_mask (see __post_init__), so no cache file stores them
     feat_blocks: jax.Array | None = dataclasses.field(default=None, metadata=dict(derived=True))
     object_blocks: jax.Array | None = dataclasses.field(default=None, metadata=dict(derived=True))
+    neighbours: jax.Array | None = dataclasses.field(default=None, metadata=dict(derived=True))
 
     def __post_init__(self):
         if self.known is None:      # every object answerable; a traced value passes untouched
@@ -183,6 +188,24 @@ class ObjectDatabase:
         idx = [self.index(n) for n in names]
         return dataclasses.replace(self, known=jnp.asarray(self.known).at[jnp.asarray(idx, int)].set(False)
                                    if idx else self.known)
+
+    def with_neighbours(self, k: int, n_points: int = 128) -> "ObjectDatabase":
+        """This database with ``neighbours`` (O, k): for each object the k others of smallest
+        :func:`shape_distances` (ties by id; −1 past the last where fewer than k others exist).
+        Kept when ``neighbours`` already has k columns. Outside jit (the table is data a run
+        program reads)."""
+        if k < 1:
+            raise ValueError(f"with_neighbours: k is a count of neighbour objects, at least 1, got {k}")
+        if self.neighbours is not None and self.neighbours.shape[1] == k:
+            return self
+        d = shape_distances(self, n_points)
+        np.fill_diagonal(d, np.inf)
+        order = np.argsort(d, axis=1, kind="stable")[:, :k]
+        take = np.take_along_axis(d, order, 1)
+        nb = np.where(np.isfinite(take), order, -1).astype(np.int32)
+        if nb.shape[1] < k:                     # fewer than k + 1 objects
+            nb = np.concatenate([nb, np.full((nb.shape[0], k - nb.shape[1]), -1, np.int32)], 1)
+        return dataclasses.replace(self, neighbours=jnp.asarray(nb))
 
     def known_names(self) -> tuple[str, ...]:
         """The names of the objects an estimator may answer."""
@@ -231,6 +254,41 @@ class ObjectDatabase:
             "cache_file": info.get("cache_file"),
             "skipped": [list(x) for x in info.get("skipped", ())],
         }
+
+
+@jax.jit
+def _mean_distances(field: DistanceField, sample: jax.Array) -> jax.Array:
+    """(O, n, 3) points of each object → (O, O): row a, column b the mean distance of a's points
+    to b's field; objects 16 at a time, so memory stays O · 16 · n lookups."""
+    objs = jnp.arange(sample.shape[0])
+
+    def row(p):
+        return jax.vmap(lambda o: jnp.mean(jax.vmap(lambda q: field_distance(field, q, o))(p)))(objs)
+    return jax.lax.map(row, sample, batch_size=16)
+
+
+def shape_distances(db: ObjectDatabase, n_points: int = 128) -> np.ndarray:
+    """(O, O) float64: how far apart two objects' surfaces are when their frames coincide,
+    s(a, b) = mean over ``n_points`` coarse points p of a of d_b(p), plus the same from b to a
+    (d_b: b's distance field, eq. 5's distance; the points evenly strided through each object's
+    coarse cloud, so the measure is deterministic). Objects whose frames are comparable, such as
+    a catalog's size or proportion variants (stretched about the bounding-box centre, the frame's
+    origin), are near one another; for unrelated meshes the measure is merely large. One field
+    lookup per point, O² · ``n_points`` in all (1.3e8 at 1,000 objects)."""
+    if n_points < 1:
+        raise ValueError(f"shape_distances: n_points must be at least 1, got {n_points}")
+    mask = np.asarray(db.coarse_mask)
+    counts = mask.sum(1)
+    # the valid coarse points first (the mask's valid entries need not come first), then every
+    # object's points strided evenly through its own count
+    first = np.argsort(~mask, axis=1, kind="stable")
+    pick = np.floor(np.linspace(0, 1, n_points, endpoint=False)[None, :] * counts[:, None]).astype(np.int64)
+    sample = np.take_along_axis(np.asarray(db.coarse_points), np.take_along_axis(first, pick, 1)[..., None], 1)
+    d = np.asarray(_mean_distances(db.field, jnp.asarray(sample, jnp.float32)), np.float64)
+    empty = counts == 0
+    d[empty, :] = np.inf
+    d[:, empty] = np.inf
+    return d + d.T
 
 
 #: rows per block of :func:`feature_blocks` (static): at least the per-object quota W // O from

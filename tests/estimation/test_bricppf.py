@@ -206,3 +206,61 @@ def test_focus_share_starts_the_registrations_from_the_particles_objects(db45, r
     with pytest.raises(ValueError, match=r"estimator\.ransac\.focus_share: Batch RANSAC alone"):
         RunConfig(estimator="batch_ransac", bricppf=dataclasses.replace(
             PARAMS, ransac=dataclasses.replace(base, focus_share=0.5)))
+
+
+def test_transfer_lends_the_best_particles_pose_to_its_shape_neighbours(db45, rng):
+    """``transfer_top``: particles all on can_soda at the pose of the true object, the
+    cylinder_r3_h12 (can_soda's nearest shape neighbour, 5.7 mm apart in their frames). The
+    candidates are, for each of the J best objects the particles hold, its K neighbours at its
+    best particle's pose polished by ICP; the true cylinder's candidate outscores every particle
+    and lies within 2 mm ADD-S of the truth; an unknown neighbour gives −inf; the table must
+    be there and wide enough (a clear error otherwise)."""
+    import dataclasses
+    from tactile_jax.estimation.bricppf import contact_free_weight, evaluation_contacts, transfer_candidates
+    db = db45.with_neighbours(4)
+    a, b, c = db.index("can_soda"), db.index("cylinder_r3_h12"), db.index("pitcher")
+    assert b in np.asarray(db.neighbours)[a].tolist()
+    obs, T = _observation(db, b, rng)
+    p = dataclasses.replace(PARAMS, transfer_top=2, transfer_k=4)
+    pc, mc, _ = evaluation_contacts(jax.random.key(0), obs, p)
+    n = p.n_particles
+    obj = jnp.asarray([a] * (n - 2) + [c, c], jnp.int32)
+    Ts = jnp.tile(jnp.asarray(T, jnp.float32), (n, 1, 1))
+    score = jax.vmap(lambda o_, T_: contact_free_weight(db, p, o_, T_, pc, mc, obs))(obj, Ts)
+    cand = jax.jit(lambda d, s: transfer_candidates(d, p, obj, Ts, s, pc, mc, obs, None))
+    o_c, T_c, s_c = (np.asarray(x) for x in cand(db, score))
+    assert o_c.shape == (8,) and T_c.shape == (8, 4, 4)
+    assert np.asarray(score)[:n - 2].max() > np.asarray(score)[n - 2:].max()    # can_soda leads, pitcher next
+    np.testing.assert_array_equal(o_c, np.concatenate([np.asarray(db.neighbours)[a], np.asarray(db.neighbours)[c]]))
+    k = int(np.nonzero(o_c == b)[0][0])
+    assert s_c[k] > float(np.max(np.asarray(score)))
+    assert _adds(db, b, T, T_c[k]) < 2e-3
+    # the same with the cylinder unknown: its candidate is gone, the others stay
+    _, _, s_u = (np.asarray(x) for x in cand(db.without("cylinder_r3_h12"), score))
+    assert s_u[k] == -np.inf and np.isfinite(np.delete(s_u, k)).sum() == np.isfinite(np.delete(s_c, k)).sum()
+    with pytest.raises(ValueError, match="with_neighbours"):
+        transfer_candidates(db45, p, obj, Ts, score, pc, mc, obs, None)
+    with pytest.raises(ValueError, match="transfer_k"):
+        transfer_candidates(db, dataclasses.replace(p, transfer_k=5), obj, Ts, score, pc, mc, obs, None)
+    with pytest.raises(ValueError, match="rescore_top"):
+        BRICPPFParams(transfer_top=2, rescore_top=0)
+
+
+def test_a_step_with_transfer_draws_from_ransac_and_the_lent_poses(db45, rng):
+    """The transfer inside :func:`step` (an integration check: Batch RANSAC may propose the
+    cylinder as well): from particles that all hold can_soda at the true cylinder's pose, the
+    step's answer is the cylinder at its pose; with the cylinder unknown no particle holds it."""
+    import dataclasses
+    db = db45.with_neighbours(4)
+    a, b = db.index("can_soda"), db.index("cylinder_r3_h12")
+    obs, T = _observation(db, b, rng)
+    p = dataclasses.replace(PARAMS, transfer_top=2, transfer_k=4)
+    n = p.n_particles
+    from tactile_jax.estimation.bricppf import ParticleState
+    state = ParticleState(jnp.full(n, a, jnp.int32), jnp.tile(jnp.asarray(T, jnp.float32), (n, 1, 1)),
+                          jnp.full(n, -np.log(n), jnp.float32), jnp.zeros(n, jnp.float32))
+    run = jax.jit(lambda k, s, o, d: step(k, s, o, d, p))
+    new, info = run(jax.random.key(5), state, obs, db)
+    assert int(info.obj) == b and _adds(db, b, T, np.asarray(info.T_world_obj)) < 2e-3
+    new_u, info_u = run(jax.random.key(5), state, obs, db.without("cylinder_r3_h12"))
+    assert b not in np.asarray(new_u.obj).tolist() and int(info_u.obj) != b

@@ -157,3 +157,36 @@ def test_objects_marked_unknown_keep_their_arrays_and_the_program(db45):
     assert len(traces) == 1
     with pytest.raises(KeyError, match="'mugg' is not in this database"):
         db45.without("mugg")
+
+
+def test_shape_distances_match_a_kdtree_and_rank_the_neighbours(db45):
+    """:func:`shape_distances` against scipy: the mean nearest-neighbour distance from each of
+    six objects' strided coarse points to every object's fine cloud plus the reverse, within
+    1 mm where the points lie in the other's near grid (the field is trilinear there; a lower
+    bound beyond it); ``with_neighbours`` orders by it, without the object itself."""
+    from scipy.spatial import cKDTree
+    from tactile_jax.objects.database import shape_distances
+    n = 64
+    d = shape_distances(db45, n)
+    assert d.shape == (45, 45) and np.allclose(d, d.T)
+    names = ["can_soda", "cylinder_r3_h12", "nut", "washer", "cube_6cm", "hex_prism"]
+    ids = [db45.index(x) for x in names]
+
+    def sample(o):
+        c = db45.coarse_cloud(o)
+        return c[np.floor(np.arange(n) / n * len(c)).astype(int)]
+    trees = {o: cKDTree(db45.fine_cloud(o)) for o in ids}
+    for a in ids:
+        for b in ids:
+            if a >= b:
+                continue
+            ref = trees[b].query(sample(a))[0].mean() + trees[a].query(sample(b))[0].mean()
+            assert abs(d[a, b] - ref) < 1e-3, (db45.names[a], db45.names[b], d[a, b], ref)
+    db3 = db45.with_neighbours(3, n)
+    nb = np.asarray(db3.neighbours)
+    for a in ids:
+        off = np.where(np.arange(45) == a, np.inf, d[a])
+        np.testing.assert_array_equal(nb[a], np.argsort(off, kind="stable")[:3])
+    assert db3.with_neighbours(3) is db3 and db3.without("nut").neighbours is db3.neighbours
+    with pytest.raises(ValueError, match="k is a count"):
+        db45.with_neighbours(0)
