@@ -156,7 +156,9 @@ def _quota(r: dict) -> str:
 
 
 def markdown(rows: list[dict], machine: str, a) -> str:
-    lines = [f"### Database size: {a.n_objects} objects × {a.runs} runs × {a.steps} steps, BRICPPF (paper parameters), "
+    extra = getattr(a, "overrides", None)
+    lines = [f"### Database size: {a.n_objects} objects × {a.runs} runs × {a.steps} steps, BRICPPF (paper parameters"
+             f"{'; ' + ' '.join(f'`{o}`' for o in extra) if extra else ''}), "
              f"ground, random pad-first grasps — {machine}", "",
              "| objects | database | build (s) | true geometry (s) | cache (MiB) | arrays: database / true geometry (MiB) "
              "| feature rows | pruning per run-step (ms) | run-steps/s | device peak (GiB) | "
@@ -228,6 +230,7 @@ def main(argv: list[str]) -> int:
     p.add_argument("--results", type=Path, default=None)
     p.add_argument("-q", "--quiet", action="store_true")
     a, overrides = p.parse_known_args(argv)
+    a.overrides = overrides          # named in the table's title (and in each row of scale.json)
     try:
         sizes = [int(s) for s in a.sizes.split(",")]
     except ValueError:
@@ -247,7 +250,7 @@ def main(argv: list[str]) -> int:
     if done.exists():        # sizes measured by an earlier call (a time-boxed device call) are kept
         rows = [r for r in json.loads(done.read_text())["rows"] if r["objects"] not in sizes]
     for n in sizes:
-        row = measure_size(n, a, overrides, objects)
+        row = dict(measure_size(n, a, overrides, objects), overrides=overrides)
         rows = sorted(rows + [row], key=lambda r: r["objects"])
         tj.files.write_json_atomic(done, dict(machine=machine, objects=objects, rows=rows))
         print(json.dumps(row), flush=True)
