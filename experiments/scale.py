@@ -126,6 +126,11 @@ def measure_size(n: int, a, overrides: list[str], objects: list[str]) -> dict:
         # as prune_per_object decides it (the shortlist path never ranks in blocks)
         row["blocked_selection"] = bool(p.prune_per_object and shortlist == db.n_objects
                                         and selects_in_blocks(db, row["quota"], p.blocked_selection))
+    if est.estimator == "bricppf" and est.bricppf.transfer_top:    # the neighbour table, timed apart
+        t0 = time.perf_counter()
+        db = db.with_neighbours(est.bricppf.transfer_k)
+        row["neighbours_seconds"] = round(time.perf_counter() - t0, 1)
+        print(f"{db.n_objects} objects: shape neighbours {row['neighbours_seconds']} s", file=sys.stderr, flush=True)
     out = a.out / f"db{n}"
     t0 = time.perf_counter()
     tj.run_experiment(exp, out, db=db, progress=not a.quiet, plot=False)
