@@ -9,7 +9,7 @@
 # per-object pruning holds 45 × O × 7,219 feature distances, 1.3 GB, per run), the builds in one
 # CPU process per core; T_SCALE (480) seconds in all (scale.json is written after every size, so
 # what finished comes back). EXTRA: hydra overrides of the runs (EXTRA="estimator.ransac.n_registrations=2000"
-# with CHUNK=5); SCALE_OUT: the results folder on the device (/tmp/scale; a second setting on a
+# with CHUNK=5, or EXTRA="estimator.transfer_top=4 estimator.transfer_k=8"); SCALE_OUT: the results folder on the device (/tmp/scale; a second setting on a
 # warm machine, whose cache keeps the databases, wants its own).
 source experiments/gpu/common.sh
 # the meshes may travel as one tar (wheels, the tree and 500 loose meshes exceed the 64 MiB carry):
@@ -25,10 +25,10 @@ timeout ${T_SCALE:-480} python3 experiments/scale.py --sizes ${SIZES:-1000,200} 
   ${EXTRA:-} > "$OUT/scale.log" 2>&1
 stamp "scale (rc $?)" $t0
 so=${SCALE_OUT:-/tmp/scale}
-cp $so/scale.json $so/scale.md $so/scale.png "$OUT/" 2>/dev/null
-for d in $so/db*; do
-  [ -f "$d/summary.md" ] && cp "$d/summary.md" "$OUT/$(basename $d)_summary.md"
-  # a size cut by T_SCALE keeps its finished chunks' records (CSVs: one per chunk that ended)
-  [ -f "$d/summary.md" ] || { mkdir -p "$OUT/$(basename $d)_records"; find "$d" -name '*.csv' -exec cp {} "$OUT/$(basename $d)_records/" \; ; }
-done
+cp $so/scale.json $so/scale.md "$OUT/" 2>/dev/null
+# everything else as one archive (a call brings back a limited number of files): the figure,
+# each size's summary and runs.csv, or, for a size cut by T_SCALE, its finished chunks' records
+# (CSVs: one per chunk that ended); no NPZ. A second call on the same warm machine with the same
+# SCALE_OUT resumes a cut size from those records.
+tar czf "$OUT/scale_out.tgz" --exclude='*.npz' -C "$(dirname $so)" "$(basename $so)" 2>/dev/null
 true
