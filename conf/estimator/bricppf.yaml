@@ -77,4 +77,4 @@ surfel_radius: 0.001
 # ICP and weighed as particles, beside the rescore_top hypotheses (an addition to the paper, for
 # databases of related objects such as a catalog's variants; 0: off). Needs rescore_top > 0
 transfer_top: 0
-transfer_k: 4
+transfer_k: 8

@@ -139,7 +139,8 @@ class BRICPPFParams:
       among 1.6 M feature rows. It needs ``rescore_top`` > 0 (the pool is then weighed as
       particles are) and comparable object frames (a catalog's variants share the bounding-box
       centre as origin); between unrelated meshes it only costs J · K more particles per step.
-    transfer_k: K (static; 4): neighbours tried per lending particle.
+    transfer_k: K (static; 8): neighbours tried per lending particle (on the CPU protocol at 999
+      objects J = 4, K = 8 lifted top-1 at step 10 from 0.78 to 1.00; experiments/results/scale.md).
     """
 
     n_particles: int = 100
@@ -167,7 +168,7 @@ class BRICPPFParams:
     contact_surfel: bool = static_field(False)
     surfel_radius: float = 0.001
     transfer_top: int = static_field(0)
-    transfer_k: int = static_field(4)
+    transfer_k: int = static_field(8)
 
     @property
     def d_thresh(self) -> float:

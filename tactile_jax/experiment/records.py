@@ -80,7 +80,7 @@ def _manifest(exp: ExperimentConfig) -> dict:
         _pop_default(run, "icp_contacts", 0)           # and ICP on every evaluation contact (issue 25)
         _pop_default(run, "focus_share", 0.0)          # and registrations from every object (issue 25)
         _pop_default(run, "shortlist_scope", "triplet")   # and each triplet's own shortlist (issue 25)
-        if est.get("transfer_top") == 0 and est.get("transfer_k") == 4:   # and no lent poses (issue 25)
+        if est.get("transfer_top") == 0 and est.get("transfer_k") == 8:   # and no lent poses (issue 25)
             est.pop("transfer_top"), est.pop("transfer_k")
         if est.get("contact_surfel") is False and est.get("surfel_radius") == 0.001:   # and eq. 5 on the field
             est.pop("contact_surfel"), est.pop("surfel_radius")
