@@ -13,7 +13,9 @@ One step (``step``), for every particle at once (vmapped inside):
 4. resampling: Ψ·n_p particles *without replacement* with probability ∝ w (lines 8-10; the
    Gumbel-top-k trick, which draws exactly that way), and (1 − Ψ)·n_p with replacement from the
    Batch RANSAC hypotheses ∝ their weights (lines 11-14); then uniform weights (lines 15-16).
-   Both draws use adaptively tempered weights w^β (``ess_frac``; see :func:`temper`);
+   Both draws use adaptively tempered weights w^β (``ess_frac``; see :func:`temper`). With
+   ``transfer_top`` the pool of lines 11-14 also holds the best particles' poses lent to their
+   objects' shape neighbours (:func:`transfer_candidates`; off by default);
 5. the recognised object and pose: the particle of maximum eq. 6 × eq. 10 weight (§4.4.4).
 
 Clouds are subsampled to fixed sizes (``eval_contacts`` random valid contact points; all free
@@ -140,7 +142,8 @@ class BRICPPFParams:
       particles are) and comparable object frames (a catalog's variants share the bounding-box
       centre as origin); between unrelated meshes it only costs J · K more particles per step.
     transfer_k: K (static; 8): neighbours tried per lending particle (on the CPU protocol at 999
-      objects J = 4, K = 8 lifted top-1 at step 10 from 0.78 to 1.00; experiments/results/scale.md).
+      objects J = 4, K = 8 lifted top-1 at step 10 from 0.75 to 0.97 over 36 runs;
+      experiments/results/scale.md).
     """
 
     n_particles: int = 100
