@@ -87,3 +87,22 @@ def test_the_readme_estimator_runs_through_the_protocol(db45, true45):
     with pytest.raises(TypeError, match=r"expected an Estimator\(init, step\)"):
         register_estimator("mine", (ns["init"], ns["step"]))
     assert isinstance(get_estimator("bricppf"), Estimator)
+
+
+def test_the_runner_gives_the_neighbour_table_only_to_variants_that_lend_poses(db45):
+    """``database_for``: a BRICPPF variant with ``transfer_top`` reads the database with a table
+    of its K, variants of one K share one computation, another K gets its own, and a variant
+    without the transfer (or Batch RANSAC alone) reads no table, whatever database it is given."""
+    import dataclasses
+    from tactile_jax.experiment.runner import database_for
+    lend = RunConfig(bricppf=BRICPPFParams(transfer_top=2, transfer_k=3))
+    tables: dict = {}
+    a = database_for(db45, lend, tables)
+    assert a.neighbours.shape == (45, 3)
+    assert database_for(db45, RunConfig(bricppf=BRICPPFParams(transfer_top=4, transfer_k=3)), tables) is a
+    wide = database_for(db45, RunConfig(bricppf=BRICPPFParams(transfer_top=2, transfer_k=5)), tables)
+    assert wide.neighbours.shape == (45, 5) and sorted(tables) == [3, 5]
+    np.testing.assert_array_equal(np.asarray(wide.neighbours)[:, :3], np.asarray(a.neighbours))
+    assert database_for(a, RunConfig(), tables).neighbours is None
+    assert database_for(a, dataclasses.replace(lend, estimator="batch_ransac"), tables).neighbours is None
+    assert database_for(db45, RunConfig(), tables) is db45

@@ -395,7 +395,8 @@ def transfer_candidates(db, params: BRICPPFParams, obj: jax.Array, T_world_obj: 
         raise ValueError(f"estimator.transfer_k: {params.transfer_k} neighbours asked for, the database's table has "
                          f"{db.neighbours.shape[1]}; use db.with_neighbours({params.transfer_k})")
     weight_fn = contact_free_weight if weight_fn is None else weight_fn
-    n_obj, n, J, K = db.coarse_mask.shape[0], obj.shape[0], min(params.transfer_top, db.coarse_mask.shape[0]), params.transfer_k
+    n_obj, n, K = db.coarse_mask.shape[0], obj.shape[0], params.transfer_k
+    J = min(params.transfer_top, n_obj)
     o = jnp.maximum(obj, 0)
     best = jnp.full(n_obj, -jnp.inf, score.dtype).at[o].max(score)            # (O,) each object's best
     is_best = jnp.isfinite(score) & (score == best[o])
@@ -482,8 +483,7 @@ def step_with_hypotheses(key: jax.Array, state: ParticleState, obs: Observation,
         pool, pool_w = jnp.arange(h.log_w.shape[0]), jnp.where(h_ok, h.log_w, -jnp.inf)
     pool_obj, pool_T, pool_ok = h.obj[pool], h.T_world_obj[pool], h_ok[pool]
     if params.transfer_top:        # the particles' poses lent to their objects' shape neighbours
-        t_obj, t_T, t_w = transfer_candidates(db, params, jnp.maximum(state.obj, 0), T_new, score, pc, mc, obs, gc,
-                                              weight_fn)
+        t_obj, t_T, t_w = transfer_candidates(db, params, state.obj, T_new, score, pc, mc, obs, gc, weight_fn)
         pool_obj = jnp.concatenate([pool_obj, t_obj])
         pool_T = jnp.concatenate([pool_T, t_T])
         pool_w = jnp.concatenate([pool_w, t_w])

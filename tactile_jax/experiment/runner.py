@@ -217,14 +217,17 @@ def check_chunk(exp: ExperimentConfig, n_devices: int) -> None:
                 f"{dataclasses.replace(rp, triplet_batch=3).max_runs_per_call} runs per device)")
 
 
-def database_for(db, cfg):
+def database_for(db, cfg, tables: dict):
     """The database a run configuration's program reads: with the shape-neighbour table that
-    ``estimator.transfer_top`` needs (computed here, once per database and K), without one
-    otherwise, so that a variant's program, and its persisted copy, do not depend on which other
-    variants share the experiment."""
+    ``estimator.transfer_top`` needs, without one otherwise, so that a variant's program, and its
+    persisted copy, do not depend on which other variants share the experiment. ``tables`` keeps
+    the databases with a table by K, so variants of one K share one computation (25-43 s at
+    999 objects on 2 cores)."""
     p = getattr(cfg, "bricppf", None)
     if p is not None and cfg.estimator == "bricppf" and p.transfer_top:
-        return db.with_neighbours(p.transfer_k)
+        if p.transfer_k not in tables:
+            tables[p.transfer_k] = db.with_neighbours(p.transfer_k)
+        return tables[p.transfer_k]
     return dataclasses.replace(db, neighbours=None) if db.neighbours is not None else db
 
 
@@ -290,14 +293,15 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
                    desc=exp.name, dynamic_ncols=True)
     poses = {}
     runners: dict[int, Any] = {}
+    neighbour_dbs: dict[int, Any] = {}         # the database with a neighbour table, by its K
     compiled: set = set()
     if max_chunks is not None:
         todo = todo[:max_chunks]
     for vi, pairs in todo:
         v = exp.variants[vi]
         if vi not in runners:
-            runners[vi] = _runner(database_for(db, run_cfgs[vi]), world, gripper, profile, run_cfgs[vi], exp.seed,
-                                  mesh, part_db, exp.db_shard)
+            runners[vi] = _runner(database_for(db, run_cfgs[vi], neighbour_dbs), world, gripper, profile, run_cfgs[vi],
+                                  exp.seed, mesh, part_db, exp.db_shard)
         first = vi not in compiled                # this call may compile (or reuse a runner)
         compiled.add(vi)
         n = len(pairs)
