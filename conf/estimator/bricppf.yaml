@@ -32,6 +32,9 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # over its padded slots (the same rows; 4x faster on a GPU, a little slower on a CPU);
   # null: on unless the backend is a CPU
   blocked_selection: null
+  # a quota of at most this many rows per object (3 at 1,000 objects) is selected by as many
+  # argmin passes instead of a sort (the same rows; 0: always sort)
+  argmin_quota: 4
   # of each triplet's R registrations, this many fix one triplet point to a pruned row and draw
   # the other two from that row's whole object by distance alone (an addition to the paper; -1:
   # all R; 0: the paper's registration, every point from its pruned rows). On a smooth body the

@@ -99,6 +99,12 @@ class RansacParams:
     CPU (on an H200 it selects in 0.29 instead of 1.22 ms per run-step, 64 runs, paper45, every
     selection equal), off on a CPU, where one ``top_k`` per object is the faster (146 against
     194 ms per run-step at 2 runs) and compiles the smaller program.
+    argmin_quota: with ``prune_per_object``, a per-object quota of at most this many rows
+    (static) is selected by as many passes of ``argmin`` over the rows instead of by a
+    ``top_k`` (:func:`smallest_k`: the same rows, in the same order, ties to the lower row);
+    0 always sorts. At 1,000 objects the quota is 3 rows of each object: a GPU's ``top_k``
+    sorts every block of 512 rows whole to keep 3 of them, while three passes of a fused
+    reduction only read the distances three times.
     geometric_registrations: of each triplet's R registrations, this many (static; −1: all R;
     0, the default here, is the paper's registration) fix only one triplet point to a pruned row
     and draw the other two from the whole of that row's object by distance alone
@@ -163,6 +169,7 @@ class RansacParams:
     object_shortlist: int = 0
     shortlist_scope: str = "triplet"
     blocked_selection: bool | None = None
+    argmin_quota: int = 4
     geometric_registrations: int = 0
     triplets_within_grasp: bool = False
     features_within_grasp: bool = False
@@ -187,9 +194,10 @@ class RansacParams:
                      "cloud_points"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ransac.{name}: must be ≥ 1, got {getattr(self, name)}")
-        if self.screen_keep < 0 or self.refine_top < 0 or self.triplet_batch < 0 or self.object_shortlist < 0:
-            raise ValueError("ransac.screen_keep, ransac.refine_top, ransac.triplet_batch and "
-                             "ransac.object_shortlist must be ≥ 0")
+        if (self.screen_keep < 0 or self.refine_top < 0 or self.triplet_batch < 0 or self.object_shortlist < 0
+                or self.argmin_quota < 0):
+            raise ValueError("ransac.screen_keep, ransac.refine_top, ransac.triplet_batch, "
+                             "ransac.object_shortlist and ransac.argmin_quota must be ≥ 0")
         if not -1 <= self.geometric_registrations <= self.n_registrations:
             raise ValueError(f"ransac.geometric_registrations: must be between 0 and n_registrations "
                              f"({self.n_registrations}), or −1 for all of them; got {self.geometric_registrations}")
@@ -307,6 +315,40 @@ def first_rows(db) -> jax.Array:
     return jnp.cumsum(count) - count
 
 
+def _ordered_key(d: jax.Array) -> jax.Array:
+    """int32 keys of float32 ``d`` in the floats' order (−0 taken as +0; no NaN): the bits of a
+    non-negative float, and the bits with the magnitude's flipped for a negative one."""
+    bits = jax.lax.bitcast_convert_type(jnp.where(d == 0, jnp.zeros_like(d), d).astype(jnp.float32), jnp.int32)
+    return bits ^ ((bits >> 31) & jnp.int32(0x7FFFFFFF))
+
+
+def smallest_k(d: jax.Array, k: int, argmin_quota: int = 0) -> tuple[jax.Array, jax.Array]:
+    """The k smallest entries of ``d`` (..., n) along its last axis, ascending, and their indices
+    (..., k): ``-top_k(-d, k)[0], top_k(-d, k)[1]`` (ties to the lower index, as ``top_k``'s).
+
+    Where k ≤ ``argmin_quota`` (static) by k passes of ``argmin`` over (key, index) pairs, each
+    pass keeping only the pairs after the last one taken, instead of a sort. Each pass is one
+    fused read of ``d``, where a GPU's ``top_k`` sorts each row whole whatever k is (stage 3 at
+    1,000 objects keeps 3 of every block of 512 rows). A Python loop over k ≤ a few passes,
+    not over data."""
+    if k > argmin_quota:
+        neg, i = jax.lax.top_k(-d, k)
+        return -neg, i
+    key = _ordered_key(d)
+    idx = jax.lax.broadcasted_iota(jnp.int32, d.shape, d.ndim - 1)
+    last_key = jnp.full(d.shape[:-1] + (1,), jnp.iinfo(jnp.int32).min, jnp.int32)
+    last_i = jnp.full(d.shape[:-1] + (1,), -1, jnp.int32)
+    taken = []
+    for _ in range(k):
+        after = (key > last_key) | ((key == last_key) & (idx > last_i))
+        # INT32 max is a NaN's key, above +inf's: a pass never takes a pair already taken
+        i = jnp.argmin(jnp.where(after, key, jnp.iinfo(jnp.int32).max), -1, keepdims=True).astype(jnp.int32)
+        last_key, last_i = jnp.take_along_axis(key, i, -1), i
+        taken.append(i)
+    i = jnp.concatenate(taken, -1)
+    return jnp.take_along_axis(d, i, -1), i
+
+
 def use_blocked_selection(blocked: bool | None) -> bool:
     """Whether stage 3 ranks in blocks (``ransac.blocked_selection``): the flag where it is set;
     where it is None, on unless the default backend is a CPU (the faster on each, issue 25).
@@ -321,27 +363,29 @@ def selects_in_blocks(db, k: int, blocked: bool | None) -> bool:
     return use_blocked_selection(blocked) and k <= db.feat_blocks.shape[1]
 
 
-def prune_per_object(db, f: jax.Array, w: int, blocked: bool | None = False) -> tuple[jax.Array, jax.Array]:
+def prune_per_object(db, f: jax.Array, w: int, blocked: bool | None = False,
+                     argmin_quota: int = 0) -> tuple[jax.Array, jax.Array]:
     """Rows (O·k,) of the k = :func:`per_object_quota` nearest features to f (33,) of each of the
     O objects, nearest first, and which of them are real (O·k,): a slot is not where its object
     has fewer than k coarse points or is marked unknown (its row is then the object's first).
 
     One ``top_k`` over each object's Nc padded slots (the database's (O, Nc, 33) features), or,
     with ``blocked`` (static; ``ransac.blocked_selection``; None: :func:`use_blocked_selection`),
-    :func:`prune_blocked`: the same rows over the rows that exist, in shorter sorts."""
+    :func:`prune_blocked`: the same rows over the rows that exist, in shorter sorts. Either
+    selects by ``argmin`` passes where k ≤ ``argmin_quota`` (static; :func:`smallest_k`)."""
     O, Nc = db.coarse_mask.shape
     k = per_object_quota(w, O, Nc)
     if selects_in_blocks(db, k, blocked):
-        return prune_blocked(db, f, k)
+        return prune_blocked(db, f, k, argmin_quota)
     d2 = feature_sq_distances(db.features, f)                                      # (O, Nc)
     ok = db.coarse_mask & db.known[:, None]
-    _, idx = jax.lax.top_k(jnp.where(ok, -d2, -jnp.inf), k)                        # (O, k)
+    _, idx = smallest_k(jnp.where(ok, d2, jnp.inf), k, argmin_quota)               # (O, k)
     real = jnp.take_along_axis(ok, idx, 1)
     first = first_rows(db)[:, None]
     return jnp.where(real, first + idx, first).reshape(-1).astype(jnp.int32), real.reshape(-1)
 
 
-def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
+def prune_blocked(db, f: jax.Array, k: int, argmin_quota: int = 0) -> tuple[jax.Array, jax.Array]:
     """:func:`prune_per_object` (k rows per object, k at most the block length; static) in two
     rounds over the database's object-aligned blocks (``db.feat_blocks``,
     :func:`~tactile_jax.objects.database.feature_blocks`): the k nearest of each block of real
@@ -355,18 +399,19 @@ def prune_blocked(db, f: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
     against 1.216 ms per run-step, every selection equal, ``experiments/bench_profile.py
     --selection-only``); on a 2-core CPU it is the slower (194 against 146 ms per run-step at
     2 runs; XLA's CPU ``top_k`` is a partial sort). Hence on by default everywhere but on a
-    CPU (:func:`use_blocked_selection`)."""
+    CPU (:func:`use_blocked_selection`). Both rounds select by ``argmin`` passes where
+    k ≤ ``argmin_quota`` (static; :func:`smallest_k`, the same rows)."""
     O = db.coarse_mask.shape[0]
     blocks, per_object = db.feat_blocks, db.object_blocks                          # (B, L), (O, Bmax)
     row = jnp.maximum(blocks, 0)
     ok = (blocks >= 0) & db.known[db.feat_obj[row]]
     # the gather does not depend on f: under vmap over features and runs it runs once
-    neg, i = jax.lax.top_k(jnp.where(ok, -feature_sq_distances(db.feat_matrix[row], f), -jnp.inf), k)
+    d, i = smallest_k(jnp.where(ok, feature_sq_distances(db.feat_matrix[row], f), jnp.inf), k, argmin_quota)
     cand = jnp.take_along_axis(row, i, 1)                                          # (B, k)
     b = jnp.maximum(per_object, 0)
-    neg = jnp.where((per_object >= 0)[..., None], neg[b], -jnp.inf).reshape(O, -1)  # (O, Bmax·k)
-    neg, j = jax.lax.top_k(neg, k)                                                 # (O, k)
-    real = neg > -jnp.inf
+    d = jnp.where((per_object >= 0)[..., None], d[b], jnp.inf).reshape(O, -1)      # (O, Bmax·k)
+    d, j = smallest_k(d, k, argmin_quota)                                          # (O, k)
+    real = d < jnp.inf
     rows = jnp.where(real, jnp.take_along_axis(cand[b].reshape(O, -1), j, 1), first_rows(db)[:, None])
     return rows.reshape(-1).astype(jnp.int32), real.reshape(-1)
 
@@ -439,7 +484,8 @@ def prune_triplets(db, f: jax.Array, tri_ok: jax.Array, params: RansacParams) ->
         # the memory, which a 1,000-object index cannot spare per run
         return jax.lax.map(lambda f3: prune_shortlist(db, f3, W, params.object_shortlist), f)
     if params.prune_per_object:
-        return jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W, params.blocked_selection)))(f)
+        return jax.vmap(jax.vmap(lambda f_: prune_per_object(db, f_, W, params.blocked_selection,
+                                                             params.argmin_quota)))(f)
     row_ok = db.known[db.feat_obj]
     rows = jax.vmap(jax.vmap(lambda f_: prune(db.feat_matrix, f_, W, row_ok)))(f)   # (N, 3, W)
     return rows, jnp.ones(rows.shape, bool)

@@ -77,6 +77,8 @@ def _manifest(exp: ExperimentConfig) -> dict:
             run.pop("finish_part")
         _pop_default(run, "blocked_selection", False)  # and the padded per-object selection (issue 25),
         _pop_default(run, "blocked_selection", None)   # or the choice by backend: the same rows either way
+        _pop_default(run, "argmin_quota", 4)           # and the selection by argmin passes: the same rows
+        _pop_default(run, "argmin_quota", 0)           # as a sort's (issue 25)
         _pop_default(run, "icp_contacts", 0)           # and ICP on every evaluation contact (issue 25)
         _pop_default(run, "focus_share", 0.0)          # and registrations from every object (issue 25)
         _pop_default(run, "shortlist_scope", "triplet")   # and each triplet's own shortlist (issue 25)

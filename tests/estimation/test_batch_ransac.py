@@ -9,7 +9,7 @@ from scipy.stats import chisquare
 
 from tactile_jax.estimation.batch_ransac import (RansacParams, batch_ransac, best, cloud_features, cloud_shortlist,
                                                  hashed_choice, prune, prune_objects, prune_per_object,
-                                                 prune_shortlist, sample_triplet,
+                                                 prune_shortlist, sample_triplet, smallest_k,
                                                  use_blocked_selection)
 from tactile_jax.estimation.reference import cloud_features_np
 from tactile_jax.objects.database import feature_blocks
@@ -119,6 +119,43 @@ def test_blocked_selection_equals_one_top_k_per_object(db45, rng, w):
     d, tol = ((F - f[2]) ** 2).sum(1), 2e-6 * (scale + (f[2].astype(np.float64) ** 2).sum())
     np.testing.assert_array_equal(real, got[1][2])
     np.testing.assert_allclose(np.sort(np.where(real, d[rows], 0)), np.sort(np.where(real, d[got[0][2]], 0)), atol=tol)
+
+
+def test_smallest_k_by_argmin_passes_equals_a_stable_sort(rng):
+    """:func:`smallest_k` by argmin passes against NumPy's stable argsort (ties to the lower
+    index, as ``top_k``'s): exactly the same indices and values, ascending, on rows with many
+    ties, +inf, negative values and a signed zero, under jit and vmap; and equal to the
+    ``top_k`` path it replaces."""
+    d = rng.integers(-3, 4, size=(5, 7, 40)).astype(np.float32) * 0.5
+    d[0, 0, :] = np.inf                                             # a row of +inf only
+    d[1, :, ::3] = np.inf
+    d[2, 0, 5], d[2, 0, 9] = -0.0, 0.0                              # −0 ties +0, as in top_k
+    d[3] = rng.normal(size=(7, 40)).astype(np.float32)              # no ties
+    for k in (1, 3, 4):
+        want_i = np.argsort(d, -1, kind="stable")[..., :k]
+        for quota in (k, 0):                                        # argmin passes, then top_k
+            v, i = jax.jit(smallest_k, static_argnums=(1, 2))(jnp.asarray(d), k, quota)
+            np.testing.assert_array_equal(np.asarray(i), want_i)
+            np.testing.assert_array_equal(np.asarray(v), np.take_along_axis(d, want_i, -1))
+        vm = jax.jit(jax.vmap(lambda x: smallest_k(x, k, k)))(jnp.asarray(d))
+        np.testing.assert_array_equal(np.asarray(vm[1]), want_i)
+
+
+@pytest.mark.parametrize("blocked", [True, False])
+def test_a_small_quota_by_argmin_passes_keeps_the_same_rows(db45, rng, blocked):
+    """At a quota of 3 rows per object (W = 135 of 45 objects, as W = 3,000 of 1,000 objects
+    gives), the argmin passes (``ransac.argmin_quota``) select exactly the rows the sorts do, in
+    blocks and over padded slots, with an object marked unknown, under jit and vmap."""
+    F = np.asarray(db45.feat_matrix)
+    f = (F[rng.integers(0, len(F), 4)] + 0.5 * rng.normal(size=(4, 33))).astype(np.float32)
+    db = db45.without("mug")
+    sel = jax.jit(jax.vmap(prune_per_object, (None, 0, None, None, None)), static_argnums=(2, 3, 4))
+    got = [np.asarray(a) for a in sel(db, jnp.asarray(f), 135, blocked, 4)]
+    want = [np.asarray(a) for a in sel(db, jnp.asarray(f), 135, blocked, 0)]
+    assert got[0].shape == (4, 135)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert not got[1][:, 3 * db.index("mug"):3 * db.index("mug") + 3].any()
 
 
 def test_prune_shortlist_keeps_the_quota_of_the_objects_nearest_to_the_triplet(db45, rng):
