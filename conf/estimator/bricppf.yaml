@@ -33,7 +33,8 @@ ransac:               # Batch RANSAC inside the filter: N · R = 3000 samples
   # null: on unless the backend is a CPU
   blocked_selection: null
   # a quota of at most this many rows per object (3 at 1,000 objects) is selected by as many
-  # argmin passes instead of a sort (the same rows; 0: always sort)
+  # argmin passes instead of a sort (the same rows; 0: always sort; on an H100 at 1,000 objects
+  # 440 instead of 190 run-steps/s, on a CPU a little slower)
   argmin_quota: 4
   # of each triplet's R registrations, this many fix one triplet point to a pruned row and draw
   # the other two from that row's whole object by distance alone (an addition to the paper; -1:

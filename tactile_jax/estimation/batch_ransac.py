@@ -104,7 +104,10 @@ class RansacParams:
     ``top_k`` (:func:`smallest_k`: the same rows, in the same order, ties to the lower row);
     0 always sorts. At 1,000 objects the quota is 3 rows of each object: a GPU's ``top_k``
     sorts every block of 512 rows whole to keep 3 of them, while three passes of a fused
-    reduction only read the distances three times.
+    reduction only read the distances three times. On one H100 (999 objects, 2026-12-25,
+    ``experiments/results/scale.md``) stage 3 takes 2.19 instead of 5.45 ms per run-step and
+    the whole run 440 instead of 190 run-steps/s; on a 2-core CPU, whose ``top_k`` is a partial
+    sort, the passes are a little slower (149 against 127 ms on a quarter of that database).
     geometric_registrations: of each triplet's R registrations, this many (static; −1: all R;
     0, the default here, is the paper's registration) fix only one triplet point to a pruned row
     and draw the other two from the whole of that row's object by distance alone
