@@ -103,7 +103,7 @@ def _module_imports():
 
 #: which rooms a room may import at module level: the pipeline's stages, bottom up
 ROOMS_MAY_IMPORT = {
-    "config": set(), "files": set(), "workers": set(), "compile_cache": {"files"}, "geometry": {"config"},
+    "config": set(), "files": set(), "workers": {"files"}, "compile_cache": {"files"}, "geometry": {"config"},
     "objects": {"config", "files", "workers", "geometry"},
     "sensing": {"config", "files", "workers", "geometry"},
     "estimation": {"config", "files", "geometry"},

@@ -95,3 +95,44 @@ def test_two_processes_build_the_same_database_and_true_geometry():
     ms = [serial.mesh(i) for i in range(serial.n_objects)]
     g1, g2 = build_true_geometry(ms, resolution=24, n_surface=512), build_true_geometry(ms, resolution=24, n_surface=512, jobs=2)
     assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(np.asarray(a), np.asarray(b))), g1, g2))
+
+
+def _as_arrays(r: float) -> dict:
+    return {"r": np.float64(r)}
+
+
+def _from_arrays(a: dict) -> float:
+    return float(a["r"])
+
+
+def test_a_checkpointed_map_resumes_where_a_call_cut_short_stopped(tmp_path, caplog):
+    """The objects a failed (or killed) call had finished are read back, not computed again; a
+    kept file of another object, or a damaged one, is computed again; a folder that cannot be
+    written only stops the keeping."""
+    import logging
+    from tactile_jax.workers import Checkpoint
+    calls = []
+
+    def root(x):
+        calls.append(x)
+        return math.sqrt(x)
+    ck = Checkpoint(tmp_path / "parts", _as_arrays, _from_arrays)
+    with pytest.raises(RuntimeError, match="object 'c' failed"):
+        map_objects(root, [9.0, 1.0, -1.0, 16.0], list("abcd"), progress=False, checkpoint=ck)
+    assert sorted(p.name for p in (tmp_path / "parts").iterdir()) == ["00000.npz", "00001.npz"]
+    calls.clear()
+    assert map_objects(root, [9.0, 1.0, 4.0, 16.0], list("abcd"), progress=False, checkpoint=ck) == [3.0, 1.0, 2.0, 4.0]
+    assert calls == [4.0, 16.0]                                  # only what the cut call had not finished
+    calls.clear()
+    (tmp_path / "parts" / "00001.npz").write_bytes(b"half a file")
+    with caplog.at_level(logging.WARNING):
+        got = map_objects(root, [9.0, 1.0, 4.0, 25.0], list("abcx"), progress=False, checkpoint=ck)
+    assert got == [3.0, 1.0, 2.0, 5.0] and calls == [1.0, 25.0]  # damaged, and another object's
+    assert "unreadable" in caplog.text
+    ck.clear()
+    assert not (tmp_path / "parts").exists()
+    (tmp_path / "file").write_text("not a folder")
+    bad = Checkpoint(tmp_path / "file", _as_arrays, _from_arrays)
+    with caplog.at_level(logging.WARNING):
+        assert map_objects(math.sqrt, [4.0, 9.0], ["a", "b"], progress=False, checkpoint=bad) == [2.0, 3.0]
+    assert "cannot be kept" in caplog.text and (tmp_path / "file").read_text() == "not a folder"

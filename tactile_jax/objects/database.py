@@ -41,7 +41,7 @@ import numpy as np
 import trimesh
 
 from ..files import check_writable_dir, set_aside, write_atomic, write_json_atomic
-from ..workers import map_objects, mesh_received, mesh_to_send, uses_processes
+from ..workers import Checkpoint, map_objects, mesh_received, mesh_to_send, uses_processes
 from ..geometry.distance_field import DistanceField, build_distance_field, field_distance
 from ..geometry.fpfh import FPFH_DIM, fpfh
 from ..geometry.neighbors import radius_neighbors_kdtree
@@ -517,13 +517,37 @@ def _build_one(job) -> dict:
     return b
 
 
+_BUILT_ARRAYS = ("fine", "fine_n", "coarse", "coarse_n", "feats")
+
+
+def _built_to_arrays(b: dict) -> dict:
+    """One object's build result (:func:`_build_one`) as named arrays, for its :class:`Checkpoint`."""
+    return {**{k: b[k] for k in _BUILT_ARRAYS}, **{"field_" + f: getattr(b["field"], f) for f in DistanceField._fields},
+            "n_scans": np.int64(b["n_scans"])}
+
+
+def _built_from_arrays(a: dict) -> dict:
+    return {**{k: a[k] for k in _BUILT_ARRAYS}, "field": DistanceField(*(a["field_" + f] for f in DistanceField._fields)),
+            "n_scans": int(a["n_scans"])}
+
+
+def build_checkpoint(npz: Path) -> Checkpoint:
+    """Where a build of the cache entry ``npz`` keeps each object as it ends (``<entry>.parts/``,
+    beside it; the entry's name holds the build's key), so that a build cut short goes on from
+    the objects it had finished; removed once the entry is written."""
+    return Checkpoint(npz.with_suffix(".parts"), _built_to_arrays, _built_from_arrays)
+
+
 def _build(meshes, params, label, key, npz, js, progress, jobs=1) -> ObjectDatabase:
-    """Build the database; write it to ``npz``/``js`` unless they are None."""
+    """Build the database; write it to ``npz``/``js`` unless they are None (then each object is
+    also kept as it ends, :func:`build_checkpoint`, and a cut build resumes)."""
     names = list(meshes)
     t0 = time.perf_counter()
     par = uses_processes(jobs, len(names))
     todo = [(n, mesh_to_send(meshes[n], par), params) for n in names]
-    built = map_objects(_build_one, todo, names, jobs, desc=f"building database {label}", progress=progress)
+    ck = build_checkpoint(npz) if npz is not None else None
+    built = map_objects(_build_one, todo, names, jobs, desc=f"building database {label}", progress=progress,
+                        checkpoint=ck)
     info = dict(build_seconds=round(time.perf_counter() - t0, 2), key=key, label=label,
                 scans={n: b["n_scans"] for n, b in zip(names, built)})
     arrays = assemble_arrays(names, meshes, built)
@@ -534,6 +558,7 @@ def _build(meshes, params, label, key, npz, js, progress, jobs=1) -> ObjectDatab
         meta = dict(format=FORMAT_VERSION, names=names, params=params.to_json(), info=info)
         # atomic, per process: a killed build leaves no half file, parallel builds don't mix
         write_atomic(npz, lambda f: np.savez(f, __meta__=np.array(json.dumps(meta)), **arrays))
+        ck.clear()
         db = database_from_arrays(arrays, names, params, info)
         write_json_atomic(js, db.summary())
         return db

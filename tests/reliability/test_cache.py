@@ -8,6 +8,7 @@ import logging
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 import trimesh
@@ -111,3 +112,62 @@ def test_a_killed_write_leaves_no_temporary_file_behind(tmp_path):
     write_json_atomic(tmp_path / "x.json", {"a": 1})
     assert not orphan.exists() and live.exists()
     assert (tmp_path / "x.json").read_text().strip().startswith("{")
+
+
+TWO = {"box": MESHES["box"], "slab": trimesh.creation.box((0.08, 0.05, 0.01))}
+
+
+def _cut_at(monkeypatch, module, name: str, n_ok: int, calls: list):
+    """``module.name`` fails after ``n_ok`` calls (a build cut short); every call is counted."""
+    real = getattr(module, name)
+
+    def f(*a, **k):
+        calls.append(1)
+        if len(calls) > n_ok:
+            raise RuntimeError("the call's time limit")
+        return real(*a, **k)
+    monkeypatch.setattr(module, name, f)
+
+
+def test_a_database_build_cut_short_goes_on_from_the_objects_it_had_finished(tmp_path, monkeypatch):
+    """Each object is kept beside the cache entry as it ends (``<entry>.parts``): the build after
+    a cut one builds only the objects left, gives the same arrays as a build in one go, and
+    removes the kept objects once the entry is written."""
+    calls: list = []
+    with monkeypatch.context() as m:
+        _cut_at(m, database, "build_object", 1, calls)
+        with pytest.raises(RuntimeError, match="object 'slab' failed: the call's time limit"):
+            tj.build_database(TWO, PARAMS, out=tmp_path, progress=False)
+    parts = list(tmp_path.glob("db-*.parts"))
+    assert len(parts) == 1 and [p.name for p in parts[0].iterdir()] == ["00000.npz"]
+    calls.clear()
+    with monkeypatch.context() as m:
+        _cut_at(m, database, "build_object", 9, calls)
+        db = tj.build_database(TWO, PARAMS, out=tmp_path, progress=False)
+    assert len(calls) == 1 and not parts[0].exists()             # the slab alone; the parts removed
+    fresh = tj.build_database(TWO, PARAMS, use_cache=False, progress=False)
+    same = jax.tree.map(lambda a, b: bool(np.array_equal(np.asarray(a), np.asarray(b))),
+                        (db.features, db.field, db.fine_points, db.feat_matrix),
+                        (fresh.features, fresh.field, fresh.fine_points, fresh.feat_matrix))
+    assert jax.tree.all(same)
+
+
+def test_a_true_geometry_build_cut_short_goes_on_from_the_meshes_it_had_finished(tmp_path, monkeypatch):
+    from tactile_jax.sensing import build_true_geometry, true_geometry_from_database, world
+    monkeypatch.setenv("TACTILE_JAX_CACHE", str(tmp_path))
+    db = tj.build_database(TWO, PARAMS, out=tmp_path, progress=False)
+    args = dict(resolution=16, n_surface=256)
+    calls: list = []
+    with monkeypatch.context() as m:
+        _cut_at(m, world, "signed_distance_grid", 1, calls)
+        with pytest.raises(RuntimeError, match="true geometry: object 'slab' failed"):
+            true_geometry_from_database(db, **args)
+    parts = list((tmp_path / "world").glob("world-*.parts"))
+    assert len(parts) == 1 and [p.name for p in parts[0].iterdir()] == ["00000.npz"]
+    calls.clear()
+    with monkeypatch.context() as m:
+        _cut_at(m, world, "signed_distance_grid", 9, calls)
+        g = true_geometry_from_database(db, **args)
+    assert len(calls) == 1 and not parts[0].exists()
+    fresh = build_true_geometry([db.mesh(i) for i in range(db.n_objects)], **args)
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(np.asarray(a), np.asarray(b))), g, fresh))
