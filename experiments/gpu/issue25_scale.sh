@@ -19,16 +19,29 @@ mkdir -p /tmp/tjc/pybullet
 cp -r .gpu/pybullet/random_000-499 /tmp/tjc/pybullet/
 mkdir -p /tmp/tjc/pybullet/random_000-099
 for i in $(seq -f "%03g" 0 99); do cp .gpu/pybullet/random_000-499/random_$i.stl /tmp/tjc/pybullet/random_000-099/; done
-t0=$(date +%s)
-timeout ${T_SCALE:-480} python3 experiments/scale.py --sizes ${SIZES:-1000,200} --objects ${OBJECTS:-10} \
-  --runs ${RUNS:-20} --steps ${STEPS:-20} --jobs 0 --out ${SCALE_OUT:-/tmp/scale} -q experiment.chunk=${CHUNK:-20} \
-  ${EXTRA:-} > "$OUT/scale.log" 2>&1
-stamp "scale (rc $?)" $t0
-so=${SCALE_OUT:-/tmp/scale}
-cp $so/scale.json $so/scale.md "$OUT/" 2>/dev/null
-# everything else as one archive (a call brings back a limited number of files): the figure,
-# each size's summary and runs.csv, or, for a size cut by T_SCALE, its finished chunks' records
-# (CSVs: one per chunk that ended); no NPZ. A second call on the same warm machine with the same
-# SCALE_OUT resumes a cut size from those records.
-tar czf "$OUT/scale_out.tgz" --exclude='*.npz' -C "$(dirname $so)" "$(basename $so)" 2>/dev/null
+# SETTINGS="label:overrides;label:overrides" runs several settings one after another on the same
+# builds, each with T_SCALE seconds, into /tmp/scale_<label> and $OUT/scale_<label>.{json,md,log,tgz}
+# (SETTINGS="t4:estimator.transfer_top=4;t8k16:estimator.transfer_top=8 estimator.transfer_k=16");
+# without it, one run of EXTRA into SCALE_OUT and $OUT/scale.{json,md,log}, scale_out.tgz.
+run_scale() {  # label ("" for the single run), overrides
+  local label=$1 extra=$2 so sfx t0
+  if [ -n "$label" ]; then so=/tmp/scale_$label; sfx=_$label; else so=${SCALE_OUT:-/tmp/scale}; sfx=""; fi
+  t0=$(date +%s)
+  timeout ${T_SCALE:-480} python3 experiments/scale.py --sizes ${SIZES:-1000,200} --objects ${OBJECTS:-10} \
+    --runs ${RUNS:-20} --steps ${STEPS:-20} --jobs 0 --out $so -q experiment.chunk=${CHUNK:-20} \
+    $extra > "$OUT/scale$sfx.log" 2>&1
+  stamp "scale$sfx (rc $?)" $t0
+  cp $so/scale.json "$OUT/scale$sfx.json" 2>/dev/null; cp $so/scale.md "$OUT/scale$sfx.md" 2>/dev/null
+  # everything else as one archive (a call brings back a limited number of files): the figure,
+  # each size's summary and runs.csv, or, for a size cut by T_SCALE, its finished chunks' records
+  # (CSVs: one per chunk that ended); no NPZ. A second call on the same warm machine with the same
+  # folder resumes a cut size from those records (and a cut build from its kept objects).
+  tar czf "$OUT/scale${sfx:-_out}.tgz" --exclude='*.npz' -C "$(dirname $so)" "$(basename $so)" 2>/dev/null
+}
+if [ -n "${SETTINGS:-}" ]; then
+  IFS=';' read -ra settings <<< "$SETTINGS"
+  for s in "${settings[@]}"; do run_scale "${s%%:*}" "${s#*:}"; done
+else
+  run_scale "" "${EXTRA:-}"
+fi
 true
