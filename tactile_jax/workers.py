@@ -185,8 +185,7 @@ def map_objects(fn: Callable[[Any], Any], items: Sequence[Any], names: Sequence[
     out: list = [None] * len(items)
     left = list(range(len(items)))
     if checkpoint is not None:
-        kept = {i: checkpoint.load(i, names[i]) for i in left}
-        kept = {i: r for i, r in kept.items() if r is not None}
+        kept = {i: r for i in left if (r := checkpoint.load(i, names[i])) is not None}
         for i, r in kept.items():
             out[i] = r
         left = [i for i in left if i not in kept]

@@ -12,8 +12,6 @@ Estimators only know the database clouds. The simulator touches the *true* meshe
 
 from __future__ import annotations
 
-import os
-import shutil
 from typing import NamedTuple
 
 import jax
@@ -123,21 +121,25 @@ def _geometry_from_arrays(a: dict):
     return (a["sdf"], a["origin"], a["cell"][()]), (a["points"], a["normals"])
 
 
+def geometry_checkpoint(folder) -> Checkpoint:
+    """Where a true-geometry build keeps each mesh's result as it ends (a folder of that build
+    alone), so that a build cut short goes on from the meshes it had finished."""
+    return Checkpoint(folder, _geometry_to_arrays, _geometry_from_arrays)
+
+
 def build_true_geometry(meshes: list[trimesh.Trimesh], resolution: int = 64, margin: float = 0.03,
                         tri_capacity: int | None = None, n_surface: int = 4096, jobs: int = 1,
-                        progress: bool = False, keep: str | os.PathLike | None = None) -> TrueGeometry:
+                        progress: bool = False, checkpoint: Checkpoint | None = None) -> TrueGeometry:
     """Stack the SDFs, triangle buffers and surface samples of ``meshes`` (in database order).
     ``jobs``: meshes done at once, each in its own CPU process (0: one per CPU; the same arrays
-    as one after another, :func:`tactile_jax.workers.map_objects`). ``keep``: a folder (of this
-    build alone) where each mesh's result is kept as it ends, so that a build cut short goes on
-    from the meshes it had finished (:class:`~tactile_jax.workers.Checkpoint`); the caller
-    removes it."""
+    as one after another, :func:`tactile_jax.workers.map_objects`). ``checkpoint``
+    (:func:`geometry_checkpoint`): each mesh's result kept as it ends, so that a build cut short
+    goes on from the meshes it had finished; the caller clears it."""
     par = uses_processes(jobs, len(meshes))
     todo = [(mesh_to_send(m, par), resolution, margin, n_surface) for m in meshes]
     names = [str(m.metadata.get("name", i)) for i, m in enumerate(meshes)]
-    ck = Checkpoint(keep, _geometry_to_arrays, _geometry_from_arrays) if keep is not None else None
     done = map_objects(_object_geometry, todo, names, jobs, desc="true geometry",
-                       progress=progress, checkpoint=ck)
+                       progress=progress, checkpoint=checkpoint)
     grids, surf = [d[0] for d in done], [d[1] for d in done]
     del done
     cap = tri_capacity or max(512, -(-max(len(m.faces) for m in meshes) // 512) * 512)
@@ -211,9 +213,9 @@ def _build_or_read(db, path, resolution, margin, n_surface, jobs=1) -> TrueGeome
     if g is None:
         # each mesh is kept as it ends (beside the file, named by its key): a build cut short
         # goes on from the meshes it had finished
-        keep = path.with_suffix(".parts")
+        ck = geometry_checkpoint(path.with_suffix(".parts"))
         g = build_true_geometry([db.mesh(i) for i in range(db.n_objects)], resolution, margin,
-                                n_surface=n_surface, jobs=jobs, progress=db.n_objects > 100, keep=keep)
+                                n_surface=n_surface, jobs=jobs, progress=db.n_objects > 100, checkpoint=ck)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             arrays = {"format": np.int32(WORLD_FORMAT), "sdf": g.sdf, "origin": g.origin, "cell": g.cell,
@@ -221,7 +223,7 @@ def _build_or_read(db, path, resolution, margin, n_surface, jobs=1) -> TrueGeome
                       **{"tris_" + f: getattr(g.tris, f) for f in Triangles._fields}}
             # atomic, per process: no half file after a kill, parallel builds don't mix
             write_atomic(path, lambda f: np.savez(f, **{k: np.asarray(v) for k, v in arrays.items()}))
-            shutil.rmtree(keep, ignore_errors=True)
+            ck.clear()
         except OSError as e:                                    # a read-only cache: keep going
             import warnings
             warnings.warn(f"true geometry not cached ({e})", stacklevel=2)
