@@ -62,7 +62,7 @@ def main() -> None:
     cfg = runs[0].run
     if a.step > cfg.n_steps:
         raise SystemExit(f"--step {a.step}: the experiment has {cfg.n_steps} steps")
-    db = tj.load_database(exp.db, params=exp.db_params, progress=False)
+    db = tj.load_experiment_database(exp, progress=False)
     world = tj.true_geometry_from_database(db)
     g = tj.Gripper()
     prof = exp.sensor_profile()
