@@ -21,7 +21,10 @@
 
 Options (before the hydra overrides): ``--out DIR`` (default outputs/open_set/<profile>),
 ``--at STEP``, ``--max-false RATE`` (0.05), ``--results FILE``, ``--count N`` (random objects;
-0: leave-one-out over the catalog alone), ``--statistic rms|p90|max``.
+0: leave-one-out over the catalog alone), ``--statistic rms|p90|max|rms_wrist``. The
+wrist-corrected RMS (``rms_wrist``: each grasp's patch moved by its MAP wrist offset first, for
+the underwater profile's per-grasp wrist error) is recorded where the cloud keeps grasp ids:
+``python experiments/open_set.py sensor=underwater +fusion.grasp_ids=true``.
 """
 
 from __future__ import annotations
@@ -46,22 +49,29 @@ from tactile_jax.experiment.records import FIT_COLUMNS  # noqa: E402
 STATS = FIT_COLUMNS
 
 
+def recorded_statistics(rows: list[dict]) -> dict[str, str]:
+    """The fit statistics the runs recorded (statistic → column): the wrist-corrected RMS is empty
+    where the cloud kept no grasp ids, and records older than a column lack it."""
+    return {k: col for k, col in STATS.items() if rows and rows[0].get(col, "") != ""}
+
+
 def table(rows: list[dict], n_steps: int) -> dict[str, dict]:
-    """(runs, steps) arrays of each fit statistic and of −answer_score per kind of run: ``known``
-    (a catalog object, present), ``left_out`` (a catalog object left out), ``never`` (an unknown
-    object), with the object of each run."""
+    """(runs, steps) arrays of each recorded fit statistic and of −answer_score per kind of run:
+    ``known`` (a catalog object, present), ``left_out`` (a catalog object left out), ``never`` (an
+    unknown object), with the object of each run."""
+    stats = recorded_statistics(rows)
     out: dict = {}
     for r in rows:
         kind = ("left_out" if r["variant"].endswith(LEFT_OUT) else
                 "never" if r["object"].startswith("random_") else "known")
         key = (r["variant"], r["object"], int(r["run"]))
         d = out.setdefault(kind, {})
-        e = d.setdefault(key, {k: np.full(n_steps, np.inf) for k in (*STATS, "misfit")})
+        e = d.setdefault(key, {k: np.full(n_steps, np.inf) for k in (*stats, "misfit")})
         s = int(r["step"]) - 1
-        for k, col in STATS.items():
+        for k, col in stats.items():
             e[k][s] = float(r[col])
         e["misfit"][s] = -float(r["answer_score"])
-    return {kind: {"object": [key[1] for key in d], **{k: np.stack([v[k] for v in d.values()]) for k in (*STATS, "misfit")}}
+    return {kind: {"object": [key[1] for key in d], **{k: np.stack([v[k] for v in d.values()]) for k in (*stats, "misfit")}}
             for kind, d in out.items()}
 
 
@@ -72,18 +82,22 @@ def analyse(out: Path, at: int, max_false: float, statistic: str | None = None) 
     with open(out / "runs.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     t = table(rows, n_steps)
+    stats = recorded_statistics(rows)
+    if statistic is not None and statistic not in stats:
+        raise SystemExit(f"--statistic {statistic}: the runs of {out} did not record it (column "
+                         f"{STATS[statistic]} is empty: rms_wrist needs +fusion.grasp_ids=true)")
     known, unknown = t["known"], {k: t[k] for k in ("left_out", "never") if k in t}
     i = at - 1
     res = {"profile": s["profile"], "db": s["db"], "n_steps": n_steps, "at": at, "max_false": max_false,
            "runs": {k: int(len(v["object"])) for k, v in t.items()},
            "recognised_known": [float(x) for x in _correct(rows, n_steps)], "auroc": {}, "auroc_by_kind": {}}
-    for k in (*STATS, "misfit"):
+    for k in (*stats, "misfit"):
         both = np.concatenate([u[k] for u in unknown.values()])
         res["auroc"][k] = [tj.auroc(known[k][:, j], both[:, j]) for j in range(n_steps)]
         res["auroc_by_kind"][k] = {kind: [tj.auroc(known[k][:, j], u[k][:, j]) for j in range(n_steps)]
                                    for kind, u in unknown.items()}
     # the decision's statistic: the one asked for, else the one that separates best at step `at`
-    stat = statistic or max(STATS, key=lambda k: res["auroc"][k][i])
+    stat = statistic or max(stats, key=lambda k: res["auroc"][k][i])
     res["statistic"] = stat
     tau = tj.threshold_at_rate(known[stat][:, i], max_false)
     res["threshold_mm"] = tau
@@ -178,7 +192,8 @@ def markdown(res: dict, machine: str) -> str:
     n = res["n_steps"]
     shown = [s for s in (1, 2, 3, 5, 7, 10, 15, 20) if s <= n]
     row = lambda label, v: f"| {label} | " + " | ".join(f"{v[s - 1]:.3f}" for s in shown) + " |"
-    names = {"rms": "RMS", "p90": "90th percentile", "max": "largest", "misfit": "−log(eq. 6 × eq. 10)"}
+    names = {"rms": "RMS", "p90": "90th percentile", "max": "largest", "rms_wrist": "wrist-corrected RMS",
+             "misfit": "−log(eq. 6 × eq. 10)"}
     L = [f"## Open set, {res['profile']} profile ({machine})", "",
          f"Database {res['db']}; runs: " + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in res["runs"].items())
          + f". The decision reads the **{names[res['statistic']]}** of the answer's contact distances; its "
@@ -227,7 +242,10 @@ def main(argv: list[str]) -> int:
         else:           # leave-one-out over the catalog alone: no objects from outside it
             cfg = compose_config(["experiment=open_set", "experiment.open_set.unknown_folder=false"] + overrides)
             cfg["experiment"]["objects"] = [n for n in cfg["experiment"]["objects"] if not n.startswith("random_")]
-        exp = tj.experiment_from_config(cfg)
+        exp = tj.experiment_from_config(cfg)    # rms_wrist without grasp ids fails here, before any run
+        if a.statistic == "rms_wrist" and exp.open_set.statistic != "rms_wrist" and \
+                not all(v.run.fusion.grasp_ids for v in exp.variants):
+            raise SystemExit("--statistic rms_wrist: the runs would keep no grasp ids; add +fusion.grasp_ids=true")
         out = a.out or ROOT / "outputs" / "open_set" / exp.profile
         tj.run_experiment(exp, out)
     else:

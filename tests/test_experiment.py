@@ -153,6 +153,7 @@ def test_estimator_group_carries_the_paper_defaults():
     ("experiment.open_set.unknown_folder=true", r"unknown_folder: .*no db\.folder is given"),
     ("+experiment.open_set.leave_two_out=true", r"experiment\.open_set\.leave_two_out: unknown field"),
     ("experiment.open_set.statistic=mean", r"experiment\.open_set\.statistic: 'mean' is not one of"),
+    ("experiment.open_set.statistic=rms_wrist", r"statistic: rms_wrist .*add \+fusion\.grasp_ids=true"),
 ])
 def test_bad_values_fail_at_start_naming_the_field(override, message):
     with pytest.raises(tj.ConfigError, match=message):
@@ -385,6 +386,7 @@ def test_objects_left_out_or_unknown_are_never_answered_on_the_same_program(tiny
         fit = [float(r[k]) for k in ("fit_mm", "fit_p90_mm", "fit_max_mm")]
         assert (max(fit) < np.inf) == (r["answer"] != ""), r
         assert r["answer"] == "" or max(fit[:2]) <= fit[2], r
+        assert r["fit_wrist_mm"] == ""            # the tiny runs' clouds keep no grasp ids
     for p in (out / "records").glob("*.npz"):
         z = np.load(p)
         assert z["known"].shape == (len(z["runs"]), db45.n_objects)

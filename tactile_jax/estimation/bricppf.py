@@ -270,11 +270,13 @@ def step_keys(key: jax.Array) -> StepKeys:
     return StepKeys(*jax.random.split(key, 5))
 
 
-def evaluation_contacts(key: jax.Array, obs: Observation, params) -> tuple:
+def evaluation_contacts(key: jax.Array, obs: Observation, params, grasp_ids: bool = False) -> tuple:
     """The ``params.eval_contacts`` random valid contacts a step scores with (pc (E, 3), mc (E,)),
-    and their grasp ids gc (E,) where ``params.wrist_correction`` reads them (else None)."""
+    and their grasp ids gc (E,) where ``params.wrist_correction`` reads them, or ``grasp_ids``
+    (static) asks for them, and the cloud keeps them (else None)."""
     order = random_valid_order(key, obs.contact_mask, params.eval_contacts)
-    gc = obs.contact_grasp[order] if params.wrist_correction and obs.contact_grasp is not None else None
+    want = params.wrist_correction or grasp_ids
+    gc = obs.contact_grasp[order] if want and obs.contact_grasp is not None else None
     return obs.contacts[order], obs.contact_mask[order], gc
 
 

@@ -26,6 +26,7 @@ from ..geometry.se3 import inverse, transform
 from ..geometry.vec import sq_distances
 from .batch_ransac import RansacParams, feature_sq_distances, propose_triplets
 from .bricppf import BRICPPFParams, Observation, contact_free_weight, evaluation_contacts, polish
+from .likelihood import wrist_corrected
 
 
 def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPPFParams, obj_true: jax.Array,
@@ -35,9 +36,11 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
 
     obj_true, T_true: the true object and T_world_obj; obj_answer, T_answer: the step's answer
     (obj −1: no answer, scored −inf, fit +inf). ``obs``: the step's observation (contacts and
-    PC_free). One run at one step; vmap over runs. Returns (true, answer, fit (3,)).
+    PC_free). One run at one step; vmap over runs. Returns (true, answer, fit (4,)).
     """
-    pc, mc, gc = evaluation_contacts(key, obs, params)
+    # the grasp ids wherever the cloud keeps them: the fit's wrist-corrected RMS reads them (the
+    # weights and ICP only where params.wrist_correction / wrist_icp are on)
+    pc, mc, gc = evaluation_contacts(key, obs, params, grasp_ids=True)
     T_icp, _ = polish(db, params, obj_true, T_true, pc, mc, gc)
     T_icp = jnp.where(jnp.all(jnp.isfinite(T_icp)), T_icp, T_true)
     # both scores from one copy of the weight in the program (vmapped over the pair): the whole-run
@@ -46,32 +49,50 @@ def truth_and_answer_scores(key: jax.Array, db, obs: Observation, params: BRICPP
     s_true, s_answer = jax.vmap(lambda o, T: contact_free_weight(db, params, o, T, pc, mc, obs, gc))(
         jnp.stack([obj_true, jnp.maximum(obj_answer, 0)]), jnp.stack([T_icp, T_answer]))
     ok = answered & jnp.isfinite(s_answer)
-    fit = answer_fit(db, jnp.maximum(obj_answer, 0), T_answer, pc, mc, params.d_outlier)
+    fit = answer_fit(db, jnp.maximum(obj_answer, 0), T_answer, pc, mc, params.d_outlier, gc,
+                     params.point_sigma, params.wrist_sigma)
     return (jnp.where(jnp.isfinite(s_true), s_true, -jnp.inf), jnp.where(ok, s_answer, -jnp.inf),
-            jnp.where(ok & jnp.all(jnp.isfinite(fit)), fit, jnp.inf))
+            jnp.where(ok & jnp.all(jnp.isfinite(fit[:3])), fit, jnp.inf))
 
 
 #: the statistics of :func:`answer_fit`, in its order
-FIT_STATISTICS = ("rms", "p90", "max")
+FIT_STATISTICS = ("rms", "p90", "max", "rms_wrist")
 
 
 def answer_fit(db, obj: jax.Array, T_world_obj: jax.Array, contacts: jax.Array, mask: jax.Array,
-               d_outlier) -> jax.Array:
-    """How well an answer fits the contacts (M, 3) world with mask (M,): (3,) distances (m) of the
+               d_outlier, grasp: jax.Array | None = None, point_sigma=0.0013, wrist_sigma=0.005) -> jax.Array:
+    """How well an answer fits the contacts (M, 3) world with mask (M,): (4,) distances (m) of the
     contacts to the answer's surface at its pose (its distance field, each capped at d_outlier as
-    eq. 5 caps it): their RMS (d_outlier · sqrt(−log eq. 6)), 90th percentile and maximum; +inf
-    with no valid contact. A known object's contacts lie on its surface up to the sensor's
-    noise once the pose is found; an object that is not in the database leaves contacts that
-    its stand-in does not reach, often only some of them (a face beyond the stand-in's extent),
-    which the upper statistics see and the RMS dilutes."""
-    p_obj = transform(inverse(T_world_obj), contacts)
-    d = jnp.minimum(jax.vmap(lambda q: field_distance(db.field, q, obj))(p_obj), d_outlier)
+    eq. 5 caps it): their RMS (d_outlier · sqrt(−log eq. 6)), 90th percentile and maximum, and
+    the RMS once each grasp's patch is moved by its MAP wrist offset (``grasp`` (M,): the
+    contacts' grasp ids; :func:`~.likelihood.wrist_corrected` with ``point_sigma`` and
+    ``wrist_sigma``, twice, so the nearest points follow the first shift); +inf with no valid
+    contact, and the last +inf without grasp ids. A known object's contacts lie on its surface up
+    to the sensor's noise once the pose is found; an object that is not in the database leaves
+    contacts that its stand-in does not reach, often only some of them (a face beyond the
+    stand-in's extent), which the upper statistics see and the RMS dilutes. Where every grasp
+    carries its own wrist error (underwater: 5 mm per axis), a right answer's patches are each
+    off by their grasp's error and no one pose fits them all; the corrected RMS takes out what a
+    shift per patch can, and a stand-in keeps the misfit no shift removes."""
+    def stats(p_world):
+        p_obj = transform(inverse(T_world_obj), p_world)
+        d = jnp.minimum(jax.vmap(lambda q: field_distance(db.field, q, obj))(p_obj), d_outlier)
+        return d, jnp.sqrt(jnp.sum(jnp.where(mask, d * d, 0.0)) / jnp.maximum(n, 1))
+
     n = jnp.sum(mask)
+    d, rms = stats(contacts)
     s = jnp.sort(jnp.where(mask, d, jnp.inf))
     p90 = s[jnp.clip(jnp.ceil(0.9 * n).astype(jnp.int32) - 1, 0, d.shape[0] - 1)]
-    rms = jnp.sqrt(jnp.sum(jnp.where(mask, d * d, 0.0)) / jnp.maximum(n, 1))
     top = jnp.max(jnp.where(mask, d, -jnp.inf))
-    return jnp.where(n > 0, jnp.stack([rms, p90, top]), jnp.inf)
+    if grasp is None:
+        rms_wrist = jnp.asarray(jnp.inf, d.dtype)
+    else:
+        moved = contacts
+        for _ in range(2):       # static: two MAP shifts, the second from the first's correspondences
+            moved, _ = wrist_corrected(db.field, db.fine_points, db.fine_normals, obj, T_world_obj, moved, mask,
+                                       grasp, point_sigma, wrist_sigma)
+        rms_wrist = stats(moved)[1]
+    return jnp.where(n > 0, jnp.stack([rms, p90, top, rms_wrist]), jnp.inf)
 
 
 def near_truth(db, h_obj: jax.Array, h_T: jax.Array, obj_true: jax.Array, T_true: jax.Array,

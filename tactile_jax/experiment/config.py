@@ -72,7 +72,11 @@ class OpenSetConfig:
     object fits, and the more of it is touched the larger the misfit. Every summary reports the
     rate of unknown answers beside top-1.
 
-    statistic: ``rms``, ``p90`` or ``max`` (records keep all three: fit_mm, fit_p90_mm, fit_max_mm).
+    statistic: ``rms``, ``p90``, ``max`` or ``rms_wrist`` (records keep all four: fit_mm,
+      fit_p90_mm, fit_max_mm, fit_wrist_mm). ``rms_wrist`` is the RMS once each grasp's patch is
+      moved by its MAP wrist offset under ``estimator.wrist_sigma`` (a profile whose every grasp
+      carries its own wrist error, underwater); it reads the contacts' grasp ids, so it needs
+      ``+fusion.grasp_ids=true`` (records leave it empty without them).
     threshold_mm: the threshold (mm); None: the sensor profile's calibrated value for the
       default statistic (:data:`UNKNOWN_FIT_MM`; with another statistic, give one).
     unknown: database objects no estimator may answer in any run (the database as if they had
@@ -187,6 +191,11 @@ class ExperimentConfig:
                 and self.by_parts:
             raise ConfigError("experiment.open_set: the open-set protocol marks objects of the object "
                               "database unknown; recognition by parts matches a part database instead")
+        if self.open_set.statistic == "rms_wrist" and not self.by_parts \
+                and not all(v.run.fusion.grasp_ids for v in self.variants):
+            raise ConfigError("experiment.open_set.statistic: rms_wrist moves each grasp's contacts by its own "
+                              "wrist offset and reads their grasp ids, which the cloud does not keep; add "
+                              "+fusion.grasp_ids=true (or choose rms, p90 or max)")
         if len({v.run.n_steps for v in self.variants}) != 1:
             raise ConfigError("experiment.variants: all variants must run the same number of steps")
         if self.by_parts:

@@ -21,14 +21,17 @@ from .config import ExperimentConfig, OpenSetConfig
 
 RECORD_COLUMNS = ("variant", "object", "run", "step", "answer", "correct", "pose_error_mm",
                   "adds_mm", "cloud_size", "contact", "sec_per_run_step", "includes_compile",
-                  "part_top5", "explored", "true_score", "answer_score", "fit_mm", "fit_p90_mm", "fit_max_mm")
+                  "part_top5", "explored", "true_score", "answer_score", "fit_mm", "fit_p90_mm", "fit_max_mm",
+                  "fit_wrist_mm")
 #: the columns of records written before the diagnosis (true_score, answer_score) and before the
 #: open-set fit statistics (fit_mm, fit_p90_mm, fit_max_mm) existed: they are read (the missing
-#: ones left empty), so that a folder of older results resumes and summarises
-RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-5]
-RECORD_COLUMNS_BEFORE_OPEN_SET = RECORD_COLUMNS[:-3]
+#: ones left empty), so that a folder of older results resumes and summarises; likewise before the
+#: wrist-corrected fit (fit_wrist_mm)
+RECORD_COLUMNS_BEFORE_DIAGNOSIS = RECORD_COLUMNS[:-6]
+RECORD_COLUMNS_BEFORE_OPEN_SET = RECORD_COLUMNS[:-4]
+RECORD_COLUMNS_BEFORE_WRIST_FIT = RECORD_COLUMNS[:-1]
 #: the record column of each fit statistic (:data:`~tactile_jax.estimation.FIT_STATISTICS`)
-FIT_COLUMNS = dict(zip(FIT_STATISTICS, RECORD_COLUMNS[-3:]))
+FIT_COLUMNS = dict(zip(FIT_STATISTICS, RECORD_COLUMNS[-4:]))
 
 
 def slug(s: str) -> str:
@@ -169,7 +172,8 @@ def read_chunk(csv_path: str | os.PathLike, n_steps: int | None = None) -> list[
         raise RecordError(f"{p}: damaged: not a records file (not UTF-8 text: {e.reason})") from None
     except csv.Error as e:
         raise RecordError(f"{p}: damaged: {e}") from None
-    if header not in (RECORD_COLUMNS, RECORD_COLUMNS_BEFORE_OPEN_SET, RECORD_COLUMNS_BEFORE_DIAGNOSIS):
+    if header not in (RECORD_COLUMNS, RECORD_COLUMNS_BEFORE_WRIST_FIT, RECORD_COLUMNS_BEFORE_OPEN_SET,
+                      RECORD_COLUMNS_BEFORE_DIAGNOSIS):
         raise RecordError(f"{p}: damaged: its header is not the records' columns")
     for i, r in enumerate(rows):
         if None in r or any(v is None for v in r.values()):

@@ -86,6 +86,14 @@ def unshard_objects(tree, lengths: tuple):
 _TRACES = [0]
 
 
+def fit_cells(fit_mm: np.ndarray, wrist_ids: bool) -> list[str]:
+    """One step's fit statistics (mm, :data:`~tactile_jax.estimation.FIT_STATISTICS`) as record
+    cells; the wrist-corrected one is empty where the cloud keeps no grasp ids (not +inf, which
+    means "no answer")."""
+    cells = [f"{x:.4f}" for x in fit_mm]
+    return cells if wrist_ids else cells[:-1] + [""]
+
+
 def run_program_stats() -> dict:
     """``{"programs": distinct whole-run programs this process holds, "traces": how often they
     were traced, "loaded": how many were read back traced from the exported-program cache}``. A
@@ -326,6 +334,8 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
         r, err, adds, ok = runners[vi](known_v[pad], objs[pad].astype(np.int32), runs[pad].astype(np.int32), T_true)
         r, err, adds, ok = jax.tree.map(lambda a: np.asarray(a)[:n], (r, err, adds, ok))
         fit = None if exp.by_parts else np.asarray(r.answer_fit) * 1e3       # mm
+        # the wrist-corrected fit needs the contacts' grasp ids: left empty for a cloud without them
+        wrist_ids = not exp.by_parts and v.run.fusion.grasp_ids
         dt = time.perf_counter() - t0
         per = dt / (n * exp.n_steps)
         rows = []
@@ -340,7 +350,7 @@ def _run_experiment(exp, out, db, progress, devices, max_chunks, plot) -> Path:
                              int(r.part_top5[i, s]) if exp.by_parts else "",
                              f"{r.explored[i, s]:.4f}" if exp.by_parts else "",
                              f"{r.true_score[i, s]:.6g}", f"{r.answer_score[i, s]:.6g}",
-                             *([""] * 3 if exp.by_parts else [f"{x:.4f}" for x in fit[i, s]])])
+                             *([""] * 4 if exp.by_parts else fit_cells(fit[i, s], wrist_ids))])
 
         def write_csv(f):
             w = csv.writer(f)

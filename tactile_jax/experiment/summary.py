@@ -238,7 +238,7 @@ def _summary_md(summary: dict, exp: dict) -> str:
     known = [g for g in summary["groups"] if "unknown_fit_mm" in g]
     if known:
         t = summary.get("unknown_threshold_mm")
-        stat = {"rms": "RMS", "p90": "90th percentile", "max": "largest"}[summary.get("unknown_statistic", "rms")]
+        stat = {"rms": "RMS", "p90": "90th percentile", "max": "largest", "rms_wrist": "wrist-corrected RMS"}[summary.get("unknown_statistic", "rms")]
         lines += ["", f"Not in the database? The answer's fit (the {stat} distance of the contacts to the "
                   "answer's surface, mm; median over the runs)"
                   + (f", then the rate of answers called unknown (fit over {t:g} mm) "

@@ -71,9 +71,10 @@ def test_truth_and_answer_scores_match_the_numpy_reference(db45, rng):
         p_obj = np.asarray(pc)[np.asarray(mc)] @ T_obj[:3, :3].T + T_obj[:3, 3]
         d = np.minimum(cKDTree(np.asarray(ref.fine[o_a])).query(p_obj)[0], PARAMS.d_outlier)
         want = [np.sqrt(np.mean(d ** 2)), np.quantile(d, 0.9, method="inverted_cdf"), d.max()]
-        np.testing.assert_allclose(fit, want, atol=0.002)
+        np.testing.assert_allclose(fit[:3], want, atol=0.002)
         assert fit[0] == pytest.approx(PARAMS.d_outlier * np.sqrt(-c), abs=0.002)
         assert fit[0] <= fit[2] and fit[1] <= fit[2]
+        assert fit[3] == np.inf                      # no grasp ids in the cloud: no wrist-corrected fit
         # the truth fits its own noisy view better than a wrong object or a wrong pose: a miss here
         # would be a search failure
         assert s_true > s_ans
@@ -92,7 +93,55 @@ def test_diagnosis_vmaps_over_runs_like_single_calls(db45, rng):
         one = diagnose(db45, keys[b], jax.tree.map(lambda a: a[b], obs), o[b], T[b], o[b], T[b])
         for g, x in zip(got, one):
             np.testing.assert_allclose(g[b], np.asarray(x), rtol=1e-5, atol=1e-5)
-    assert all(np.isfinite(g).all() for g in got)
+    assert all(np.isfinite(g).all() for g in got[:2]) and np.isfinite(got[2][:, :3]).all()
+
+
+def test_the_wrist_corrected_fit_matches_a_numpy_oracle(db45, rng):
+    """answer_fit's fourth statistic: three grasps' contacts on the cuboid, each grasp shifted by
+    its own wrist offset (3-4 mm, the underwater profile's scale). The plain RMS sees the offsets;
+    the wrist-corrected RMS equals a NumPy oracle (each grasp's MAP point-to-plane shift from
+    cKDTree nearest points and normals, twice, then the capped cKDTree distances' RMS) to the
+    field's error, falls to about the field's error on the true object, and stays large on a
+    wrong object at the same pose, which no shift within the prior makes fit; jitted, vmap over
+    answers equals single calls, and without grasp ids it is +inf."""
+    from tactile_jax.estimation import answer_fit
+    s_pt, s_w, d_out = PARAMS.point_sigma, PARAMS.wrist_sigma, PARAMS.d_outlier
+    kappa = s_pt ** 2 / s_w ** 2
+    fit = jax.jit(lambda db, o, T, p, m, g: answer_fit(db, o, T, p, m, d_out, g, s_pt, s_w))
+    o, wrong = db45.index("cuboid"), db45.index("cylinder_r4_h10")
+    ok = np.asarray(db45.fine_mask[o])
+    fine, nrm = np.asarray(db45.fine_points[o])[ok], np.asarray(db45.fine_normals[o])[ok]
+    T = _pose(rng, 0.05).astype(np.float32)
+    sel = rng.choice(len(fine), 240, replace=False)
+    grasp = np.repeat(np.arange(3, dtype=np.int32), 80)
+    shift = np.array([[0.003, -0.002, 0.001], [-0.002, 0.003, 0.0], [0.0, 0.002, -0.003]])
+    p_obj = fine[sel] + shift[grasp]
+    p_world = (p_obj @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+    mask = np.ones(240, bool)
+    mask[-6:] = False                                               # padded slots
+    args = (jnp.asarray(T), jnp.asarray(p_world), jnp.asarray(mask))
+    got = np.asarray(fit(db45, o, *args, jnp.asarray(grasp)))
+    # the oracle: two MAP shifts per grasp, each from the nearest points of the shifted contacts
+    tree, p = cKDTree(fine), p_obj.copy()
+    for _ in range(2):
+        d, j = tree.query(p)
+        q, n = fine[j], nrm[j]
+        r = np.sum((q - p) * n, -1)
+        for g in range(3):
+            m = (grasp == g) & mask & (d < 0.03)
+            p[grasp == g] += np.linalg.solve(n[m].T @ n[m] + kappa * np.eye(3), n[m].T @ r[m])
+    d_plain = np.minimum(tree.query(p_obj)[0], d_out)[mask]
+    d_wrist = np.minimum(tree.query(p)[0], d_out)[mask]
+    assert got[0] == pytest.approx(np.sqrt(np.mean(d_plain ** 2)), abs=0.002)
+    assert got[3] == pytest.approx(np.sqrt(np.mean(d_wrist ** 2)), abs=0.0015)
+    assert got[3] < 0.0015 and got[0] > got[3] + 0.0008   # the offsets taken out, to the field's error
+    # a wrong object at the same pose: corrected too, but no shift within the prior makes it fit
+    bad = np.asarray(fit(db45, wrong, *args, jnp.asarray(grasp)))
+    assert bad[3] > 2 * got[3] and bad[3] > 0.003
+    assert np.asarray(fit(db45, o, *args, None))[3] == np.inf
+    both = jax.jit(jax.vmap(lambda db, o_: answer_fit(db, o_, *args, d_out, jnp.asarray(grasp), s_pt, s_w),
+                            (None, 0)))(db45, jnp.asarray([o, wrong]))
+    np.testing.assert_allclose(np.asarray(both), np.stack([got, bad]), rtol=1e-5, atol=1e-6)
 
 
 def _hypotheses(db, rng, o, T):
