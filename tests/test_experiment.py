@@ -216,6 +216,27 @@ def test_the_open_set_experiment_composes(tmp_path):
         tj.experiment_from_config(composed("experiment=open_set", f"db.folder={tmp_path}"))
 
 
+def test_each_fit_statistic_has_its_calibrated_thresholds():
+    """The threshold of an open-set decision without threshold_mm is the profile's calibrated
+    one for its statistic (experiments/results/open_set.md): the RMS on both profiles, the
+    wrist-corrected RMS underwater; none for p90 and max, or for rms_wrist on the ground. The
+    wrist-corrected statistic composes with the grasp ids kept, and its threshold reaches the
+    experiment."""
+    from tactile_jax.estimation import FIT_STATISTICS
+    from tactile_jax.experiment.config import UNKNOWN_FIT_MM, UNKNOWN_FIT_MM_BY_STATISTIC
+    assert set(UNKNOWN_FIT_MM_BY_STATISTIC) == set(FIT_STATISTICS)
+    for profile, mm in UNKNOWN_FIT_MM.items():
+        assert tj.OpenSetConfig().threshold(profile) == mm
+    assert tj.OpenSetConfig(statistic="rms_wrist").threshold("underwater") == 2.38
+    assert tj.OpenSetConfig(statistic="rms_wrist").threshold("ground") is None
+    assert tj.OpenSetConfig(statistic="p90").threshold("ground") is None
+    assert tj.OpenSetConfig(statistic="max", threshold_mm=2.5).threshold("ground") == 2.5
+    exp = tj.experiment_from_config(composed("sensor=underwater", "experiment.open_set.statistic=rms_wrist",
+                                             "+fusion.grasp_ids=true"))
+    assert all(v.run.fusion.grasp_ids for v in exp.variants)
+    assert exp.open_set.threshold(exp.profile) == 2.38
+
+
 def test_batch_ransac_case_is_checked():
     with pytest.raises(tj.ConfigError, match=r"estimator\.case: 'e'"):
         tj.experiment_from_config(composed("estimator=batch_ransac", "estimator.case=e"))

@@ -7,7 +7,8 @@
 #   leave_one_out: true   every variant also runs with the true object left out of the database
 # An experiment file sets these under experiment.open_set (conf/experiment/open_set.yaml).
 threshold_mm: null
-statistic: rms         # of the answer's contact distances: rms, p90 or max
+statistic: rms         # of the answer's contact distances: rms, p90, max, or rms_wrist (each
+                       # grasp's patch moved by its MAP wrist offset first; needs +fusion.grasp_ids=true)
 unknown: []
 unknown_folder: false
 leave_one_out: false

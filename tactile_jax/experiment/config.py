@@ -53,6 +53,12 @@ class Variant:
 #: is conservative: 0.2 % of the known and never-in runs and 9 % of the left-out runs above it.
 #: A profile without an entry has no decision by default.
 UNKNOWN_FIT_MM = {"ground": 1.79, "underwater": 5.57}
+#: the calibrated thresholds of the other statistics, per profile, chosen the same way. The
+#: wrist-corrected RMS underwater: the same H100 protocol (20 steps, certified free space, 2,200
+#: runs, 2026-12-25) with the clouds' grasp ids kept: 5 % of the 900 known runs above 2.38 mm at
+#: step 10, 0.59 of the left-out and 0.63 of the never-in runs (AUROC 0.885, the RMS's 0.860;
+#: cross-validated 5 % / 58-60 % / 61-63 %; experiments/results/open_set.md)
+UNKNOWN_FIT_MM_BY_STATISTIC = {"rms": UNKNOWN_FIT_MM, "p90": {}, "max": {}, "rms_wrist": {"underwater": 2.38}}
 #: the fit statistic the calibrated thresholds are of: the RMS. On the GPU protocol at step 10
 #: its AUROC is 0.986, the 90th percentile's 0.981 and the largest distance's 0.992, but the
 #: largest distance's threshold (2.74 mm) called 5-12 % of held-out known runs unknown against
@@ -78,7 +84,8 @@ class OpenSetConfig:
       carries its own wrist error, underwater); it reads the contacts' grasp ids, so it needs
       ``+fusion.grasp_ids=true`` (records leave it empty without them).
     threshold_mm: the threshold (mm); None: the sensor profile's calibrated value for the
-      default statistic (:data:`UNKNOWN_FIT_MM`; with another statistic, give one).
+      statistic (:data:`UNKNOWN_FIT_MM` for the RMS, :data:`UNKNOWN_FIT_MM_BY_STATISTIC`; where
+      there is none, as for p90 and max, give one).
     unknown: database objects no estimator may answer in any run (the database as if they had
       never been scanned): runs on them ask the open-set question of objects outside the catalog.
     unknown_folder: every object of ``db.folder`` is unknown (with a catalog subset beside it, a
@@ -102,11 +109,11 @@ class OpenSetConfig:
                          why="the fit residual above which an answer is 'not in the database'", error=ConfigError)
 
     def threshold(self, profile: str) -> float | None:
-        """The threshold in mm: the given one, else the profile's calibrated one for the default
+        """The threshold in mm: the given one, else the profile's calibrated one for the
         statistic (None if there is none)."""
         if self.threshold_mm is not None:
             return self.threshold_mm
-        return UNKNOWN_FIT_MM.get(profile) if self.statistic == DEFAULT_FIT_STATISTIC else None
+        return UNKNOWN_FIT_MM_BY_STATISTIC[self.statistic].get(profile)
 
 
 LEFT_OUT = " · left out"

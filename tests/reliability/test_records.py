@@ -24,7 +24,7 @@ def _chunk(folder, stem, runs, columns=RECORD_COLUMNS):
         w.writerow(columns)
         for r in runs:
             for s in range(1, N_STEPS + 1):
-                w.writerow(["v", "mug", r, s, "mug", 1, "1.0", "0.5", 10, 1, "0.1", 0, "", "", "-3.5", "-4.25", "1.5", "2.5", "4.0"]
+                w.writerow(["v", "mug", r, s, "mug", 1, "1.0", "0.5", 10, 1, "0.1", 0, "", "", "-3.5", "-4.25", "1.5", "2.5", "4.0", "1.2"]
                            [: len(columns)])
     return rec / f"{stem}.csv"
 
@@ -55,6 +55,20 @@ def test_records_written_before_the_open_set_residual_are_read(tmp_path):
     assert all(tuple(r) == RECORD_COLUMNS for r in rows)
     assert {r["fit_mm"] for r in rows[: 2 * N_STEPS]} == {""} and {r["true_score"] for r in rows} == {"-3.5"}
     assert {r["fit_mm"] for r in rows[2 * N_STEPS:]} == {"1.5"}
+
+
+def test_records_written_before_the_wrist_corrected_fit_are_read(tmp_path):
+    """Records from before the wrist-corrected fit (fit_wrist_mm) read with it empty; the other
+    fit statistics they have are kept."""
+    from tactile_jax.experiment.records import RECORD_COLUMNS_BEFORE_WRIST_FIT
+    (tmp_path / "experiment.json").write_text(json.dumps(
+        {"format": 1, "experiment": {"variants": [{"run": {"n_steps": N_STEPS}}]}}))
+    _chunk(tmp_path, "v__mug__00000-00001", [0, 1], RECORD_COLUMNS_BEFORE_WRIST_FIT)
+    _chunk(tmp_path, "v__mug__00002-00003", [2, 3])
+    rows = tj.read_records(tmp_path)
+    assert all(tuple(r) == RECORD_COLUMNS for r in rows)
+    assert {r["fit_wrist_mm"] for r in rows[: 2 * N_STEPS]} == {""} and {r["fit_max_mm"] for r in rows} == {"4.0"}
+    assert {r["fit_wrist_mm"] for r in rows[2 * N_STEPS:]} == {"1.2"}
 
 
 @pytest.fixture
