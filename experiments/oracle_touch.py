@@ -42,6 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tactile_jax as tj  # noqa: E402
 from benchlib import compose_config  # noqa: E402
 from tactile_jax.estimation import get_estimator  # noqa: E402
+from tactile_jax.files import write_json_atomic  # noqa: E402
 from tactile_jax.runs import observe  # noqa: E402
 
 
@@ -62,8 +63,13 @@ def main() -> None:
     cfg = runs[0].run
     if a.step > cfg.n_steps:
         raise SystemExit(f"--step {a.step}: the experiment has {cfg.n_steps} steps")
+    t_start = time.perf_counter()
     db = tj.load_experiment_database(exp, progress=False)
     world = tj.true_geometry_from_database(db)
+    # stage lines: a device call cut by its limit still says how far it came
+    print(f"oracle_touch: database and true geometry ready in {time.perf_counter() - t_start:.0f} s; "
+          f"{len(exp.objects)} objects x {exp.n_runs} runs, step {a.step}, {a.candidates} grasps x "
+          f"{a.estimator_keys} keys (the first object includes the compile)", flush=True)
     g = tj.Gripper()
     prof = exp.sensor_profile()
     dirs = tj.cone_directions()
@@ -117,8 +123,11 @@ def main() -> None:
                           per_candidate=float(share.mean()), truth_weight_own=float(mass[:, 0, 0].mean()),
                           truth_weight_best=float(mass.mean(2).max(1).mean()), contacts_own=float(size[:, 0].mean()),
                           contacts_mean=float(size.mean()))
-        print(f"{name}: {rows[name]}", flush=True)
+        print(f"{name} ({time.perf_counter() - t0:.0f} s): {rows[name]}", flush=True)
         rows[name]["right"] = right.astype(int).tolist()
+        if a.out:                  # what has finished, after every object (a cut run keeps it)
+            write_json_atomic(a.out, dict(step=S, candidates=C, estimator_keys=E, profile=exp.profile,
+                                          overrides=a.overrides, objects=rows, partial=True))
     n = sum(r["runs"] for r in rows.values())
     allr = {k: sum(r[k] * r["runs"] for r in rows.values()) / n for k in next(iter(rows.values()))
             if k not in ("runs", "right")}
@@ -136,8 +145,7 @@ def main() -> None:
               f"{r['truth_weight_own']:.2f} / {r['truth_weight_best']:.2f} | "
               f"{r['contacts_own']:.0f} / {r['contacts_mean']:.0f} |")
     if a.out:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(out, indent=1))
+        write_json_atomic(a.out, out)
 
 
 if __name__ == "__main__":
