@@ -28,7 +28,6 @@ each run's (C, E) right answers.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
