@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import connected_components
 from ..estimation.icp import icp
 from ..estimation.likelihood import log_contact_likelihood
 from ..files import set_aside, write_atomic
-from ..geometry.se3 import make_pose
+from ..geometry.se3 import inverse, make_pose
 from ..objects.database import default_cache_dir
 
 _FLIPS = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], np.float32)
@@ -58,7 +58,9 @@ def part_fit(fields, fine_points, fine_normals, p_i: jax.Array, m_i: jax.Array,
 
     r, T = jax.vmap(one)(jnp.asarray(INITIAL_ROTATIONS))
     best = jnp.argmin(r)
-    return r[best], T[best]
+    # ICP refines T_i_j, part j's pose in i's frame (i's points are its "world"); the inverse
+    # takes i's points onto j
+    return r[best], inverse(T[best])
 
 
 def part_fit_residual(fields, fine_points, fine_normals, p_i: jax.Array, m_i: jax.Array,
@@ -223,7 +225,7 @@ def load_part_fit(part_db, out=None, n_points: int = 160, progress: bool = True)
     and computed again."""
     d = part_db.parts
     P = len(d.names)
-    h = hashlib.sha256(b"tactile_jax-partfit-v1")
+    h = hashlib.sha256(b"tactile_jax-partfit-v2")   # v2: poses T_j_i (v1 held T_i_j)
     h.update(f"{P}-{n_points}".encode())
     for a in (d.fine_points, d.fine_mask):
         h.update(np.ascontiguousarray(np.asarray(a)).tobytes())

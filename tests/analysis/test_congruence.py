@@ -109,6 +109,30 @@ def test_matrix_equals_single_calls_under_jit(cube_parts, residuals):
     assert np.isfinite(residuals).all()
 
 
+def test_part_fit_returns_the_pose_that_takes_the_points_onto_the_part(db45):
+    """part_fit's T_j_i takes i's points onto j, as its docstring says. The pitcher's own fine
+    points moved by a known pose G that is not its own inverse (90° about x, then 5° about z,
+    and 9 mm), registered onto the pitcher: T = G⁻¹ (a 180° turn, the only kind of pose a
+    straight edge's registration gives, could not tell T from its inverse), and T · q lies on
+    the pitcher (oracle: cKDTree distances to its fine cloud)."""
+    o = db45.index("pitcher")
+    fine = db45.fine_cloud(o)
+    p = fine[np.linspace(0, len(fine) - 1, 200).astype(int)]
+    c, s = np.cos(np.radians(5.0)), np.sin(np.radians(5.0))
+    G = np.eye(4)
+    G[:3, :3] = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    G[:3, 3] = [0.008, -0.004, 0.002]
+    q = p @ G[:3, :3].T + G[:3, 3]
+    fit = jax.jit(lambda d, q, j: tj.analysis.part_fit(d.field, d.fine_points, d.fine_normals, q,
+                                                        jnp.ones(len(q), bool), j))
+    r, T = (np.asarray(x, np.float64) for x in fit(db45, jnp.asarray(q, jnp.float32), o))
+    G_inv = np.linalg.inv(G)
+    angle = np.degrees(np.arccos(np.clip((np.trace(T[:3, :3] @ G_inv[:3, :3].T) - 1) / 2, -1, 1)))
+    assert angle < 1.0 and np.linalg.norm(T[:3, 3] - G_inv[:3, 3]) < 1e-3, (angle, T, G_inv)
+    assert _oracle_rms(q @ T[:3, :3].T + T[:3, 3], fine) < 1e-3
+    assert r < 2.5e-3                     # the residual reads the field: its floor (1.6 mm here), not 0
+
+
 def test_tie_chance_against_enumeration():
     for n, r, k in [(10, 2, 5), (7, 3, 5), (6, 1, 5), (12, 0, 5), (4, 1, 5), (9, 4, 3)]:
         draws = list(combinations(range(n), min(k, n)))
