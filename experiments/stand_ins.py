@@ -95,9 +95,8 @@ def fit_table(db, P, mask, gid, point_sigma: float, prior_sigma: float, shifts: 
     correction takes (2: ``answer_fit``'s, the statistic the runs record; otherwise
     ``likelihood.wrist_corrected`` that many times, then the plain RMS of the moved contacts)."""
     O = P.shape[0]
-    objs = jnp.arange(O)
 
-    def one_pair(p, m, g, b):
+    def one_pair(db, p, m, g, b):
         _, T_b_a = tj.analysis.part_fit(db.field, db.fine_points, db.fine_normals, p, m, b)
         T_a_b = tj.geometry.se3.inverse(T_b_a)          # b's pose in a's frame, where the contacts are
         if shifts == 2:
@@ -111,15 +110,17 @@ def fit_table(db, P, mask, gid, point_sigma: float, prior_sigma: float, shifts: 
         return jnp.stack([tj.estimation.answer_fit(db, b, T_a_b, p, m, 0.2)[0],
                           tj.estimation.answer_fit(db, b, T_a_b, moved, m, 0.2)[0]])
 
+    # the database is an argument, not a constant folded into the program (which would put its
+    # ~175 MB of arrays into every persistent-cache entry)
     @jax.jit
-    def one_cloud(p, m, g):
-        return jax.vmap(lambda b: one_pair(p, m, g, b))(objs)
+    def one_cloud(db, p, m, g):
+        return jax.vmap(lambda b: one_pair(db, p, m, g, b))(jnp.arange(O))
 
     out = np.empty(P.shape[:2] + (O, 2), np.float64)
     from tqdm.auto import tqdm
     for a in tqdm(range(O), desc="stand-in fits", unit="object"):
         for d in range(P.shape[1]):
-            out[a, d] = np.asarray(one_cloud(jnp.asarray(P[a, d]), jnp.asarray(mask[a, d]), jnp.asarray(gid[a, d])))
+            out[a, d] = np.asarray(one_cloud(db, jnp.asarray(P[a, d]), jnp.asarray(mask[a, d]), jnp.asarray(gid[a, d])))
     return out
 
 
