@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 import tactile_jax as tj  # noqa: E402
 from benchlib import compose_config, publish  # noqa: E402
 from tactile_jax.experiment.config import LEFT_OUT  # noqa: E402
-from tactile_jax.experiment.records import FIT_COLUMNS  # noqa: E402
+from tactile_jax.experiment.records import FIT_COLUMNS, FIT_LABELS  # noqa: E402
 
 
 STATS = FIT_COLUMNS
@@ -192,8 +192,7 @@ def markdown(res: dict, machine: str) -> str:
     n = res["n_steps"]
     shown = [s for s in (1, 2, 3, 5, 7, 10, 15, 20) if s <= n]
     row = lambda label, v: f"| {label} | " + " | ".join(f"{v[s - 1]:.3f}" for s in shown) + " |"
-    names = {"rms": "RMS", "p90": "90th percentile", "max": "largest", "rms_wrist": "wrist-corrected RMS",
-             "misfit": "−log(eq. 6 × eq. 10)"}
+    names = {**FIT_LABELS, "misfit": "−log(eq. 6 × eq. 10)"}
     L = [f"## Open set, {res['profile']} profile ({machine})", "",
          f"Database {res['db']}; runs: " + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in res["runs"].items())
          + f". The decision reads the **{names[res['statistic']]}** of the answer's contact distances; its "

@@ -32,6 +32,8 @@ RECORD_COLUMNS_BEFORE_OPEN_SET = RECORD_COLUMNS[:-4]
 RECORD_COLUMNS_BEFORE_WRIST_FIT = RECORD_COLUMNS[:-1]
 #: the record column of each fit statistic (:data:`~tactile_jax.estimation.FIT_STATISTICS`)
 FIT_COLUMNS = dict(zip(FIT_STATISTICS, RECORD_COLUMNS[-4:]))
+#: how summaries and tables name each fit statistic
+FIT_LABELS = {"rms": "RMS", "p90": "90th percentile", "max": "largest", "rms_wrist": "wrist-corrected RMS"}
 
 
 def slug(s: str) -> str:

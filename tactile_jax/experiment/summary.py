@@ -14,7 +14,7 @@ import numpy as np
 from ..files import write_atomic, write_json_atomic, write_text_atomic
 from ..metrics import POSE_ERROR_CAP, confusion_matrix, explored_at_first_match, mean_ci, rate_ci
 from .config import DEFAULT_FIT_STATISTIC, OpenSetConfig
-from .records import FIT_COLUMNS, RECORD_COLUMNS, read_manifest, read_records
+from .records import FIT_COLUMNS, FIT_LABELS, RECORD_COLUMNS, read_manifest, read_records
 
 
 def _steps_shown(n_steps: int) -> list[int]:
@@ -238,7 +238,7 @@ def _summary_md(summary: dict, exp: dict) -> str:
     known = [g for g in summary["groups"] if "unknown_fit_mm" in g]
     if known:
         t = summary.get("unknown_threshold_mm")
-        stat = {"rms": "RMS", "p90": "90th percentile", "max": "largest", "rms_wrist": "wrist-corrected RMS"}[summary.get("unknown_statistic", "rms")]
+        stat = FIT_LABELS[summary.get("unknown_statistic", "rms")]
         lines += ["", f"Not in the database? The answer's fit (the {stat} distance of the contacts to the "
                   "answer's surface, mm; median over the runs)"
                   + (f", then the rate of answers called unknown (fit over {t:g} mm) "
