@@ -43,32 +43,23 @@ def test_records_written_before_the_diagnosis_are_read(tmp_path):
     assert {r["true_score"] for r in rows[2 * N_STEPS:]} == {"-3.5"}
 
 
-def test_records_written_before_the_open_set_residual_are_read(tmp_path):
-    """Records from before the fit residual column (fit_mm) read with it empty; the diagnosis
-    columns they have are kept."""
-    from tactile_jax.experiment.records import RECORD_COLUMNS_BEFORE_OPEN_SET
+@pytest.mark.parametrize("before, new_column, new_value, kept_column, kept_value", [
+    ("RECORD_COLUMNS_BEFORE_OPEN_SET", "fit_mm", "1.5", "true_score", "-3.5"),
+    ("RECORD_COLUMNS_BEFORE_WRIST_FIT", "fit_wrist_mm", "1.2", "fit_max_mm", "4.0"),
+], ids=["open_set_residual", "wrist_corrected_fit"])
+def test_records_written_before_a_fit_column_are_read(tmp_path, before, new_column, new_value, kept_column,
+                                                      kept_value):
+    """Records from before a fit column (the open-set residual fit_mm, the wrist-corrected fit
+    fit_wrist_mm) read with it empty; the columns they have are kept."""
+    from tactile_jax.experiment import records
     (tmp_path / "experiment.json").write_text(json.dumps(
         {"format": 1, "experiment": {"variants": [{"run": {"n_steps": N_STEPS}}]}}))
-    _chunk(tmp_path, "v__mug__00000-00001", [0, 1], RECORD_COLUMNS_BEFORE_OPEN_SET)
+    _chunk(tmp_path, "v__mug__00000-00001", [0, 1], getattr(records, before))
     _chunk(tmp_path, "v__mug__00002-00003", [2, 3])
     rows = tj.read_records(tmp_path)
     assert all(tuple(r) == RECORD_COLUMNS for r in rows)
-    assert {r["fit_mm"] for r in rows[: 2 * N_STEPS]} == {""} and {r["true_score"] for r in rows} == {"-3.5"}
-    assert {r["fit_mm"] for r in rows[2 * N_STEPS:]} == {"1.5"}
-
-
-def test_records_written_before_the_wrist_corrected_fit_are_read(tmp_path):
-    """Records from before the wrist-corrected fit (fit_wrist_mm) read with it empty; the other
-    fit statistics they have are kept."""
-    from tactile_jax.experiment.records import RECORD_COLUMNS_BEFORE_WRIST_FIT
-    (tmp_path / "experiment.json").write_text(json.dumps(
-        {"format": 1, "experiment": {"variants": [{"run": {"n_steps": N_STEPS}}]}}))
-    _chunk(tmp_path, "v__mug__00000-00001", [0, 1], RECORD_COLUMNS_BEFORE_WRIST_FIT)
-    _chunk(tmp_path, "v__mug__00002-00003", [2, 3])
-    rows = tj.read_records(tmp_path)
-    assert all(tuple(r) == RECORD_COLUMNS for r in rows)
-    assert {r["fit_wrist_mm"] for r in rows[: 2 * N_STEPS]} == {""} and {r["fit_max_mm"] for r in rows} == {"4.0"}
-    assert {r["fit_wrist_mm"] for r in rows[2 * N_STEPS:]} == {"1.2"}
+    assert {r[new_column] for r in rows[: 2 * N_STEPS]} == {""} and {r[kept_column] for r in rows} == {kept_value}
+    assert {r[new_column] for r in rows[2 * N_STEPS:]} == {new_value}
 
 
 @pytest.fixture
